@@ -1,0 +1,261 @@
+"""Vectorised assembly of the axisymmetric biphasic operators.
+
+Weak forms (axisymmetric, integrated over the meridian plane with weight 2 pi r,
+so forces come out in N and volumes in mm^3):
+
+* stiffness   K_ij = int  B_i^T D B_j               (solid matrix, effective stress)
+* coupling    Q_ij = int  (div N_i) M_j             (displacement i, pressure j)
+* conductivity H_ij = int  grad M_i . k grad M_j     (Darcy)
+
+with Voigt order (rr, zz, tt, rz), engineering shear strain, and the hoop strain
+u_r / r.  No Python loop runs over elements: everything is an einsum over
+(element, Gauss point) arrays followed by one COO -> CSR conversion.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from vlab.element import QuadratureRule, edge_quadratic, gauss_legendre, q4, q9
+from vlab.mesh import Mesh
+
+TWO_PI = 2.0 * np.pi
+R_AXIS_TOL = 1e-12
+
+
+@dataclass(frozen=True)
+class DofMap:
+    """Global numbering: displacements first (node n: 2n, 2n+1), then pressures.
+
+    Pressure unknowns sit on element corners only (Q1).  ``p_index[n]`` is the
+    pressure number of node n, or -1 for edge-middle and centre nodes.
+    """
+
+    n_nodes: int
+    p_nodes: np.ndarray
+    p_index: np.ndarray
+
+    @classmethod
+    def for_mesh(cls, mesh: Mesh) -> "DofMap":
+        p_nodes = mesh.vertex_nodes()
+        p_index = np.full(mesh.n_nodes, -1, dtype=int)
+        p_index[p_nodes] = np.arange(p_nodes.size)
+        return cls(mesh.n_nodes, p_nodes, p_index)
+
+    @property
+    def n_u(self) -> int:
+        return 2 * self.n_nodes
+
+    @property
+    def n_p(self) -> int:
+        return self.p_nodes.size
+
+    @property
+    def n(self) -> int:
+        return self.n_u + self.n_p
+
+    def u(self, nodes: np.ndarray, component: int) -> np.ndarray:
+        """Displacement dofs of ``nodes`` (component 0 = r, 1 = z)."""
+        return 2 * np.asarray(nodes, dtype=int) + component
+
+    def p(self, nodes: np.ndarray) -> np.ndarray:
+        """Pressure dofs of corner ``nodes``; edge-middle nodes are dropped."""
+        idx = self.p_index[np.asarray(nodes, dtype=int)]
+        return self.n_u + idx[idx >= 0]
+
+    def cell_u(self, cells: np.ndarray) -> np.ndarray:
+        return np.stack([2 * cells, 2 * cells + 1], axis=-1).reshape(cells.shape[0], -1)
+
+    def cell_p(self, cells: np.ndarray) -> np.ndarray:
+        return self.n_u + self.p_index[cells[:, :4]]
+
+
+class Basis:
+    """Shape functions, gradients and integration weights on every element."""
+
+    def __init__(self, mesh: Mesh, rule: QuadratureRule | None = None):
+        self.mesh = mesh
+        self.rule = rule or QuadratureRule.gauss(3)
+        n, dn = q9(self.rule.xi, self.rule.eta)
+        npr, dnp = q4(self.rule.xi, self.rule.eta)
+        x = mesh.points[mesh.cells]  # (e, 9, 2)
+        jac = np.einsum("eka,gkb->egab", x, dn)
+        det = jac[..., 0, 0] * jac[..., 1, 1] - jac[..., 0, 1] * jac[..., 1, 0]
+        inv = np.empty_like(jac)
+        inv[..., 0, 0] = jac[..., 1, 1] / det
+        inv[..., 1, 1] = jac[..., 0, 0] / det
+        inv[..., 0, 1] = -jac[..., 0, 1] / det
+        inv[..., 1, 0] = -jac[..., 1, 0] / det
+        self.x = np.einsum("gk,eka->ega", n, x)  # Gauss point coordinates
+        self.r = self.x[..., 0]
+        self.dV = det * self.rule.weights[None, :] * TWO_PI * self.r  # (e, g)
+        self.N = n  # (g, 9)
+        self.dNdx = np.einsum("gkb,egba->egka", dn, inv)  # (e, g, 9, 2)
+        self.M = npr  # (g, 4)
+        self.dMdx = np.einsum("gkb,egba->egka", dnp, inv)  # (e, g, 4, 2)
+
+    @property
+    def n_cells(self) -> int:
+        return self.mesh.n_cells
+
+    def strain_operator(self) -> np.ndarray:
+        """B with shape (e, g, 4, 18): strains (rr, zz, tt, rz) from element dofs."""
+        return strain_operator(self.N[None, :, :], self.dNdx, self.r)
+
+    def divergence_operator(self) -> np.ndarray:
+        """div u at Gauss points from element dofs, shape (e, g, 18)."""
+        b = self.strain_operator()
+        return b[:, :, 0] + b[:, :, 1] + b[:, :, 2]
+
+
+def strain_operator(n: np.ndarray, dndx: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Strain operator at points with shape functions ``n`` (.., 9) and gradients (.., 9, 2).
+
+    On the axis (r = 0) the hoop strain u_r / r is replaced by its limit du_r/dr.
+    """
+    shape = dndx.shape[:-2]
+    b = np.zeros(shape + (4, 18))
+    dr, dz = dndx[..., 0], dndx[..., 1]
+    on_axis = np.abs(r) < R_AXIS_TOL
+    with np.errstate(divide="ignore", invalid="ignore"):
+        hoop = np.where(on_axis[..., None], dr, np.broadcast_to(n, dr.shape) / r[..., None])
+    b[..., 0, 0::2] = dr
+    b[..., 1, 1::2] = dz
+    b[..., 2, 0::2] = hoop
+    b[..., 3, 0::2] = dz
+    b[..., 3, 1::2] = dr
+    return b
+
+
+def stiffness_local(basis: Basis, d: np.ndarray) -> np.ndarray:
+    """Element stiffness (e, 18, 18) for constitutive matrices ``d`` of shape (e, 4, 4)."""
+    b = basis.strain_operator()
+    return np.einsum("egik,eij,egjl,eg->ekl", b, d, b, basis.dV, optimize=True)
+
+
+def coupling_local(basis: Basis) -> np.ndarray:
+    """Element coupling (e, 18, 4): int div(N_i) M_j dV."""
+    return np.einsum("egk,gj,eg->ekj", basis.divergence_operator(), basis.M, basis.dV, optimize=True)
+
+
+def conductivity_local(basis: Basis, k: np.ndarray) -> np.ndarray:
+    """Element conductivity (e, 4, 4) for permeability tensors ``k`` of shape (e, 2, 2)."""
+    return np.einsum("egia,eab,egjb,eg->eij", basis.dMdx, k, basis.dMdx, basis.dV, optimize=True)
+
+
+def volume_local(basis: Basis) -> np.ndarray:
+    """int M_j dV per element, shape (e, 4): partition of the element volume among corners."""
+    return np.einsum("gj,eg->ej", basis.M, basis.dV)
+
+
+def element_metric(mesh: Mesh) -> np.ndarray:
+    """Per element the tensor h h^T = 4 J J^T at the centre: squared sizes along each direction."""
+    _, dn = q9(np.zeros(1), np.zeros(1))
+    x = mesh.points[mesh.cells]
+    jac = np.einsum("eka,kb->eab", x, dn[0])
+    return 4.0 * np.einsum("eab,ecb->eac", jac, jac)
+
+
+def assemble(local: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]) -> sp.csr_array:
+    """Sum element blocks ``local[e]`` into a sparse matrix at (rows[e], cols[e])."""
+    r = np.broadcast_to(rows[:, :, None], local.shape).ravel()
+    c = np.broadcast_to(cols[:, None, :], local.shape).ravel()
+    m = sp.coo_array((local.ravel(), (r, c)), shape=shape)
+    m.sum_duplicates()
+    return m.tocsr()
+
+
+@dataclass(frozen=True)
+class EdgeQuadrature:
+    """Integration on a set of 3-node boundary edges (quadratic geometry)."""
+
+    edges: np.ndarray  # (n_e, 3) node indices
+    N: np.ndarray  # (q, 3)
+    x: np.ndarray  # (n_e, q, 2) points
+    normal: np.ndarray  # (n_e, q, 2) unit outward normal
+    dA: np.ndarray  # (n_e, q) weights including 2 pi r and the line element
+    s: np.ndarray  # (q,) reference coordinates
+
+    @classmethod
+    def on(cls, mesh: Mesh, edges: np.ndarray, n_points: int = 4) -> "EdgeQuadrature":
+        s, w = gauss_legendre(n_points)
+        n, dn = edge_quadratic(s)
+        xe = mesh.points[edges]  # (n_e, 3, 2)
+        x = np.einsum("qk,eka->eqa", n, xe)
+        t = np.einsum("qk,eka->eqa", dn, xe)
+        length = np.linalg.norm(t, axis=-1)
+        normal = np.stack([t[..., 1], -t[..., 0]], axis=-1) / length[..., None]
+        da = length * w[None, :] * TWO_PI * x[..., 0]
+        return cls(np.asarray(edges), n, x, normal, da, s)
+
+    def load_vector(self, traction: np.ndarray, dofs: DofMap) -> np.ndarray:
+        """Consistent nodal forces of a traction field (n_e, q, 2), as a global u-vector."""
+        f_local = np.einsum("qk,eqa,eq->eka", self.N, traction, self.dA)
+        f = np.zeros(dofs.n_u)
+        np.add.at(f, 2 * self.edges, f_local[..., 0])
+        np.add.at(f, 2 * self.edges + 1, f_local[..., 1])
+        return f
+
+    def area(self) -> float:
+        return float(self.dA.sum())
+
+
+# reference-edge maps: local edge -> (xi, eta) as functions of s in [-1, 1], and d(xi, eta)/ds
+_EDGE_MAP = {
+    0: (lambda s: (s, -np.ones_like(s)), (1.0, 0.0)),
+    1: (lambda s: (np.ones_like(s), s), (0.0, 1.0)),
+    2: (lambda s: (-s, np.ones_like(s)), (-1.0, 0.0)),
+    3: (lambda s: (-np.ones_like(s), -s), (0.0, -1.0)),
+}
+
+
+def nitsche_local(mesh: Mesh, edge_cells: np.ndarray, k: np.ndarray, gamma: float,
+                  n_points: int = 3) -> np.ndarray:
+    """Symmetric Nitsche terms for p = 0 on boundary edges, per edge on its element's corners.
+
+    Returns (n_e, 4, 4) blocks  -B - B^T + P  with
+    B_ij = int M_i (k grad M_j . n) dA  and  P_ij = int (gamma / h) (n . k n) M_i M_j dA,
+    h the element size normal to the edge (element area / edge length).  Added to the
+    conductivity H, they impose drainage weakly: the flux through the edge is
+    (gamma k / h) p - k dp/dn, and it vanishes with the time step, so a load jump
+    gives the exact undrained response.
+    """
+    s, w = gauss_legendre(n_points)
+    cells, local = edge_cells[:, 0], edge_cells[:, 1]
+    out = np.zeros((cells.size, 4, 4))
+    rule = QuadratureRule.gauss(3)
+    _, dn_area = q9(rule.xi, rule.eta)
+    for le in range(4):
+        sel = np.nonzero(local == le)[0]
+        if sel.size == 0:
+            continue
+        fmap, dxi = _EDGE_MAP[le]
+        xi, eta = fmap(s)
+        n9, dn9 = q9(xi, eta)
+        m4, dm4 = q4(xi, eta)
+        xe = mesh.points[mesh.cells[cells[sel]]]  # (e, 9, 2)
+        jac = np.einsum("eka,qkb->eqab", xe, dn9)
+        det = jac[..., 0, 0] * jac[..., 1, 1] - jac[..., 0, 1] * jac[..., 1, 0]
+        inv = np.stack([np.stack([jac[..., 1, 1], -jac[..., 0, 1]], -1),
+                        np.stack([-jac[..., 1, 0], jac[..., 0, 0]], -1)], -2) / det[..., None, None]
+        dmdx = np.einsum("qkb,eqba->eqka", dm4, inv)
+        x = np.einsum("qk,eka->eqa", n9, xe)
+        t = np.einsum("eqab,b->eqa", jac, np.asarray(dxi))
+        length = np.linalg.norm(t, axis=-1)
+        normal = np.stack([t[..., 1], -t[..., 0]], axis=-1) / length[..., None]
+        da = length * w[None, :] * TWO_PI * x[..., 0]
+        jac_a = np.einsum("eka,gkb->egab", xe, dn_area)
+        area = np.einsum("eg,g->e", jac_a[..., 0, 0] * jac_a[..., 1, 1]
+                         - jac_a[..., 0, 1] * jac_a[..., 1, 0], rule.weights)
+        h = area / np.einsum("eq,q->e", length, w)
+        ke = k[cells[sel]]
+        kn = np.einsum("eab,eqb->eqa", ke, normal)  # k n
+        flux = np.einsum("eqja,eqa->eqj", dmdx, kn)  # k grad M_j . n
+        b = np.einsum("qi,eqj,eq->eij", m4, flux, da)
+        nkn = np.einsum("eqa,eqa->eq", normal, kn)
+        p = np.einsum("qi,qj,eq->eij", m4, m4, gamma * nkn / h[:, None] * da)
+        out[sel] = p - b - np.transpose(b, (0, 2, 1))
+    return out

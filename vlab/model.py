@@ -1,0 +1,173 @@
+"""The discrete biphasic model: mesh, degrees of freedom, operators and boundary conditions.
+
+A :class:`BiphasicModel` assembles only what its scene needs: the coupling and
+conductivity operators are skipped for a drained (equilibrium-only) model.
+Boundary conditions are sets of degrees of freedom: fixed or prescribed
+displacements (Dirichlet on u), drained edges (p = 0) and nodal load vectors
+scaled by load histories.  Impervious edges are the natural condition and need
+nothing.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from vlab.assembly import (Basis, DofMap, EdgeQuadrature, assemble, conductivity_local,
+                           coupling_local, element_metric, nitsche_local, stiffness_local)
+from vlab.materials import Biphasic
+from vlab.mesh import Mesh
+from vlab.timestepping import PiecewiseLinear
+
+# penalty factor of the weak drainage condition (Nitsche); see assembly.nitsche_local
+NITSCHE_GAMMA = 10.0
+# Pressure stabilisation of the undrained limit (after Rodrigo, Gaspar, Hu & Zikatanov 2016,
+# CMAME 298): the mass balance gains  -div(beta grad dp/dt)  with  beta = alpha h^2 / H_A
+# per element.  Taylor--Hood is inf-sup stable but not monotone when a time step is much
+# shorter than the element's diffusion time h^2 / c: next to a drained edge the pressure then
+# overshoots the applied stress by up to ~27 %.  The term is O(h^2) (the order of the Q1
+# pressure error), acts only on times shorter than alpha h^2 / c and vanishes at
+# equilibrium; alpha >= 1/6 removes the overshoot (tests/test_stability.py).
+STABILIZATION_ALPHA = 0.25
+
+
+@dataclass(frozen=True)
+class NodalLoad:
+    """A load vector over the u-dofs, scaled in time by ``history``."""
+
+    vector: np.ndarray
+    history: PiecewiseLinear
+
+
+@dataclass(frozen=True)
+class PrescribedDisplacement:
+    """u[dofs] = values * history(t)."""
+
+    dofs: np.ndarray
+    values: np.ndarray
+    history: PiecewiseLinear
+
+
+@dataclass
+class BoundaryConditions:
+    fixed_u: list[np.ndarray] = field(default_factory=list)  # u = 0
+    drained_p: list[np.ndarray] = field(default_factory=list)  # p = 0, imposed strongly
+    drained_edges: list[str] = field(default_factory=list)  # p = 0, imposed weakly (Nitsche)
+    prescribed: list[PrescribedDisplacement] = field(default_factory=list)
+    loads: list[NodalLoad] = field(default_factory=list)
+
+
+class BiphasicModel:
+    """Operators K, Q, H of a meshed body set and its constraint sets."""
+
+    def __init__(self, mesh: Mesh, materials: dict[str, Biphasic], bcs: BoundaryConditions,
+                 transient: bool = True, stabilization: float = STABILIZATION_ALPHA):
+        t0 = time.perf_counter()
+        missing = [r for r in mesh.regions if r not in materials]
+        if missing:
+            raise ValueError(f"no material given for mesh region(s) {missing}")
+        self.mesh = mesh
+        self.materials = materials
+        self.bcs = bcs
+        self.transient = transient
+        self.dofs = DofMap.for_mesh(mesh)
+        self.basis = Basis(mesh)
+        regions = [materials[r] for r in mesh.regions]
+        d = np.stack([m.solid.d_matrix() for m in regions])[mesh.cell_region]
+        kt = np.stack([m.permeability.tensor() for m in regions])[mesh.cell_region]
+        cu = self.dofs.cell_u(mesh.cells)
+        cp = self.dofs.cell_p(mesh.cells) - self.dofs.n_u
+        nu, npr = self.dofs.n_u, self.dofs.n_p
+        self.K = assemble(stiffness_local(self.basis, d), cu, cu, (nu, nu))
+        if transient:
+            self.Q = assemble(coupling_local(self.basis), cu, cp, (nu, npr))
+            self.H = assemble(conductivity_local(self.basis, kt), cp, cp, (npr, npr))
+            for name in bcs.drained_edges:
+                self.H = self.H + self.drainage_operator(name, kt)
+            h_a = 0.5 * (d[:, 0, 0] + d[:, 1, 1])
+            beta = stabilization * element_metric(mesh) / h_a[:, None, None]
+            self.S = assemble(conductivity_local(self.basis, beta), cp, cp, (npr, npr))
+        else:
+            self.Q = sp.csr_array((nu, npr))
+            self.H = sp.csr_array((npr, npr))
+            self.S = sp.csr_array((npr, npr))
+        self._constrained()
+        self.assembly_s = time.perf_counter() - t0
+
+    def drainage_operator(self, boundary: str, kt: np.ndarray) -> sp.csr_array:
+        """Weak (Nitsche) p = 0 on a boundary, as an addition to H."""
+        ec = self.mesh.boundary_cells[boundary]
+        local = nitsche_local(self.mesh, ec, kt, NITSCHE_GAMMA)
+        cp = self.dofs.cell_p(self.mesh.cells[ec[:, 0]]) - self.dofs.n_u
+        npr = self.dofs.n_p
+        return assemble(local, cp, cp, (npr, npr))
+
+    # ------------------------------------------------------------------ constraints
+    def _constrained(self) -> None:
+        n = self.dofs.n
+        fixed = np.zeros(n, dtype=bool)
+        for dofs in self.bcs.fixed_u:
+            fixed[dofs] = True
+        for pd in self.bcs.prescribed:
+            fixed[pd.dofs] = True
+        u_fixed = fixed[: self.dofs.n_u].copy()
+        for dofs in self.bcs.drained_p:
+            fixed[dofs] = True
+        if not self.transient:
+            fixed[self.dofs.n_u:] = True
+        self.constrained = fixed
+        self.free = np.nonzero(~fixed)[0]
+        self.fixed = np.nonzero(fixed)[0]
+        self.u_free = np.nonzero(~u_fixed)[0]
+        self.u_fixed = np.nonzero(u_fixed)[0]
+
+    def dirichlet_values(self, t: float) -> np.ndarray:
+        """Full-length vector with the prescribed values at time t (zero elsewhere)."""
+        x = np.zeros(self.dofs.n)
+        for pd in self.bcs.prescribed:
+            x[pd.dofs] = pd.values * pd.history(t)
+        return x
+
+    def force(self, t: float) -> np.ndarray:
+        """External nodal force vector on the u-dofs at time t."""
+        f = np.zeros(self.dofs.n_u)
+        for ld in self.bcs.loads:
+            f += ld.vector * ld.history(t)
+        return f
+
+    def histories(self) -> list[PiecewiseLinear]:
+        return [ld.history for ld in self.bcs.loads] + [pd.history for pd in self.bcs.prescribed]
+
+    # ------------------------------------------------------------------ block matrices
+    def saddle_blocks(self) -> tuple[sp.csr_array, sp.csr_array]:
+        """A0, A1 with A(c) = A0 + c A1 = [[K, -Q], [-Q^T, -S - c H]]."""
+        a0 = sp.block_array([[self.K, -self.Q], [-self.Q.T, -self.S]], format="csr")
+        a1 = sp.block_array([[sp.csr_array(self.K.shape), None], [None, -self.H]], format="csr")
+        return a0, a1
+
+    # ------------------------------------------------------------------ derived quantities
+    def reaction(self, x: np.ndarray, t: float, dofs: np.ndarray) -> np.ndarray:
+        """Constraint reactions at u-dofs: K u - Q p - f (force the support exerts)."""
+        u, p = x[: self.dofs.n_u], x[self.dofs.n_u:]
+        r = self.K[dofs] @ u - self.Q[dofs] @ p
+        return r - self.force(t)[dofs]
+
+    def solid_volume_change(self, x: np.ndarray) -> float:
+        """int div u dV (mm^3), exact for the discrete field through the partition of unity."""
+        return float(np.sum(self.Q.T @ x[: self.dofs.n_u]))
+
+
+def traction_load(mesh: Mesh, dofs: DofMap, boundary: str, traction: tuple[float, float]) -> np.ndarray:
+    """Consistent nodal forces of a uniform traction (t_r, t_z) in MPa on a boundary."""
+    eq = EdgeQuadrature.on(mesh, mesh.boundary_edges(boundary))
+    tr = np.broadcast_to(np.asarray(traction, float), eq.x.shape)
+    return eq.load_vector(tr, dofs)
+
+
+def pressure_load(mesh: Mesh, dofs: DofMap, boundary: str, pressure: float) -> np.ndarray:
+    """Consistent nodal forces of a normal pressure (compression positive) on a boundary."""
+    eq = EdgeQuadrature.on(mesh, mesh.boundary_edges(boundary))
+    return eq.load_vector(-pressure * eq.normal, dofs)

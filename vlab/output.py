@@ -1,0 +1,129 @@
+"""Writing results: atomic files, the run record (run.json) and output folder checks.
+
+Every file is written to a temporary name in its folder and renamed into
+place, so a reader never sees a half-written result, and a failed run leaves
+the folder as it was.  ``run.json`` records the resolved configuration, its
+hash, the package versions, the random seed and the solver statistics.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import platform
+import sys
+import tempfile
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import pandas as pd
+
+PACKAGES = ("vlab", "numpy", "scipy", "pandas", "matplotlib", "lmfit", "meshio")
+
+
+class OutputError(OSError):
+    """The output folder cannot be created or written."""
+
+
+def versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for p in PACKAGES:
+        try:
+            out[p] = metadata.version(p)
+        except metadata.PackageNotFoundError:
+            out[p] = "not installed"
+    return out
+
+
+def config_hash(cfg: Any) -> str:
+    """A short, stable hash of a configuration (sorted JSON)."""
+    text = json.dumps(cfg, sort_keys=True, default=_json_default)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"cannot write {type(o).__name__} to JSON")
+
+
+def _finite(o: Any) -> Any:
+    """Replace non-finite floats by None so the JSON stays standard (and says so)."""
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    if isinstance(o, dict):
+        return {k: _finite(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite(v) for v in o]
+    return o
+
+
+def check_writable(folder: Path) -> Path:
+    """Create ``folder`` if needed and prove it is writable, before any work is done."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".vlab-probe-", delete=True):
+            pass
+    except OSError as exc:
+        raise OutputError(f"{folder}: the output folder cannot be written ({exc.strerror or exc})") from None
+    return folder
+
+
+def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+    """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it over ``path``."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        write(tmp_path)
+        os.replace(tmp_path, path)
+    except BaseException:
+        tmp_path.unlink(missing_ok=True)
+        raise
+
+
+def write_text(path: Path, text: str) -> None:
+    atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
+
+
+def write_json(path: Path, data: Any) -> None:
+    text = json.dumps(_finite(data), indent=2, sort_keys=False, default=_json_default, allow_nan=False)
+    write_text(path, text + "\n")
+
+
+def write_csv(path: Path, df: pd.DataFrame) -> None:
+    """CSV with full float precision; refuses NaN or infinite values."""
+    num = df.select_dtypes(include=[np.number])
+    if num.size and not np.all(np.isfinite(num.to_numpy(dtype=float))):
+        bad = [c for c in num.columns if not np.all(np.isfinite(num[c].to_numpy(dtype=float)))]
+        raise ValueError(f"{path.name}: non-finite values in column(s) {bad}; nothing written")
+    atomic_write(path, lambda p: df.to_csv(p, index=False, float_format="%.10g"))
+
+
+def run_record(cfg: dict, source: str, stats: dict, info: dict, seed: int | None,
+               extra: dict | None = None) -> dict:
+    rec = {
+        "vlab_run": 1,
+        "source": source,
+        "command": sys.argv,
+        "config_hash": config_hash(cfg),
+        "config": cfg,
+        "seed": seed,
+        "versions": versions(),
+        "platform": platform.platform(),
+        "solver": stats,
+        "info": info,
+    }
+    if extra:
+        rec.update(extra)
+    return rec

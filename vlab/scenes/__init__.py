@@ -1,0 +1,30 @@
+"""Scene kinds: each has a configuration schema and a run function.
+
+A scene kind turns a validated configuration into a :class:`RunOutput`
+(physical traces, solver statistics, extra tables, optional fields).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+from vlab.scenes import verification
+from vlab.scenes.common import RunOutput
+
+
+@dataclass(frozen=True)
+class SceneKind:
+    schema: dict
+    run: Callable[[dict, str], RunOutput]
+    doc: str
+
+
+KINDS: dict[str, SceneKind] = {
+    "confined_compression": SceneKind(verification.CONFINED_SCHEMA, verification.run,
+                                      "confined compression (Terzaghi) creep or relaxation"),
+    "unconfined_compression": SceneKind(verification.UNCONFINED_SCHEMA, verification.run,
+                                        "unconfined compression relaxation (Armstrong et al. 1984)"),
+}
+
+__all__ = ["KINDS", "RunOutput", "SceneKind"]

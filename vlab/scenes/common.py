@@ -1,0 +1,81 @@
+"""Pieces shared by the scene kinds: schema sections, run results and schedule set-up."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from vlab.config import Field
+from vlab.solver import SolverStats
+from vlab.timestepping import INTEGRATORS, PiecewiseLinear, Schedule, build_schedule
+
+MATERIAL_SCHEMA = {
+    "E_MPa": Field("float", lo=0.0, lo_open=True, doc="drained Young's modulus of the solid matrix"),
+    "nu": Field("float", lo=-1.0, hi=0.5, lo_open=True, hi_open=True,
+                doc="drained Poisson ratio of the solid matrix"),
+    "k_mm4_Ns": Field("float", lo=0.0, lo_open=True, doc="Darcy permeability"),
+}
+
+SOLVER_SCHEMA = {
+    "refine": Field("int", 0, lo=0, hi=6, doc="mesh refinement level (element count x 2^refine)"),
+    "time_integration": Field("str", "backward_euler", choices=tuple(INTEGRATORS),
+                              doc="implicit integrator"),
+    "time_refine": Field("int", 0, lo=0, hi=10,
+                         doc="every step split into 2^time_refine equal steps"),
+    "first_step_rel": Field("float", None, lo=0.0, hi=1.0, lo_open=True, nullable=True,
+                            doc="first step after a load change, as a fraction of the "
+                                "characteristic time (default per scene)"),
+    "steps_per_level": Field("int", 4, lo=1, hi=256,
+                             doc="equal steps before the step size doubles"),
+}
+
+OUTPUT_SCHEMA = {
+    "n_times": Field("int", 200, lo=2, hi=100000, doc="output times (log-spaced after each load change)"),
+    "fields": Field("bool", False, doc="write displacement, pressure, stress and flux fields "
+                                      "(XDMF time series for ParaView)"),
+    "n_field_times": Field("int", 20, lo=1, hi=10000, doc="how many of the output times carry fields"),
+}
+
+
+@dataclass
+class RunOutput:
+    """What a scene run produces: traces, extra tables and metadata for run.json."""
+
+    traces: pd.DataFrame
+    stats: SolverStats
+    info: dict[str, Any] = field(default_factory=dict)
+    tables: dict[str, pd.DataFrame] = field(default_factory=dict)
+    fields: Any = None  # vlab.fields.FieldSeries or None
+
+
+def make_schedule(histories: list[PiecewiseLinear], t_end: float, t_char: float,
+                  solver_cfg: dict, default_first_rel: float, min_first_s: float = 0.0,
+                  forced: list[float] | None = None, t_start: float = 0.0) -> Schedule:
+    """Steps restarting their growth at every load breakpoint; ramps get a minimum step count."""
+    bps = sorted({b for h in histories for b in h.breakpoints()})
+    jumps = sorted({j for h in histories for j in h.jumps()})
+    ramp_segments = set()
+    pts = sorted({t for t in bps if t_start <= t <= t_end} | {t_start, t_end})
+    for i, (a, b) in enumerate(zip(pts[:-1], pts[1:])):
+        if any(abs(h(b, left=True) - h(a)) > 1e-15 for h in histories):
+            ramp_segments.add(i)
+    rel = solver_cfg.get("first_step_rel") or default_first_rel
+    dt_first = max(rel * t_char, min_first_s)
+    return build_schedule(bps, jumps, t_end, dt_first, solver_cfg["steps_per_level"],
+                          ramp_segments=ramp_segments, substeps=2 ** solver_cfg["time_refine"],
+                          forced=forced, t_start=t_start)
+
+
+def load_history(ramp_s: float, hold_s: float) -> PiecewiseLinear:
+    return PiecewiseLinear.ramp_hold(ramp_s, hold_s)
+
+
+def field_subset(t_out: np.ndarray, n: int) -> np.ndarray:
+    """About ``n`` of the output times, evenly spread by index, always with the last."""
+    if n >= t_out.size:
+        return t_out
+    idx = np.unique(np.round(np.linspace(0, t_out.size - 1, n)).astype(int))
+    return t_out[idx]

@@ -1,0 +1,216 @@
+"""Verification scenes: confined and unconfined compression of a cylindrical specimen.
+
+Confined compression: rigid impervious bottom and confining wall, drained top
+loaded through a porous platen, either by a stress (creep) or a displacement
+(relaxation).  Unconfined compression: frictionless impervious platens, free
+draining lateral surface, displacement control.  Both have analytical
+solutions (:mod:`vlab.analytic`).
+
+Traces use compression-positive signs: ``u_top_mm`` is the downward top
+displacement, ``p_bottom_MPa`` the pore pressure at the bottom centre,
+``sigma_top_MPa`` the compressive total stress on the top, ``F_N`` the axial
+compressive force, ``ur_edge_mm`` the outward radial displacement of the rim.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from vlab.assembly import DofMap
+from vlab.config import ConfigError, Field
+from vlab.materials import Biphasic
+from vlab.mesh import Block, Mesh, build_mesh
+from vlab.model import (BiphasicModel, BoundaryConditions, NodalLoad, PrescribedDisplacement,
+                        pressure_load)
+from vlab.scenes.common import (MATERIAL_SCHEMA, OUTPUT_SCHEMA, SOLVER_SCHEMA, RunOutput,
+                                field_subset, load_history, make_schedule)
+from vlab.solver import SolverStats, integrate
+from vlab.timestepping import INTEGRATORS, output_times
+
+# base element counts at refine = 0 (doubled per level)
+CONFINED_NZ = 8
+CONFINED_GRADING = 0.25  # top element / bottom element: finer toward the drained top
+UNCONFINED_NR = 8
+UNCONFINED_GRADING = 0.25  # rim element / axis element: finer toward the drained rim
+# first step after a load change, as a fraction of the characteristic time
+STEP_FIRST_REL = 1e-5
+DRAINAGE = "weak"
+
+_LOAD = {
+    "control": Field("str", choices=("stress", "strain"),
+                     doc="confined: stress (creep) or strain (relaxation); unconfined: strain"),
+    "target": Field("float", lo=0.0, lo_open=True,
+                    doc="compressive stress in MPa (stress control) or compressive axial strain"),
+    "ramp_s": Field("float", lo=0.0, doc="ramp duration; 0 means a step"),
+    "hold_s": Field("float", lo=0.0, lo_open=True, doc="time held after the ramp"),
+}
+
+
+def _schema(kind: str) -> dict:
+    return {
+        "kind": Field("str", choices=(kind,)),
+        "description": Field("str", ""),
+        "specimen": {
+            "radius_mm": Field("float", lo=0.0, lo_open=True),
+            "height_mm": Field("float", lo=0.0, lo_open=True),
+        },
+        "material": dict(MATERIAL_SCHEMA),
+        "load": dict(_LOAD),
+        "output": dict(OUTPUT_SCHEMA),
+        "solver": dict(SOLVER_SCHEMA),
+    }
+
+
+@dataclass(frozen=True)
+class CompressionScene:
+    """A validated verification scene."""
+
+    kind: str
+    radius_mm: float
+    height_mm: float
+    material: Biphasic
+    control: str
+    target: float
+    ramp_s: float
+    hold_s: float
+    config: dict
+
+    @property
+    def t_end(self) -> float:
+        return self.ramp_s + self.hold_s
+
+    @property
+    def confined(self) -> bool:
+        return self.kind == "confined_compression"
+
+    @property
+    def characteristic_time_s(self) -> float:
+        """H^2 / (H_A k) (confined) or a^2 / (H_A k) (unconfined)."""
+        length = self.height_mm if self.confined else self.radius_mm
+        return length**2 / self.material.consolidation_coefficient_mm2_s
+
+
+def scene_from_config(cfg: dict, source: str) -> CompressionScene:
+    kind = cfg["kind"]
+    ld = cfg["load"]
+    if kind == "unconfined_compression" and ld["control"] != "strain":
+        raise ConfigError(source, "load.control",
+                          "unconfined compression is displacement controlled; expected 'strain'")
+    if kind == "confined_compression" and ld["control"] == "strain" and ld["ramp_s"] == 0:
+        raise ConfigError(source, "load.ramp_s", "a step strain of an incompressible confined "
+                          "mixture needs infinite stress; expected a number in (0, inf) for relaxation")
+    if ld["control"] == "strain" and ld["target"] >= 1.0:
+        raise ConfigError(source, "load.target", f"{ld['target']!r} is outside the allowed range "
+                          "for a strain: a number in (0, 1)")
+    m = cfg["material"]
+    mat = Biphasic.isotropic(m["E_MPa"], m["nu"], m["k_mm4_Ns"])
+    sp_ = cfg["specimen"]
+    return CompressionScene(kind, sp_["radius_mm"], sp_["height_mm"], mat, ld["control"],
+                            ld["target"], ld["ramp_s"], ld["hold_s"], cfg)
+
+
+def mesh_for(scene: CompressionScene, refine: int) -> Mesh:
+    a, h = scene.radius_mm, scene.height_mm
+    names = {"bottom": "bottom", "right": "outer", "top": "top", "left": "axis"}
+    if scene.confined:
+        blk = Block(((0, 0), (a, 0), (a, h), (0, h)), 2, CONFINED_NZ, 1.0, CONFINED_GRADING,
+                    names=names)
+    else:
+        blk = Block(((0, 0), (a, 0), (a, h), (0, h)), UNCONFINED_NR, 1, UNCONFINED_GRADING, 1.0,
+                    names=names)
+    return build_mesh([blk.refined(refine)])
+
+
+def build_model(scene: CompressionScene, refine: int = 0) -> tuple[BiphasicModel, dict]:
+    """The discrete model and its probes (functions of the state and time)."""
+    mesh = mesh_for(scene, refine)
+    dofs_probe = {}
+    dofs = DofMap.for_mesh(mesh)
+    bottom, top = mesh.boundary_nodes("bottom"), mesh.boundary_nodes("top")
+    axis, outer = mesh.boundary_nodes("axis"), mesh.boundary_nodes("outer")
+    history = load_history(scene.ramp_s, scene.hold_s)
+    bcs = BoundaryConditions()
+    bcs.fixed_u += [dofs.u(bottom, 1), dofs.u(axis, 0)]
+    area = np.pi * scene.radius_mm**2
+    if scene.confined:
+        bcs.fixed_u.append(dofs.u(outer, 0))
+        if DRAINAGE == "weak":
+            bcs.drained_edges.append("top")
+        else:
+            bcs.drained_p.append(dofs.p(top))
+        if scene.control == "stress":
+            f = pressure_load(mesh, dofs, "top", scene.target)
+            bcs.loads.append(NodalLoad(f, history))
+        else:
+            top_z = dofs.u(top, 1)
+            bcs.prescribed.append(PrescribedDisplacement(
+                top_z, np.full(top_z.size, -scene.target * scene.height_mm), history))
+    else:
+        top_z = dofs.u(top, 1)
+        bcs.prescribed.append(PrescribedDisplacement(
+            top_z, np.full(top_z.size, -scene.target * scene.height_mm), history))
+        if DRAINAGE == "weak":
+            bcs.drained_edges.append("outer")
+        else:
+            bcs.drained_p.append(dofs.p(outer))
+    model = BiphasicModel(mesh, {"default": scene.material}, bcs)
+
+    pts = mesh.points
+    i_top_axis = int(top[np.argmin(pts[top, 0])])
+    i_bottom_axis = int(bottom[np.argmin(pts[bottom, 0])])
+    i_rim = int(top[np.argmax(pts[top, 0])])
+    pb = int(dofs.p([i_bottom_axis])[0])
+    uz_top = 2 * i_top_axis + 1
+    top_z = dofs.u(top, 1)
+
+    def compressive_force(x: np.ndarray, t: float) -> float:
+        return -float(np.sum(model.reaction(x, t, top_z)))
+
+    if scene.confined:
+        dofs_probe["u_top_mm"] = lambda x, t: -x[uz_top]
+        dofs_probe["p_bottom_MPa"] = lambda x, t: x[pb]
+        if scene.control == "stress":
+            dofs_probe["sigma_top_MPa"] = lambda x, t: scene.target * history(t)
+        else:
+            dofs_probe["sigma_top_MPa"] = lambda x, t: compressive_force(x, t) / area
+    else:
+        dofs_probe["F_N"] = compressive_force
+        dofs_probe["u_top_mm"] = lambda x, t: -x[uz_top]
+        dofs_probe["ur_edge_mm"] = lambda x, t: x[2 * i_rim]
+    return model, dofs_probe
+
+
+def run(cfg: dict, source: str) -> RunOutput:
+    scene = scene_from_config(cfg, source)
+    solver_cfg = cfg["solver"]
+    model, probes = build_model(scene, solver_cfg["refine"])
+    tc = scene.characteristic_time_s
+    history = load_history(scene.ramp_s, scene.hold_s)
+    schedule = make_schedule([history], scene.t_end, tc, solver_cfg, STEP_FIRST_REL)
+    t_out = output_times(history.breakpoints(), scene.t_end, cfg["output"]["n_times"],
+                         schedule.dts[0])
+    ftimes = field_subset(t_out, cfg["output"]["n_field_times"]) if cfg["output"]["fields"] else None
+    stats = SolverStats()
+    res = integrate(model, schedule, INTEGRATORS[solver_cfg["time_integration"]], probes, t_out,
+                    field_times=ftimes, stats=stats)
+    traces = pd.DataFrame({"t_s": res.t, **res.values})
+    info = {
+        "characteristic_time_s": tc,
+        "n_elements": model.mesh.n_cells,
+        "n_dofs": model.dofs.n,
+        "steps": schedule.n_steps,
+        "distinct_step_sizes": schedule.distinct_dts(),
+    }
+    fields = None
+    if ftimes is not None:
+        from vlab.fields import FieldSeries
+
+        fields = FieldSeries.from_states(model, res.fields)
+    return RunOutput(traces, stats, info, fields=fields)
+
+
+CONFINED_SCHEMA = _schema("confined_compression")
+UNCONFINED_SCHEMA = _schema("unconfined_compression")

@@ -1,0 +1,275 @@
+"""Time integration of a :class:`~vlab.model.BiphasicModel`.
+
+Each step solves ``A(c) x = b`` with ``A(c) = [[K, -Q], [-Q^T, -c H]]`` reduced
+to the free degrees of freedom.  Factorisations are cached by ``c``: a schedule
+of equal steps factorises once.  Load jumps get an instantaneous (undrained,
+``c = 0``) solve, which is the exact t = 0+ state of the discrete model.
+
+Output is decoupled from the steps: probe values (and fields, when asked for)
+are interpolated at the requested output times from the last three step states
+(quadratic within a smooth segment, linear on the first step after a restart).
+Nothing but those three states is kept in memory.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from vlab.model import BiphasicModel
+from vlab.timestepping import Integrator, Schedule
+
+MAX_CACHED_FACTORS = 12
+# SuperLU options: a symmetric ordering and threshold pivoting that prefers the diagonal.  For
+# c > 0 the matrix is symmetric quasi-definite, which needs little pivoting; every solve is
+# checked and the factorisation redone with full partial pivoting if the residual is poor.
+LU_OPTIONS = {"permc_spec": "MMD_AT_PLUS_A", "diag_pivot_thresh": 0.01}
+LU_FALLBACK = {"permc_spec": "COLAMD", "diag_pivot_thresh": 1.0}
+RESIDUAL_TOL = 1e-9
+
+Probe = Callable[[np.ndarray, float], float]
+
+
+class SolverError(RuntimeError):
+    """A step could not be solved (singular system, non-finite result, no convergence)."""
+
+
+@dataclass
+class SolverStats:
+    steps: int = 0
+    newton_iterations: int = 0
+    factorizations: int = 0
+    solves: int = 0
+    cutbacks: int = 0
+    assembly_s: float = 0.0
+    factorization_s: float = 0.0
+    solve_s: float = 0.0
+    contact_s: float = 0.0
+    wall_s: float = 0.0
+    n_dofs: int = 0
+    notes: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        d = dict(self.__dict__)
+        d["other_s"] = max(0.0, self.wall_s - self.assembly_s - self.factorization_s - self.solve_s
+                           - self.contact_s)
+        return d
+
+
+class LinearSystem:
+    """A(c) on the free dofs with a cache of sparse LU factorisations."""
+
+    def __init__(self, model: BiphasicModel, stats: SolverStats, free: np.ndarray | None = None):
+        self.model = model
+        self.stats = stats
+        a0, a1 = model.saddle_blocks()
+        self.free = model.free if free is None else free
+        fixed = np.setdiff1d(np.arange(model.dofs.n), self.free)
+        self.fixed = fixed
+        self.a0_ff = a0[self.free][:, self.free].tocsc()
+        self.a1_ff = a1[self.free][:, self.free].tocsc()
+        self.a0_fc = a0[self.free][:, fixed].tocsr()
+        self.a1_fc = a1[self.free][:, fixed].tocsr()
+        self._factors: OrderedDict[float, tuple[spla.SuperLU, sp.csc_array]] = OrderedDict()
+        stats.n_dofs = int(self.free.size)
+
+    def matrix(self, c: float) -> sp.csc_array:
+        return (self.a0_ff + c * self.a1_ff).tocsc() if c else self.a0_ff.copy()
+
+    @staticmethod
+    def key(c: float) -> float:
+        """Cache key: c to 10 significant digits (step sizes recomputed from times differ in ulps)."""
+        return float(f"{c:.10e}")
+
+    def factor(self, c: float, options: dict | None = None) -> tuple[spla.SuperLU, sp.csc_array]:
+        """LU factors of A(c) and the matrix itself, cached by c."""
+        key = self.key(c)
+        if options is None and key in self._factors:
+            self._factors.move_to_end(key)
+            return self._factors[key]
+        t0 = time.perf_counter()
+        mat = self.matrix(c)
+        try:
+            lu = spla.splu(mat, **(options or LU_OPTIONS))
+        except RuntimeError as exc:  # "Factor is exactly singular"
+            raise SolverError(f"the system matrix is singular (c = {c:g}): {exc}; "
+                              "a body may be unconstrained") from None
+        self.stats.factorization_s += time.perf_counter() - t0
+        self.stats.factorizations += 1
+        self._factors[key] = (lu, mat)
+        if len(self._factors) > MAX_CACHED_FACTORS:
+            self._factors.popitem(last=False)
+        return lu, mat
+
+    def solve(self, c: float, b: np.ndarray) -> np.ndarray:
+        """Solve A(c) x = b (b may have several columns); the residual is checked."""
+        lu, mat = self.factor(c)
+        t0 = time.perf_counter()
+        x = lu.solve(b)
+        res = np.linalg.norm(mat @ x - b) / max(np.linalg.norm(b), 1e-300)
+        if not res <= RESIDUAL_TOL:
+            self.stats.notes.append(f"LU residual {res:.1e} at c = {c:.3g}: refactorised with pivoting")
+            lu, mat = self.factor(c, LU_FALLBACK)
+            x = lu.solve(b)
+        self.stats.solve_s += time.perf_counter() - t0
+        self.stats.solves += 1 if b.ndim == 1 else b.shape[1]
+        return x
+
+    def rhs(self, c: float, b_full: np.ndarray, x_fixed: np.ndarray) -> np.ndarray:
+        """Free-dof right-hand side b_f - A_fc(c) x_c."""
+        r = b_full[self.free] - self.a0_fc @ x_fixed
+        if c:
+            r -= c * (self.a1_fc @ x_fixed)
+        return r
+
+
+class StepSolver:
+    """Solves one step; subclasses add constraints (contact) on top of the linear system."""
+
+    def __init__(self, model: BiphasicModel, stats: SolverStats):
+        self.model = model
+        self.stats = stats
+        self.system = LinearSystem(model, stats)
+
+    def solve(self, c: float, b_full: np.ndarray, t: float) -> np.ndarray:
+        m = self.model
+        x = m.dirichlet_values(t)
+        xc = x[self.system.fixed]
+        x[self.system.free] = self.system.solve(c, self.system.rhs(c, b_full, xc))
+        if not np.all(np.isfinite(x)):
+            raise SolverError(f"non-finite solution at t = {t:g} s")
+        return x
+
+
+@dataclass
+class SolveResult:
+    t: np.ndarray
+    values: dict[str, np.ndarray]
+    fields: list[tuple[float, np.ndarray]]
+    stats: SolverStats
+    final_state: np.ndarray
+
+
+def _rhs(model: BiphasicModel, t: float, g: np.ndarray) -> np.ndarray:
+    return np.concatenate([model.force(t), g])
+
+
+def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
+              probes: dict[str, Probe], t_out: np.ndarray, x0: np.ndarray | None = None,
+              field_times: np.ndarray | None = None, step_solver: StepSolver | None = None,
+              stats: SolverStats | None = None) -> SolveResult:
+    """March the model through ``schedule``; return probe values at ``t_out``.
+
+    ``field_times`` (a subset of output times) asks for full states to be kept
+    there, for field output.  ``x0`` is the state before the first step
+    (default: at rest).
+    """
+    wall0 = time.perf_counter()
+    stats = stats or SolverStats()
+    stats.assembly_s += model.assembly_s
+    solver = step_solver or StepSolver(model, stats)
+    nu = model.dofs.n_u
+    Qt = model.Q.T.tocsr()
+    S = model.S
+    n = model.dofs.n
+    x = np.zeros(n) if x0 is None else np.asarray(x0, float).copy()
+    t_out = np.asarray(t_out, float)
+    field_set = set(np.round(np.asarray(field_times if field_times is not None else []), 12))
+    names = list(probes)
+    out = np.full((t_out.size, len(names)), np.nan)
+    fields: list[tuple[float, np.ndarray]] = []
+    t0 = schedule.times[0]
+    jumps = [tj for tj in schedule.jumps if t0 <= tj < schedule.times[-1]]
+
+    def record(i: int, tt: float, xx: np.ndarray) -> None:
+        out[i] = [probes[k](xx, tt) for k in names]
+        if round(tt, 12) in field_set:
+            fields.append((tt, xx.copy()))
+
+    # history within the current smooth segment: [(t, x), ...] newest last
+    hist: list[tuple[float, np.ndarray]] = [(t0, x)]
+    i_out = 0
+
+    def emit_until(t_hi: float) -> None:
+        """Record every output time <= t_hi from the current history."""
+        nonlocal i_out
+        while i_out < t_out.size and t_out[i_out] <= t_hi + 1e-12 * max(1.0, abs(t_hi)):
+            record(i_out, t_out[i_out], _interpolate(hist, t_out[i_out]))
+            i_out += 1
+
+    if t0 in jumps:
+        x = _instantaneous(solver, model, Qt, x, t0)
+        hist = [(t0, x)]
+    emit_until(t0)
+    for k in range(schedule.n_steps):
+        ta, tb = schedule.times[k], schedule.times[k + 1]
+        if schedule.restart[k]:
+            hist = hist[-1:]
+        dts = [tb - ta] + [hist[j][0] - hist[j - 1][0] for j in range(len(hist) - 1, 0, -1)]
+        a = integrator.coefficients(dts[: integrator.order])
+        c = 1.0 / a[0]
+        hsum = np.zeros(n)
+        for j in range(1, a.size):
+            hsum += (a[j] / a[0]) * hist[-j][1]
+        g = Qt @ hsum[:nu] + S @ hsum[nu:]
+        x = solver.solve(c, _rhs(model, tb, g), tb)
+        stats.steps += 1
+        hist.append((tb, x))
+        hist = hist[-3:]
+        if tb in jumps and k + 1 < schedule.n_steps:
+            emit_until(tb - 1e-12 * max(1.0, tb))
+            x = _instantaneous(solver, model, Qt, x, tb)
+            hist = [(tb, x)]
+        emit_until(tb)
+    stats.wall_s += time.perf_counter() - wall0
+    values = {k: out[:, i] for i, k in enumerate(names)}
+    return SolveResult(t_out, values, fields, stats, x)
+
+
+def _instantaneous(solver: StepSolver, model: BiphasicModel, Qt: sp.csr_array,
+                   x_before: np.ndarray, t: float) -> np.ndarray:
+    """Undrained response to a load jump: Q^T (u+ - u-) + S (p+ - p-) = 0 on free pressure dofs."""
+    nu = model.dofs.n_u
+    g = -(Qt @ x_before[:nu]) - model.S @ x_before[nu:]
+    return solver.solve(0.0, _rhs(model, t, g), t)
+
+
+def _interpolate(hist: list[tuple[float, np.ndarray]], t: float) -> np.ndarray:
+    """State at t from the newest history points (quadratic when three are available)."""
+    ts = [h[0] for h in hist]
+    if len(hist) == 1 or t >= ts[-1]:
+        return hist[-1][1]
+    if len(hist) == 2 or t < ts[-2]:
+        (ta, xa), (tb, xb) = hist[-2], hist[-1]
+        w = (t - ta) / (tb - ta)
+        return (1 - w) * xa + w * xb
+    (t0, x0), (t1, x1), (t2, x2) = hist[-3], hist[-2], hist[-1]
+    l0 = (t - t1) * (t - t2) / ((t0 - t1) * (t0 - t2))
+    l1 = (t - t0) * (t - t2) / ((t1 - t0) * (t1 - t2))
+    l2 = (t - t0) * (t - t1) / ((t2 - t0) * (t2 - t1))
+    return l0 * x0 + l1 * x1 + l2 * x2
+
+
+def drained_solve(model: BiphasicModel, t: float, stats: SolverStats | None = None) -> np.ndarray:
+    """Equilibrium (fully drained) state at load level t: K u = f, p = 0."""
+    stats = stats or SolverStats()
+    t0 = time.perf_counter()
+    free, fixed = model.u_free, model.u_fixed
+    x = model.dirichlet_values(t)
+    u = x[: model.dofs.n_u]
+    K = model.K
+    b = model.force(t)[free] - K[free][:, fixed] @ u[fixed]
+    lu = spla.splu(K[free][:, free].tocsc())
+    stats.factorizations += 1
+    u[free] = lu.solve(b)
+    stats.solves += 1
+    x[: model.dofs.n_u] = u
+    x[model.dofs.n_u:] = 0.0
+    stats.wall_s += time.perf_counter() - t0
+    return x
