@@ -39,7 +39,7 @@ class DofMap:
     p_index: np.ndarray
 
     @classmethod
-    def for_mesh(cls, mesh: Mesh) -> "DofMap":
+    def for_mesh(cls, mesh: Mesh) -> DofMap:
         p_nodes = mesh.vertex_nodes()
         p_index = np.full(mesh.n_nodes, -1, dtype=int)
         p_index[p_nodes] = np.arange(p_nodes.size)
@@ -180,7 +180,7 @@ class EdgeQuadrature:
     s: np.ndarray  # (q,) reference coordinates
 
     @classmethod
-    def on(cls, mesh: Mesh, edges: np.ndarray, n_points: int = 4) -> "EdgeQuadrature":
+    def on(cls, mesh: Mesh, edges: np.ndarray, n_points: int = 4) -> EdgeQuadrature:
         s, w = gauss_legendre(n_points)
         n, dn = edge_quadratic(s)
         xe = mesh.points[edges]  # (n_e, 3, 2)
@@ -201,61 +201,3 @@ class EdgeQuadrature:
 
     def area(self) -> float:
         return float(self.dA.sum())
-
-
-# reference-edge maps: local edge -> (xi, eta) as functions of s in [-1, 1], and d(xi, eta)/ds
-_EDGE_MAP = {
-    0: (lambda s: (s, -np.ones_like(s)), (1.0, 0.0)),
-    1: (lambda s: (np.ones_like(s), s), (0.0, 1.0)),
-    2: (lambda s: (-s, np.ones_like(s)), (-1.0, 0.0)),
-    3: (lambda s: (-np.ones_like(s), -s), (0.0, -1.0)),
-}
-
-
-def nitsche_local(mesh: Mesh, edge_cells: np.ndarray, k: np.ndarray, gamma: float,
-                  n_points: int = 3) -> np.ndarray:
-    """Symmetric Nitsche terms for p = 0 on boundary edges, per edge on its element's corners.
-
-    Returns (n_e, 4, 4) blocks  -B - B^T + P  with
-    B_ij = int M_i (k grad M_j . n) dA  and  P_ij = int (gamma / h) (n . k n) M_i M_j dA,
-    h the element size normal to the edge (element area / edge length).  Added to the
-    conductivity H, they impose drainage weakly: the flux through the edge is
-    (gamma k / h) p - k dp/dn, and it vanishes with the time step, so a load jump
-    gives the exact undrained response.
-    """
-    s, w = gauss_legendre(n_points)
-    cells, local = edge_cells[:, 0], edge_cells[:, 1]
-    out = np.zeros((cells.size, 4, 4))
-    rule = QuadratureRule.gauss(3)
-    _, dn_area = q9(rule.xi, rule.eta)
-    for le in range(4):
-        sel = np.nonzero(local == le)[0]
-        if sel.size == 0:
-            continue
-        fmap, dxi = _EDGE_MAP[le]
-        xi, eta = fmap(s)
-        n9, dn9 = q9(xi, eta)
-        m4, dm4 = q4(xi, eta)
-        xe = mesh.points[mesh.cells[cells[sel]]]  # (e, 9, 2)
-        jac = np.einsum("eka,qkb->eqab", xe, dn9)
-        det = jac[..., 0, 0] * jac[..., 1, 1] - jac[..., 0, 1] * jac[..., 1, 0]
-        inv = np.stack([np.stack([jac[..., 1, 1], -jac[..., 0, 1]], -1),
-                        np.stack([-jac[..., 1, 0], jac[..., 0, 0]], -1)], -2) / det[..., None, None]
-        dmdx = np.einsum("qkb,eqba->eqka", dm4, inv)
-        x = np.einsum("qk,eka->eqa", n9, xe)
-        t = np.einsum("eqab,b->eqa", jac, np.asarray(dxi))
-        length = np.linalg.norm(t, axis=-1)
-        normal = np.stack([t[..., 1], -t[..., 0]], axis=-1) / length[..., None]
-        da = length * w[None, :] * TWO_PI * x[..., 0]
-        jac_a = np.einsum("eka,gkb->egab", xe, dn_area)
-        area = np.einsum("eg,g->e", jac_a[..., 0, 0] * jac_a[..., 1, 1]
-                         - jac_a[..., 0, 1] * jac_a[..., 1, 0], rule.weights)
-        h = area / np.einsum("eq,q->e", length, w)
-        ke = k[cells[sel]]
-        kn = np.einsum("eab,eqb->eqa", ke, normal)  # k n
-        flux = np.einsum("eqja,eqa->eqj", dmdx, kn)  # k grad M_j . n
-        b = np.einsum("qi,eqj,eq->eij", m4, flux, da)
-        nkn = np.einsum("eqa,eqa->eq", normal, kn)
-        p = np.einsum("qi,qj,eq->eij", m4, m4, gamma * nkn / h[:, None] * da)
-        out[sel] = p - b - np.transpose(b, (0, 2, 1))
-    return out

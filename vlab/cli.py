@@ -38,7 +38,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="vlab", description="vlab: a virtual biphasic indentation laboratory")
+    parser = argparse.ArgumentParser(prog="vlab",
+                                     description="vlab: a virtual biphasic indentation laboratory")
     sub = parser.add_subparsers(dest="command", required=True)
     _add_run(sub)
     return parser

@@ -86,7 +86,7 @@ class QuadratureRule:
     weights: np.ndarray
 
     @classmethod
-    def gauss(cls, n: int = 3) -> "QuadratureRule":
+    def gauss(cls, n: int = 3) -> QuadratureRule:
         x, w = gauss_legendre(n)
         xi, eta = np.meshgrid(x, x, indexing="ij")
         ww = np.outer(w, w)

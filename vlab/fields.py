@@ -31,7 +31,7 @@ class FieldSeries:
     data: dict[str, np.ndarray]  # name -> (n_times, n_nodes[, k])
 
     @classmethod
-    def from_states(cls, model, states: list[tuple[float, np.ndarray]]) -> "FieldSeries":
+    def from_states(cls, model, states: list[tuple[float, np.ndarray]]) -> FieldSeries:
         ev = NodalEvaluator(model)
         names: dict[str, list[np.ndarray]] = {}
         for _, x in states:

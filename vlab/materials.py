@@ -98,5 +98,5 @@ class Biphasic:
         return self.solid.aggregate_modulus_MPa * self.permeability.k_mm4_Ns
 
     @classmethod
-    def isotropic(cls, E_MPa: float, nu: float, k_mm4_Ns: float) -> "Biphasic":
+    def isotropic(cls, E_MPa: float, nu: float, k_mm4_Ns: float) -> Biphasic:
         return cls(LinearElastic(E_MPa, nu), ConstantPermeability(k_mm4_Ns))

@@ -13,8 +13,8 @@ The result is a :class:`Mesh` of 9-node quadrilaterals (VTK ``quad9`` order, see
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -48,7 +48,8 @@ class Arc:
         ra, rb = np.linalg.norm(a - c), np.linalg.norm(b - c)
         if abs(ra - rb) > 1e-6 * max(ra, rb):
             raise MeshError(
-                f"arc about {tuple(c)}: end points {tuple(a)} and {tuple(b)} are not at the same radius"
+                f"arc about ({c[0]:g}, {c[1]:g}): end points ({a[0]:g}, {a[1]:g}) and "
+                f"({b[0]:g}, {b[1]:g}) are not at the same radius"
             )
         ta = np.arctan2(a[1] - c[1], a[0] - c[0])
         tb = np.arctan2(b[1] - c[1], b[0] - c[0])
@@ -71,6 +72,51 @@ def graded(n: int, ratio: float = 1.0) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class BoundaryLayer:
+    """Element sizes growing geometrically from ``first`` (fraction of the length) by ``growth``
+    per element, capped at the size that fills the rest uniformly.
+
+    ``at`` is the end the layer sits at: "start" (s = 0) or "end" (s = 1).  Under
+    refinement the first size scales with the element count, so the whole mesh refines.
+    """
+
+    first: float
+    growth: float = 1.25
+    at: str = "end"
+
+    def positions(self, n: int, refine_factor: int = 1) -> np.ndarray:
+        if n < 1:
+            raise MeshError(f"a block needs at least one element per direction, got {n}")
+        first = self.first / refine_factor
+        growth = self.growth ** (1.0 / refine_factor)
+        if first * n >= 1.0:
+            return np.linspace(0.0, 1.0, n + 1)
+        raw = first * growth ** np.arange(n)
+
+        def total(cap: float) -> float:
+            return float(np.minimum(raw, cap).sum())
+
+        lo, hi = first, max(raw.max(), 1.0)
+        if total(hi) < 1.0:
+            h = raw / raw.sum()
+        else:
+            for _ in range(200):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if total(mid) < 1.0 else (lo, mid)
+            h = np.minimum(raw, hi)
+            h /= h.sum()
+        if self.at == "end":
+            h = h[::-1]
+        return np.concatenate([[0.0], np.cumsum(h)])
+
+
+def _positions(spec, n: int, refine_factor: int) -> np.ndarray:
+    if isinstance(spec, BoundaryLayer):
+        return spec.positions(n, refine_factor)
+    return graded(n, float(spec))
+
+
+@dataclass(frozen=True)
 class Block:
     """A mapped block.
 
@@ -85,24 +131,25 @@ class Block:
     corners: tuple[Point, Point, Point, Point]
     nx: int
     ny: int
-    grade_x: float = 1.0
-    grade_y: float = 1.0
+    grade_x: float | BoundaryLayer = 1.0
+    grade_y: float | BoundaryLayer = 1.0
     curves: dict[str, Callable] = field(default_factory=dict)
     names: dict[str, str] = field(default_factory=dict)
     body: str = "body"
     region: str = "default"
+    refine_factor: int = 1
 
-    def refined(self, level: int) -> "Block":
+    def refined(self, level: int) -> Block:
         """The same block with 2**level times as many elements per direction."""
         f = 2**level
         return Block(self.corners, self.nx * f, self.ny * f, self.grade_x, self.grade_y,
-                     self.curves, self.names, self.body, self.region)
+                     self.curves, self.names, self.body, self.region, self.refine_factor * f)
 
     def points(self) -> np.ndarray:
         """Node coordinates on the (2 nx + 1) x (2 ny + 1) logical grid, shape (i, j, 2)."""
         p = np.asarray(self.corners, float)
-        s = _with_midpoints(graded(self.nx, self.grade_x))
-        t = _with_midpoints(graded(self.ny, self.grade_y))
+        s = _with_midpoints(_positions(self.grade_x, self.nx, self.refine_factor))
+        t = _with_midpoints(_positions(self.grade_y, self.ny, self.refine_factor))
         line = Line()
         cb = self.curves.get("bottom", line)(p[0], p[1], s)
         ct = self.curves.get("top", line)(p[3], p[2], s)
@@ -289,5 +336,5 @@ def edges_outward_normals(mesh: Mesh, edges: np.ndarray) -> np.ndarray:
     return n / np.linalg.norm(n, axis=1, keepdims=True)
 
 
-__all__ = ["Arc", "Block", "Line", "Mesh", "MeshError", "Q9_EDGES", "build_mesh", "chain_edges", "graded",
-           "edges_outward_normals"]
+__all__ = ["Arc", "Block", "BoundaryLayer", "Line", "Mesh", "MeshError", "Q9_EDGES", "build_mesh",
+           "chain_edges", "edges_outward_normals", "graded"]

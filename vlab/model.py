@@ -16,22 +16,29 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from vlab.assembly import (Basis, DofMap, EdgeQuadrature, assemble, conductivity_local,
-                           coupling_local, element_metric, nitsche_local, stiffness_local)
+from vlab.assembly import (
+    Basis,
+    DofMap,
+    EdgeQuadrature,
+    assemble,
+    conductivity_local,
+    coupling_local,
+    element_metric,
+    stiffness_local,
+)
 from vlab.materials import Biphasic
 from vlab.mesh import Mesh
 from vlab.timestepping import PiecewiseLinear
 
-# penalty factor of the weak drainage condition (Nitsche); see assembly.nitsche_local
-NITSCHE_GAMMA = 10.0
-# Pressure stabilisation of the undrained limit (after Rodrigo, Gaspar, Hu & Zikatanov 2016,
-# CMAME 298): the mass balance gains  -div(beta grad dp/dt)  with  beta = alpha h^2 / H_A
-# per element.  Taylor--Hood is inf-sup stable but not monotone when a time step is much
-# shorter than the element's diffusion time h^2 / c: next to a drained edge the pressure then
-# overshoots the applied stress by up to ~27 %.  The term is O(h^2) (the order of the Q1
-# pressure error), acts only on times shorter than alpha h^2 / c and vanishes at
-# equilibrium; alpha >= 1/6 removes the overshoot (tests/test_stability.py).
-STABILIZATION_ALPHA = 0.25
+# Pressure stabilisation (after Rodrigo, Gaspar, Hu & Zikatanov 2016, CMAME 298): the mass
+# balance gains  -div(beta grad dp/dt),  beta = alpha h h^T / H_A  per element (h h^T the
+# element's size tensor).  Taylor--Hood is inf-sup stable but not monotone when a step is much
+# shorter than an element's diffusion time h^2 / c: next to a drained edge the pressure then
+# overshoots the applied stress by up to 27 %.  The term is O(h^2), the order of the Q1 pressure
+# error, acts on dp/dt only (so never at equilibrium), and is a fixed part of the semi-discrete
+# model, so time-step studies converge.  alpha = 1/12 still overshoots by 10 %, 1/6 and above do
+# not; 0.2 keeps a margin (tests/test_stability.py).
+STABILIZATION_ALPHA = 0.2
 
 
 @dataclass(frozen=True)
@@ -54,8 +61,7 @@ class PrescribedDisplacement:
 @dataclass
 class BoundaryConditions:
     fixed_u: list[np.ndarray] = field(default_factory=list)  # u = 0
-    drained_p: list[np.ndarray] = field(default_factory=list)  # p = 0, imposed strongly
-    drained_edges: list[str] = field(default_factory=list)  # p = 0, imposed weakly (Nitsche)
+    drained_p: list[np.ndarray] = field(default_factory=list)  # p = 0
     prescribed: list[PrescribedDisplacement] = field(default_factory=list)
     loads: list[NodalLoad] = field(default_factory=list)
 
@@ -85,8 +91,6 @@ class BiphasicModel:
         if transient:
             self.Q = assemble(coupling_local(self.basis), cu, cp, (nu, npr))
             self.H = assemble(conductivity_local(self.basis, kt), cp, cp, (npr, npr))
-            for name in bcs.drained_edges:
-                self.H = self.H + self.drainage_operator(name, kt)
             h_a = 0.5 * (d[:, 0, 0] + d[:, 1, 1])
             beta = stabilization * element_metric(mesh) / h_a[:, None, None]
             self.S = assemble(conductivity_local(self.basis, beta), cp, cp, (npr, npr))
@@ -95,15 +99,8 @@ class BiphasicModel:
             self.H = sp.csr_array((npr, npr))
             self.S = sp.csr_array((npr, npr))
         self._constrained()
+        self._reaction_rows: dict[tuple[int, int], sp.csr_array] = {}
         self.assembly_s = time.perf_counter() - t0
-
-    def drainage_operator(self, boundary: str, kt: np.ndarray) -> sp.csr_array:
-        """Weak (Nitsche) p = 0 on a boundary, as an addition to H."""
-        ec = self.mesh.boundary_cells[boundary]
-        local = nitsche_local(self.mesh, ec, kt, NITSCHE_GAMMA)
-        cp = self.dofs.cell_p(self.mesh.cells[ec[:, 0]]) - self.dofs.n_u
-        npr = self.dofs.n_p
-        return assemble(local, cp, cp, (npr, npr))
 
     # ------------------------------------------------------------------ constraints
     def _constrained(self) -> None:
@@ -150,10 +147,11 @@ class BiphasicModel:
 
     # ------------------------------------------------------------------ derived quantities
     def reaction(self, x: np.ndarray, t: float, dofs: np.ndarray) -> np.ndarray:
-        """Constraint reactions at u-dofs: K u - Q p - f (force the support exerts)."""
-        u, p = x[: self.dofs.n_u], x[self.dofs.n_u:]
-        r = self.K[dofs] @ u - self.Q[dofs] @ p
-        return r - self.force(t)[dofs]
+        """Constraint reactions at u-dofs: K u - Q p - f (the force the support exerts)."""
+        key = (id(dofs), len(dofs))
+        if key not in self._reaction_rows:
+            self._reaction_rows[key] = sp.hstack([self.K[dofs], -self.Q[dofs]], format="csr")
+        return self._reaction_rows[key] @ x - self.force(t)[dofs]
 
     def solid_volume_change(self, x: np.ndarray) -> float:
         """int div u dV (mm^3), exact for the discrete field through the partition of unity."""

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import time
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -77,9 +77,9 @@ class LinearSystem:
         self.a0_fc = a0[self.free][:, fixed].tocsr()
         self.a1_fc = a1[self.free][:, fixed].tocsr()
         self._factors: OrderedDict[float, tuple[spla.SuperLU, sp.csc_array]] = OrderedDict()
-        stats.n_dofs = int(self.free.size)
 
     def matrix(self, c: float) -> sp.csc_array:
+        """A(c) = A0 + c A1 on the free dofs."""
         return (self.a0_ff + c * self.a1_ff).tocsc() if c else self.a0_ff.copy()
 
     @staticmethod
@@ -109,23 +109,29 @@ class LinearSystem:
 
     def solve(self, c: float, b: np.ndarray) -> np.ndarray:
         """Solve A(c) x = b (b may have several columns); the residual is checked."""
+        key = self.key(c)
+        fresh = key not in self._factors
         lu, mat = self.factor(c)
         t0 = time.perf_counter()
         x = lu.solve(b)
-        res = np.linalg.norm(mat @ x - b) / max(np.linalg.norm(b), 1e-300)
-        if not res <= RESIDUAL_TOL:
-            self.stats.notes.append(f"LU residual {res:.1e} at c = {c:.3g}: refactorised with pivoting")
-            lu, mat = self.factor(c, LU_FALLBACK)
-            x = lu.solve(b)
+        if fresh:  # check each new factorisation once, on its first right-hand side
+            res = np.linalg.norm(mat @ x - b) / max(np.linalg.norm(b), 1e-300)
+            if not res <= RESIDUAL_TOL:
+                self.stats.notes.append(f"LU residual {res:.1e} at c = {c:.3g}: "
+                                        "refactorised with full pivoting")
+                lu, mat = self.factor(c, LU_FALLBACK)
+                x = lu.solve(b)
         self.stats.solve_s += time.perf_counter() - t0
         self.stats.solves += 1 if b.ndim == 1 else b.shape[1]
         return x
 
     def rhs(self, c: float, b_full: np.ndarray, x_fixed: np.ndarray) -> np.ndarray:
         """Free-dof right-hand side b_f - A_fc(c) x_c."""
-        r = b_full[self.free] - self.a0_fc @ x_fixed
-        if c:
-            r -= c * (self.a1_fc @ x_fixed)
+        r = b_full[self.free]
+        if x_fixed.any():
+            r = r - self.a0_fc @ x_fixed
+            if c:
+                r -= c * (self.a1_fc @ x_fixed)
         return r
 
 
@@ -136,12 +142,24 @@ class StepSolver:
         self.model = model
         self.stats = stats
         self.system = LinearSystem(model, stats)
+        stats.n_dofs = int(self.system.free.size)
+        self._undrained: LinearSystem | None = None
 
-    def solve(self, c: float, b_full: np.ndarray, t: float) -> np.ndarray:
+    def undrained_system(self) -> LinearSystem:
+        """The t = 0+ system: no fluid crosses any boundary in zero time, so drained
+        pressures are unknowns too, and the response is the incompressible elastic one."""
+        if self._undrained is None:
+            m = self.model
+            free = np.concatenate([m.u_free, np.arange(m.dofs.n_u, m.dofs.n)])
+            self._undrained = LinearSystem(m, self.stats, free=free)
+        return self._undrained
+
+    def solve(self, c: float, b_full: np.ndarray, t: float, undrained: bool = False) -> np.ndarray:
         m = self.model
+        system = self.undrained_system() if undrained else self.system
         x = m.dirichlet_values(t)
-        xc = x[self.system.fixed]
-        x[self.system.free] = self.system.solve(c, self.system.rhs(c, b_full, xc))
+        xc = x[system.fixed]
+        x[system.free] = system.solve(c, system.rhs(c, b_full, xc))
         if not np.all(np.isfinite(x)):
             raise SolverError(f"non-finite solution at t = {t:g} s")
         return x
@@ -174,9 +192,8 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
     stats = stats or SolverStats()
     stats.assembly_s += model.assembly_s
     solver = step_solver or StepSolver(model, stats)
-    nu = model.dofs.n_u
     Qt = model.Q.T.tocsr()
-    S = model.S
+    history_op = sp.hstack([Qt, model.S], format="csr")  # g = Q^T h_u + S h_p
     n = model.dofs.n
     x = np.zeros(n) if x0 is None else np.asarray(x0, float).copy()
     t_out = np.asarray(t_out, float)
@@ -217,7 +234,7 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
         hsum = np.zeros(n)
         for j in range(1, a.size):
             hsum += (a[j] / a[0]) * hist[-j][1]
-        g = Qt @ hsum[:nu] + S @ hsum[nu:]
+        g = history_op @ hsum
         x = solver.solve(c, _rhs(model, tb, g), tb)
         stats.steps += 1
         hist.append((tb, x))
@@ -234,10 +251,11 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
 
 def _instantaneous(solver: StepSolver, model: BiphasicModel, Qt: sp.csr_array,
                    x_before: np.ndarray, t: float) -> np.ndarray:
-    """Undrained response to a load jump: Q^T (u+ - u-) + S (p+ - p-) = 0 on free pressure dofs."""
+    """Undrained response to a load jump: Q^T (u+ - u-) + S (p+ - p-) = 0 everywhere, drained
+    edges included (the c -> 0 limit of a step, with no fluid crossing any boundary)."""
     nu = model.dofs.n_u
     g = -(Qt @ x_before[:nu]) - model.S @ x_before[nu:]
-    return solver.solve(0.0, _rhs(model, t, g), t)
+    return solver.solve(0.0, _rhs(model, t, g), t, undrained=True)
 
 
 def _interpolate(hist: list[tuple[float, np.ndarray]], t: float) -> np.ndarray:

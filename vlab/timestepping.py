@@ -62,7 +62,7 @@ class PiecewiseLinear:
         return sorted(set(self.times))
 
     @classmethod
-    def ramp_hold(cls, ramp_s: float, hold_s: float, t0: float = 0.0) -> "PiecewiseLinear":
+    def ramp_hold(cls, ramp_s: float, hold_s: float, t0: float = 0.0) -> PiecewiseLinear:
         """0 before t0, rising linearly to 1 over ``ramp_s`` (a jump if 0), then held."""
         end = t0 + ramp_s + hold_s
         return cls((t0, t0 + ramp_s, end), (0.0, 1.0, 1.0))
@@ -118,9 +118,9 @@ class Schedule:
     def dts(self) -> np.ndarray:
         return np.diff(self.times)
 
-    def distinct_dts(self, rtol: float = 1e-12) -> int:
-        d = np.sort(self.dts)
-        return int(1 + np.sum(np.diff(d) > rtol * d[1:]))
+    def distinct_dts(self) -> int:
+        """Number of different step sizes (to 10 significant digits, as factorisations are cached)."""
+        return len({float(f"{d:.10e}") for d in self.dts})
 
 
 def segment_steps(length: float, dt_first: float, steps_per_level: int,

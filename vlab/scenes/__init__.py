@@ -6,8 +6,8 @@ A scene kind turns a validated configuration into a :class:`RunOutput`
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from vlab.scenes import verification
 from vlab.scenes.common import RunOutput

@@ -28,8 +28,11 @@ SOLVER_SCHEMA = {
     "first_step_rel": Field("float", None, lo=0.0, hi=1.0, lo_open=True, nullable=True,
                             doc="first step after a load change, as a fraction of the "
                                 "characteristic time (default per scene)"),
-    "steps_per_level": Field("int", 4, lo=1, hi=256,
-                             doc="equal steps before the step size doubles"),
+    "steps_per_level": Field("int", None, lo=1, hi=1024, nullable=True,
+                             doc="equal steps before the step size doubles (default: "
+                                 "8 for bdf2, 128 for backward_euler: about the same accuracy)"),
+    "dt_max_rel": Field("float", 0.05, lo=0.0, lo_open=True,
+                        doc="largest step as a fraction of the characteristic time"),
 }
 
 OUTPUT_SCHEMA = {
@@ -51,6 +54,15 @@ class RunOutput:
     fields: Any = None  # vlab.fields.FieldSeries or None
 
 
+# default steps per doubling of the step size, per integrator (same accuracy, about 0.3 %)
+STEPS_PER_LEVEL = {"bdf2": 8, "backward_euler": 128}
+
+
+def steps_per_level(solver_cfg: dict) -> int:
+    spl = solver_cfg.get("steps_per_level")
+    return int(spl) if spl else STEPS_PER_LEVEL[solver_cfg["time_integration"]]
+
+
 def make_schedule(histories: list[PiecewiseLinear], t_end: float, t_char: float,
                   solver_cfg: dict, default_first_rel: float, min_first_s: float = 0.0,
                   forced: list[float] | None = None, t_start: float = 0.0) -> Schedule:
@@ -64,7 +76,9 @@ def make_schedule(histories: list[PiecewiseLinear], t_end: float, t_char: float,
             ramp_segments.add(i)
     rel = solver_cfg.get("first_step_rel") or default_first_rel
     dt_first = max(rel * t_char, min_first_s)
-    return build_schedule(bps, jumps, t_end, dt_first, solver_cfg["steps_per_level"],
+    dt_max = solver_cfg.get("dt_max_rel", None)
+    return build_schedule(bps, jumps, t_end, dt_first, steps_per_level(solver_cfg),
+                          dt_max=None if dt_max is None else dt_max * t_char,
                           ramp_segments=ramp_segments, substeps=2 ** solver_cfg["time_refine"],
                           forced=forced, t_start=t_start)
 

@@ -22,22 +22,31 @@ import pandas as pd
 from vlab.assembly import DofMap
 from vlab.config import ConfigError, Field
 from vlab.materials import Biphasic
-from vlab.mesh import Block, Mesh, build_mesh
-from vlab.model import (BiphasicModel, BoundaryConditions, NodalLoad, PrescribedDisplacement,
-                        pressure_load)
-from vlab.scenes.common import (MATERIAL_SCHEMA, OUTPUT_SCHEMA, SOLVER_SCHEMA, RunOutput,
-                                field_subset, load_history, make_schedule)
+from vlab.mesh import Block, BoundaryLayer, Mesh, build_mesh
+from vlab.model import BiphasicModel, BoundaryConditions, NodalLoad, PrescribedDisplacement, pressure_load
+from vlab.scenes.common import (
+    MATERIAL_SCHEMA,
+    OUTPUT_SCHEMA,
+    SOLVER_SCHEMA,
+    RunOutput,
+    field_subset,
+    load_history,
+    make_schedule,
+)
 from vlab.solver import SolverStats, integrate
 from vlab.timestepping import INTEGRATORS, output_times
 
-# base element counts at refine = 0 (doubled per level)
-CONFINED_NZ = 8
-CONFINED_GRADING = 0.25  # top element / bottom element: finer toward the drained top
-UNCONFINED_NR = 8
-UNCONFINED_GRADING = 0.25  # rim element / axis element: finer toward the drained rim
+# base element counts at refine = 0 (doubled per level), with a boundary layer of small
+# elements at the drained surface, where a load change starts a thin diffusion layer
+CONFINED_NR = 1  # the solution is uniform in r
+CONFINED_NZ = 48
+CONFINED_GRADING = BoundaryLayer(first=0.002, growth=1.2, at="end")
+UNCONFINED_NR = 48
+UNCONFINED_GRADING = BoundaryLayer(first=0.002, growth=1.2, at="end")
 # first step after a load change, as a fraction of the characteristic time
 STEP_FIRST_REL = 1e-5
-DRAINAGE = "weak"
+# first output time after a load change, as a fraction of the characteristic time
+OUTPUT_FIRST_REL = 1e-4
 
 _LOAD = {
     "control": Field("str", choices=("stress", "strain"),
@@ -116,7 +125,7 @@ def mesh_for(scene: CompressionScene, refine: int) -> Mesh:
     a, h = scene.radius_mm, scene.height_mm
     names = {"bottom": "bottom", "right": "outer", "top": "top", "left": "axis"}
     if scene.confined:
-        blk = Block(((0, 0), (a, 0), (a, h), (0, h)), 2, CONFINED_NZ, 1.0, CONFINED_GRADING,
+        blk = Block(((0, 0), (a, 0), (a, h), (0, h)), CONFINED_NR, CONFINED_NZ, 1.0, CONFINED_GRADING,
                     names=names)
     else:
         blk = Block(((0, 0), (a, 0), (a, h), (0, h)), UNCONFINED_NR, 1, UNCONFINED_GRADING, 1.0,
@@ -137,10 +146,7 @@ def build_model(scene: CompressionScene, refine: int = 0) -> tuple[BiphasicModel
     area = np.pi * scene.radius_mm**2
     if scene.confined:
         bcs.fixed_u.append(dofs.u(outer, 0))
-        if DRAINAGE == "weak":
-            bcs.drained_edges.append("top")
-        else:
-            bcs.drained_p.append(dofs.p(top))
+        bcs.drained_p.append(dofs.p(top))
         if scene.control == "stress":
             f = pressure_load(mesh, dofs, "top", scene.target)
             bcs.loads.append(NodalLoad(f, history))
@@ -152,10 +158,7 @@ def build_model(scene: CompressionScene, refine: int = 0) -> tuple[BiphasicModel
         top_z = dofs.u(top, 1)
         bcs.prescribed.append(PrescribedDisplacement(
             top_z, np.full(top_z.size, -scene.target * scene.height_mm), history))
-        if DRAINAGE == "weak":
-            bcs.drained_edges.append("outer")
-        else:
-            bcs.drained_p.append(dofs.p(outer))
+        bcs.drained_p.append(dofs.p(outer))
     model = BiphasicModel(mesh, {"default": scene.material}, bcs)
 
     pts = mesh.points
@@ -191,7 +194,7 @@ def run(cfg: dict, source: str) -> RunOutput:
     history = load_history(scene.ramp_s, scene.hold_s)
     schedule = make_schedule([history], scene.t_end, tc, solver_cfg, STEP_FIRST_REL)
     t_out = output_times(history.breakpoints(), scene.t_end, cfg["output"]["n_times"],
-                         schedule.dts[0])
+                         OUTPUT_FIRST_REL * tc)
     ftimes = field_subset(t_out, cfg["output"]["n_field_times"]) if cfg["output"]["fields"] else None
     stats = SolverStats()
     res = integrate(model, schedule, INTEGRATORS[solver_cfg["time_integration"]], probes, t_out,

@@ -1,0 +1,144 @@
+"""The command line: results written, reproducibility record, and clear errors for bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import meshio
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import VERIFICATION
+
+from vlab.cli import main
+
+CONFINED = VERIFICATION / "confined_creep.toml"
+
+
+def test_run_writes_traces_and_record(tmp_out: Path):
+    assert main(["run", str(CONFINED), "--out", str(tmp_out), "--set", "output.n_times=50"]) == 0
+    tr = pd.read_csv(tmp_out / "traces.csv")
+    assert list(tr.columns) == ["t_s", "u_top_mm", "p_bottom_MPa", "sigma_top_MPa"]
+    assert np.all(np.diff(tr["t_s"]) > 0) and np.isfinite(tr.to_numpy()).all()
+    rec = json.loads((tmp_out / "run.json").read_text())
+    assert rec["config"]["output"]["n_times"] == 50  # the resolved configuration, overrides applied
+    assert rec["config"]["solver"]["time_integration"] == "backward_euler"
+    for key in ("numpy", "scipy", "pandas", "meshio", "vlab", "python"):
+        assert key in rec["versions"]
+    assert "seed" in rec
+    for key in ("steps", "newton_iterations", "factorizations", "wall_s"):
+        assert key in rec["solver"]
+    assert rec["solver"]["steps"] > 0 and rec["solver"]["factorizations"] > 0
+    assert not list(tmp_out.glob(".*tmp"))  # no temporary files left behind
+
+
+def test_unconfined_columns(tmp_out: Path):
+    assert main(["run", str(VERIFICATION / "unconfined_relaxation.toml"), "--out", str(tmp_out)]) == 0
+    tr = pd.read_csv(tmp_out / "traces.csv")
+    assert list(tr.columns) == ["t_s", "F_N", "u_top_mm", "ur_edge_mm"]
+
+
+def test_factorisations_match_distinct_step_sizes(tmp_out: Path):
+    """An unchanged matrix is factorised once: one LU per distinct step size, plus the t = 0+ one."""
+    assert main(["run", str(CONFINED), "--out", str(tmp_out)]) == 0
+    rec = json.loads((tmp_out / "run.json").read_text())
+    assert rec["solver"]["factorizations"] == rec["info"]["distinct_step_sizes"] + 1
+    assert rec["solver"]["factorizations"] < rec["solver"]["steps"] / 10
+
+
+def test_field_output_readable_by_meshio(tmp_out: Path):
+    assert main(["run", str(CONFINED), "--out", str(tmp_out), "--set", "output.fields=true",
+                 "--set", "output.n_field_times=5"]) == 0
+    with meshio.xdmf.TimeSeriesReader(str(tmp_out / "fields.xdmf")) as reader:
+        points, cells = reader.read_points_cells()
+        assert cells[0].type == "quad9"
+        times = []
+        for k in range(reader.num_steps):
+            t, point_data, _ = reader.read_data(k)
+            times.append(t)
+            for name in ("displacement_mm", "pressure_MPa", "fluid_flux_mm_s", "sigma_rr_MPa",
+                         "sigma_zz_MPa", "sigma_tt_MPa", "sigma_rz_MPa"):
+                assert name in point_data and np.isfinite(point_data[name]).all()
+    assert len(times) == 5 and np.all(np.diff(times) > 0)
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "scene.toml"
+    p.write_text(text)
+    return p
+
+
+BASE = CONFINED.read_text()
+
+
+@pytest.mark.parametrize("edit,key,fragment", [
+    (("kind = \"confined_compression\"", "kind = \"sphere\""), "kind", "unknown scene kind"),
+    (("[material]", "[material]\ncolour = 1"), "material.colour", "unknown key"),
+    (("E_MPa = 0.5\n", ""), "material.E_MPa", "missing required key"),
+    (("nu = 0.1", "nu = 0.5"), "material.nu", "(-1, 0.5)"),
+    (("nu = 0.1", "nu = -1.0"), "material.nu", "(-1, 0.5)"),
+    (("E_MPa = 0.5", "E_MPa = 0.0"), "material.E_MPa", "(0, inf)"),
+    (("k_mm4_Ns = 1e-3", "k_mm4_Ns = -1e-3"), "material.k_mm4_Ns", "(0, inf)"),
+    (("radius_mm = 3.0", "radius_mm = 0.0"), "specimen.radius_mm", "(0, inf)"),
+    (("height_mm = 1.0", "height_mm = -1.0"), "specimen.height_mm", "(0, inf)"),
+    (("hold_s = 4000.0", "hold_s = 0.0"), "load.hold_s", "(0, inf)"),
+    (("ramp_s = 0.0 ", "ramp_s = -1.0 "), "load.ramp_s", "[0, inf)"),
+    (("target = 0.02", "target = \"big\""), "load.target", "a number"),
+    (("refine = 0 ", "refine = 99 "), "solver.refine", "[0, 6]"),
+    (("[load]", "[load\n"), "", "malformed TOML"),
+])
+def test_bad_input_is_one_clear_error(tmp_path, capsys, edit, key, fragment):
+    old, new = edit
+    assert old in BASE
+    scene = _write(tmp_path, BASE.replace(old, new, 1))
+    out = tmp_path / "out"
+    assert main(["run", str(scene), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0, err  # one line, no traceback
+    assert str(scene) in err and key in err and fragment in err, err
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_override_gets_the_same_validation(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["run", str(CONFINED), "--out", str(out), "--set", "material.nu=0.7"]) == 2
+    err = capsys.readouterr().err
+    assert "material.nu" in err and "(-1, 0.5)" in err
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_unwritable_output_folder(tmp_path, capsys):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    assert main(["run", str(CONFINED), "--out", str(blocker / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "output folder cannot be written" in err and str(blocker / "out") in err
+
+
+def test_missing_scene_file(tmp_path, capsys):
+    assert main(["run", str(tmp_path / "nope.toml")]) == 2
+    assert "file not found" in capsys.readouterr().err
+
+
+def test_extends_chain_and_cycle(tmp_path, capsys):
+    base = _write(tmp_path, BASE)
+    child = tmp_path / "child.toml"
+    child.write_text('extends = "scene.toml"\n[material]\nE_MPa = 0.8\n')
+    from vlab.runner import resolve
+
+    cfg, _ = resolve(child)
+    assert cfg["material"]["E_MPa"] == 0.8 and cfg["material"]["nu"] == 0.1
+    base.write_text('extends = "child.toml"\n' + BASE)
+    assert main(["run", str(child), "--out", str(tmp_path / "o")]) == 2
+    assert "circular extends" in capsys.readouterr().err
+
+
+def test_python_dash_m_entry_point(tmp_out: Path):
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "vlab", "run", str(CONFINED), "--out", str(tmp_out),
+                        "--set", "output.n_times=10"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_out / "traces.csv").exists()

@@ -1,0 +1,75 @@
+"""Pressure oscillations and mass conservation (issue 2)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import VERIFICATION
+
+from vlab.model import BiphasicModel
+from vlab.runner import resolve
+from vlab.scenes.common import load_history, make_schedule
+from vlab.scenes.verification import build_model, scene_from_config
+from vlab.solver import integrate
+from vlab.timestepping import INTEGRATORS
+
+
+def _all_states(first_step_rel: float, integrator: str = "backward_euler", alpha: float | None = None,
+                scene: str = "confined_creep.toml", *overrides: str):
+    cfg, source = resolve(VERIFICATION / scene, [f"solver.first_step_rel={first_step_rel}", *overrides])
+    sc = scene_from_config(cfg, source)
+    model, _ = build_model(sc, cfg["solver"]["refine"])
+    if alpha is not None:
+        model = BiphasicModel(model.mesh, model.materials, model.bcs, stabilization=alpha)
+    hist = load_history(sc.ramp_s, sc.hold_s)
+    sched = make_schedule([hist], sc.t_end, sc.characteristic_time_s, cfg["solver"], first_step_rel)
+    res = integrate(model, sched, INTEGRATORS[integrator], {}, sched.times, field_times=sched.times)
+    return cfg, sc, model, sched, res
+
+
+@pytest.mark.parametrize("integrator", ["backward_euler", "bdf2"])
+@pytest.mark.parametrize("first_step_rel", [1e-8, 1e-6, 1e-4])
+def test_step_load_pressure_is_monotone(first_step_rel, integrator):
+    """A step load with tiny first steps: p never exceeds the applied stress, never goes negative."""
+    cfg, sc, model, sched, res = _all_states(first_step_rel, integrator)
+    sigma = cfg["load"]["target"]
+    p = np.array([x[model.dofs.n_u:] for _, x in res.fields])
+    print(f"first step {first_step_rel:g} Tc: max p/sigma - 1 = {p.max() / sigma - 1:.2e}, "
+          f"min p/sigma = {p.min() / sigma:.2e}")
+    assert p.max() <= sigma * (1 + 1e-9)
+    assert p.min() >= -0.01 * sigma
+
+
+def test_unstabilised_taylor_hood_overshoots():
+    """The check above can fail: plain Taylor--Hood overshoots next to the drained top."""
+    cfg, sc, model, sched, res = _all_states(1e-8, alpha=0.0)
+    sigma = cfg["load"]["target"]
+    p_max = max(x[model.dofs.n_u:].max() for _, x in res.fields)
+    assert p_max > 1.05 * sigma
+
+
+@pytest.mark.parametrize("scene", ["confined_ramp_creep.toml", "unconfined_relaxation.toml"])
+def test_expelled_fluid_equals_solid_volume_change(scene):
+    """Backward Euler: the flux leaving through drained pressure nodes, summed over the steps,
+    equals the volume change of the solid, int div u dV; for confined compression both equal
+    pi a^2 u_top."""
+    cfg, sc, model, sched, res = _all_states(1e-5, "backward_euler", None, scene)
+    nu = model.dofs.n_u
+    drained = np.concatenate(model.bcs.drained_p) - nu
+    Qt = model.Q.T.tocsr()
+    expelled = [0.0]
+    states = [x for _, x in res.fields]
+    for x0, x1, dt in zip(states[:-1], states[1:], np.diff(sched.times)):
+        # Q^T du + dt H p + S dp = -(volume leaving through the node in the step): the
+        # residual of the mass balance at the drained nodes is the outflow there
+        r = Qt @ (x1[:nu] - x0[:nu]) + dt * (model.H @ x1[nu:]) + model.S @ (x1[nu:] - x0[nu:])
+        expelled.append(expelled[-1] - r[drained].sum())
+    expelled = np.array(expelled)
+    dv = np.array([-model.solid_volume_change(x) for x in states])  # compaction positive
+    scale = np.abs(dv).max()
+    assert np.max(np.abs(expelled - dv)) < 1e-10 * scale
+    if scene.startswith("confined"):
+        top = model.mesh.boundary_nodes("top")
+        u_top = np.array([-x[2 * top[0] + 1] for x in states])
+        assert np.allclose(dv, np.pi * sc.radius_mm**2 * u_top, rtol=1e-9, atol=1e-12 * scale)
+    assert dv[-1] > 0.5 * scale  # fluid really left: the check is not vacuous
