@@ -108,6 +108,8 @@ def write_csv(path: Path, df: pd.DataFrame) -> None:
     if num.size and not np.all(np.isfinite(num.to_numpy(dtype=float))):
         bad = [c for c in num.columns if not np.all(np.isfinite(num[c].to_numpy(dtype=float)))]
         raise ValueError(f"{path.name}: non-finite values in column(s) {bad}; nothing written")
+    df = df.copy()
+    df[num.columns] = num + 0.0  # no "-0" in the file
     atomic_write(path, lambda p: df.to_csv(p, index=False, float_format="%.10g"))
 
 

@@ -40,6 +40,12 @@ class SolverError(RuntimeError):
     """A step could not be solved (singular system, non-finite result, no convergence)."""
 
 
+class StepFailure(SolverError):
+    """A step's nonlinear iteration did not converge; a shorter step may."""
+
+
+MAX_CUTBACKS = 6  # a failing step is halved at most this many times
+
 @dataclass
 class SolverStats:
     steps: int = 0
@@ -62,6 +68,59 @@ class SolverStats:
         return d
 
 
+def step_key(c: float) -> float:
+    """Cache key of a step coefficient: c to 10 significant digits (step sizes recomputed
+    from times differ in the last bits)."""
+    return float(f"{c:.10e}")
+
+
+class FactorCache:
+    """Sparse LU factorisations by key, least recently used dropped first.
+
+    Every new factorisation is checked on its first solve; a poor residual means the
+    threshold pivoting was not enough, and the matrix is refactorised with full pivoting.
+    """
+
+    def __init__(self, stats: SolverStats, size: int = MAX_CACHED_FACTORS):
+        self.stats = stats
+        self.size = size
+        self._lu: OrderedDict[object, tuple[spla.SuperLU, sp.csc_array]] = OrderedDict()
+
+    def _factor(self, key, mat: sp.csc_array, options: dict) -> tuple[spla.SuperLU, sp.csc_array]:
+        t0 = time.perf_counter()
+        try:
+            lu = spla.splu(mat, **options)
+        except RuntimeError as exc:  # "Factor is exactly singular"
+            raise SolverError(f"the system matrix is singular ({exc}); a body may be "
+                              "unconstrained or out of contact") from None
+        self.stats.factorization_s += time.perf_counter() - t0
+        self.stats.factorizations += 1
+        self._lu[key] = (lu, mat)
+        if len(self._lu) > self.size:
+            self._lu.popitem(last=False)
+        return lu, mat
+
+    def solve(self, key, build, b: np.ndarray) -> np.ndarray:
+        """Solve M x = b with M = build() factorised once per key."""
+        fresh = key not in self._lu
+        if fresh:
+            lu, mat = self._factor(key, build(), LU_OPTIONS)
+        else:
+            self._lu.move_to_end(key)
+            lu, mat = self._lu[key]
+        t0 = time.perf_counter()
+        x = lu.solve(b)
+        if fresh:
+            res = np.linalg.norm(mat @ x - b) / max(np.linalg.norm(b), 1e-300)
+            if not res <= RESIDUAL_TOL:
+                self.stats.notes.append(f"LU residual {res:.1e}: refactorised with full pivoting")
+                lu, mat = self._factor(key, mat, LU_FALLBACK)
+                x = lu.solve(b)
+        self.stats.solve_s += time.perf_counter() - t0
+        self.stats.solves += 1 if b.ndim == 1 else b.shape[1]
+        return x
+
+
 class LinearSystem:
     """A(c) on the free dofs with a cache of sparse LU factorisations."""
 
@@ -76,54 +135,15 @@ class LinearSystem:
         self.a1_ff = a1[self.free][:, self.free].tocsc()
         self.a0_fc = a0[self.free][:, fixed].tocsr()
         self.a1_fc = a1[self.free][:, fixed].tocsr()
-        self._factors: OrderedDict[float, tuple[spla.SuperLU, sp.csc_array]] = OrderedDict()
+        self.cache = FactorCache(stats)
 
     def matrix(self, c: float) -> sp.csc_array:
         """A(c) = A0 + c A1 on the free dofs."""
         return (self.a0_ff + c * self.a1_ff).tocsc() if c else self.a0_ff.copy()
 
-    @staticmethod
-    def key(c: float) -> float:
-        """Cache key: c to 10 significant digits (step sizes recomputed from times differ in ulps)."""
-        return float(f"{c:.10e}")
-
-    def factor(self, c: float, options: dict | None = None) -> tuple[spla.SuperLU, sp.csc_array]:
-        """LU factors of A(c) and the matrix itself, cached by c."""
-        key = self.key(c)
-        if options is None and key in self._factors:
-            self._factors.move_to_end(key)
-            return self._factors[key]
-        t0 = time.perf_counter()
-        mat = self.matrix(c)
-        try:
-            lu = spla.splu(mat, **(options or LU_OPTIONS))
-        except RuntimeError as exc:  # "Factor is exactly singular"
-            raise SolverError(f"the system matrix is singular (c = {c:g}): {exc}; "
-                              "a body may be unconstrained") from None
-        self.stats.factorization_s += time.perf_counter() - t0
-        self.stats.factorizations += 1
-        self._factors[key] = (lu, mat)
-        if len(self._factors) > MAX_CACHED_FACTORS:
-            self._factors.popitem(last=False)
-        return lu, mat
-
     def solve(self, c: float, b: np.ndarray) -> np.ndarray:
-        """Solve A(c) x = b (b may have several columns); the residual is checked."""
-        key = self.key(c)
-        fresh = key not in self._factors
-        lu, mat = self.factor(c)
-        t0 = time.perf_counter()
-        x = lu.solve(b)
-        if fresh:  # check each new factorisation once, on its first right-hand side
-            res = np.linalg.norm(mat @ x - b) / max(np.linalg.norm(b), 1e-300)
-            if not res <= RESIDUAL_TOL:
-                self.stats.notes.append(f"LU residual {res:.1e} at c = {c:.3g}: "
-                                        "refactorised with full pivoting")
-                lu, mat = self.factor(c, LU_FALLBACK)
-                x = lu.solve(b)
-        self.stats.solve_s += time.perf_counter() - t0
-        self.stats.solves += 1 if b.ndim == 1 else b.shape[1]
-        return x
+        """Solve A(c) x = b (b may have several columns)."""
+        return self.cache.solve(step_key(c), lambda: self.matrix(c), b)
 
     def rhs(self, c: float, b_full: np.ndarray, x_fixed: np.ndarray) -> np.ndarray:
         """Free-dof right-hand side b_f - A_fc(c) x_c."""
@@ -186,7 +206,9 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
 
     ``field_times`` (a subset of output times) asks for full states to be kept
     there, for field output.  ``x0`` is the state before the first step
-    (default: at rest).
+    (default: at rest).  A step solver may carry extra state after the model's
+    degrees of freedom (e.g. an indenter displacement and contact pressures); it
+    is interpolated for output like the rest but takes no part in the history.
     """
     wall0 = time.perf_counter()
     stats = stats or SolverStats()
@@ -220,6 +242,28 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
             record(i_out, t_out[i_out], _interpolate(hist, t_out[i_out]))
             i_out += 1
 
+    def advance(ta: float, tb: float, depth: int = 0) -> np.ndarray:
+        """One step ta -> tb from the history; halves it on a StepFailure."""
+        nonlocal hist
+        dts = [tb - ta] + [hist[j][0] - hist[j - 1][0] for j in range(len(hist) - 1, 0, -1)]
+        a = integrator.coefficients(dts[: integrator.order])
+        hsum = np.zeros(n)
+        for j in range(1, a.size):
+            hsum += (a[j] / a[0]) * hist[-j][1][:n]
+        try:
+            return solver.solve(1.0 / a[0], _rhs(model, tb, history_op @ hsum), tb)
+        except StepFailure as exc:
+            if depth >= MAX_CUTBACKS:
+                raise SolverError(f"step {ta:.6g} -> {tb:.6g} s failed after {depth} cut-backs: "
+                                  f"{exc}") from None
+            stats.cutbacks += 1
+            stats.notes.append(f"step {ta:.6g} -> {tb:.6g} s cut back: {exc}")
+            tm = 0.5 * (ta + tb)
+            hist.append((tm, advance(ta, tm, depth + 1)))
+            hist = hist[-3:]
+            stats.steps += 1
+            return advance(tm, tb, depth + 1)
+
     if t0 in jumps:
         x = _instantaneous(solver, model, Qt, x, t0)
         hist = [(t0, x)]
@@ -228,14 +272,7 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
         ta, tb = schedule.times[k], schedule.times[k + 1]
         if schedule.restart[k]:
             hist = hist[-1:]
-        dts = [tb - ta] + [hist[j][0] - hist[j - 1][0] for j in range(len(hist) - 1, 0, -1)]
-        a = integrator.coefficients(dts[: integrator.order])
-        c = 1.0 / a[0]
-        hsum = np.zeros(n)
-        for j in range(1, a.size):
-            hsum += (a[j] / a[0]) * hist[-j][1]
-        g = history_op @ hsum
-        x = solver.solve(c, _rhs(model, tb, g), tb)
+        x = advance(ta, tb)
         stats.steps += 1
         hist.append((tb, x))
         hist = hist[-3:]
@@ -253,8 +290,8 @@ def _instantaneous(solver: StepSolver, model: BiphasicModel, Qt: sp.csr_array,
                    x_before: np.ndarray, t: float) -> np.ndarray:
     """Undrained response to a load jump: Q^T (u+ - u-) + S (p+ - p-) = 0 everywhere, drained
     edges included (the c -> 0 limit of a step, with no fluid crossing any boundary)."""
-    nu = model.dofs.n_u
-    g = -(Qt @ x_before[:nu]) - model.S @ x_before[nu:]
+    nu, n = model.dofs.n_u, model.dofs.n
+    g = -(Qt @ x_before[:nu]) - model.S @ x_before[nu:n]
     return solver.solve(0.0, _rhs(model, t, g), t, undrained=True)
 
 

@@ -1,0 +1,311 @@
+"""Frictionless contact: a rigid sphere on biphasic surfaces, and sliding between two bodies.
+
+Contact is enforced with Lagrange multipliers on *weighted gaps* (a mortar
+formulation against a rigid analytical surface): every surface node i carries a
+piecewise-linear hat function psi_i along the chain of surface nodes, and
+
+    g_i = int psi_i g dA >= 0,   lambda_i >= 0,   lambda_i g_i = 0,
+
+with g the exact distance of the deformed surface to the sphere (or, between
+two bodies on a flat interface, the normal opening).  lambda_i is the nodal
+contact pressure (MPa); the contact traction is sum lambda_i psi_i along the
+normal, so the integrated contact pressure equals the force on the indenter
+exactly.  The active set is found by a primal--dual active-set (semi-smooth
+Newton) iteration; the geometric nonlinearity of the sphere is handled by a
+chord iteration with the constraint gradients of the reference configuration,
+so that a factorisation is reused for as long as the active set holds.
+
+The fluid boundary follows the contact state: a pressure node of a surface
+under the indenter is impervious while in contact and drained (p = 0) when not;
+across the meniscus--disc interface pressures are continuous (flow crosses)
+while the faces touch, and both faces drain where a gap opens.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from vlab.assembly import TWO_PI
+from vlab.element import edge_quadratic, gauss_legendre
+from vlab.mesh import Mesh, chain_edges
+
+HALF_EDGE_POINTS = 4  # Gauss points on each half of a quadratic edge
+
+
+@dataclass(frozen=True)
+class SurfaceQuadrature:
+    """Quadrature on a chain of 3-node edges with hat functions on every chain node.
+
+    Each edge (a, m, b) is split at its middle node; on each half the two end
+    nodes' hats are linear in the edge coordinate.  Arrays are per quadrature
+    point q: the edge's three nodes, their quadratic shape functions, the two
+    chain positions whose hats are non-zero there and the hat values, the
+    reference position and the area weight 2 pi r |dX/ds| w.
+    """
+
+    nodes: np.ndarray  # chain nodes (global ids), ordered along the surface
+    q_edge_nodes: np.ndarray  # (Q, 3)
+    q_N: np.ndarray  # (Q, 3)
+    q_hat_pos: np.ndarray  # (Q, 2) positions in ``nodes``
+    q_hat: np.ndarray  # (Q, 2)
+    q_X: np.ndarray  # (Q, 2)
+    q_dA: np.ndarray  # (Q,)
+
+    @classmethod
+    def on(cls, mesh: Mesh, edges: np.ndarray) -> SurfaceQuadrature:
+        nodes = chain_edges(edges)
+        pos = {int(v): i for i, v in enumerate(nodes)}
+        s, w = gauss_legendre(HALF_EDGE_POINTS)
+        halves = []
+        for lo, hi in ((-1.0, 0.0), (0.0, 1.0)):
+            xi = lo + (s + 1.0) * 0.5 * (hi - lo)
+            halves.append((xi, w * 0.5 * (hi - lo), lo))
+        en, nn, hp, hv, xx, da = [], [], [], [], [], []
+        for e in np.asarray(edges):
+            X = mesh.points[e]
+            for xi, wq, lo in halves:
+                n, dn = edge_quadratic(xi)
+                x = n @ X
+                t = dn @ X
+                if lo < 0:  # half a-m: hats of a (1 at xi=-1) and m (1 at xi=0)
+                    hpos, hval = (pos[e[0]], pos[e[1]]), np.stack([-xi, 1 + xi], -1)
+                else:  # half m-b
+                    hpos, hval = (pos[e[1]], pos[e[2]]), np.stack([1 - xi, xi], -1)
+                en.append(np.broadcast_to(e, (xi.size, 3)))
+                nn.append(n)
+                hp.append(np.broadcast_to(hpos, (xi.size, 2)))
+                hv.append(hval)
+                xx.append(x)
+                da.append(TWO_PI * x[:, 0] * np.linalg.norm(t, axis=1) * wq)
+        return cls(nodes, np.concatenate(en), np.concatenate(nn), np.concatenate(hp),
+                   np.concatenate(hv), np.concatenate(xx), np.concatenate(da))
+
+    @property
+    def n(self) -> int:
+        return self.nodes.size
+
+    def weights(self) -> np.ndarray:
+        """int psi_i dA per chain node (mm^2)."""
+        w = np.zeros(self.n)
+        np.add.at(w, self.q_hat_pos, self.q_hat * self.q_dA[:, None])
+        return w
+
+    def hat_matrix(self) -> sp.csr_array:
+        """(n_chain x Q) matrix of psi_i(q) dA_q: weighted integrals of point values."""
+        q = np.arange(self.q_dA.size)
+        rows = self.q_hat_pos.ravel()
+        cols = np.repeat(q, 2)
+        vals = (self.q_hat * self.q_dA[:, None]).ravel()
+        return sp.csr_array((vals, (rows, cols)), shape=(self.n, q.size))
+
+    def positions(self, u: np.ndarray) -> np.ndarray:
+        """Deformed positions of the quadrature points for nodal displacements u (n_nodes, 2)."""
+        return self.q_X + np.einsum("qk,qka->qa", self.q_N, u[self.q_edge_nodes])
+
+
+@dataclass(frozen=True)
+class Sphere:
+    """A rigid sphere of radius R whose centre starts at (0, z_center) and moves down by w."""
+
+    radius_mm: float
+    z_center_mm: float
+
+    def center(self, w: float) -> np.ndarray:
+        return np.array([0.0, self.z_center_mm - w])
+
+
+class SphereContact:
+    """Weighted gaps of one body's surface against the rigid sphere."""
+
+    def __init__(self, name: str, mesh: Mesh, edges: np.ndarray, sphere: Sphere):
+        self.name = name
+        self.sphere = sphere
+        self.quad = SurfaceQuadrature.on(mesh, edges)
+        self.hats = self.quad.hat_matrix()
+        self.w = self.quad.weights()
+        self.r = mesh.points[self.quad.nodes, 0]
+        self.n_nodes_mesh = mesh.n_nodes
+        c0 = sphere.center(0.0)
+        d0 = self.quad.q_X - c0
+        self._n0 = d0 / np.linalg.norm(d0, axis=1, keepdims=True)
+        self.G0 = self._gradient(self._n0)
+
+    @property
+    def n(self) -> int:
+        return self.quad.n
+
+    def _normals(self, u: np.ndarray, w: float) -> tuple[np.ndarray, np.ndarray]:
+        d = self.quad.positions(u) - self.sphere.center(w)
+        dist = np.linalg.norm(d, axis=1)
+        return dist - self.sphere.radius_mm, d / dist[:, None]
+
+    def gaps(self, u: np.ndarray, w: float) -> np.ndarray:
+        """Weighted gaps (mm^3) for nodal displacements u (n_nodes, 2) and indenter travel w."""
+        g, _ = self._normals(u, w)
+        return self.hats @ g
+
+    def gradient(self, u: np.ndarray, w: float) -> sp.csr_array:
+        """d g_i / d(u, w) at the current configuration: (n_chain x (2 n_nodes + 1))."""
+        _, nrm = self._normals(u, w)
+        return self._gradient(nrm)
+
+    def force(self, u: np.ndarray, w: float, lam: np.ndarray, reference: bool = False) -> np.ndarray:
+        """G^T lambda over (u-dofs, w): nodal contact forces and the force on the indenter.
+
+        With the current normals unless ``reference``; the w entry is minus the
+        sphere's push on the body, i.e. -F_z."""
+        q = self.quad
+        nrm = self._n0 if reference else self._normals(u, w)[1]
+        a = np.einsum("qa,qa->q", q.q_hat, lam[q.q_hat_pos]) * q.q_dA  # traction x area per point
+        f = np.zeros(2 * self.n_nodes_mesh + 1)
+        fq = a[:, None, None] * q.q_N[:, :, None] * nrm[:, None, :]  # (Q, 3, 2)
+        np.add.at(f, 2 * q.q_edge_nodes, fq[..., 0])
+        np.add.at(f, 2 * q.q_edge_nodes + 1, fq[..., 1])
+        f[-1] = float(a @ nrm[:, 1])
+        return f
+
+    def force_z_N(self, u: np.ndarray, w: float, lam: np.ndarray) -> float:
+        """Vertical force of the sphere on this surface (N, downward positive)."""
+        q = self.quad
+        if not lam.any():
+            return 0.0
+        a = np.einsum("qa,qa->q", q.q_hat, lam[q.q_hat_pos]) * q.q_dA
+        return -float(a @ self._normals(u, w)[1][:, 1])
+
+    def _gradient(self, nrm: np.ndarray) -> sp.csr_array:
+        q = self.quad
+        hw = q.q_hat * q.q_dA[:, None]  # (Q, 2)
+        rows, cols, vals = [], [], []
+        for a in range(2):  # hat of chain node a at q
+            for k in range(3):  # edge node k
+                for comp in range(2):
+                    rows.append(q.q_hat_pos[:, a])
+                    cols.append(2 * q.q_edge_nodes[:, k] + comp)
+                    vals.append(hw[:, a] * q.q_N[:, k] * nrm[:, comp])
+            rows.append(q.q_hat_pos[:, a])
+            cols.append(np.full(q.q_dA.size, 2 * self.n_nodes_mesh))  # the indenter's w
+            vals.append(hw[:, a] * nrm[:, 1])
+        m = sp.coo_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(self.n, 2 * self.n_nodes_mesh + 1))
+        m.sum_duplicates()
+        return m.tocsr()
+
+
+class FlatContact:
+    """Normal opening between a body's flat bottom and the flat top of the body below it.
+
+    The interface is conforming (node pairs at equal reference positions) and
+    sliding is small, as in the small-strain theory: the opening is
+    u_z(upper) - u_z(lower), weighted by the hats of the upper surface.
+    """
+
+    def __init__(self, name: str, mesh: Mesh, upper_edges: np.ndarray, lower_nodes: np.ndarray):
+        self.name = name
+        self.quad = SurfaceQuadrature.on(mesh, upper_edges)
+        self.w = self.quad.weights()
+        self.r = mesh.points[self.quad.nodes, 0]
+        pts = mesh.points
+        lower = np.asarray(lower_nodes)
+        partner = {}
+        for nd in self.quad.nodes:
+            d = np.linalg.norm(pts[lower] - pts[nd], axis=1)
+            j = int(np.argmin(d))
+            if d[j] > 1e-9 * max(1.0, np.abs(pts).max()):
+                raise ValueError(f"contact {name}: node at r={pts[nd, 0]:g}, z={pts[nd, 1]:g} has no "
+                                 "partner on the lower surface; the interface meshes must match")
+            partner[int(nd)] = int(lower[j])
+        self.partner = np.array([partner[int(v)] for v in self.quad.nodes])
+        # gap_i = sum_j W_ij (u_z(upper_j) - u_z(lower_j)), W the lumped-consistent hat integrals
+        hw = sp.csr_array(self.quad.hat_matrix())
+        q = self.quad
+        n_mesh = mesh.n_nodes
+        rows, cols, vals = [], [], []
+        upper_to_lower = dict(zip(self.quad.nodes.tolist(), self.partner.tolist()))
+        hw_coo = hw.tocoo()
+        for k in range(3):
+            nk = q.q_edge_nodes[:, k]
+            lk = np.array([upper_to_lower[int(v)] for v in nk])
+            val = hw_coo.data * q.q_N[hw_coo.col, k]
+            rows += [hw_coo.row, hw_coo.row]
+            cols += [2 * nk[hw_coo.col] + 1, 2 * lk[hw_coo.col] + 1]
+            vals += [val, -val]
+        g = sp.coo_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(self.n, 2 * n_mesh + 1))
+        g.sum_duplicates()
+        self.G0 = g.tocsr()
+
+    @property
+    def n(self) -> int:
+        return self.quad.n
+
+    def gaps(self, u: np.ndarray, w: float) -> np.ndarray:
+        full = np.concatenate([u.ravel(), [w]])
+        return self.G0 @ full
+
+    def gradient(self, u: np.ndarray, w: float) -> sp.csr_array:
+        return self.G0
+
+
+@dataclass
+class ContactState:
+    """Multipliers and active flags of every contact surface."""
+
+    lam: dict[str, np.ndarray]
+    active: dict[str, np.ndarray]
+
+    def copy(self) -> ContactState:
+        return ContactState({k: v.copy() for k, v in self.lam.items()},
+                            {k: v.copy() for k, v in self.active.items()})
+
+    def signature(self) -> bytes:
+        return b"".join(np.packbits(self.active[k]).tobytes() for k in sorted(self.active))
+
+
+@dataclass
+class DrainageRule:
+    """A surface pressure node that drains when its controlling contact node is not active.
+
+    ``p_dof`` drains (p = 0) while ``contact``'s chain node ``index`` is inactive.
+    """
+
+    p_dof: int
+    contact: str
+    index: int
+
+
+@dataclass
+class PressureTie:
+    """Pressure continuity across an interface while the pair is in contact."""
+
+    p_upper: int
+    p_lower: int
+    contact: str
+    index: int
+
+
+@dataclass
+class InterfaceSet:
+    """Everything that switches with contact: the surfaces, their drainage and pressure ties."""
+
+    spheres: list[SphereContact] = field(default_factory=list)
+    flats: list[FlatContact] = field(default_factory=list)
+    drainage: list[DrainageRule] = field(default_factory=list)
+    ties: list[PressureTie] = field(default_factory=list)
+
+    def all(self) -> list:
+        return [*self.spheres, *self.flats]
+
+    def initial_state(self, mesh: Mesh, u: np.ndarray | None = None, w: float = 0.0) -> ContactState:
+        """Nodes with a closed (or negative) weighted gap start active."""
+        u = np.zeros((mesh.n_nodes, 2)) if u is None else u
+        lam, act = {}, {}
+        for c in self.all():
+            g = c.gaps(u, w) / c.w
+            lam[c.name] = np.zeros(c.n)
+            act[c.name] = g <= 1e-12
+            if isinstance(c, SphereContact) and not act[c.name].any():
+                act[c.name][np.argmin(g)] = True  # the first point the sphere touches
+        return ContactState(lam, act)

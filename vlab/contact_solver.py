@@ -1,0 +1,337 @@
+"""A step solver for bodies in contact with a force-driven rigid indenter.
+
+The unknowns of a step are the model's free degrees of freedom, the indenter's
+downward travel ``w`` (driven by a force, so it is an unknown of the system)
+and one multiplier per active constraint:
+
+* sphere contact (weighted gap = 0) and flat sliding contact (opening = 0);
+* drainage of surface pressure nodes out of contact (p = 0);
+* pressure continuity across the meniscus--disc interface in contact.
+
+Each iteration solves the symmetric saddle-point system
+
+    [ A    -C^T ] [y]   [b + (G_k - G_0)^T lambda_k]
+    [ -C    0   ] [L] = [-d]
+
+with A the step matrix extended by the (stiffness-free) indenter row, C the
+rows of the current constraint set and G_0 the sphere gradients of the
+reference configuration (a chord iteration for the sphere's curvature).  The
+active set is updated from the multipliers' signs and the gaps until it no
+longer changes and the gaps are closed (a primal--dual active-set method).
+
+Factorisations are expensive and active sets change often while a contact zone
+grows, so the system of a new active set is solved by bordering a factorised
+*base* system: constraints added to or released from the base become k extra
+columns, costing k back-substitutions and a k x k dense solve instead of a new
+factorisation.  The base is refactorised when the step coefficient changes or
+more than ``MAX_BORDER`` constraints differ.  Unconverged steps raise
+:class:`~vlab.solver.StepFailure`, which the time integrator answers by halving
+the step.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from vlab.contact import ContactState, InterfaceSet, SphereContact
+from vlab.model import BiphasicModel
+from vlab.solver import FactorCache, LinearSystem, SolverError, SolverStats, StepFailure, step_key
+
+MAX_ITERATIONS = 60
+GAP_TOL_MM = 1e-9  # mean gap over a node's hat, for a closed contact
+FORCE_TOL = 1e-7  # force residual of the chord iteration, relative to the indenter force
+MAX_BORDER = 16  # constraints that may differ from the factorised base
+MAX_CONSTRAINT_FACTORS = 16
+
+ConstraintId = tuple  # ("c", contact, node) | ("d", p_dof) | ("t", p_upper, p_lower)
+
+
+@dataclass
+class _Base:
+    """A factorised system: the step matrix with one set of constraint rows."""
+
+    key: tuple
+    ids: list
+    index: dict = field(default_factory=dict)
+    bordered: dict = field(default_factory=dict)  # (removed, added) -> (B, W, Sc LU)
+
+    def __post_init__(self) -> None:
+        self.index = {cid: i for i, cid in enumerate(self.ids)}
+
+
+class ContactStepSolver:
+    """Steps (transient) or equilibria (drained) of a model in contact with a rigid indenter."""
+
+    def __init__(self, model: BiphasicModel, stats: SolverStats, interfaces: InterfaceSet,
+                 indenter_force: Callable[[float], float], drained: bool = False,
+                 state: ContactState | None = None):
+        self.model = model
+        self.stats = stats
+        self.interfaces = interfaces
+        self.indenter_force = indenter_force
+        self.drained = drained
+        self.cache = FactorCache(stats, MAX_CONSTRAINT_FACTORS)
+        n = model.dofs.n
+        if drained:
+            self.free, self.fixed = model.u_free, model.u_fixed
+            K = model.K
+            self._a0 = K[self.free][:, self.free].tocsc()
+            self._a1 = sp.csc_array(self._a0.shape)
+            self._a0_fc = K[self.free][:, self.fixed].tocsr()
+        else:
+            self._linear = LinearSystem(model, stats)
+            self.free, self.fixed = self._linear.free, self._linear.fixed
+            self._a0, self._a1 = self._linear.a0_ff, self._linear.a1_ff
+        self.n_y = self.free.size + 1  # free dofs and w
+        self.pos = np.full(n + 1, -1, dtype=int)  # global dof (or n for w) -> unknown index
+        self.pos[self.free] = np.arange(self.free.size)
+        self.pos[n] = self.free.size
+        col = np.arange(2 * model.mesh.n_nodes + 1)
+        self._u_pos = self.pos[np.where(col == model.dofs.n_u, n, col)]  # (u-dofs, w) -> unknowns
+        self._contacts = {c.name: c for c in interfaces.all()}
+        self._mapped = {c.name: self._rows(c.G0) for c in interfaces.all()}
+        self._row_cache: dict[ConstraintId, sp.csr_array] = {}
+        self._bases: dict[tuple, _Base] = {}
+        self.state = state or interfaces.initial_state(model.mesh)
+        self.w = 0.0
+        self._x_last: np.ndarray | None = None
+        stats.n_dofs = int(self.n_y)
+
+    # ------------------------------------------------------------------ layout of the extra state
+    def extra(self) -> np.ndarray:
+        """[w, lambda of every contact surface] appended to the model state."""
+        return np.concatenate([[self.w]] + [self.state.lam[c.name] for c in self.interfaces.all()])
+
+    def extra_slices(self) -> dict[str, slice]:
+        n = self.model.dofs.n
+        out = {"w": slice(n, n + 1)}
+        k = n + 1
+        for c in self.interfaces.all():
+            out[c.name] = slice(k, k + c.n)
+            k += c.n
+        return out
+
+    # ------------------------------------------------------------------ constraints
+    def _rows(self, mat: sp.csr_array) -> sp.csr_array:
+        """Map a constraint matrix over (u-dofs, w) columns to the unknowns."""
+        coo = mat.tocoo()
+        p = self._u_pos[coo.col]
+        keep = p >= 0
+        return sp.csr_array((coo.data[keep], (coo.row[keep], p[keep])), shape=(mat.shape[0], self.n_y))
+
+    def _ids(self, state: ContactState, fluid: bool) -> list[ConstraintId]:
+        """The constraints of an active set: contact nodes, then drainage, then ties."""
+        ids: list[ConstraintId] = []
+        for c in self.interfaces.all():
+            ids += [("c", c.name, int(i)) for i in np.nonzero(state.active[c.name])[0]]
+        if not fluid:
+            return ids
+        drained = {d.p_dof for d in self.interfaces.drainage if not state.active[d.contact][d.index]}
+        ties = []
+        for t in self.interfaces.ties:
+            if not state.active[t.contact][t.index]:
+                continue
+            up_fixed = self.pos[t.p_upper] < 0 or t.p_upper in drained
+            low_fixed = self.pos[t.p_lower] < 0 or t.p_lower in drained
+            if up_fixed and not low_fixed:
+                drained.add(t.p_lower)  # continuity with a drained face drains the other
+            elif low_fixed and not up_fixed:
+                drained.add(t.p_upper)
+            elif not (up_fixed or low_fixed):
+                ties.append(("t", t.p_upper, t.p_lower))
+        ids += [("d", p) for p in sorted(drained) if self.pos[p] >= 0]
+        return ids + ties
+
+    def _row(self, cid: ConstraintId) -> sp.csr_array:
+        if cid not in self._row_cache:
+            if cid[0] == "c":
+                row = self._mapped[cid[1]][[cid[2]]]
+            else:
+                terms = [(cid[1], 1.0)] if cid[0] == "d" else [(cid[1], 1.0), (cid[2], -1.0)]
+                cols = [self.pos[d] for d, _ in terms]
+                row = sp.csr_array(([v for _, v in terms], ([0] * len(terms), cols)), shape=(1, self.n_y))
+            self._row_cache[cid] = row
+        return self._row_cache[cid]
+
+    def _stack(self, ids: list[ConstraintId]) -> sp.csr_array:
+        if not ids:
+            return sp.csr_array((0, self.n_y))
+        return sp.vstack([self._row(cid) for cid in ids], format="csr")
+
+    # ------------------------------------------------------------------ linear algebra
+    def _matrix(self, c: float, C: sp.csr_array) -> sp.csc_array:
+        a = self._a0 if self.drained else (self._a0 + c * self._a1)
+        a_ext = sp.block_array([[a, None], [None, sp.csr_array((1, 1))]], format="csr")
+        if C.shape[0] == 0:
+            return a_ext.tocsc()
+        return sp.block_array([[a_ext, -C.T], [-C, None]], format="csc")
+
+    def _solve_set(self, c: float, fluid: bool, ids: list[ConstraintId], y_rhs: np.ndarray,
+                   d: dict[ConstraintId, float]) -> tuple[np.ndarray, dict[ConstraintId, float]]:
+        """Solve the saddle system for the constraint set ``ids`` with offsets d (C y = d)."""
+        bkey = (step_key(-1.0 if self.drained else c), fluid)
+        base = self._bases.get(bkey)
+        in_s = set(ids)
+        if base is not None:
+            removed = tuple(cid for cid in base.ids if cid not in in_s)
+            added = tuple(cid for cid in ids if cid not in base.index)
+            if len(removed) + len(added) > MAX_BORDER:
+                base = None
+        if base is None:
+            base = _Base((bkey, len(self._bases), time.perf_counter()), list(ids))
+            self._bases[bkey] = base
+            removed, added = (), ()
+        factor_key = base.key
+        C0 = None
+
+        def build():
+            nonlocal C0
+            C0 = self._stack(base.ids)
+            return self._matrix(c, C0)
+
+        r = np.concatenate([y_rhs, [-d.get(cid, 0.0) if cid in in_s else 0.0 for cid in base.ids]])
+        if not removed and not added:
+            z = self.cache.solve(factor_key, build, r)
+            nu = np.zeros(0)
+        else:
+            bk = (removed, added)
+            if bk not in base.bordered:
+                n0 = self.n_y + len(base.ids)
+                cols = []
+                for cid in added:
+                    col = np.zeros(n0)
+                    col[: self.n_y] = -self._row(cid).toarray().ravel()
+                    cols.append(col)
+                for cid in removed:
+                    col = np.zeros(n0)
+                    col[self.n_y + base.index[cid]] = 1.0
+                    cols.append(col)
+                B = np.column_stack(cols)
+                W = self.cache.solve(factor_key, build, B)
+                sc = B.T @ W
+                try:
+                    lu = sla.lu_factor(sc, check_finite=True)
+                    if np.min(np.abs(np.diag(lu[0]))) <= 1e-13 * np.abs(sc).max():
+                        raise np.linalg.LinAlgError("singular capacitance matrix")
+                except (np.linalg.LinAlgError, ValueError):
+                    # the bordered system is degenerate: factorise this set directly
+                    del self._bases[bkey]
+                    return self._solve_set(c, fluid, ids, y_rhs, d)
+                base.bordered[bk] = (B, W, lu)
+            B, W, lu = base.bordered[bk]
+            z_r = self.cache.solve(factor_key, build, r)
+            s = np.array([-d.get(cid, 0.0) for cid in added] + [0.0] * len(removed))
+            nu = sla.lu_solve(lu, B.T @ z_r - s)
+            z = z_r - W @ nu
+        mult = {cid: z[self.n_y + base.index[cid]] for cid in ids if cid in base.index}
+        for k, cid in enumerate(added):
+            mult[cid] = nu[k]
+        return z[: self.n_y], mult
+
+    # ------------------------------------------------------------------ the step
+    def solve(self, c: float, b_full: np.ndarray, t: float, undrained: bool = False) -> np.ndarray:
+        """Solve the step ending at t; returns [model state, w, contact pressures]."""
+        if undrained:
+            raise SolverError("a load jump on a contact problem is not supported; use a ramp "
+                              "(the rig's loads are continuous)")
+        t_start = time.perf_counter()
+        m = self.model
+        nu = m.dofs.n_u
+        x = m.dirichlet_values(t)
+        xc = x[self.fixed]
+        if self.drained:
+            rhs0 = b_full[self.free] - (self._a0_fc @ xc if xc.any() else 0.0)
+        else:
+            rhs0 = self._linear.rhs(c, b_full, xc)
+        rhs0 = np.concatenate([rhs0, [self.indenter_force(t)]])
+        fluid = not self.drained
+        state = self.state.copy()
+        x_k = (self._x_last if self._x_last is not None else x).copy()
+        x_k[self.fixed] = xc
+        w = self.w
+        force_scale = max(abs(self.indenter_force(t)), 1e-12)
+        corr = self._correction(x_k, w, state)
+        contacts = self.interfaces.all()
+        for _ in range(MAX_ITERATIONS):
+            ids = self._ids(state, fluid)
+            u_k = x_k[:nu].reshape(-1, 2)
+            y_k = np.concatenate([x_k[self.free], [w]])
+            d: dict[ConstraintId, float] = {}
+            for cobj in contacts:
+                act = np.nonzero(state.active[cobj.name])[0]
+                if not act.size:
+                    continue
+                if isinstance(cobj, SphereContact):  # linearised exact gap, reference gradient
+                    dv = self._mapped[cobj.name][act] @ y_k - cobj.gaps(u_k, w)[act]
+                else:  # linear: G0 y + (prescribed part) = 0
+                    dv = -self._fixed_part(cobj.G0, x)[act]
+                d.update({("c", cobj.name, int(i)): float(v) for i, v in zip(act, dv)})
+            self.stats.contact_s += time.perf_counter() - t_start
+            try:
+                y, mult = self._solve_set(c, fluid, ids, rhs0 + corr, d)
+            except SolverError as exc:
+                raise StepFailure(f"at t = {t:.6g} s: {exc}") from None
+            t_start = time.perf_counter()
+            self.stats.newton_iterations += 1
+            x_new = x.copy()
+            x_new[self.free] = y[:-1]
+            w_new = float(y[-1])
+            u_new = x_new[:nu].reshape(-1, 2)
+            new_state = ContactState({cc.name: np.zeros(cc.n) for cc in contacts}, {})
+            for cid, v in mult.items():
+                if cid[0] == "c":
+                    new_state.lam[cid[1]][cid[2]] = v
+            changed, gaps_closed = False, True
+            for cc in contacts:
+                gap = cc.gaps(u_new, w_new) / cc.w  # mean gap over each hat (mm)
+                act = state.active[cc.name]
+                lam = new_state.lam[cc.name]
+                release = act & (lam < 0.0)
+                close = ~act & (gap < -GAP_TOL_MM)
+                new_act = (act & ~release) | close
+                changed |= bool(np.any(new_act != act))
+                gaps_closed &= not np.any(np.abs(gap[act & new_act]) > GAP_TOL_MM)
+                lam[~new_act] = 0.0
+                new_state.active[cc.name] = new_act
+            corr_new = self._correction(x_new, w_new, new_state)
+            force_residual = np.abs(corr_new - corr).max() / force_scale
+            x_k, w, state, corr = x_new, w_new, new_state, corr_new
+            if not changed and gaps_closed and force_residual <= FORCE_TOL:
+                break
+        else:
+            self.stats.contact_s += time.perf_counter() - t_start
+            raise StepFailure(f"contact did not converge in {MAX_ITERATIONS} iterations "
+                              f"at t = {t:.6g} s")
+        if not np.all(np.isfinite(x_k)):
+            raise StepFailure(f"non-finite solution at t = {t:.6g} s")
+        self.state, self.w, self._x_last = state, w, x_k
+        self.stats.contact_s += time.perf_counter() - t_start
+        return np.concatenate([x_k, self.extra()])
+
+    def _correction(self, x: np.ndarray, w: float, state: ContactState) -> np.ndarray:
+        """(G(x) - G0)^T lambda over the unknowns: the chord iteration's force-direction term."""
+        nu = self.model.dofs.n_u
+        u = x[:nu].reshape(-1, 2)
+        f = np.zeros(2 * self.model.mesh.n_nodes + 1)
+        for c in self.interfaces.spheres:
+            lam = state.lam[c.name]
+            if lam.any():
+                f += c.force(u, w, lam) - c.force(u, w, lam, reference=True)
+        out = np.zeros(self.n_y)
+        keep = self._u_pos >= 0
+        np.add.at(out, self._u_pos[keep], f[keep])
+        return out
+
+    def _fixed_part(self, G: sp.csr_array, x: np.ndarray) -> np.ndarray:
+        """Constraint contribution of the prescribed dofs (G's columns at fixed dofs)."""
+        nu = self.model.dofs.n_u
+        fixed_u = self.fixed[self.fixed < nu]
+        if fixed_u.size == 0 or not x[fixed_u].any():
+            return np.zeros(G.shape[0])
+        return G[:, fixed_u] @ x[fixed_u]

@@ -1,0 +1,1 @@
+"""The rig: main-load histories and the acquisition chain (gauges, LVDT, ADC)."""

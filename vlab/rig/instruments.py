@@ -1,0 +1,294 @@
+"""The rig's instruments and acquisition: pressure gauges P1-P4, the LVDT and the ADC.
+
+Sources (001 §2.2, App. D, App. E): four Philips KPZ20G pressure gauges under the disc at
+r = 0, 7, 14, 21 mm, amplified by a Peekel MCA100 and read by an IDtech ADC488/8SA; calibrated
+0-10 kPa against a water manometer with dp/dV = 0.9824, 0.9833, 0.9831, 0.9825 kPa/V and residual
+standard deviations S = 0.0054, 0.0060, 0.0066, 0.0063 kPa (Table E1); in the experiments
+"interference from other apparatus and a zero drift" give the accuracy P = 0.98 V +- 0.06 kPa.
+The indenter displacement is read by an LVDT Schaevitz 050DC-D: u = 0.1219 mm/V * V +- 0.0074 mm.
+The sampling rate and the ADC resolution are not stated.
+
+Signal chain of one channel (engineering unit X = kPa or mm, calibration c in X/V)::
+
+    volts = (x_true + offset + rate * (t - t_0) + white + interference) / c   (transducer, amplifier)
+    code  = clip(round(volts / lsb), -2^(bits-1), 2^(bits-1) - 1);  stored volts = code * lsb  (ADC)
+    x     = stored volts * c                                          (conversion)
+
+The error terms are drawn per run (offset and drift rate, normal with the channel's standard
+deviations) and per sample (white noise; interference as band-limited noise, below), all in the
+channel's engineering unit.
+
+Error budget (the defaults).  We read each stated accuracy as the bound that the error of every
+reading of a 12 s test (100 Hz) stays within in 95 % of tests.  Read instead as 2 standard
+deviations of a single reading (sigma = 0.03 kPa) it would let the largest error of a 12 s record
+exceed 0.06 kPa in most tests; with our reading a single reading's total sigma is about 0.015 kPa
+(0.0018 mm), i.e. +-0.06 kPa is about 4 sigma.  Pressure, per gauge:
+
+* white noise = the gauge's calibration residual S (0.0054-0.0066 kPa): the scatter of single
+  readings against the manometer is the best evidence of the reading noise;
+* interference 0.009 kPa, band-limited with correlation time 0.1 s (corner 1.6 Hz);
+* zero offset 0.008 kPa and zero drift 0.0007 kPa/s (0.0084 kPa after 12 s), per run;
+* result (simulated, 20 000 runs of 12 s at 100 Hz, worst gauge S = 0.0066): 95th percentile of
+  max |error| 0.057 kPa, 97.5 % of runs within +-0.06 kPa.
+
+LVDT (no interference was reported on it): white noise 0.0013 mm, zero offset 0.001 mm, zero drift
+0.0001 mm/s; 95th percentile of max |error| over 12 s 0.0070 mm, 97 % of runs within +-0.0074 mm.
+At other rates or durations the largest error grows slowly with the number of samples.
+
+Interference is modelled as stationary Gaussian noise through a first-order low-pass
+(an Ornstein-Uhlenbeck process, sampled exactly: an AR(1) sequence), not as mains hum: its
+source and spectrum are not documented, and a 50 Hz sine sampled at 100 Hz would alias to a
+constant (or to the Nyquist alternation), depending on its phase.  The OU statistics do not depend
+on the sampling rate.
+
+ADC (assumptions, 001 does not state them): 16 bit, bipolar +-10 V, 100 Hz.  +-10 V spans the
+calibrated 0-10 kPa (0.98 kPa/V * 10 V = 9.8 kPa) and the LVDT's stroke (0.1219 mm/V * 10 V =
+1.22 mm, close to the 050DC-D's nominal +-0.050 in = 1.27 mm); one step is 0.3 mV, i.e.
+0.0003 kPa or 0.00004 mm, negligible against the budget.  100 Hz puts five samples on the 0.05 s
+end-of-stream spike of the balance-arm load (:mod:`vlab.rig.loading`) and resolves the ~1 s
+consolidation; the ADC488 family samples far faster, so the rate is a choice of the experimenter,
+not a limit of the converter.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import pandas as pd
+from scipy.signal import lfilter
+
+
+class MeasurementError(ValueError):
+    """Physical input the acquisition cannot take (missing columns, non-finite values, bad times)."""
+
+
+def _check(owner: str, name: str, value: float, *, positive: bool) -> None:
+    ok = math.isfinite(value) and (value > 0 if positive else value >= 0)
+    if not ok:
+        raise ValueError(f"{owner}.{name} must be finite and {'> 0' if positive else '>= 0'}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class PressureGauge:
+    """One pore-pressure channel (KPZ20G + MCA100), gauge pressure in kPa.
+
+    ``kPa_per_V`` is the calibration dp/dV (Table E1); ``calibration_sd_kPa`` its residual S.
+    Error terms, all standard deviations in kPa (module docstring for the budget):
+    ``noise_sd_kPa`` white noise per sample; ``interference_kPa`` band-limited interference with
+    correlation time ``interference_tau_s``; ``drift_kPa_per_s`` the per-run zero drift rate;
+    ``offset_sd_kPa`` the per-run zero offset.
+    """
+
+    name: str
+    r_mm: float
+    kPa_per_V: float
+    calibration_sd_kPa: float
+    noise_sd_kPa: float = 0.006
+    interference_kPa: float = 0.009
+    drift_kPa_per_s: float = 0.0007
+    offset_sd_kPa: float = 0.008
+    interference_tau_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not self.name:
+            raise ValueError("PressureGauge.name must be a non-empty string")
+        _check("PressureGauge", "r_mm", self.r_mm, positive=False)
+        _check("PressureGauge", "kPa_per_V", self.kPa_per_V, positive=True)
+        _check("PressureGauge", "interference_tau_s", self.interference_tau_s, positive=True)
+        for name in ("calibration_sd_kPa", "noise_sd_kPa", "interference_kPa", "drift_kPa_per_s",
+                     "offset_sd_kPa"):
+            _check("PressureGauge", name, getattr(self, name), positive=False)
+
+    @property
+    def column(self) -> str:
+        return f"{self.name}_kPa"
+
+    @property
+    def voltage_column(self) -> str:
+        return f"{self.name}_V"
+
+    def error_sd_kPa(self, elapsed_s: float | np.ndarray) -> float | np.ndarray:
+        """Standard deviation of the total error at ``elapsed_s`` after the record start (without
+        quantisation): sqrt(noise^2 + interference^2 + offset^2 + (drift t)^2)."""
+        return np.sqrt(self.noise_sd_kPa**2 + self.interference_kPa**2 + self.offset_sd_kPa**2
+                       + (self.drift_kPa_per_s * np.asarray(elapsed_s)) ** 2)
+
+
+@dataclass(frozen=True)
+class Lvdt:
+    """The indenter-displacement channel (Schaevitz 050DC-D), V in mm, positive down.
+
+    Calibration u = 0.1219 mm/V * V (001 App. E.2).  Error terms (standard deviations in mm, module
+    docstring for the budget): ``noise_sd_mm`` white noise per sample, ``offset_sd_mm`` the per-run
+    zero offset, ``drift_mm_per_s`` the per-run zero drift rate.
+    """
+
+    mm_per_V: float = 0.1219
+    noise_sd_mm: float = 0.0013
+    offset_sd_mm: float = 0.001
+    drift_mm_per_s: float = 0.0001
+
+    def __post_init__(self) -> None:
+        _check("Lvdt", "mm_per_V", self.mm_per_V, positive=True)
+        for name in ("noise_sd_mm", "offset_sd_mm", "drift_mm_per_s"):
+            _check("Lvdt", name, getattr(self, name), positive=False)
+
+    @property
+    def column(self) -> str:
+        return "V_mm"
+
+    @property
+    def voltage_column(self) -> str:
+        return "V_V"
+
+    def error_sd_mm(self, elapsed_s: float | np.ndarray) -> float | np.ndarray:
+        """Standard deviation of the total error at ``elapsed_s`` after the record start (without
+        quantisation)."""
+        return np.sqrt(self.noise_sd_mm**2 + self.offset_sd_mm**2
+                       + (self.drift_mm_per_s * np.asarray(elapsed_s)) ** 2)
+
+
+@dataclass(frozen=True)
+class Adc:
+    """A bipolar converter: ``bits`` over +-``range_V``, sampling at ``rate_Hz`` (all assumed)."""
+
+    bits: int = 16
+    range_V: float = 10.0
+    rate_Hz: float = 100.0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.bits, int) and 2 <= self.bits <= 32):
+            raise ValueError(f"Adc.bits must be an integer in [2, 32], got {self.bits!r}")
+        _check("Adc", "range_V", self.range_V, positive=True)
+        _check("Adc", "rate_Hz", self.rate_Hz, positive=True)
+
+    @property
+    def lsb_V(self) -> float:
+        """One quantisation step, 2 range_V / 2^bits."""
+        return 2.0 * self.range_V / 2**self.bits
+
+    def quantise(self, volts: np.ndarray) -> tuple[np.ndarray, int]:
+        """Stored voltages (rounded to the nearest code, clipped to the code range) and the number of
+        clipped samples."""
+        lo, hi = -(2 ** (self.bits - 1)), 2 ** (self.bits - 1) - 1
+        code = np.rint(np.asarray(volts, dtype=float) / self.lsb_V)
+        clipped = int(np.count_nonzero((code < lo) | (code > hi)))
+        return np.clip(code, lo, hi) * self.lsb_V, clipped
+
+
+class Instruments(NamedTuple):
+    gauges: tuple[PressureGauge, ...]
+    lvdt: Lvdt
+
+
+def default_instruments() -> Instruments:
+    """Gauges P1-P4 (r = 0, 7, 14, 21 mm) and the LVDT with the documents' calibrations (001 App. E);
+    each gauge's white noise is its calibration residual S."""
+    table_e1 = (("P1", 0.0, 0.9824, 0.0054), ("P2", 7.0, 0.9833, 0.0060),
+                ("P3", 14.0, 0.9831, 0.0066), ("P4", 21.0, 0.9825, 0.0063))
+    gauges = tuple(PressureGauge(name, r_mm=r, kPa_per_V=c, calibration_sd_kPa=s, noise_sd_kPa=s)
+                   for name, r, c, s in table_e1)
+    return Instruments(gauges=gauges, lvdt=Lvdt())
+
+
+def sample_times(t_end_s: float, rate_Hz: float, t_start_s: float = 0.0) -> np.ndarray:
+    """t_start + k / rate for k = 0, 1, ... up to t_end (included when it falls on a sample)."""
+    if not (math.isfinite(rate_Hz) and rate_Hz > 0):
+        raise ValueError(f"sample_times: rate_Hz must be finite and > 0, got {rate_Hz!r}")
+    if not (math.isfinite(t_start_s) and math.isfinite(t_end_s) and t_end_s >= t_start_s):
+        raise ValueError(f"sample_times: need finite t_start_s <= t_end_s, got {t_start_s!r}, {t_end_s!r}")
+    n = math.floor((t_end_s - t_start_s) * rate_Hz + 1e-9) + 1
+    return t_start_s + np.arange(n) / rate_Hz
+
+
+def _validated(physical: pd.DataFrame, columns: list[str], adc: Adc) -> dict[str, np.ndarray]:
+    if not isinstance(physical, pd.DataFrame):
+        raise MeasurementError(f"acquire: physical must be a pandas DataFrame, got {type(physical).__name__}")
+    missing = [c for c in columns if c not in physical.columns]
+    if missing:
+        raise MeasurementError(f"acquire: missing column(s) {', '.join(missing)} "
+                               f"(found: {', '.join(map(str, physical.columns))})")
+    if len(physical) == 0:
+        raise MeasurementError("acquire: the physical record has no rows")
+    data = {}
+    for c in columns:
+        try:
+            x = physical[c].to_numpy(dtype=float)
+        except (TypeError, ValueError):
+            raise MeasurementError(f"acquire: column {c} is not numeric") from None
+        bad = np.flatnonzero(~np.isfinite(x))
+        if bad.size:
+            raise MeasurementError(f"acquire: column {c}, row {bad[0]}: non-finite value {x[bad[0]]!r}")
+        data[c] = x
+    dt = np.diff(data["t_s"])
+    bad = np.flatnonzero(np.abs(dt * adc.rate_Hz - 1.0) > 1e-6)
+    if bad.size:
+        i = bad[0] + 1
+        raise MeasurementError(f"acquire: t_s, row {i}: samples must be 1/rate_Hz = {1 / adc.rate_Hz!r} s "
+                               f"apart (the ADC's sample times, see sample_times), got a step of "
+                               f"{dt[i - 1]!r} s")
+    return data
+
+
+def _interference(rng: np.random.Generator, n: int, sd: float, tau_s: float, dt_s: float) -> np.ndarray:
+    """Stationary OU process of standard deviation ``sd`` and correlation time ``tau_s`` at step ``dt_s``."""
+    phi = math.exp(-dt_s / tau_s)
+    e = rng.standard_normal(n) * (sd * math.sqrt(1.0 - phi * phi))
+    e[0] *= 1.0 / math.sqrt(1.0 - phi * phi)  # start in the stationary distribution
+    return lfilter([1.0], [1.0, -phi], e)
+
+
+def _zero_and_noise(rng: np.random.Generator, elapsed_s: np.ndarray, offset_sd: float, drift_sd: float,
+                    noise_sd: float) -> np.ndarray:
+    """Per-run zero offset and linear drift plus white noise; drawn in that order."""
+    offset, rate = rng.standard_normal(2) * (offset_sd, drift_sd)
+    return offset + rate * elapsed_s + noise_sd * rng.standard_normal(elapsed_s.size)
+
+
+def acquire(physical: pd.DataFrame, gauges: Sequence[PressureGauge], lvdt: Lvdt, adc: Adc,
+            rng: np.random.Generator | None, noise: bool = True) -> pd.DataFrame:
+    """What the acquisition stores for a physical (noise-free) record.
+
+    ``physical`` has ``t_s`` (the ADC's sample times, 1/rate_Hz apart), ``V_mm`` (positive down) and
+    one ``<name>_kPa`` column per gauge (gauge pressure), e.g. P1_kPa ... P4_kPa.  Returned, in this
+    order: ``t_s``, the stored voltages ``<name>_V`` per gauge and ``V_V``, then the converted values
+    ``<name>_kPa`` per gauge and ``V_mm`` (stored volts * calibration); same index as ``physical``.
+    ``attrs["clipped_samples"]`` counts, per voltage column, the samples clipped at the ADC range.
+
+    Random terms (module docstring) are drawn from ``rng`` channel by channel (gauges in order, then
+    the LVDT), so a seeded generator reproduces the record.  With ``noise=False`` or ``rng=None``
+    nothing random is generated and the record differs from ``physical`` only by quantisation
+    (and clipping).
+    """
+    names = [g.name for g in gauges]
+    if len(set(names)) != len(names):
+        raise MeasurementError(f"acquire: gauge names must be unique, got {names}")
+    data = _validated(physical, ["t_s", lvdt.column] + [g.column for g in gauges], adc)
+    t = data["t_s"]
+    elapsed, dt = t - t[0], 1.0 / adc.rate_Hz
+    random = noise and rng is not None
+
+    volts: dict[str, np.ndarray] = {}
+    for g in gauges:
+        x = data[g.column]
+        if random:
+            x = (x + _zero_and_noise(rng, elapsed, g.offset_sd_kPa, g.drift_kPa_per_s, g.noise_sd_kPa)
+                 + _interference(rng, t.size, g.interference_kPa, g.interference_tau_s, dt))
+        volts[g.voltage_column] = x / g.kPa_per_V
+    x = data[lvdt.column]
+    if random:
+        x = x + _zero_and_noise(rng, elapsed, lvdt.offset_sd_mm, lvdt.drift_mm_per_s, lvdt.noise_sd_mm)
+    volts[lvdt.voltage_column] = x / lvdt.mm_per_V
+
+    clipped = {}
+    for c, v in volts.items():
+        volts[c], clipped[c] = adc.quantise(v)
+    values = {g.column: volts[g.voltage_column] * g.kPa_per_V for g in gauges}
+    values[lvdt.column] = volts[lvdt.voltage_column] * lvdt.mm_per_V
+    out = pd.DataFrame({"t_s": t, **volts, **values}, index=physical.index)
+    out.attrs["clipped_samples"] = clipped
+    return out

@@ -1,0 +1,49 @@
+"""The rig's material library: named parameter sets, overridable per scene.
+
+The library is the TOML file ``materials.toml`` beside this module; each entry
+cites where its numbers come from.  :func:`material_parameters` returns an
+entry with a scene's overrides applied, :func:`make_material` the law.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from functools import cache
+from pathlib import Path
+
+from vlab.materials import Biphasic
+
+LIBRARY = Path(__file__).with_name("materials.toml")
+
+
+class MaterialLookupError(KeyError):
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+@cache
+def library(path: Path = LIBRARY) -> dict[str, dict]:
+    with open(path, "rb") as f:
+        return tomllib.load(f)
+
+
+def names() -> list[str]:
+    return sorted(library())
+
+
+def material_parameters(name: str, overrides: dict | None = None) -> dict:
+    """The library entry ``name`` with ``overrides`` (non-None values) applied."""
+    lib = library()
+    if name not in lib:
+        raise MaterialLookupError(f"unknown material {name!r}; the library has: {', '.join(sorted(lib))}")
+    params = dict(lib[name])
+    params.update({k: v for k, v in (overrides or {}).items() if v is not None})
+    return params
+
+
+def make_material(params: dict) -> Biphasic:
+    """A biphasic material from library-style parameters."""
+    solid = params.get("solid", "elastic")
+    if solid == "elastic":
+        return Biphasic.isotropic(params["E_MPa"], params["nu"], params["k_mm4_Ns"])
+    raise ValueError(f"solid law {solid!r} is not available")

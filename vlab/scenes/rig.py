@@ -1,0 +1,406 @@
+"""The indentation rig as a scene: a virtual experiment that records what the real rig would.
+
+Flow: preload (indenter weight, plus 1 N with a meniscus) consolidated to its
+drained equilibrium by one drained solve; then the main load from the balance
+arm (or an ideal ramp, or a measured force CSV) with the indenter driven by
+force; physical traces at the acquisition's sample times; the instruments turn
+them into what the acquisition stores.
+
+Outputs (t = 0 at the start of the main load):
+
+* ``traces.csv``: ``t_s, F_N, V_mm, P1_kPa, P2_kPa, P3_kPa, P4_kPa`` -- physical and
+  noise-free; F the main-load increment on the indenter, V the indenter travel
+  down since the preloaded equilibrium, P the pore pressure over each channel's
+  opening at the disc bottom;
+* ``measured.csv``: the channel voltages and the converted values, with noise;
+* ``contact.csv``: contact radius, the share of the load carried through the
+  meniscus and the global force balance over time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from vlab.config import ConfigError, Field
+from vlab.contact_solver import ContactStepSolver
+from vlab.rig import instruments as ins
+from vlab.rig import loading
+from vlab.rig.geometry import GeometryError, Meniscus, RigGeometry
+from vlab.rig.library import MaterialLookupError, make_material, material_parameters
+from vlab.rig.model import RigModel, build_rig_model
+from vlab.scenes.common import OUTPUT_SCHEMA, SOLVER_SCHEMA, RunOutput, field_subset, make_schedule
+from vlab.solver import SolverStats, integrate
+from vlab.timestepping import INTEGRATORS
+
+INDENTER_WEIGHT_N = 0.25  # 001 §2.4, Table 2
+MENISCUS_EXTRA_PRELOAD_N = 1.0  # "to ensure all surfaces touch"
+COMPARISON_TIMES_S = (0.8, 1.72, 2.5, 3.5, 5.0)  # T1-T5 (001 Fig. 12)
+FIRST_STEP_REL = 1e-2  # first step after a load change, fraction of the disc's H^2 / (H_A k)
+STEPS_PER_LEVEL = 4  # time error ~0.4 % of the P1 peak, 0.2 % of V (benchmarks/bench_rig.py)
+CHANNEL_NAMES = ("P1", "P2", "P3", "P4")
+
+_MATERIAL = {
+    "material": Field("str", "PU15_fitted", doc="a name from the material library"),
+    "E_MPa": Field("float", None, lo=0.0, lo_open=True, nullable=True, doc="override"),
+    "nu": Field("float", None, lo=-1.0, hi=0.5, lo_open=True, hi_open=True, nullable=True),
+    "k_mm4_Ns": Field("float", None, lo=0.0, lo_open=True, nullable=True),
+}
+
+SCHEMA = {
+    "kind": Field("str", choices=("indentation_rig",)),
+    "description": Field("str", ""),
+    "seed": Field("int", 1, lo=0, doc="random seed of the instruments and of the repeats"),
+    "repeats": Field("int", 1, lo=1, hi=100, doc="re-runs with run-to-run scatter in the sand flow"),
+    "geometry": {
+        "disc_radius_mm": Field("float", 26.0, lo=0.0, lo_open=True),
+        "disc_height_mm": Field("float", 10.0, lo=0.0, lo_open=True),
+        "indenter_radius_mm": Field("float", 30.0, lo=0.0, lo_open=True),
+        "indenter_center_z_mm": Field("float", 40.0),
+    },
+    "disc": dict(_MATERIAL),
+    "meniscus": {
+        "present": Field("bool", False),
+        **_MATERIAL,
+        "r_inner_mm": Field("float", 10.0, lo=0.0, lo_open=True),
+        "r_outer_mm": Field("float", 20.0, lo=0.0, lo_open=True),
+        "inner_height_mm": Field("float", None, lo=0.0, lo_open=True, nullable=True,
+                                 doc="default: the indenter sphere's height at r_inner"),
+        "outer_height_mm": Field("float", None, lo=0.0, lo_open=True, nullable=True),
+    },
+    "load": {
+        "model": Field("str", "balance_arm", choices=("balance_arm", "ramp", "csv")),
+        "preload_N": Field("float", None, lo=0.0, nullable=True,
+                           doc="default: indenter weight 0.25 N, plus 1 N with a meniscus"),
+        "level_N": Field("float", 1.5, lo=0.0, lo_open=True, doc="main-load increment"),
+        "ramp_s": Field("float", 1.72, lo=0.0, lo_open=True,
+                        doc="ramp duration (ramp) or stream duration to the end of the spike"),
+        "t_end_s": Field("float", 12.0, lo=0.0, lo_open=True, doc="end of the record"),
+        "csv_file": Field("str", "", doc="force history t_s, F_N (load.model = 'csv'), "
+                                         "relative to the scene file"),
+        "lever_ratio": Field("float", 2.0, lo=0.0, lo_open=True),
+        "fall_height_mm": Field("float", 30.0, lo=0.0),
+        "open_s": Field("float", 0.05, lo=0.0, lo_open=True),
+        "close_s": Field("float", 0.05, lo=0.0, lo_open=True),
+        "counterweight_imbalance_N": Field("float", 0.0),
+        "flow_cv": Field("float", 0.03, lo=0.0, hi=0.2, doc="repeat scatter of the sand flow"),
+        "mass_cv": Field("float", 0.01, lo=0.0, hi=0.2, doc="repeat scatter of the sand mass"),
+    },
+    "instruments": {
+        "noise": Field("bool", True, doc="amplifier noise, interference and zero drift"),
+        "rate_Hz": Field("float", 100.0, lo=0.0, lo_open=True, hi=10000.0,
+                         doc="sampling rate (not given in the documents; 100 Hz puts five samples "
+                             "on the 0.05 s end-of-stream spike)"),
+        "channels_r_mm": Field("floats", [0.0, 7.0, 14.0, 21.0], lo=0.0),
+        "channel_diameter_mm": Field("float", 1.0, lo=0.0, lo_open=True,
+                                     doc="opening of each channel (not given; assumed 1 mm)"),
+        "adc_bits": Field("int", 16, lo=2, hi=32),
+        "adc_range_V": Field("float", 10.0, lo=0.0, lo_open=True),
+    },
+    "output": dict(OUTPUT_SCHEMA),
+    "solver": {**SOLVER_SCHEMA,
+               "time_integration": Field("str", "bdf2", choices=tuple(INTEGRATORS)),
+               "steps_per_level": Field("int", STEPS_PER_LEVEL, lo=1, hi=1024,
+                                        doc="equal steps before the step size doubles")},
+}
+
+
+@dataclass(frozen=True)
+class RigScene:
+    config: dict
+    source: str
+    geometry: RigGeometry
+    disc_params: dict
+    meniscus_params: dict | None
+    preload_N: float
+    history: loading.ForceHistory
+    arm: loading.BalanceArm | None
+    t_end_s: float
+
+    @property
+    def has_meniscus(self) -> bool:
+        return self.geometry.meniscus is not None
+
+
+def _material(cfg: dict, section: str, source: str) -> dict:
+    sec = cfg[section]
+    try:
+        return material_parameters(sec["material"], {k: sec[k] for k in ("E_MPa", "nu", "k_mm4_Ns")})
+    except MaterialLookupError as exc:
+        raise ConfigError(source, f"{section}.material", str(exc)) from None
+
+
+def scene_from_config(cfg: dict, source: str) -> RigScene:
+    g = cfg["geometry"]
+    men = cfg["meniscus"]
+    geo = RigGeometry(g["disc_radius_mm"], g["disc_height_mm"], g["indenter_radius_mm"],
+                      g["indenter_center_z_mm"],
+                      Meniscus(men["r_inner_mm"], men["r_outer_mm"], men["inner_height_mm"],
+                               men["outer_height_mm"]) if men["present"] else None)
+    try:
+        geo.validate()
+    except GeometryError as exc:
+        raise ConfigError(source, exc.key, str(exc)) from None
+    inst = cfg["instruments"]
+    if len(inst["channels_r_mm"]) != len(CHANNEL_NAMES):
+        raise ConfigError(source, "instruments.channels_r_mm",
+                          f"expected {len(CHANNEL_NAMES)} radii (P1-P4), got {len(inst['channels_r_mm'])}")
+    r_max = geo.disc_radius_mm - 0.5 * inst["channel_diameter_mm"]
+    for i, r in enumerate(inst["channels_r_mm"]):
+        if r > r_max:
+            raise ConfigError(source, f"instruments.channels_r_mm[{i}]",
+                              f"{r:g} is outside the allowed range [0, {r_max:g}] (the opening must lie "
+                              "under the disc)")
+    ld = cfg["load"]
+    if ld["t_end_s"] < ld["ramp_s"]:
+        raise ConfigError(source, "load.t_end_s", f"{ld['t_end_s']:g} is outside the allowed range "
+                          f"[load.ramp_s = {ld['ramp_s']:g}, inf): the record covers the whole load")
+    arm = None
+    try:
+        if ld["model"] == "ramp":
+            hist = loading.ramp(ld["level_N"], ld["ramp_s"])
+        elif ld["model"] == "balance_arm":
+            arm = loading.BalanceArm(ld["level_N"], ld["ramp_s"], ld["lever_ratio"], ld["fall_height_mm"],
+                                     ld["open_s"], ld["close_s"], ld["counterweight_imbalance_N"])
+            hist = arm.history()
+        else:
+            if not ld["csv_file"]:
+                raise ConfigError(source, "load.csv_file", "load.model = 'csv' needs a force history file")
+            path = Path(ld["csv_file"])
+            if not path.is_absolute():
+                path = Path(source).parent / path
+            hist = loading.from_csv(path)
+    except loading.LoadFileError as exc:
+        raise ConfigError(source, "load.csv_file", str(exc)) from None
+    except ValueError as exc:
+        raise ConfigError(source, "load", str(exc)) from None
+    preload = ld["preload_N"]
+    if preload is None:
+        preload = INDENTER_WEIGHT_N + (MENISCUS_EXTRA_PRELOAD_N if men["present"] else 0.0)
+    if arm is not None:
+        preload += arm.preload_offset_N
+    disc = _material(cfg, "disc", source)
+    menp = _material(cfg, "meniscus", source) if men["present"] else None
+    for name, params in (("disc", disc), ("meniscus", menp)):
+        if params is None:
+            continue
+        try:
+            make_material(params)
+        except ValueError as exc:
+            raise ConfigError(source, f"{name}.material", str(exc)) from None
+    return RigScene(cfg, source, geo, disc, menp, preload, hist, arm, ld["t_end_s"])
+
+
+def _characteristic_time(params: dict, height_mm: float) -> float:
+    mat = make_material(params)
+    return height_mm**2 / mat.consolidation_coefficient_mm2_s
+
+
+def build(scene: RigScene, refine: int, transient: bool = True) -> RigModel:
+    inst = scene.config["instruments"]
+    chans = dict(zip(CHANNEL_NAMES, inst["channels_r_mm"]))
+    return build_rig_model(scene.geometry, make_material(scene.disc_params),
+                           make_material(scene.meniscus_params) if scene.meniscus_params else None,
+                           chans, inst["channel_diameter_mm"], refine, transient)
+
+
+@dataclass
+class RigRun:
+    """One virtual experiment: physical traces, contact history and solver record."""
+
+    traces: pd.DataFrame
+    contact: pd.DataFrame
+    stats: SolverStats
+    preload: dict
+    fields: object = None
+
+
+def hertz_radius_mm(force_N: float, R_mm: float, E_MPa: float, nu: float) -> float:
+    """Contact radius of a sphere on an elastic half-space: a = (3 F R / (4 E*))^(1/3)."""
+    e_star = E_MPa / (1 - nu**2)
+    return (3 * force_N * R_mm / (4 * e_star)) ** (1.0 / 3.0)
+
+
+def simulate(scene: RigScene, history: loading.ForceHistory | None = None,
+             field_output: bool = False, at_steps: bool = False) -> RigRun:
+    """Preload equilibrium, then the main load to t_end; traces at the acquisition's sample
+    times (or, with ``at_steps``, at the solver's step times, where no value is interpolated)."""
+    cfg = scene.config
+    solver_cfg = cfg["solver"]
+    history = history or scene.history
+    refine = solver_cfg["refine"]
+    stats = SolverStats()
+    rig = build(scene, refine)
+    drained = build(scene, refine, transient=False)
+    model = rig.model
+    n = model.dofs.n
+    # ---- preload: one drained equilibrium (Hertz's radius as the first guess of the contact zone)
+    pre = ContactStepSolver(drained.model, stats, rig.interfaces, lambda t: scene.preload_N, drained=True)
+    disc_c = rig.interfaces.spheres[0]
+    a0 = hertz_radius_mm(max(scene.preload_N, 1e-9), scene.geometry.indenter_radius_mm,
+                         scene.disc_params.get("E_MPa", 1.0), scene.disc_params["nu"])
+    pre.state.active[disc_c.name] |= disc_c.r < 0.8 * a0
+    x_pre = pre.solve(0.0, np.zeros(n), 0.0)[:n]
+    w_pre = pre.w
+    preload = {"F_N": scene.preload_N, "w_mm": w_pre,
+               "contact_radius_mm": _contact_radius(disc_c, pre.state.lam[disc_c.name])}
+    # ---- main load
+    base_force = scene.preload_N
+    step = ContactStepSolver(model, stats, rig.interfaces, lambda t: base_force + float(history(t)),
+                             state=pre.state.copy())
+    step.w, step._x_last = w_pre, x_pre.copy()
+    x0 = np.concatenate([x_pre, step.extra()])
+    disc_params = scene.disc_params
+    tc = _characteristic_time(disc_params, scene.geometry.disc_height_mm)
+    hist_bp = _StepHistory(history)
+    schedule = make_schedule([hist_bp], scene.t_end_s, tc, solver_cfg, FIRST_STEP_REL)
+    t_out = schedule.times if at_steps else ins.sample_times(scene.t_end_s, cfg["instruments"]["rate_Hz"])
+    slices = step.extra_slices()
+    probes = _probes(rig, step, slices, w_pre, history)
+    ftimes = field_subset(t_out, cfg["output"]["n_field_times"]) if field_output else None
+    res = integrate(model, schedule, INTEGRATORS[solver_cfg["time_integration"]], probes, t_out,
+                    x0=x0, field_times=ftimes, step_solver=step, stats=stats)
+    v = res.values
+    traces = pd.DataFrame({"t_s": res.t, "F_N": v["F_N"], "V_mm": v["V_mm"],
+                           **{f"{c}_kPa": v[f"{c}_kPa"] for c in CHANNEL_NAMES}})
+    contact = pd.DataFrame({"t_s": res.t, "F_applied_N": v["F_applied_N"],
+                            "F_contact_disc_N": v["F_contact_disc_N"],
+                            "F_contact_meniscus_N": v["F_contact_meniscus_N"],
+                            "F_reaction_bottom_N": v["F_reaction_bottom_N"],
+                            "meniscus_load_percent": v["meniscus_load_percent"],
+                            "contact_radius_mm": v["contact_radius_mm"],
+                            "contact_edge_mm": v["contact_edge_mm"]})
+    fields = None
+    if ftimes is not None:
+        from vlab.fields import FieldSeries
+
+        fields = FieldSeries.from_states(model, [(t, x[:n]) for t, x in res.fields])
+    return RigRun(traces, contact, stats, preload, fields)
+
+
+class _StepHistory:
+    """Adapts a ForceHistory to the breakpoint protocol of the step schedule."""
+
+    def __init__(self, h: loading.ForceHistory):
+        self.h = h
+
+    def breakpoints(self) -> list[float]:
+        return list(self.h.breakpoints)
+
+    def jumps(self) -> list[float]:
+        return []
+
+    def __call__(self, t: float, left: bool = False) -> float:
+        return float(self.h(t))
+
+
+def _contact_radius(contact, lam: np.ndarray) -> float:
+    """Contact radius of the pressure distribution around the axis: the radius a of the
+    Hertzian distribution p0 sqrt(1 - r^2/a^2) with the same force and second moment,
+    a = sqrt(5/2 int p r^2 dA / int p dA).  Unlike the outermost loaded node it varies
+    smoothly with the load."""
+    q = contact.quad
+    p = np.einsum("qa,qa->q", q.q_hat, lam[q.q_hat_pos])
+    f = float(np.sum(p * q.q_dA))
+    if f <= 0:
+        return 0.0
+    m2 = float(np.sum(p * q.q_X[:, 0] ** 2 * q.q_dA))
+    return float(np.sqrt(2.5 * m2 / f))
+
+
+def _contact_edge(r: np.ndarray, lam: np.ndarray) -> float:
+    """Radius of the outermost node carrying contact pressure (a mesh-resolution measure)."""
+    loaded = lam > 0
+    return float(r[loaded].max()) if loaded.any() else 0.0
+
+
+def _probes(rig: RigModel, step: ContactStepSolver, slices: dict, w_pre: float,
+            history: loading.ForceHistory) -> dict:
+    model = rig.model
+    nu = model.dofs.n_u
+    probes = {
+        "F_N": lambda x, t: float(history(t)),
+        "V_mm": lambda x, t: float(x[slices["w"]][0] - w_pre),
+    }
+    for name, (dofs, w) in rig.channels.items():
+        probes[f"{name}_kPa"] = (lambda d, ww: (lambda x, t: 1000.0 * float(ww @ x[d])))(dofs, w)
+
+    def force_on(name: str):
+        c = next((s for s in rig.interfaces.spheres if s.name == name), None)
+        if c is None:
+            return lambda x, t: 0.0
+        return lambda x, t: c.force_z_N(x[:nu].reshape(-1, 2), float(x[slices["w"]][0]), x[slices[name]])
+
+    f_disc, f_men = force_on("disc"), force_on("meniscus_top")
+    disc_c = rig.interfaces.spheres[0]
+    probes["F_applied_N"] = lambda x, t: step.indenter_force(t)
+    probes["F_contact_disc_N"] = f_disc
+    probes["F_contact_meniscus_N"] = f_men
+    probes["F_reaction_bottom_N"] = lambda x, t: float(np.sum(model.reaction(x[: model.dofs.n], t,
+                                                                              rig.bottom_uz)))
+    probes["meniscus_load_percent"] = lambda x, t: 100.0 * f_men(x, t) / max(step.indenter_force(t), 1e-300)
+    probes["contact_radius_mm"] = lambda x, t: _contact_radius(disc_c, x[slices[disc_c.name]])
+    probes["contact_edge_mm"] = lambda x, t: _contact_edge(disc_c.r, x[slices[disc_c.name]])
+    return probes
+
+
+def _summary(traces: pd.DataFrame) -> dict:
+    t = traces["t_s"].to_numpy()
+    out = {}
+    for name, ti in zip(("T1", "T2", "T3", "T4", "T5"), COMPARISON_TIMES_S):
+        if ti <= t[-1]:
+            out[name] = {"t_s": ti, **{c: float(np.interp(ti, t, traces[c]))
+                                       for c in traces.columns if c.endswith("_kPa")}}
+    out["V_end_mm"] = float(traces["V_mm"].iloc[-1])
+    out["t_end_s"] = float(t[-1])
+    return out
+
+
+def run(cfg: dict, source: str) -> RunOutput:
+    scene = scene_from_config(cfg, source)
+    rng = np.random.default_rng(cfg["seed"])
+    inst_cfg = cfg["instruments"]
+    gauges, lvdt = ins.default_instruments()
+    gauges = tuple(replace(g, r_mm=r) for g, r in zip(gauges, inst_cfg["channels_r_mm"]))
+    adc = ins.Adc(inst_cfg["adc_bits"], inst_cfg["adc_range_V"], inst_cfg["rate_Hz"])
+    runs, measured = [], []
+    for k in range(cfg["repeats"]):
+        hist = scene.history
+        if k > 0 and scene.arm is not None:
+            hist = scene.arm.scattered(rng, cfg["load"]["flow_cv"], cfg["load"]["mass_cv"]).history()
+        r = simulate(scene, hist, field_output=cfg["output"]["fields"] and k == 0)
+        runs.append(r)
+        measured.append(ins.acquire(r.traces, gauges, lvdt, adc, rng if inst_cfg["noise"] else None,
+                                    noise=inst_cfg["noise"]))
+    first = runs[0]
+    stats = first.stats
+    for r in runs[1:]:
+        for key in ("steps", "newton_iterations", "factorizations", "solves", "cutbacks"):
+            setattr(stats, key, getattr(stats, key) + getattr(r.stats, key))
+        for key in ("assembly_s", "factorization_s", "solve_s", "contact_s", "wall_s"):
+            setattr(stats, key, getattr(stats, key) + getattr(r.stats, key))
+        stats.notes += r.stats.notes
+    c = first.contact
+    info = {
+        "preload": first.preload,
+        "load": scene.history.describe(),
+        "summary": _summary(first.traces),
+        "n_dofs": stats.n_dofs,
+        "meniscus_load_percent": {"at_T2": float(np.interp(1.72, c["t_s"], c["meniscus_load_percent"])),
+                                  "at_end": float(c["meniscus_load_percent"].iloc[-1])},
+        "contact_radius_mm": {"preload": first.preload["contact_radius_mm"],
+                              "at_T2": float(np.interp(1.72, c["t_s"], c["contact_radius_mm"])),
+                              "at_end": float(c["contact_radius_mm"].iloc[-1])},
+        "force_balance_max_N": float(np.max(np.abs(c["F_applied_N"] - c["F_reaction_bottom_N"]))),
+        "repeats": cfg["repeats"],
+    }
+    tables = {"measured": measured[0], "contact": c}
+    if cfg["repeats"] > 1:
+        tables["traces_repeats"] = pd.concat([r.traces.assign(repeat=i + 1) for i, r in enumerate(runs)],
+                                             ignore_index=True)
+        tables["measured_repeats"] = pd.concat([m.assign(repeat=i + 1) for i, m in enumerate(measured)],
+                                               ignore_index=True)
+    return RunOutput(first.traces, stats, info, tables, first.fields)
