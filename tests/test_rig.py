@@ -132,8 +132,8 @@ def _final_state(sc):
     captured = {}
     orig = ContactStepSolver.solve
 
-    def spy(self, c, b, t, undrained=False):
-        out = orig(self, c, b, t, undrained)
+    def spy(self, c, b, t, dt=None, undrained=False):
+        out = orig(self, c, b, t, dt, undrained)
         captured["x"], captured["w"] = out[: self.model.dofs.n].copy(), self.w
         return out
 

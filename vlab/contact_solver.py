@@ -41,7 +41,7 @@ import scipy.sparse as sp
 
 from vlab.contact import ContactState, InterfaceSet, SphereContact
 from vlab.model import BiphasicModel
-from vlab.solver import FactorCache, LinearSystem, SolverError, SolverStats, StepFailure, step_key
+from vlab.solver import FactorCache, LinearSystem, SolverError, SolverStats, StepFailure
 
 MAX_ITERATIONS = 60
 GAP_TOL_MM = 1e-9  # mean gap over a node's hat, for a closed contact
@@ -82,12 +82,10 @@ class ContactStepSolver:
             self.free, self.fixed = model.u_free, model.u_fixed
             K = model.K
             self._a0 = K[self.free][:, self.free].tocsc()
-            self._a1 = sp.csc_array(self._a0.shape)
             self._a0_fc = K[self.free][:, self.fixed].tocsr()
         else:
             self._linear = LinearSystem(model, stats)
             self.free, self.fixed = self._linear.free, self._linear.fixed
-            self._a0, self._a1 = self._linear.a0_ff, self._linear.a1_ff
         self.n_y = self.free.size + 1  # free dofs and w
         self.pos = np.full(n + 1, -1, dtype=int)  # global dof (or n for w) -> unknown index
         self.pos[self.free] = np.arange(self.free.size)
@@ -165,17 +163,18 @@ class ContactStepSolver:
         return sp.vstack([self._row(cid) for cid in ids], format="csr")
 
     # ------------------------------------------------------------------ linear algebra
-    def _matrix(self, c: float, C: sp.csr_array) -> sp.csc_array:
-        a = self._a0 if self.drained else (self._a0 + c * self._a1)
+    def _matrix(self, c: float, dt: float | None, C: sp.csr_array) -> sp.csc_array:
+        a = self._a0 if self.drained else self._linear.matrix(c, dt)
         a_ext = sp.block_array([[a, None], [None, sp.csr_array((1, 1))]], format="csr")
         if C.shape[0] == 0:
             return a_ext.tocsc()
         return sp.block_array([[a_ext, -C.T], [-C, None]], format="csc")
 
-    def _solve_set(self, c: float, fluid: bool, ids: list[ConstraintId], y_rhs: np.ndarray,
-                   d: dict[ConstraintId, float]) -> tuple[np.ndarray, dict[ConstraintId, float]]:
+    def _solve_set(self, c: float, dt: float | None, fluid: bool, ids: list[ConstraintId],
+                   y_rhs: np.ndarray, d: dict[ConstraintId, float]
+                   ) -> tuple[np.ndarray, dict[ConstraintId, float]]:
         """Solve the saddle system for the constraint set ``ids`` with offsets d (C y = d)."""
-        bkey = (step_key(-1.0 if self.drained else c), fluid)
+        bkey = (("drained",) if self.drained else self._linear.key(c, dt), fluid)
         base = self._bases.get(bkey)
         in_s = set(ids)
         if base is not None:
@@ -193,7 +192,7 @@ class ContactStepSolver:
         def build():
             nonlocal C0
             C0 = self._stack(base.ids)
-            return self._matrix(c, C0)
+            return self._matrix(c, dt, C0)
 
         r = np.concatenate([y_rhs, [-d.get(cid, 0.0) if cid in in_s else 0.0 for cid in base.ids]])
         if not removed and not added:
@@ -222,7 +221,7 @@ class ContactStepSolver:
                 except (np.linalg.LinAlgError, ValueError):
                     # the bordered system is degenerate: factorise this set directly
                     del self._bases[bkey]
-                    return self._solve_set(c, fluid, ids, y_rhs, d)
+                    return self._solve_set(c, dt, fluid, ids, y_rhs, d)
                 base.bordered[bk] = (B, W, lu)
             B, W, lu = base.bordered[bk]
             z_r = self.cache.solve(factor_key, build, r)
@@ -235,7 +234,8 @@ class ContactStepSolver:
         return z[: self.n_y], mult
 
     # ------------------------------------------------------------------ the step
-    def solve(self, c: float, b_full: np.ndarray, t: float, undrained: bool = False) -> np.ndarray:
+    def solve(self, c: float, b_full: np.ndarray, t: float, dt: float | None = None,
+              undrained: bool = False) -> np.ndarray:
         """Solve the step ending at t; returns [model state, w, contact pressures]."""
         if undrained:
             raise SolverError("a load jump on a contact problem is not supported; use a ramp "
@@ -248,7 +248,7 @@ class ContactStepSolver:
         if self.drained:
             rhs0 = b_full[self.free] - (self._a0_fc @ xc if xc.any() else 0.0)
         else:
-            rhs0 = self._linear.rhs(c, b_full, xc)
+            rhs0 = self._linear.rhs(c, b_full, xc, dt)
         rhs0 = np.concatenate([rhs0, [self.indenter_force(t)]])
         fluid = not self.drained
         state = self.state.copy()
@@ -274,7 +274,7 @@ class ContactStepSolver:
                 d.update({("c", cobj.name, int(i)): float(v) for i, v in zip(act, dv)})
             self.stats.contact_s += time.perf_counter() - t_start
             try:
-                y, mult = self._solve_set(c, fluid, ids, rhs0 + corr, d)
+                y, mult = self._solve_set(c, dt, fluid, ids, rhs0 + corr, d)
             except SolverError as exc:
                 raise StepFailure(f"at t = {t:.6g} s: {exc}") from None
             t_start = time.perf_counter()

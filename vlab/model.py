@@ -29,6 +29,7 @@ from vlab.assembly import (
 from vlab.materials import Biphasic
 from vlab.mesh import Mesh
 from vlab.timestepping import PiecewiseLinear
+from vlab.viscoelastic import ViscoelasticHistory
 
 # Pressure stabilisation (after Rodrigo, Gaspar, Hu & Zikatanov 2016, CMAME 298): the mass
 # balance gains  -div(beta grad dp/dt),  beta = alpha h h^T / H_A  per element (h h^T the
@@ -88,9 +89,24 @@ class BiphasicModel:
         cp = self.dofs.cell_p(mesh.cells) - self.dofs.n_u
         nu, npr = self.dofs.n_u, self.dofs.n_p
         self.K = assemble(stiffness_local(self.basis, d), cu, cu, (nu, nu))
+        branches = []
+        for ir, mat in enumerate(regions):
+            cells = np.nonzero(mesh.cell_region == ir)[0]
+            for d_i, tau in mat.solid.branches():
+                local = stiffness_local(self.basis, np.broadcast_to(d_i, (mesh.n_cells, 4, 4)))
+                keep = np.zeros(mesh.n_cells)
+                keep[cells] = 1.0
+                branches.append((assemble(local * keep[:, None, None], cu, cu, (nu, nu)), tau))
+        self.viscoelastic = ViscoelasticHistory(branches, nu) if branches and transient else None
         if transient:
             self.Q = assemble(coupling_local(self.basis), cu, cp, (nu, npr))
             self.H = assemble(conductivity_local(self.basis, kt), cp, cp, (npr, npr))
+            laws = [m.permeability for m in regions]
+            self.nonlinear_permeability = any(law.strain_dependent for law in laws)
+            if self.nonlinear_permeability:
+                self._laws = laws
+                self._div_b = self.basis.divergence_operator()  # (e, g, 18)
+                self._cu, self._cp = cu, cp
             h_a = 0.5 * (d[:, 0, 0] + d[:, 1, 1])
             beta = stabilization * element_metric(mesh) / h_a[:, None, None]
             self.S = assemble(conductivity_local(self.basis, beta), cp, cp, (npr, npr))
@@ -98,6 +114,7 @@ class BiphasicModel:
             self.Q = sp.csr_array((nu, npr))
             self.H = sp.csr_array((npr, npr))
             self.S = sp.csr_array((npr, npr))
+            self.nonlinear_permeability = False
         self._constrained()
         self._reaction_rows: dict[tuple[int, int], sp.csr_array] = {}
         self.assembly_s = time.perf_counter() - t0
@@ -145,13 +162,55 @@ class BiphasicModel:
         a1 = sp.block_array([[sp.csr_array(self.K.shape), None], [None, -self.H]], format="csr")
         return a0, a1
 
+    def conductivity(self, x: np.ndarray) -> tuple[sp.csr_array, sp.csr_array]:
+        """H(x) with the strain-dependent permeability k(e) at the Gauss points, and its
+        consistent tangent T = d(H(x) p)/du (n_p x n_u) for Newton's method."""
+        b = self.basis
+        e_g = np.einsum("egk,ek->eg", self._div_b, x[self._cu])
+        k = np.empty_like(e_g)
+        dk = np.empty_like(e_g)
+        for ir, law in enumerate(self._laws):
+            sel = self.mesh.cell_region == ir
+            k[sel], dk[sel] = law.k(e_g[sel])
+        h_local = np.einsum("egia,egja,eg->eij", b.dMdx, b.dMdx, k * b.dV, optimize=True)
+        grad_p = np.einsum("egka,ek->ega", b.dMdx, x[self.dofs.n_u + self._cp])
+        t_local = np.einsum("egia,ega,egk,eg->eik", b.dMdx, grad_p, self._div_b, dk * b.dV,
+                            optimize=True)
+        npr, nu = self.dofs.n_p, self.dofs.n_u
+        return (assemble(h_local, self._cp, self._cp, (npr, npr)),
+                assemble(t_local, self._cp, self._cu, (npr, nu)))
+
+    def step_terms(self) -> list[tuple[sp.csr_array, object]]:
+        """The step matrix as sum coef(c, dt) M: A0, c A1 and, per viscous branch, g_i(dt) K_i.
+
+        c is the mass balance's step coefficient (dt for backward Euler, 0 for an
+        instantaneous jump), dt the step length seen by the solid's history.
+        """
+        a0, a1 = self.saddle_blocks()
+        terms: list[tuple[sp.csr_array, object]] = [(a0, lambda c, dt: 1.0), (a1, lambda c, dt: c)]
+        if self.viscoelastic is not None:
+            npr = self.dofs.n_p
+            for i, K in enumerate(self.viscoelastic.K):
+                block = sp.block_array([[K, None], [None, sp.csr_array((npr, npr))]], format="csr")
+                terms.append((block, lambda c, dt, i=i: float(self.viscoelastic.coefficients(dt)[1][i])))
+        return terms
+
     # ------------------------------------------------------------------ derived quantities
     def reaction(self, x: np.ndarray, t: float, dofs: np.ndarray) -> np.ndarray:
-        """Constraint reactions at u-dofs: K u - Q p - f (the force the support exerts)."""
+        """Constraint reactions at u-dofs: K u + sum K_i v_i - Q p - f (the force the support
+        exerts).  ``x`` is a state as the integrator records it; a viscoelastic model's branch
+        displacements v_i are its last entries."""
         key = (id(dofs), len(dofs))
         if key not in self._reaction_rows:
-            self._reaction_rows[key] = sp.hstack([self.K[dofs], -self.Q[dofs]], format="csr")
-        return self._reaction_rows[key] @ x - self.force(t)[dofs]
+            rows = [sp.hstack([self.K[dofs], -self.Q[dofs]], format="csr")]
+            if self.viscoelastic is not None:
+                rows.append(sp.hstack([K[dofs] for K in self.viscoelastic.K], format="csr"))
+            self._reaction_rows[key] = rows
+        rows = self._reaction_rows[key]
+        r = rows[0] @ x[: self.dofs.n] - self.force(t)[dofs]
+        if self.viscoelastic is not None and x.size >= self.dofs.n + self.viscoelastic.size:
+            r += rows[1] @ x[-self.viscoelastic.size:]  # (a drained state has relaxed branches)
+        return r
 
     def solid_volume_change(self, x: np.ndarray) -> float:
         """int div u dV (mm^3), exact for the discrete field through the partition of unity."""

@@ -103,7 +103,8 @@ def write_json(path: Path, data: Any) -> None:
 
 
 def write_csv(path: Path, df: pd.DataFrame) -> None:
-    """CSV with full float precision; refuses NaN or infinite values."""
+    """CSV with 10 significant digits (beyond any solver or instrument accuracy); refuses NaN
+    or infinite values."""
     num = df.select_dtypes(include=[np.number])
     if num.size and not np.all(np.isfinite(num.to_numpy(dtype=float))):
         bad = [c for c in num.columns if not np.all(np.isfinite(num[c].to_numpy(dtype=float)))]

@@ -122,36 +122,51 @@ class FactorCache:
 
 
 class LinearSystem:
-    """A(c) on the free dofs with a cache of sparse LU factorisations."""
+    """A(c, dt) on the free dofs with a cache of sparse LU factorisations.
+
+    A(c, dt) = sum coef_k(c, dt) M_k over the model's step terms; for an elastic solid the
+    matrix depends on c only, for a viscoelastic one also on the step length dt.
+    """
 
     def __init__(self, model: BiphasicModel, stats: SolverStats, free: np.ndarray | None = None):
         self.model = model
         self.stats = stats
-        a0, a1 = model.saddle_blocks()
         self.free = model.free if free is None else free
         fixed = np.setdiff1d(np.arange(model.dofs.n), self.free)
         self.fixed = fixed
-        self.a0_ff = a0[self.free][:, self.free].tocsc()
-        self.a1_ff = a1[self.free][:, self.free].tocsc()
-        self.a0_fc = a0[self.free][:, fixed].tocsr()
-        self.a1_fc = a1[self.free][:, fixed].tocsr()
+        self.terms = []
+        for mat, coef in model.step_terms():
+            rows = mat[self.free]
+            self.terms.append((rows[:, self.free].tocsc(), rows[:, fixed].tocsr(), coef))
+        self.a0_ff, self.a1_ff = self.terms[0][0], self.terms[1][0]
+        self.uses_dt = model.viscoelastic is not None
         self.cache = FactorCache(stats)
 
-    def matrix(self, c: float) -> sp.csc_array:
-        """A(c) = A0 + c A1 on the free dofs."""
-        return (self.a0_ff + c * self.a1_ff).tocsc() if c else self.a0_ff.copy()
+    def key(self, c: float, dt: float | None) -> tuple:
+        return (step_key(c), step_key(dt or 0.0) if self.uses_dt else None)
 
-    def solve(self, c: float, b: np.ndarray) -> np.ndarray:
-        """Solve A(c) x = b (b may have several columns)."""
-        return self.cache.solve(step_key(c), lambda: self.matrix(c), b)
+    def matrix(self, c: float, dt: float | None = None) -> sp.csc_array:
+        """A(c, dt) on the free dofs."""
+        m = self.terms[0][0].copy()
+        for ff, _, coef in self.terms[1:]:
+            k = coef(c, dt)
+            if k:
+                m = m + k * ff
+        return m.tocsc()
 
-    def rhs(self, c: float, b_full: np.ndarray, x_fixed: np.ndarray) -> np.ndarray:
-        """Free-dof right-hand side b_f - A_fc(c) x_c."""
+    def solve(self, c: float, b: np.ndarray, dt: float | None = None) -> np.ndarray:
+        """Solve A(c, dt) x = b (b may have several columns)."""
+        return self.cache.solve(self.key(c, dt), lambda: self.matrix(c, dt), b)
+
+    def rhs(self, c: float, b_full: np.ndarray, x_fixed: np.ndarray, dt: float | None = None) -> np.ndarray:
+        """Free-dof right-hand side b_f - A_fc(c, dt) x_c."""
         r = b_full[self.free]
         if x_fixed.any():
-            r = r - self.a0_fc @ x_fixed
-            if c:
-                r -= c * (self.a1_fc @ x_fixed)
+            r = r.copy()
+            for _, fc, coef in self.terms:
+                k = coef(c, dt)
+                if k:
+                    r -= k * (fc @ x_fixed)
         return r
 
 
@@ -174,14 +189,81 @@ class StepSolver:
             self._undrained = LinearSystem(m, self.stats, free=free)
         return self._undrained
 
-    def solve(self, c: float, b_full: np.ndarray, t: float, undrained: bool = False) -> np.ndarray:
+    def solve(self, c: float, b_full: np.ndarray, t: float, dt: float | None = None,
+              undrained: bool = False) -> np.ndarray:
         m = self.model
         system = self.undrained_system() if undrained else self.system
         x = m.dirichlet_values(t)
         xc = x[system.fixed]
-        x[system.free] = system.solve(c, system.rhs(c, b_full, xc))
+        x[system.free] = system.solve(c, system.rhs(c, b_full, xc, dt), dt)
         if not np.all(np.isfinite(x)):
             raise SolverError(f"non-finite solution at t = {t:g} s")
+        return x
+
+
+NEWTON_MAXITER = 25
+NEWTON_TOL = 1e-10  # residual, relative to the right-hand side
+
+
+class NewtonStepSolver(StepSolver):
+    """Steps of a model whose permeability depends on the strain: Newton's method with the
+    consistent tangent (quadratic convergence), one factorisation per iteration."""
+
+    def __init__(self, model: BiphasicModel, stats: SolverStats):
+        super().__init__(model, stats)
+        self._terms = model.step_terms()
+        self._x_last: np.ndarray | None = None
+        self.residuals: list[list[float]] = []  # per step: the relative residual of each iteration
+
+    def solve(self, c: float, b_full: np.ndarray, t: float, dt: float | None = None,
+              undrained: bool = False) -> np.ndarray:
+        if undrained or c == 0.0:
+            x = super().solve(c, b_full, t, dt, undrained)
+            self._x_last = x
+            return x
+        m = self.model
+        nu = m.dofs.n_u
+        free = self.system.free
+        x = m.dirichlet_values(t)
+        if self._x_last is not None:
+            x[free] = self._x_last[free]
+        a_lin = None
+        for mat, coef in self._terms:
+            k = coef(c, dt)
+            if k:
+                a_lin = k * mat if a_lin is None else a_lin + k * mat
+        # the linear terms hold -c H(k0); replace it by -c H(k(x)) below
+        a_lin = a_lin + c * sp.block_array([[sp.csr_array((nu, nu)), None], [None, m.H]], format="csr")
+        scale = max(np.linalg.norm(b_full[free]), 1e-300)
+        history = []
+        for _ in range(NEWTON_MAXITER):
+            h, tangent = m.conductivity(x)
+            jac_p = sp.block_array([[sp.csr_array((nu, nu)), None], [tangent, h]], format="csr")
+            a = a_lin - c * sp.block_array([[sp.csr_array((nu, nu)), None], [None, h]], format="csr")
+            r = (a @ x - b_full)[free]
+            history.append(float(np.linalg.norm(r) / scale))
+            if history[-1] <= NEWTON_TOL:
+                break
+            jac = (a_lin - c * jac_p)[free][:, free].tocsc()
+            t0 = time.perf_counter()
+            try:
+                lu = spla.splu(jac, **LU_FALLBACK)
+            except RuntimeError as exc:
+                raise StepFailure(f"singular Newton matrix at t = {t:.6g} s: {exc}") from None
+            self.stats.factorization_s += time.perf_counter() - t0
+            self.stats.factorizations += 1
+            t0 = time.perf_counter()
+            x[free] -= lu.solve(r)
+            self.stats.solve_s += time.perf_counter() - t0
+            self.stats.solves += 1
+            self.stats.newton_iterations += 1
+        else:
+            raise StepFailure(f"Newton did not converge in {NEWTON_MAXITER} iterations at t = {t:.6g} s "
+                              f"(residual {history[-1]:.1e})")
+        if not np.all(np.isfinite(x)):
+            raise StepFailure(f"non-finite solution at t = {t:.6g} s")
+        self.residuals.append(history)
+        self._x_last = x.copy()
         return x
 
 
@@ -213,11 +295,17 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
     wall0 = time.perf_counter()
     stats = stats or SolverStats()
     stats.assembly_s += model.assembly_s
-    solver = step_solver or StepSolver(model, stats)
+    if step_solver is None:
+        step_solver = (NewtonStepSolver if model.nonlinear_permeability else StepSolver)(model, stats)
+    solver = step_solver
     Qt = model.Q.T.tocsr()
     history_op = sp.hstack([Qt, model.S], format="csr")  # g = Q^T h_u + S h_p
-    n = model.dofs.n
+    n, nu = model.dofs.n, model.dofs.n_u
+    ve = model.viscoelastic
+    n_ve = ve.size if ve is not None else 0
     x = np.zeros(n) if x0 is None else np.asarray(x0, float).copy()
+    if n_ve:
+        x = np.concatenate([x, np.zeros(n_ve)])  # branches relaxed at the start
     t_out = np.asarray(t_out, float)
     field_set = set(np.round(np.asarray(field_times if field_times is not None else []), 12))
     names = list(probes)
@@ -250,8 +338,15 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
         hsum = np.zeros(n)
         for j in range(1, a.size):
             hsum += (a[j] / a[0]) * hist[-j][1][:n]
+        b = _rhs(model, tb, history_op @ hsum)
+        x_n = hist[-1][1]
+        if n_ve:
+            b[:nu] += ve.force(tb - ta, x_n[:nu], x_n[-n_ve:])
         try:
-            return solver.solve(1.0 / a[0], _rhs(model, tb, history_op @ hsum), tb)
+            sol = solver.solve(1.0 / a[0], b, tb, tb - ta)
+            if n_ve:
+                sol = np.concatenate([sol, ve.update(tb - ta, x_n[:nu], sol[:nu], x_n[-n_ve:])])
+            return sol
         except StepFailure as exc:
             if depth >= MAX_CUTBACKS:
                 raise SolverError(f"step {ta:.6g} -> {tb:.6g} s failed after {depth} cut-backs: "
@@ -289,10 +384,18 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
 def _instantaneous(solver: StepSolver, model: BiphasicModel, Qt: sp.csr_array,
                    x_before: np.ndarray, t: float) -> np.ndarray:
     """Undrained response to a load jump: Q^T (u+ - u-) + S (p+ - p-) = 0 everywhere, drained
-    edges included (the c -> 0 limit of a step, with no fluid crossing any boundary)."""
+    edges included (the c -> 0 limit of a step, with no fluid crossing any boundary); a
+    viscoelastic solid responds with its instantaneous modulus."""
     nu, n = model.dofs.n_u, model.dofs.n
     g = -(Qt @ x_before[:nu]) - model.S @ x_before[nu:n]
-    return solver.solve(0.0, _rhs(model, t, g), t, undrained=True)
+    b = _rhs(model, t, g)
+    ve = model.viscoelastic
+    if ve is None:
+        return solver.solve(0.0, b, t, None, undrained=True)
+    v = x_before[-ve.size:]
+    b[:nu] += ve.force(None, x_before[:nu], v)
+    sol = solver.solve(0.0, b, t, None, undrained=True)
+    return np.concatenate([sol, ve.update(None, x_before[:nu], sol[:nu], v)])
 
 
 def _interpolate(hist: list[tuple[float, np.ndarray]], t: float) -> np.ndarray:

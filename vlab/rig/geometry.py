@@ -33,6 +33,7 @@ N_RIM = 6  # r 20-26: 1 mm
 N_THICKNESS = 8
 THICKNESS_GRADING = BoundaryLayer(first=0.03, growth=1.3, at="end")  # 0.3 mm under the indenter
 N_MENISCUS_HEIGHT = 4
+N_LAYER = 3  # elements through each surface layer of a layered disc
 
 
 class GeometryError(ValueError):
@@ -59,11 +60,17 @@ class Meniscus:
 
 @dataclass(frozen=True)
 class RigGeometry:
+    """The rig's shapes.  ``top_layer_mm`` / ``bottom_layer_mm`` split the disc into surface
+    layers and a core (regions disc_top_layer, disc, disc_bottom_layer): the documents
+    suspect less permeable surfaces from the casting process (001 §5.1, 000 §4.5)."""
+
     disc_radius_mm: float = 26.0
     disc_height_mm: float = 10.0
     indenter_radius_mm: float = 30.0
     indenter_center_z_mm: float = 40.0
     meniscus: Meniscus | None = None
+    top_layer_mm: float = 0.0
+    bottom_layer_mm: float = 0.0
 
     def sphere_z(self, r: float | np.ndarray) -> np.ndarray:
         """Height of the indenter's lower surface at radius r (undeformed)."""
@@ -93,6 +100,13 @@ class RigGeometry:
             raise GeometryError("geometry.indenter_center_z_mm",
                                 f"the indenter does not touch the disc (gap {tip - h:g} mm); allowed: "
                                 f"indenter_center_z_mm = disc_height_mm + indenter_radius_mm = {h + rs:g}")
+        for key, v in (("disc.top_layer_mm", self.top_layer_mm),
+                       ("disc.bottom_layer_mm", self.bottom_layer_mm)):
+            if v < 0:
+                raise GeometryError(key, f"{v!r} is outside the allowed range [0, disc_height_mm)")
+        if self.top_layer_mm + self.bottom_layer_mm >= h - GEOMETRY_TOL_MM:
+            raise GeometryError("disc.top_layer_mm", f"the surface layers ({self.top_layer_mm:g} + "
+                                f"{self.bottom_layer_mm:g} mm) leave no core in a {h:g} mm disc")
         m = self.meniscus
         if m is None:
             return
@@ -145,8 +159,11 @@ def rig_mesh(geo: RigGeometry, refine: int = 0) -> Mesh:
         else:
             names["top"] = {0: "disc_top_inner", 1: "disc_top_inner", 2: "disc_top_meniscus",
                             3: "disc_top_outer"}[i]
-        blocks.append(Block(((a, 0.0), (b, 0.0), (b, h), (a, h)), n, N_THICKNESS, 1.0,
-                            THICKNESS_GRADING, names=names, body="disc", region="disc"))
+        for z0, z1, ny, grading, region, on_bottom, on_top in _thickness_blocks(geo):
+            nm = {k: v for k, v in names.items()
+                  if (k == "bottom" and on_bottom) or (k == "top" and on_top) or k in ("left", "right")}
+            blocks.append(Block(((a, z0), (b, z0), (b, z1), (a, z1)), n, ny, 1.0, grading,
+                                names=nm, body="disc", region=region))
     if m is not None:
         zi = float(geo.sphere_z(m.r_inner_mm))
         zo = float(geo.sphere_z(m.r_outer_mm))
@@ -157,6 +174,23 @@ def rig_mesh(geo: RigGeometry, refine: int = 0) -> Mesh:
                                    "top": "meniscus_top", "left": "meniscus_inner"},
                             body="meniscus", region="meniscus"))
     return build_mesh([b.refined(refine) for b in blocks])
+
+
+def _thickness_blocks(geo: RigGeometry) -> list[tuple]:
+    """(z0, z1, elements, grading, region, is_bottom, is_top) of the disc's z-layers."""
+    h, t, b = geo.disc_height_mm, geo.top_layer_mm, geo.bottom_layer_mm
+    if t <= 0 and b <= 0:
+        return [(0.0, h, N_THICKNESS, THICKNESS_GRADING, "disc", True, True)]
+    out = []
+    core_lo, core_hi = b, h - t
+    if b > 0:
+        out.append((0.0, b, N_LAYER, 1.0, "disc_bottom_layer", True, False))
+    out.append((core_lo, core_hi, N_THICKNESS, 1.0 if t > 0 else THICKNESS_GRADING, "disc",
+                b <= 0, t <= 0))
+    if t > 0:
+        out.append((core_hi, h, N_LAYER, BoundaryLayer(first=min(0.3, 0.5 * t) / t, growth=1.3, at="end"),
+                    "disc_top_layer", False, True))
+    return out
 
 
 def channel_weights(mesh: Mesh, bottom: str, r_center_mm: float, diameter_mm: float,

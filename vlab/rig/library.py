@@ -11,7 +11,7 @@ import tomllib
 from functools import cache
 from pathlib import Path
 
-from vlab.materials import Biphasic
+from vlab.materials import Biphasic, from_parameters
 
 LIBRARY = Path(__file__).with_name("materials.toml")
 
@@ -42,8 +42,5 @@ def material_parameters(name: str, overrides: dict | None = None) -> dict:
 
 
 def make_material(params: dict) -> Biphasic:
-    """A biphasic material from library-style parameters."""
-    solid = params.get("solid", "elastic")
-    if solid == "elastic":
-        return Biphasic.isotropic(params["E_MPa"], params["nu"], params["k_mm4_Ns"])
-    raise ValueError(f"solid law {solid!r} is not available")
+    """A biphasic material from library-style parameters (see vlab.materials.from_parameters)."""
+    return from_parameters(params)

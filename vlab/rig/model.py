@@ -40,7 +40,9 @@ class RigModel:
 
 def build_rig_model(geo: RigGeometry, disc: Biphasic, meniscus: Biphasic | None,
                     channels_r_mm: dict[str, float], channel_diameter_mm: float,
-                    refine: int = 0, transient: bool = True) -> RigModel:
+                    refine: int = 0, transient: bool = True,
+                    layers: dict[str, Biphasic] | None = None) -> RigModel:
+    """The rig's model; ``layers`` gives the materials of the disc's surface layers."""
     mesh = rig_mesh(geo, refine)
     from vlab.assembly import DofMap
 
@@ -52,7 +54,7 @@ def build_rig_model(geo: RigGeometry, disc: Biphasic, meniscus: Biphasic | None,
     drained = ["disc_outer"] + (["disc_top_outer", "meniscus_inner", "meniscus_outer"] if has_m else [])
     for name in drained:
         bcs.drained_p.append(dofs.p(mesh.boundary_nodes(name)))
-    materials = {"disc": disc}
+    materials = {"disc": disc, **(layers or {})}
     if has_m:
         materials["meniscus"] = meniscus
     model = BiphasicModel(mesh, materials, bcs, transient=transient)

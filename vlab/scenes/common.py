@@ -8,16 +8,47 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from vlab.config import Field
+from vlab.config import ConfigError, Field
+from vlab.materials import PERMEABILITIES, SOLIDS, Biphasic, ParameterError, from_parameters
 from vlab.solver import SolverStats
 from vlab.timestepping import INTEGRATORS, PiecewiseLinear, Schedule, build_schedule
 
+_POS = {"lo": 0.0, "lo_open": True, "nullable": True}
 MATERIAL_SCHEMA = {
-    "E_MPa": Field("float", lo=0.0, lo_open=True, doc="drained Young's modulus of the solid matrix"),
-    "nu": Field("float", lo=-1.0, hi=0.5, lo_open=True, hi_open=True,
-                doc="drained Poisson ratio of the solid matrix"),
-    "k_mm4_Ns": Field("float", lo=0.0, lo_open=True, doc="Darcy permeability"),
+    "solid": Field("str", "elastic", choices=SOLIDS, doc="solid matrix law"),
+    "E_MPa": Field("float", None, doc="drained Young's modulus (elastic solid)", **_POS),
+    "nu": Field("float", None, lo=-1.0, hi=0.5, lo_open=True, hi_open=True, nullable=True,
+                doc="drained Poisson ratio (elastic and viscoelastic solids)"),
+    "E0_MPa": Field("float", None, doc="maxwell: equilibrium modulus", **_POS),
+    "E1_MPa": Field("float", None, doc="maxwell: branch modulus", **_POS),
+    "tau1_s": Field("float", None, doc="maxwell: relaxation time eta1/E1", **_POS),
+    "E_inf_MPa": Field("float", None, doc="prony: equilibrium modulus", **_POS),
+    "branch_E_MPa": Field("floats", None, lo=0.0, lo_open=True, nullable=True, doc="prony: branch moduli"),
+    "branch_tau_s": Field("floats", None, lo=0.0, lo_open=True, nullable=True,
+                          doc="prony: branch relaxation times"),
+    "E_L_MPa": Field("float", None, doc="transversely isotropic: modulus along the fibres", **_POS),
+    "E_T_MPa": Field("float", None, doc="transversely isotropic: modulus across the fibres", **_POS),
+    "nu_L": Field("float", None, nullable=True, doc="transverse / longitudinal strain, fibre load"),
+    "nu_T": Field("float", None, lo=-1.0, hi=1.0, lo_open=True, hi_open=True, nullable=True),
+    "G_L_MPa": Field("float", None, doc="longitudinal shear modulus (fibres in the r-z plane)", **_POS),
+    "fibre_axis": Field("str", "theta", choices=("r", "z", "theta")),
+    "permeability": Field("str", "constant", choices=PERMEABILITIES, doc="Darcy permeability law"),
+    "k_mm4_Ns": Field("float", lo=0.0, lo_open=True, doc="Darcy permeability (reference value k0)"),
+    "M": Field("float", None, lo=0.0, nullable=True, doc="exponential / Holmes-Mow: strain coefficient"),
+    "kappa": Field("float", None, lo=0.0, nullable=True, doc="Holmes-Mow exponent"),
+    "solid_fraction": Field("float", None, lo=0.0, hi=1.0, lo_open=True, hi_open=True, nullable=True,
+                            doc="Holmes-Mow: solid volume fraction"),
+    "porosity": Field("float", None, lo=0.0, hi=1.0, lo_open=True, hi_open=True, nullable=True,
+                      doc="porosity law (000 eq. 2.23): fluid volume fraction n_f0"),
 }
+
+
+def material_from_config(params: dict, source: str, section: str = "material") -> Biphasic:
+    """The scene's material, with law-level errors reported as ConfigError on the key."""
+    try:
+        return from_parameters(params)
+    except ParameterError as exc:
+        raise ConfigError(source, f"{section}.{exc.key}", str(exc)) from None
 
 SOLVER_SCHEMA = {
     "refine": Field("int", 0, lo=0, hi=6, doc="mesh refinement level (element count x 2^refine)"),

@@ -61,7 +61,13 @@ SCHEMA = {
         "indenter_radius_mm": Field("float", 30.0, lo=0.0, lo_open=True),
         "indenter_center_z_mm": Field("float", 40.0),
     },
-    "disc": dict(_MATERIAL),
+    "disc": {**_MATERIAL,
+             "top_layer_mm": Field("float", 0.0, lo=0.0, doc="surface layer under the indenter"),
+             "bottom_layer_mm": Field("float", 0.0, lo=0.0, doc="surface layer on the foundation"),
+             "layer_E_factor": Field("float", 1.0, lo=0.0, lo_open=True,
+                                     doc="surface layers' moduli / the core's"),
+             "layer_k_factor": Field("float", 1.0, lo=0.0, lo_open=True,
+                                     doc="surface layers' permeability / the core's")},
     "meniscus": {
         "present": Field("bool", False),
         **_MATERIAL,
@@ -139,7 +145,8 @@ def scene_from_config(cfg: dict, source: str) -> RigScene:
     geo = RigGeometry(g["disc_radius_mm"], g["disc_height_mm"], g["indenter_radius_mm"],
                       g["indenter_center_z_mm"],
                       Meniscus(men["r_inner_mm"], men["r_outer_mm"], men["inner_height_mm"],
-                               men["outer_height_mm"]) if men["present"] else None)
+                               men["outer_height_mm"]) if men["present"] else None,
+                      cfg["disc"]["top_layer_mm"], cfg["disc"]["bottom_layer_mm"])
     try:
         geo.validate()
     except GeometryError as exc:
@@ -195,16 +202,37 @@ def scene_from_config(cfg: dict, source: str) -> RigScene:
 
 
 def _characteristic_time(params: dict, height_mm: float) -> float:
+    """The disc's H^2 / (H_A k), or its longest relaxation time if that is longer."""
     mat = make_material(params)
-    return height_mm**2 / mat.consolidation_coefficient_mm2_s
+    return max([height_mm**2 / mat.consolidation_coefficient_mm2_s]
+               + [tau for _, tau in mat.solid.branches()])
+
+
+MODULUS_KEYS = ("E_MPa", "E0_MPa", "E1_MPa", "E_inf_MPa", "branch_E_MPa", "E_L_MPa", "E_T_MPa", "G_L_MPa")
+
+
+def layer_parameters(core: dict, e_factor: float, k_factor: float) -> dict:
+    """A surface layer's parameters: the core's with every modulus and k scaled."""
+    out = dict(core)
+    for key in MODULUS_KEYS:
+        v = out.get(key)
+        if v is not None:
+            out[key] = [x * e_factor for x in v] if isinstance(v, list) else v * e_factor
+    out["k_mm4_Ns"] = out["k_mm4_Ns"] * k_factor
+    return out
 
 
 def build(scene: RigScene, refine: int, transient: bool = True) -> RigModel:
     inst = scene.config["instruments"]
+    dcfg = scene.config["disc"]
     chans = dict(zip(CHANNEL_NAMES, inst["channels_r_mm"]))
+    layer = make_material(layer_parameters(scene.disc_params, dcfg["layer_E_factor"],
+                                           dcfg["layer_k_factor"]))
+    layers = {name: layer for name, thick in (("disc_top_layer", dcfg["top_layer_mm"]),
+                                               ("disc_bottom_layer", dcfg["bottom_layer_mm"])) if thick > 0}
     return build_rig_model(scene.geometry, make_material(scene.disc_params),
                            make_material(scene.meniscus_params) if scene.meniscus_params else None,
-                           chans, inst["channel_diameter_mm"], refine, transient)
+                           chans, inst["channel_diameter_mm"], refine, transient, layers)
 
 
 @dataclass

@@ -32,6 +32,7 @@ from vlab.scenes.common import (
     field_subset,
     load_history,
     make_schedule,
+    material_from_config,
 )
 from vlab.solver import SolverStats, integrate
 from vlab.timestepping import INTEGRATORS, output_times
@@ -97,9 +98,11 @@ class CompressionScene:
 
     @property
     def characteristic_time_s(self) -> float:
-        """H^2 / (H_A k) (confined) or a^2 / (H_A k) (unconfined)."""
+        """H^2 / (H_A k) (confined) or a^2 / (H_A k) (unconfined), or the longest relaxation
+        time of a viscoelastic solid if that is longer."""
         length = self.height_mm if self.confined else self.radius_mm
-        return length**2 / self.material.consolidation_coefficient_mm2_s
+        t = length**2 / self.material.consolidation_coefficient_mm2_s
+        return max([t] + [tau for _, tau in self.material.solid.branches()])
 
 
 def scene_from_config(cfg: dict, source: str) -> CompressionScene:
@@ -114,8 +117,7 @@ def scene_from_config(cfg: dict, source: str) -> CompressionScene:
     if ld["control"] == "strain" and ld["target"] >= 1.0:
         raise ConfigError(source, "load.target", f"{ld['target']!r} is outside the allowed range "
                           "for a strain: a number in (0, 1)")
-    m = cfg["material"]
-    mat = Biphasic.isotropic(m["E_MPa"], m["nu"], m["k_mm4_Ns"])
+    mat = material_from_config(cfg["material"], source)
     sp_ = cfg["specimen"]
     return CompressionScene(kind, sp_["radius_mm"], sp_["height_mm"], mat, ld["control"],
                             ld["target"], ld["ramp_s"], ld["hold_s"], cfg)

@@ -1,0 +1,62 @@
+"""History of viscoelastic solids: the exact exponential recursion of generalised Maxwell branches.
+
+Branch i of a region stores a "branch displacement" v_i whose strain is the
+branch's elastic strain, so its stress is D_i : eps(v_i) and its internal force
+K_i v_i.  For a displacement linear in time within a step of length dt the
+hereditary integral is updated exactly:
+
+    v_i(n+1) = e_i v_i(n) + g_i (u(n+1) - u(n)),   e_i = exp(-dt / tau_i),
+    g_i = tau_i / dt (1 - e_i)                      (-> 1 as dt -> 0).
+
+The step equations therefore see the stiffness K_inf + sum g_i K_i and the
+history force -sum K_i (e_i v_i(n) - g_i u(n)).  Only models with viscoelastic
+regions carry this state (n_u numbers per branch); a fully relaxed state, as
+after a consolidated preload, has v_i = 0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+
+class ViscoelasticHistory:
+    """Branch operators of a model and the recursion on their state."""
+
+    def __init__(self, branches: list[tuple[sp.csr_array, float]], n_u: int):
+        self.K = [k for k, _ in branches]
+        self.tau = np.array([t for _, t in branches], float)
+        self.n_u = n_u
+
+    @property
+    def n_branches(self) -> int:
+        return len(self.K)
+
+    @property
+    def size(self) -> int:
+        return self.n_branches * self.n_u
+
+    def coefficients(self, dt: float | None) -> tuple[np.ndarray, np.ndarray]:
+        """(e_i, g_i) for a step of length dt; dt = None or 0 is an instantaneous jump."""
+        if not dt:
+            return np.ones_like(self.tau), np.ones_like(self.tau)
+        x = dt / self.tau
+        e = np.exp(-x)
+        g = -np.expm1(-x) / x
+        return e, g
+
+    def split(self, v: np.ndarray) -> list[np.ndarray]:
+        return [v[i * self.n_u:(i + 1) * self.n_u] for i in range(self.n_branches)]
+
+    def force(self, dt: float | None, u_n: np.ndarray, v_n: np.ndarray) -> np.ndarray:
+        """History force on the u-dofs: -sum K_i (e_i v_i - g_i u_n)."""
+        e, g = self.coefficients(dt)
+        f = np.zeros(self.n_u)
+        for K, ei, gi, vi in zip(self.K, e, g, self.split(v_n)):
+            f -= K @ (ei * vi - gi * u_n)
+        return f
+
+    def update(self, dt: float | None, u_n: np.ndarray, u_new: np.ndarray, v_n: np.ndarray) -> np.ndarray:
+        e, g = self.coefficients(dt)
+        du = u_new - u_n
+        return np.concatenate([ei * vi + gi * du for ei, gi, vi in zip(e, g, self.split(v_n))])
