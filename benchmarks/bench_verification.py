@@ -11,16 +11,12 @@ wall time spent outside sparse factorisation and solves.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-
-from conftest import compute_errors  # noqa: E402
-
 from vlab.runner import execute, resolve  # noqa: E402
+from vlab.scenes.verification import analytic_errors as compute_errors  # noqa: E402
 
 SCENES = ["confined_creep.toml", "confined_ramp_creep.toml", "confined_relaxation.toml",
           "unconfined_relaxation.toml"]

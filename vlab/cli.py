@@ -11,7 +11,9 @@ import sys
 from pathlib import Path
 
 from vlab.config import ConfigError
+from vlab.measurements import MeasurementFileError
 from vlab.output import OutputError
+from vlab.rig.loading import LoadFileError
 
 EXIT_USAGE = 2
 
@@ -65,12 +67,153 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 1 if c["failures"] else 0
 
 
+def _add_calibrate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("calibrate", help="calibrate scene parameters against measured traces (lmfit)")
+    p.add_argument("--scene", type=Path, required=True, help="rig scene TOML file")
+    p.add_argument("--measured", required=True,
+                   help="measured file(s), comma-separated; repeats of one level are averaged")
+    p.add_argument("--vary", required=True, metavar="PATH[,PATH...]",
+                   help="dotted scene paths, each optionally PATH=initial:lower:upper[:log|:lin]")
+    p.add_argument("--method", choices=("full", "two-point"), default="full")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="scene overrides applied before calibrating")
+    p.add_argument("--channels", default=",".join(("P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa", "V_mm")),
+                   help="channels in the fit (full method)")
+    p.add_argument("--window", default=None, metavar="T0:T1", help="time window of the fit, s")
+    p.add_argument("--starts", type=int, default=1, help="multi-start: number of initial guesses")
+    p.add_argument("--ci", action="store_true", help="profile-likelihood confidence intervals")
+    p.add_argument("--map", type=int, default=0, metavar="N", help="chi-square map on an N x N grid")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: runs/calibration)")
+    p.set_defaults(func=_cmd_calibrate)
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from vlab.calibration import CHANNELS, Calibration, CalibrationError, Windows, report
+    from vlab.measurements import average_repeats, read_measurement
+    from vlab.output import check_writable, write_csv, write_json, write_text
+
+    out = check_writable(args.out or Path("runs") / "calibration")
+    files = [Path(f) for f in args.measured.split(",") if f]
+    meas = average_repeats([read_measurement(f) for f in files])
+    channels = tuple(c.strip() for c in args.channels.split(",") if c.strip())
+    bad = [c for c in channels if c not in CHANNELS]
+    if bad:
+        raise ConfigError("--channels", ",".join(bad), f"unknown channel; allowed: {', '.join(CHANNELS)}")
+    t0, t1 = 0.0, 12.0
+    if args.window:
+        try:
+            t0, t1 = (float(v) for v in args.window.split(":"))
+        except ValueError:
+            raise ConfigError("--window", args.window, "expected T0:T1 in seconds") from None
+    try:
+        cal = Calibration(args.scene, meas, args.vary.split(","), Windows(channels, t0, t1), args.overrides)
+        res = cal.two_point() if args.method == "two-point" else cal.fit(args.starts, args.ci, args.map)
+    except CalibrationError as exc:
+        raise ConfigError(str(args.scene), "--vary", str(exc)) from None
+    write_json(out / "calibration.json", res.as_dict())
+    write_text(out / "calibration_report.txt", report(res))
+    fitted = res.fitted.rename(columns={c: f"{c}_model" for c in CHANNELS}).drop(columns="t_s")
+    write_csv(out / "calibration_traces.csv",
+              pd.concat([cal.data[["t_s", *CHANNELS]].reset_index(drop=True), fitted], axis=1))
+    print(report(res), end="")
+    print(f"-> {out}/calibration.json, {out}/calibration_report.txt, {out}/calibration_traces.csv")
+    return 0
+
+
+def _add_study(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("study", help="calibrate on B, predict A, C, D and compare (the documents' study)")
+    p.add_argument("study", type=Path, nargs="?", default=Path("rig_configs/study.toml"))
+    p.add_argument("--out", type=Path, default=Path("runs/study"))
+    p.set_defaults(func=_cmd_study)
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    from vlab.study import run_study
+
+    rec = run_study(args.study, args.out)
+    cal = rec["calibration"]
+    print(f"{args.study}: calibrated {', '.join(f'{k} = {v:.4g}' for k, v in cal['values'].items())} "
+          f"({cal['forward_solves']} solves, {rec['timing_s']['calibration']:.1f} s); "
+          f"study {rec['timing_s']['total']:.1f} s -> {args.out}/study.json")
+    for f in rec["facts"]:
+        print(f"  {'holds' if f['holds'] else 'FAILS'}: {f['fact']} ({f['on']}: {f['value']})")
+    return 0
+
+
+def _add_synthesize(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("synthesize", help="generate the synthetic measurements (virtual rig on an invented "
+                                          "truth; files say they are synthetic)")
+    p.add_argument("--out", type=Path, default=Path("measurements"),
+                   help="output folder (default: measurements)")
+    p.add_argument("--configurations", default="ABCD", help="experiments, letters from ABCD (default: ABCD)")
+    p.add_argument("--levels", type=float, nargs="+", default=[0.75, 1.5, 2.25], metavar="N",
+                   help="main-load levels in N (default: 0.75 1.5 2.25)")
+    p.add_argument("--repeats", type=int, default=2, help="repeats per level (default: 2)")
+    p.add_argument("--t-end", dest="t_end_s", type=float, default=12.0,
+                   help="record length in s (default: 12)")
+    p.set_defaults(func=_cmd_synthesize)
+
+
+def _cmd_synthesize(args: argparse.Namespace) -> int:
+    from vlab.synthetic import generate
+
+    paths = generate(args.out, args.configurations, args.levels, args.repeats, args.t_end_s,
+                     progress=lambda path: print(f"{path} (+ {path.with_suffix('.json').name})"))
+    print(f"{len(paths)} synthetic measurement files with JSON sidecars -> {args.out}")
+    return 0
+
+
+def _add_report(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("report", help="a multi-page PDF report of a run or study folder (nothing is solved)")
+    p.add_argument("folder", type=Path, help="a run folder (run.json) or a study folder (study.json)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output PDF (default: reports/<folder name>.pdf)")
+    p.set_defaults(func=_cmd_report)
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from vlab.report import build_report, default_output
+
+    out = build_report(args.folder, args.out or default_output(args.folder))
+    print(f"{args.folder} -> {out}")
+    return 0
+
+
+def _add_bench(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="benchmarks: run time against error, stress tests, skips, speed")
+    p.add_argument("--out", type=Path, default=Path("runs/bench"))
+    p.add_argument("--quick", action="store_true", help="a smaller sweep (minutes instead of tens)")
+    p.add_argument("--parts", default="pareto,stress,skips,speed",
+                   help="comma-separated subset of pareto, stress, skips, speed")
+    p.add_argument("--repeat", type=int, default=1, help="best of N timings")
+    p.set_defaults(func=_cmd_bench)
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from vlab.bench import run_bench
+
+    parts = tuple(x.strip() for x in args.parts.split(",") if x.strip())
+    bad = [x for x in parts if x not in ("pareto", "stress", "skips", "speed")]
+    if bad:
+        raise ConfigError("--parts", ",".join(bad), "unknown part; allowed: pareto, stress, skips, speed")
+    rec = run_bench(args.out, args.quick, parts, args.repeat)
+    print(f"benchmarks done in {rec['wall_s']:.0f} s -> {args.out}/bench_report.pdf, {args.out}/*.csv")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="vlab",
                                      description="vlab: a virtual biphasic indentation laboratory")
     sub = parser.add_subparsers(dest="command", required=True)
     _add_run(sub)
     _add_sweep(sub)
+    _add_calibrate(sub)
+    _add_study(sub)
+    _add_bench(sub)
+    _add_synthesize(sub)
+    _add_report(sub)
     return parser
 
 
@@ -79,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ConfigError, OutputError) as exc:
+    except (ConfigError, OutputError, MeasurementFileError, LoadFileError) as exc:
         print(f"vlab: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
 

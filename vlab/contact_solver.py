@@ -101,6 +101,13 @@ class ContactStepSolver:
         self._x_last: np.ndarray | None = None
         stats.n_dofs = int(self.n_y)
 
+    def snapshot(self):
+        """The contact state, so that a rejected step can be retried from it."""
+        return (self.state.copy(), self.w, None if self._x_last is None else self._x_last.copy())
+
+    def restore(self, snap) -> None:
+        self.state, self.w, self._x_last = snap[0].copy(), snap[1], snap[2]
+
     # ------------------------------------------------------------------ layout of the extra state
     def extra(self) -> np.ndarray:
         """[w, lambda of every contact surface] appended to the model state."""

@@ -13,6 +13,7 @@ Nothing but those three states is kept in memory.
 
 from __future__ import annotations
 
+import math
 import time
 from collections import OrderedDict
 from collections.abc import Callable
@@ -53,6 +54,7 @@ class SolverStats:
     factorizations: int = 0
     solves: int = 0
     cutbacks: int = 0
+    rejected_steps: int = 0
     assembly_s: float = 0.0
     factorization_s: float = 0.0
     solve_s: float = 0.0
@@ -81,9 +83,9 @@ class FactorCache:
     threshold pivoting was not enough, and the matrix is refactorised with full pivoting.
     """
 
-    def __init__(self, stats: SolverStats, size: int = MAX_CACHED_FACTORS):
+    def __init__(self, stats: SolverStats, size: int | None = None):
         self.stats = stats
-        self.size = size
+        self.size = MAX_CACHED_FACTORS if size is None else size
         self._lu: OrderedDict[object, tuple[spla.SuperLU, sp.csc_array]] = OrderedDict()
 
     def _factor(self, key, mat: sp.csc_array, options: dict) -> tuple[spla.SuperLU, sp.csc_array]:
@@ -180,6 +182,13 @@ class StepSolver:
         stats.n_dofs = int(self.system.free.size)
         self._undrained: LinearSystem | None = None
 
+    def snapshot(self):
+        """Solver state needed to retry a step (none for a linear model)."""
+        return None
+
+    def restore(self, snap) -> None:
+        pass
+
     def undrained_system(self) -> LinearSystem:
         """The t = 0+ system: no fluid crosses any boundary in zero time, so drained
         pressures are unknowns too, and the response is the incompressible elastic one."""
@@ -214,6 +223,12 @@ class NewtonStepSolver(StepSolver):
         self._terms = model.step_terms()
         self._x_last: np.ndarray | None = None
         self.residuals: list[list[float]] = []  # per step: the relative residual of each iteration
+
+    def snapshot(self):
+        return None if self._x_last is None else self._x_last.copy()
+
+    def restore(self, snap) -> None:
+        self._x_last = snap
 
     def solve(self, c: float, b_full: np.ndarray, t: float, dt: float | None = None,
               undrained: bool = False) -> np.ndarray:
@@ -274,6 +289,7 @@ class SolveResult:
     fields: list[tuple[float, np.ndarray]]
     stats: SolverStats
     final_state: np.ndarray
+    step_times: np.ndarray
 
 
 def _rhs(model: BiphasicModel, t: float, g: np.ndarray) -> np.ndarray:
@@ -283,7 +299,8 @@ def _rhs(model: BiphasicModel, t: float, g: np.ndarray) -> np.ndarray:
 def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
               probes: dict[str, Probe], t_out: np.ndarray, x0: np.ndarray | None = None,
               field_times: np.ndarray | None = None, step_solver: StepSolver | None = None,
-              stats: SolverStats | None = None) -> SolveResult:
+              stats: SolverStats | None = None, strides: dict[str, int] | None = None,
+              adaptive: AdaptiveStepping | None = None) -> SolveResult:
     """March the model through ``schedule``; return probe values at ``t_out``.
 
     ``field_times`` (a subset of output times) asks for full states to be kept
@@ -291,6 +308,9 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
     (default: at rest).  A step solver may carry extra state after the model's
     degrees of freedom (e.g. an indenter displacement and contact pressures); it
     is interpolated for output like the rest but takes no part in the history.
+    ``strides`` evaluates costly probes only at every n-th output time (NaN elsewhere).
+    With ``adaptive`` the steps are chosen by local error control; the schedule then
+    only supplies the segment boundaries (load changes) and must-points.
     """
     wall0 = time.perf_counter()
     stats = stats or SolverStats()
@@ -314,8 +334,10 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
     t0 = schedule.times[0]
     jumps = [tj for tj in schedule.jumps if t0 <= tj < schedule.times[-1]]
 
+    stride = [max(1, (strides or {}).get(k, 1)) for k in names]
+
     def record(i: int, tt: float, xx: np.ndarray) -> None:
-        out[i] = [probes[k](xx, tt) for k in names]
+        out[i] = [probes[k](xx, tt) if i % s == 0 else np.nan for k, s in zip(names, stride)]
         if round(tt, 12) in field_set:
             fields.append((tt, xx.copy()))
 
@@ -330,9 +352,8 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
             record(i_out, t_out[i_out], _interpolate(hist, t_out[i_out]))
             i_out += 1
 
-    def advance(ta: float, tb: float, depth: int = 0) -> np.ndarray:
-        """One step ta -> tb from the history; halves it on a StepFailure."""
-        nonlocal hist
+    def solve_step(ta: float, tb: float) -> np.ndarray:
+        """One step ta -> tb from the newest history points."""
         dts = [tb - ta] + [hist[j][0] - hist[j - 1][0] for j in range(len(hist) - 1, 0, -1)]
         a = integrator.coefficients(dts[: integrator.order])
         hsum = np.zeros(n)
@@ -342,43 +363,166 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
         x_n = hist[-1][1]
         if n_ve:
             b[:nu] += ve.force(tb - ta, x_n[:nu], x_n[-n_ve:])
-        try:
-            sol = solver.solve(1.0 / a[0], b, tb, tb - ta)
-            if n_ve:
-                sol = np.concatenate([sol, ve.update(tb - ta, x_n[:nu], sol[:nu], x_n[-n_ve:])])
-            return sol
-        except StepFailure as exc:
-            if depth >= MAX_CUTBACKS:
-                raise SolverError(f"step {ta:.6g} -> {tb:.6g} s failed after {depth} cut-backs: "
-                                  f"{exc}") from None
-            stats.cutbacks += 1
-            stats.notes.append(f"step {ta:.6g} -> {tb:.6g} s cut back: {exc}")
-            tm = 0.5 * (ta + tb)
-            hist.append((tm, advance(ta, tm, depth + 1)))
+        sol = solver.solve(1.0 / a[0], b, tb, tb - ta)
+        if n_ve:
+            sol = np.concatenate([sol, ve.update(tb - ta, x_n[:nu], sol[:nu], x_n[-n_ve:])])
+        return sol
+
+    def advance(ta: float, tb: float) -> np.ndarray:
+        """The step ta -> tb; a StepFailure halves the failing (sub)step, up to MAX_CUTBACKS times.
+        Completed substeps join the history; the state at tb is returned."""
+        nonlocal hist
+        pending = [(ta, tb, 0)]
+        while True:
+            a, b, depth = pending[-1]
+            try:
+                x_b = solve_step(a, b)
+            except StepFailure as exc:
+                if depth >= MAX_CUTBACKS:
+                    raise SolverError(f"step {a:.6g} -> {b:.6g} s failed after {depth} cut-backs: "
+                                      f"{exc}") from None
+                stats.cutbacks += 1
+                stats.notes.append(f"step {a:.6g} -> {b:.6g} s cut back: {exc}")
+                m = 0.5 * (a + b)
+                pending[-1] = (m, b, depth + 1)
+                pending.append((a, m, depth + 1))
+                continue
+            pending.pop()
+            if not pending:
+                return x_b
+            hist.append((b, x_b))
             hist = hist[-3:]
             stats.steps += 1
-            return advance(tm, tb, depth + 1)
 
     if t0 in jumps:
         x = _instantaneous(solver, model, Qt, x, t0)
         hist = [(t0, x)]
     emit_until(t0)
-    for k in range(schedule.n_steps):
-        ta, tb = schedule.times[k], schedule.times[k + 1]
-        if schedule.restart[k]:
+    if adaptive is None:
+        steps = ((schedule.times[k], schedule.times[k + 1], bool(schedule.restart[k]))
+                 for k in range(schedule.n_steps))
+    else:
+        def trim() -> None:
+            nonlocal hist
             hist = hist[-1:]
-        x = advance(ta, tb)
+
+        steps = ((ta, tb, False) for ta, tb in adaptive.steps(
+            schedule, lambda: hist, trim, solver, n_u=nu, n=n, order=integrator.order,
+            advance=advance, stats=stats))
+    t_last = schedule.times[-1]
+    step_times = [t0]
+    for ta, tb, restart in steps:
+        if restart:
+            hist = hist[-1:]
+        x = adaptive.accepted if adaptive is not None else advance(ta, tb)
+        step_times.append(tb)
         stats.steps += 1
         hist.append((tb, x))
         hist = hist[-3:]
-        if tb in jumps and k + 1 < schedule.n_steps:
+        if tb in jumps and tb < t_last:
             emit_until(tb - 1e-12 * max(1.0, tb))
             x = _instantaneous(solver, model, Qt, x, tb)
             hist = [(tb, x)]
         emit_until(tb)
     stats.wall_s += time.perf_counter() - wall0
     values = {k: out[:, i] for i, k in enumerate(names)}
-    return SolveResult(t_out, values, fields, stats, x)
+    return SolveResult(t_out, values, fields, stats, x, np.array(step_times))
+
+
+class AdaptiveStepping:
+    """Step-size control by a local error estimate (Milne's device).
+
+    After each step the solution is compared with the polynomial extrapolation of
+    the previous steps (linear for backward Euler, quadratic for BDF2); the local
+    error is about ``C`` times their difference (C = 1/3 and 2/11 for equal steps).
+    Its norm is taken relative to the largest displacement and pressure seen so far;
+    a step is accepted when that norm is below ``tolerance``, and the next step is
+    ``SAFETY (tol / err)^(1 / (p + 1))`` times the current one, within
+    [MIN_FACTOR, MAX_FACTOR].  Step sizes are rounded down to the lattice
+    dt_first * 2^(k / LATTICE_PER_DOUBLING) so that equal sizes recur and
+    factorisations are reused.  Steps hit every breakpoint and must-point of the
+    schedule; after a load change the step restarts from ``dt_first``.
+    """
+
+    SAFETY = 0.8
+    MIN_FACTOR = 0.2
+    MAX_FACTOR = 2.0
+    LATTICE_PER_DOUBLING = 4
+    MAX_REJECTS = 30
+    C_ERROR = {1: 1.0 / 3.0, 2: 2.0 / 11.0}
+
+    def __init__(self, tolerance: float, dt_first: float, dt_max: float, forced: list[float] | None = None):
+        if not 0 < tolerance < 1:
+            raise ValueError(f"tolerance = {tolerance!r} is outside the allowed range (0, 1)")
+        self.tol = tolerance
+        self.dt_first = dt_first
+        self.dt_max = dt_max
+        self.forced = sorted(forced or [])
+        self.accepted: np.ndarray | None = None
+        self.rejected = 0
+        self._u_scale = 0.0
+        self._p_scale = 0.0
+
+    def _lattice(self, h: float) -> float:
+        k = math.floor(self.LATTICE_PER_DOUBLING * math.log2(max(h, 1e-300) / self.dt_first) + 1e-9)
+        return min(self.dt_first * 2.0 ** (k / self.LATTICE_PER_DOUBLING), self.dt_max)
+
+    def _error(self, hist, x_new: np.ndarray, tb: float, n_u: int, n: int, order: int) -> float:
+        """Estimated local error / tolerance (0 while the segment has too little history)."""
+        if len(hist) < order + 1:
+            return 0.0
+        pts = [(p[0], p[1][:n]) for p in hist[-(order + 1):]]
+        pred = np.zeros(n)
+        for i, (ti, xi) in enumerate(pts):  # Lagrange extrapolation to tb
+            w = 1.0
+            for j, (tj, _) in enumerate(pts):
+                if j != i:
+                    w *= (tb - tj) / (ti - tj)
+            pred += w * xi
+        d = self.C_ERROR[order] * (x_new[:n] - pred)
+        self._u_scale = max(self._u_scale, float(np.abs(x_new[:n_u]).max()))
+        self._p_scale = max(self._p_scale, float(np.abs(x_new[n_u:n]).max()) if n > n_u else 0.0)
+        eu = np.abs(d[:n_u]).max() / max(self._u_scale, 1e-300)
+        ep = np.abs(d[n_u:]).max() / max(self._p_scale, 1e-300) if n > n_u else 0.0
+        return max(eu, ep) / self.tol
+
+    def steps(self, schedule: Schedule, hist_fn, restart_fn, solver, n_u: int, n: int, order: int,
+              advance, stats: SolverStats):
+        """Yield accepted steps (ta, tb); the accepted state is left in ``accepted``."""
+        t_start, t_end = schedule.times[0], schedule.times[-1]
+        starts = {schedule.times[k] for k in range(schedule.n_steps) if schedule.restart[k]}
+        marks = sorted(m for m in starts | set(self.forced) | {t_end} if t_start < m <= t_end)
+        t, h = t_start, self.dt_first
+        if t_start in starts or schedule.restart[0]:
+            restart_fn()
+        for mark in marks:
+            while t < mark - 1e-12 * max(1.0, abs(mark)):
+                remaining = mark - t
+                h_try = self._lattice(h)
+                if h_try >= remaining * (1 - 1e-9) or remaining - h_try < 0.2 * h_try:
+                    h_try = remaining
+                snap = solver.snapshot()
+                for _ in range(self.MAX_REJECTS):
+                    x_new = advance(t, t + h_try)
+                    err = self._error(hist_fn(), x_new, t + h_try, n_u, n, order)
+                    if err <= 1.0 or h_try <= 1e-6 * self.dt_first:
+                        break
+                    self.rejected += 1
+                    solver.restore(snap)
+                    h_try = min(self._lattice(max(h_try * max(self.MIN_FACTOR,
+                                                            self.SAFETY * err ** (-1.0 / (order + 1))),
+                                                  1e-6 * self.dt_first)), remaining)
+                stats.rejected_steps = self.rejected
+                self.accepted = x_new
+                yield t, t + h_try
+                grow = self.MAX_FACTOR if err == 0 else min(self.MAX_FACTOR,
+                                                           self.SAFETY * err ** (-1.0 / (order + 1)))
+                if h_try < remaining:  # a step cut to land on a mark says nothing about the next
+                    h = h_try * grow
+                t += h_try
+            if mark in starts:
+                restart_fn()
+                h = self.dt_first
 
 
 def _instantaneous(solver: StepSolver, model: BiphasicModel, Qt: sp.csr_array,

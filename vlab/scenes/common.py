@@ -64,6 +64,9 @@ SOLVER_SCHEMA = {
                                  "8 for bdf2, 128 for backward_euler: about the same accuracy)"),
     "dt_max_rel": Field("float", 0.05, lo=0.0, lo_open=True,
                         doc="largest step as a fraction of the characteristic time"),
+    "tolerance": Field("float", None, lo=0.0, hi=1.0, lo_open=True, hi_open=True, nullable=True,
+                       doc="accuracy-driven stepping: local error allowed per step, relative to "
+                           "the largest displacement and pressure (off when not given)"),
 }
 
 OUTPUT_SCHEMA = {
@@ -71,6 +74,8 @@ OUTPUT_SCHEMA = {
     "fields": Field("bool", False, doc="write displacement, pressure, stress and flux fields "
                                       "(XDMF time series for ParaView)"),
     "n_field_times": Field("int", 20, lo=1, hi=10000, doc="how many of the output times carry fields"),
+    "equilibrium_only": Field("bool", False, doc="only the final drained equilibrium: one drained "
+                                                 "solve instead of a time march"),
 }
 
 
@@ -112,6 +117,18 @@ def make_schedule(histories: list[PiecewiseLinear], t_end: float, t_char: float,
                           dt_max=None if dt_max is None else dt_max * t_char,
                           ramp_segments=ramp_segments, substeps=2 ** solver_cfg["time_refine"],
                           forced=forced, t_start=t_start)
+
+
+def adaptive_control(solver_cfg: dict, t_char: float, default_first_rel: float,
+                     forced: list[float] | None = None):
+    """The accuracy-driven step control asked for by ``solver.tolerance`` (None if not)."""
+    tol = solver_cfg.get("tolerance")
+    if tol is None:
+        return None
+    from vlab.solver import AdaptiveStepping
+
+    rel = solver_cfg.get("first_step_rel") or default_first_rel
+    return AdaptiveStepping(tol, rel * t_char, solver_cfg.get("dt_max_rel", 0.05) * t_char, forced)
 
 
 def load_history(ramp_s: float, hold_s: float) -> PiecewiseLinear:

@@ -19,6 +19,7 @@ Outputs (t = 0 at the start of the main load):
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -32,7 +33,14 @@ from vlab.rig import loading
 from vlab.rig.geometry import GeometryError, Meniscus, RigGeometry
 from vlab.rig.library import MaterialLookupError, make_material, material_parameters
 from vlab.rig.model import RigModel, build_rig_model
-from vlab.scenes.common import OUTPUT_SCHEMA, SOLVER_SCHEMA, RunOutput, field_subset, make_schedule
+from vlab.scenes.common import (
+    OUTPUT_SCHEMA,
+    SOLVER_SCHEMA,
+    RunOutput,
+    adaptive_control,
+    field_subset,
+    make_schedule,
+)
 from vlab.solver import SolverStats, integrate
 from vlab.timestepping import INTEGRATORS
 
@@ -244,6 +252,15 @@ class RigRun:
     stats: SolverStats
     preload: dict
     fields: object = None
+    step_times: np.ndarray | None = None
+
+
+def _equilibrium_modulus(params: dict) -> float:
+    """The disc's equilibrium Young's modulus, for the Hertzian first guess of the contact."""
+    for key in ("E_MPa", "E0_MPa", "E_inf_MPa", "E_T_MPa"):
+        if params.get(key):
+            return float(params[key])
+    return 1.0
 
 
 def hertz_radius_mm(force_N: float, R_mm: float, E_MPa: float, nu: float) -> float:
@@ -252,8 +269,11 @@ def hertz_radius_mm(force_N: float, R_mm: float, E_MPa: float, nu: float) -> flo
     return (3 * force_N * R_mm / (4 * e_star)) ** (1.0 / 3.0)
 
 
+CONTACT_STRIDE = 10  # the contact table is kept at every 10th sample (10 Hz at 100 Hz)
+
+
 def simulate(scene: RigScene, history: loading.ForceHistory | None = None,
-             field_output: bool = False, at_steps: bool = False) -> RigRun:
+             field_output: bool = False, at_steps: bool = False, contact_table: bool = True) -> RigRun:
     """Preload equilibrium, then the main load to t_end; traces at the acquisition's sample
     times (or, with ``at_steps``, at the solver's step times, where no value is interpolated)."""
     cfg = scene.config
@@ -269,7 +289,7 @@ def simulate(scene: RigScene, history: loading.ForceHistory | None = None,
     pre = ContactStepSolver(drained.model, stats, rig.interfaces, lambda t: scene.preload_N, drained=True)
     disc_c = rig.interfaces.spheres[0]
     a0 = hertz_radius_mm(max(scene.preload_N, 1e-9), scene.geometry.indenter_radius_mm,
-                         scene.disc_params.get("E_MPa", 1.0), scene.disc_params["nu"])
+                         _equilibrium_modulus(scene.disc_params), scene.disc_params.get("nu") or 0.3)
     pre.state.active[disc_c.name] |= disc_c.r < 0.8 * a0
     x_pre = pre.solve(0.0, np.zeros(n), 0.0)[:n]
     w_pre = pre.w
@@ -288,25 +308,30 @@ def simulate(scene: RigScene, history: loading.ForceHistory | None = None,
     t_out = schedule.times if at_steps else ins.sample_times(scene.t_end_s, cfg["instruments"]["rate_Hz"])
     slices = step.extra_slices()
     probes = _probes(rig, step, slices, w_pre, history)
+    traces_only = {"F_N", "V_mm", *(f"{c}_kPa" for c in CHANNEL_NAMES)}
+    if not contact_table:
+        probes = {k: v for k, v in probes.items() if k in traces_only}
+    strides = {k: (1 if at_steps else CONTACT_STRIDE) for k in probes if k not in traces_only}
     ftimes = field_subset(t_out, cfg["output"]["n_field_times"]) if field_output else None
+    adaptive = adaptive_control(solver_cfg, tc, FIRST_STEP_REL, forced=list(COMPARISON_TIMES_S))
     res = integrate(model, schedule, INTEGRATORS[solver_cfg["time_integration"]], probes, t_out,
-                    x0=x0, field_times=ftimes, step_solver=step, stats=stats)
+                    x0=x0, field_times=ftimes, step_solver=step, stats=stats, strides=strides,
+                    adaptive=adaptive)
     v = res.values
     traces = pd.DataFrame({"t_s": res.t, "F_N": v["F_N"], "V_mm": v["V_mm"],
                            **{f"{c}_kPa": v[f"{c}_kPa"] for c in CHANNEL_NAMES}})
-    contact = pd.DataFrame({"t_s": res.t, "F_applied_N": v["F_applied_N"],
-                            "F_contact_disc_N": v["F_contact_disc_N"],
-                            "F_contact_meniscus_N": v["F_contact_meniscus_N"],
-                            "F_reaction_bottom_N": v["F_reaction_bottom_N"],
-                            "meniscus_load_percent": v["meniscus_load_percent"],
-                            "contact_radius_mm": v["contact_radius_mm"],
-                            "contact_edge_mm": v["contact_edge_mm"]})
+    if contact_table:
+        keys = ("F_applied_N", "F_contact_disc_N", "F_contact_meniscus_N", "F_reaction_bottom_N",
+                "meniscus_load_percent", "contact_radius_mm", "contact_edge_mm")
+        contact = pd.DataFrame({"t_s": res.t, **{k: v[k] for k in keys}}).dropna().reset_index(drop=True)
+    else:
+        contact = pd.DataFrame()
     fields = None
     if ftimes is not None:
         from vlab.fields import FieldSeries
 
         fields = FieldSeries.from_states(model, [(t, x[:n]) for t, x in res.fields])
-    return RigRun(traces, contact, stats, preload, fields)
+    return RigRun(traces, contact, stats, preload, fields, res.step_times)
 
 
 class _StepHistory:
@@ -387,8 +412,32 @@ def _summary(traces: pd.DataFrame) -> dict:
     return out
 
 
+def equilibrium(scene: RigScene) -> RunOutput:
+    """Preload and final-load drained equilibria: two drained solves, no time march."""
+    stats = SolverStats()
+    t0 = time.perf_counter()
+    drained = build(scene, scene.config["solver"]["refine"], transient=False)
+    n = drained.model.dofs.n
+    ws = []
+    for force in (scene.preload_N, scene.preload_N + scene.history.final_N):
+        solver = ContactStepSolver(drained.model, stats, drained.interfaces, lambda t, f=force: f,
+                                   drained=True)
+        disc_c = drained.interfaces.spheres[0]
+        a0 = hertz_radius_mm(max(force, 1e-9), scene.geometry.indenter_radius_mm,
+                             _equilibrium_modulus(scene.disc_params), scene.disc_params.get("nu") or 0.3)
+        solver.state.active[disc_c.name] |= disc_c.r < 0.8 * a0
+        solver.solve(0.0, np.zeros(n), 0.0)
+        ws.append(solver.w)
+    stats.wall_s = time.perf_counter() - t0
+    traces = pd.DataFrame({"t_s": [scene.t_end_s], "F_N": [scene.history.final_N], "V_mm": [ws[1] - ws[0]],
+                           **{f"{c}_kPa": [0.0] for c in CHANNEL_NAMES}})
+    return RunOutput(traces, stats, {"equilibrium_only": True, "preload_w_mm": ws[0], "final_w_mm": ws[1]})
+
+
 def run(cfg: dict, source: str) -> RunOutput:
     scene = scene_from_config(cfg, source)
+    if cfg["output"]["equilibrium_only"]:
+        return equilibrium(scene)
     rng = np.random.default_rng(cfg["seed"])
     inst_cfg = cfg["instruments"]
     gauges, lvdt = ins.default_instruments()
@@ -396,12 +445,16 @@ def run(cfg: dict, source: str) -> RunOutput:
     adc = ins.Adc(inst_cfg["adc_bits"], inst_cfg["adc_range_V"], inst_cfg["rate_Hz"])
     runs, measured = [], []
     for k in range(cfg["repeats"]):
+        # one stream per repeat for the sand scatter and one for the instruments: a repeat does
+        # not depend on the others; a single run is the nominal load
         hist = scene.history
-        if k > 0 and scene.arm is not None:
-            hist = scene.arm.scattered(rng, cfg["load"]["flow_cv"], cfg["load"]["mass_cv"]).history()
+        if cfg["repeats"] > 1 and scene.arm is not None:
+            load_rng = np.random.default_rng([cfg["seed"], k, 1])
+            hist = scene.arm.scattered(load_rng, cfg["load"]["flow_cv"], cfg["load"]["mass_cv"]).history()
         r = simulate(scene, hist, field_output=cfg["output"]["fields"] and k == 0)
         runs.append(r)
-        measured.append(ins.acquire(r.traces, gauges, lvdt, adc, rng if inst_cfg["noise"] else None,
+        noise_rng = np.random.default_rng([cfg["seed"], k]) if k else rng
+        measured.append(ins.acquire(r.traces, gauges, lvdt, adc, noise_rng if inst_cfg["noise"] else None,
                                     noise=inst_cfg["noise"]))
     first = runs[0]
     stats = first.stats

@@ -14,11 +14,13 @@ compressive force, ``ur_edge_mm`` the outward radial displacement of the rim.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
+from vlab import analytic
 from vlab.assembly import DofMap
 from vlab.config import ConfigError, Field
 from vlab.materials import Biphasic
@@ -29,12 +31,13 @@ from vlab.scenes.common import (
     OUTPUT_SCHEMA,
     SOLVER_SCHEMA,
     RunOutput,
+    adaptive_control,
     field_subset,
     load_history,
     make_schedule,
     material_from_config,
 )
-from vlab.solver import SolverStats, integrate
+from vlab.solver import SolverStats, drained_solve, integrate
 from vlab.timestepping import INTEGRATORS, output_times
 
 # base element counts at refine = 0 (doubled per level), with a boundary layer of small
@@ -135,7 +138,8 @@ def mesh_for(scene: CompressionScene, refine: int) -> Mesh:
     return build_mesh([blk.refined(refine)])
 
 
-def build_model(scene: CompressionScene, refine: int = 0) -> tuple[BiphasicModel, dict]:
+def build_model(scene: CompressionScene, refine: int = 0,
+                transient: bool = True) -> tuple[BiphasicModel, dict]:
     """The discrete model and its probes (functions of the state and time)."""
     mesh = mesh_for(scene, refine)
     dofs_probe = {}
@@ -161,7 +165,7 @@ def build_model(scene: CompressionScene, refine: int = 0) -> tuple[BiphasicModel
         bcs.prescribed.append(PrescribedDisplacement(
             top_z, np.full(top_z.size, -scene.target * scene.height_mm), history))
         bcs.drained_p.append(dofs.p(outer))
-    model = BiphasicModel(mesh, {"default": scene.material}, bcs)
+    model = BiphasicModel(mesh, {"default": scene.material}, bcs, transient=transient)
 
     pts = mesh.points
     i_top_axis = int(top[np.argmin(pts[top, 0])])
@@ -191,6 +195,8 @@ def build_model(scene: CompressionScene, refine: int = 0) -> tuple[BiphasicModel
 def run(cfg: dict, source: str) -> RunOutput:
     scene = scene_from_config(cfg, source)
     solver_cfg = cfg["solver"]
+    if cfg["output"]["equilibrium_only"]:
+        return _equilibrium(scene, solver_cfg["refine"])
     model, probes = build_model(scene, solver_cfg["refine"])
     tc = scene.characteristic_time_s
     history = load_history(scene.ramp_s, scene.hold_s)
@@ -200,14 +206,15 @@ def run(cfg: dict, source: str) -> RunOutput:
     ftimes = field_subset(t_out, cfg["output"]["n_field_times"]) if cfg["output"]["fields"] else None
     stats = SolverStats()
     res = integrate(model, schedule, INTEGRATORS[solver_cfg["time_integration"]], probes, t_out,
-                    field_times=ftimes, stats=stats)
+                    field_times=ftimes, stats=stats,
+                    adaptive=adaptive_control(solver_cfg, tc, STEP_FIRST_REL))
     traces = pd.DataFrame({"t_s": res.t, **res.values})
     info = {
         "characteristic_time_s": tc,
         "n_elements": model.mesh.n_cells,
         "n_dofs": model.dofs.n,
-        "steps": schedule.n_steps,
-        "distinct_step_sizes": schedule.distinct_dts(),
+        "steps": stats.steps,
+        "distinct_step_sizes": schedule.distinct_dts() if solver_cfg.get("tolerance") is None else None,
     }
     fields = None
     if ftimes is not None:
@@ -215,6 +222,69 @@ def run(cfg: dict, source: str) -> RunOutput:
 
         fields = FieldSeries.from_states(model, res.fields)
     return RunOutput(traces, stats, info, fields=fields)
+
+
+def _equilibrium(scene: CompressionScene, refine: int) -> RunOutput:
+    """The drained equilibrium at the final load: one elastic solve, no time march."""
+    stats = SolverStats()
+    t0 = time.perf_counter()
+    model, probes = build_model(scene, refine, transient=False)
+    x = drained_solve(model, scene.t_end, stats)
+    stats.assembly_s = model.assembly_s
+    stats.wall_s = time.perf_counter() - t0
+    row = {"t_s": [scene.t_end], **{k: [float(f(x, scene.t_end))] for k, f in probes.items()}}
+    info = {"equilibrium_only": True, "n_dofs": model.dofs.n_u, "steps": 0}
+    return RunOutput(pd.DataFrame(row), stats, info)
+
+
+# ------------------------------------------------------------------ analytical references
+
+def moduli(cfg: dict) -> tuple[float, float, float]:
+    """(H_A, mu, k) of an elastic verification scene's material."""
+    m = cfg["material"]
+    e = analytic.elastic_moduli(m["E_MPa"], m["nu"])
+    return e.HA_MPa, e.mu_MPa, m["k_mm4_Ns"]
+
+
+def analytic_reference(cfg: dict, t: np.ndarray):
+    """The analytical solution of a verification scene at times t."""
+    ha, _, k = moduli(cfg)
+    sp, ld, m = cfg["specimen"], cfg["load"], cfg["material"]
+    if cfg["kind"] == "confined_compression":
+        if ld["control"] == "stress":
+            return analytic.confined_creep(t, height_mm=sp["height_mm"], HA_MPa=ha, k_mm4_Ns=k,
+                                           stress_MPa=ld["target"], ramp_s=ld["ramp_s"])
+        return analytic.confined_relaxation(t, height_mm=sp["height_mm"], HA_MPa=ha, k_mm4_Ns=k,
+                                            strain=ld["target"], ramp_s=ld["ramp_s"])
+    return analytic.unconfined_relaxation(t, radius_mm=sp["radius_mm"], height_mm=sp["height_mm"],
+                                          E_MPa=m["E_MPa"], nu=m["nu"], k_mm4_Ns=k,
+                                          strain=ld["target"], ramp_s=ld["ramp_s"])
+
+
+def analytic_errors(cfg: dict, traces: pd.DataFrame) -> dict[str, float]:
+    """Max error over the whole history of each trace, relative to its equilibrium scale.
+
+    Confined creep: u_top by the equilibrium settlement, p_bottom by the applied stress;
+    confined relaxation: sigma_top and p_bottom by the equilibrium stress H_A eps;
+    unconfined: F by the equilibrium force E eps pi a^2, ur_edge by nu eps a.
+    """
+    t = traces["t_s"].to_numpy()
+    ref = analytic_reference(cfg, t)
+    ha, _, _ = moduli(cfg)
+    sp, ld, m = cfg["specimen"], cfg["load"], cfg["material"]
+    if cfg["kind"] == "confined_compression":
+        if ld["control"] == "stress":
+            scales = {"u_top_mm": ld["target"] * sp["height_mm"] / ha, "p_bottom_MPa": ld["target"]}
+            refs = {"u_top_mm": ref.u_top_mm, "p_bottom_MPa": ref.p_bottom_MPa}
+        else:
+            s_eq = ha * ld["target"]
+            scales = {"sigma_top_MPa": s_eq, "p_bottom_MPa": s_eq}
+            refs = {"sigma_top_MPa": ref.sigma_top_MPa, "p_bottom_MPa": ref.p_bottom_MPa}
+    else:
+        a = sp["radius_mm"]
+        scales = {"F_N": m["E_MPa"] * ld["target"] * np.pi * a**2, "ur_edge_mm": m["nu"] * ld["target"] * a}
+        refs = {"F_N": ref.F_N, "ur_edge_mm": ref.ur_edge_mm}
+    return {k: float(np.max(np.abs(traces[k].to_numpy() - refs[k])) / scales[k]) for k in scales}
 
 
 CONFINED_SCHEMA = _schema("confined_compression")

@@ -1,0 +1,127 @@
+"""Calibration (issue 5): parameter recovery, the two-point method, bad inputs."""
+
+from __future__ import annotations
+
+import json
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vlab.calibration import Calibration, Windows, parse_vary, report
+from vlab.cli import main
+from vlab.measurements import read_measurement, write_measurement
+from vlab.runner import execute, resolve
+
+ROOT = Path(__file__).resolve().parents[1]
+MODEL_B = ROOT / "rig_configs" / "model_B.toml"
+SHORT = ["load.t_end_s=5.0"]  # a shorter record keeps each forward solve ~0.3 s
+TRUTH = {"disc.E_MPa": 0.4, "disc.k_mm4_Ns": 22.5}
+
+
+@cache
+def synthetic_b(tmp: str, noise: bool) -> Path:
+    """A B measurement made by the fitted model class itself (elastic E, constant k)."""
+    over = SHORT + [f"{k}={v!r}" for k, v in TRUTH.items()] + [f"instruments.noise={str(noise).lower()}",
+                                                               "seed=11"]
+    cfg, src = resolve(MODEL_B, over)
+    out = execute(cfg, src)
+    m = out.tables["measured"] if noise else out.traces
+    data = m[["t_s", "V_mm", "P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa"]]
+    meta = {"vlab_measurement": 1, "configuration": "B", "meniscus": "none", "level_N": 1.5, "repeat": 1,
+            "units": "engineering", "rate_Hz": 100.0, "synthetic": True,
+            "description": "made by the fitted model class for a recovery test"}
+    path = Path(tmp) / f"B_{'noisy' if noise else 'clean'}.csv"
+    write_measurement(path, meta, data)
+    return path
+
+
+def _calibration(path: Path) -> Calibration:
+    return Calibration(MODEL_B, read_measurement(path), ["disc.E_MPa", "disc.k_mm4_Ns"],
+                       Windows(t_max_s=5.0), SHORT + ['disc.material="PU15"'])
+
+
+@pytest.fixture(scope="module")
+def tmpdir_module(tmp_path_factory):
+    return str(tmp_path_factory.mktemp("cal"))
+
+
+def test_recovers_the_truth_from_noise_free_traces(tmpdir_module):
+    """Start from the characterisation values (0.25 MPa, 84.1); reach the truth within 0.5 %;
+    two starts agree."""
+    cal = _calibration(synthetic_b(tmpdir_module, noise=False))
+    res = cal.fit(starts=2, workers=2)
+    print(report(res))
+    for path, truth in TRUTH.items():
+        assert res.values[path] == pytest.approx(truth, rel=5e-3), path
+    assert res.starts_agree is True
+    assert res.redchi < 1.0  # noise-free data: the fit is exact up to the solver's tolerance
+    assert res.n_solves > 10
+
+
+def test_truth_within_three_standard_errors_with_the_rig_noise(tmpdir_module):
+    """The rig's sensor errors are correlated (zero offset, drift, band-limited interference):
+    with the offsets fitted and the autocorrelation-robust errors the truth lies within 3 SE;
+    the white-noise errors alone would be several times too small."""
+    cal = _calibration(synthetic_b(tmpdir_module, noise=True))
+    res = cal.fit(starts=1, ci=True, chi2_map=3, workers=2)
+    print(report(res))
+    for path, truth in TRUTH.items():
+        se = res.stderr_robust[path]
+        assert se > res.stderr[path] > 0
+        assert abs(res.values[path] - truth) < 3 * se, (path, res.values[path], se)
+    # the profile interval brackets the estimate; the chi-square map is smallest at its centre
+    for path, pts in res.ci.items():
+        vals = sorted(v for _, v in pts)
+        assert vals[0] < res.values[path] < vals[-1]
+    grid = np.array(res.chi2_map["chisqr"])
+    assert np.unravel_index(np.argmin(grid), grid.shape) == (1, 1)
+    assert 0.5 < res.redchi < 3.0  # the sensor model weights the noise it made
+    assert abs(res.offsets["V_mm"]) < 0.01  # mm: the LVDT's zero, not a trend
+
+
+def test_two_point_reproduces_its_targets(tmpdir_module):
+    cal = _calibration(synthetic_b(tmpdir_module, noise=False))
+    res = cal.two_point()
+    t = res.targets
+    assert res.success
+    assert t["model_V_mm"] == pytest.approx(t["target_V_mm"], rel=1e-6)
+    assert t["model_P1_kPa"] == pytest.approx(t["target_P1_kPa"], rel=1e-6)
+    # from a model-class measurement the two points recover the truth too
+    for path, truth in TRUTH.items():
+        assert res.values[path] == pytest.approx(truth, rel=1e-3)
+
+
+def test_vary_specification():
+    cfg, _ = resolve(MODEL_B, ['disc.material="PU15"'])
+    e, k = parse_vary(["disc.E_MPa", "disc.k_mm4_Ns=50:10:200"], cfg)
+    assert (e.initial, e.lower, e.upper, e.log) == (0.25, 0.025, 2.5, False)
+    assert (k.initial, k.lower, k.upper, k.log) == (50.0, 10.0, 200.0, True)
+
+
+def test_cli_calibrate_and_bad_inputs(tmpdir_module, tmp_path, capsys):
+    good = synthetic_b(tmpdir_module, noise=False)
+    out = tmp_path / "cal"
+    argv = ["calibrate", "--scene", str(MODEL_B), "--measured", str(good),
+            "--vary", "disc.E_MPa,disc.k_mm4_Ns", "--method", "two-point", "--out", str(out),
+            "--set", "load.t_end_s=5.0"]
+    assert main(argv) == 0
+    rec = json.loads((out / "calibration.json").read_text())
+    assert rec["method"] == "two-point" and rec["forward_solves"] > 2
+    assert (out / "calibration_report.txt").read_text().startswith("[[Calibration]]")
+    capsys.readouterr()
+    # a scene that does not match the file's configuration (a meniscus where B has none)
+    bad_out = tmp_path / "bad"
+    assert main(["calibrate", "--scene", str(ROOT / "rig_configs" / "model_A.toml"), "--measured", str(good),
+                 "--vary", "disc.E_MPa", "--out", str(bad_out)]) == 2
+    assert "meniscus.present" in capsys.readouterr().err
+    # a missing channel, an unknown parameter
+    broken = tmp_path / "broken.csv"
+    broken.write_text(good.read_text().replace("P4_kPa", "P9_kPa"))
+    assert main(["calibrate", "--scene", str(MODEL_B), "--measured", str(broken), "--vary", "disc.E_MPa",
+                 "--out", str(bad_out)]) == 2
+    assert str(broken) in capsys.readouterr().err
+    assert main(["calibrate", "--scene", str(MODEL_B), "--measured", str(good), "--vary", "disc.G_MPa",
+                 "--out", str(bad_out), "--set", "load.t_end_s=5.0"]) == 2
+    assert "disc.G_MPa" in capsys.readouterr().err

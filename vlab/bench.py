@@ -1,0 +1,579 @@
+"""Benchmarks: run time against error, stability stress tests, and the cost of what is skipped.
+
+``vlab bench [--quick] [--out DIR]`` writes, in DIR:
+
+* ``pareto.csv`` / ``pareto.pdf``: wall time against error for the verification scenes
+  (error against the analytical solutions) and for models F and G (error against a heavily
+  refined reference run), over mesh levels x step counts x integrators and the
+  accuracy-driven mode; the Pareto front and the default settings marked;
+* ``stress.csv``: the stability stress tests and their outcomes;
+* ``skips.csv``: each skip measured on and off in the same run;
+* ``speed.csv``: the speed and memory goals of the issue, measured in fresh processes;
+* ``bench.json`` (everything, with versions) and ``bench_report.pdf`` (the tables and figure).
+
+A benchmark measures; tests check correctness.  Times are best of ``repeat`` runs on
+whatever machine runs it (see ``bench.json`` for the platform).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
+
+from vlab.output import atomic_write, check_writable, versions, write_csv, write_json  # noqa: E402
+from vlab.runner import execute, resolve  # noqa: E402
+from vlab.scenes.verification import analytic_errors  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = ROOT / "rig_configs"
+VERIFICATION = CONFIGS / "verification"
+RIG_CHANNELS = ("P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa", "V_mm")
+
+
+def _timed(path: Path, overrides: list[str], repeat: int = 1):
+    cfg, src = resolve(path, overrides)
+    best = None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = execute(cfg, src)
+        wall = time.perf_counter() - t0
+        if best is None or wall < best[0]:
+            best = (wall, out)
+    return cfg, best[1], best[0]
+
+
+# ---------------------------------------------------------------- errors
+
+
+def verification_error(cfg: dict, traces: pd.DataFrame) -> float:
+    """Max error over the history against the analytical solution, relative to the equilibrium."""
+    return max(analytic_errors(cfg, traces).values())
+
+
+def rig_error(traces: pd.DataFrame, ref: pd.DataFrame) -> float:
+    """Max error of P1-P4 (relative to the reference's P1 peak) and V (to its final value)."""
+    p_scale = ref["P1_kPa"].abs().max()
+    e = [np.max(np.abs(traces[c] - ref[c])) / p_scale for c in RIG_CHANNELS[:4]]
+    e.append(np.max(np.abs(traces["V_mm"] - ref["V_mm"])) / abs(ref["V_mm"].iloc[-1]))
+    return float(max(e))
+
+
+# ---------------------------------------------------------------- Pareto sweep
+
+
+def pareto(quick: bool = False, repeat: int = 1) -> pd.DataFrame:
+    rows = []
+    integrators = ("backward_euler", "bdf2")
+    scenes = (
+        ["confined_creep.toml", "unconfined_relaxation.toml"]
+        if quick
+        else [
+            "confined_creep.toml",
+            "confined_ramp_creep.toml",
+            "confined_relaxation.toml",
+            "unconfined_relaxation.toml",
+        ]
+    )
+    levels = (0, 1) if quick else (0, 1, 2)
+    for scene in scenes:
+        for refine in levels:
+            for ti in integrators:
+                spls = (16, 128) if ti == "backward_euler" else (2, 8)
+                settings = [("steps", f"solver.steps_per_level={s}", s) for s in spls]
+                settings += [
+                    ("tolerance", f"solver.tolerance={tol}", tol)
+                    for tol in ((1e-3,) if quick else (1e-2, 1e-3, 1e-4))
+                ]
+                settings.append(("default", None, None))
+                for mode, over, value in settings:
+                    o = [f"solver.refine={refine}", f'solver.time_integration="{ti}"'] + (
+                        [over] if over else []
+                    )
+                    cfg, out, wall = _timed(VERIFICATION / scene, o, repeat)
+                    rows.append(
+                        {
+                            "case": scene.removesuffix(".toml"),
+                            "refine": refine,
+                            "integrator": ti,
+                            "mode": mode,
+                            "setting": value,
+                            "steps": out.stats.steps,
+                            "factorizations": out.stats.factorizations,
+                            "wall_s": wall,
+                            "error": verification_error(cfg, out.traces),
+                            "default": mode == "default"
+                            and refine == 0
+                            and ti == cfg_default_integrator(scene),
+                        }
+                    )
+    for model in ("model_F.toml", "model_G.toml"):
+        ref_over = [
+            "instruments.noise=false",
+            "solver.refine=1" if quick else "solver.refine=2",
+            "solver.time_refine=2",
+        ]
+        _, ref_out, _ = _timed(CONFIGS / model, ref_over)
+        ref = ref_out.traces
+        for refine in (0, 1):
+            for ti in integrators:
+                settings = [
+                    ("steps", f"solver.steps_per_level={s}", s) for s in ((2, 8) if not quick else (4,))
+                ]
+                settings += [
+                    ("tolerance", f"solver.tolerance={tol}", tol)
+                    for tol in ((1e-2, 1e-3) if not quick else (1e-3,))
+                ]
+                settings.append(("default", None, None))
+                for mode, over, value in settings:
+                    o = [
+                        "instruments.noise=false",
+                        f"solver.refine={refine}",
+                        f'solver.time_integration="{ti}"',
+                    ]
+                    o += [over] if over else []
+                    _, out, wall = _timed(CONFIGS / model, o, repeat)
+                    rows.append(
+                        {
+                            "case": model.removesuffix(".toml"),
+                            "refine": refine,
+                            "integrator": ti,
+                            "mode": mode,
+                            "setting": value,
+                            "steps": out.stats.steps,
+                            "factorizations": out.stats.factorizations,
+                            "wall_s": wall,
+                            "error": rig_error(out.traces, ref),
+                            "default": mode == "default" and refine == 0 and ti == "bdf2",
+                        }
+                    )
+    df = pd.DataFrame(rows)
+    df["pareto"] = False
+    for _, g in df.groupby("case"):
+        order = g.sort_values("wall_s")
+        best = np.inf
+        for idx, r in order.iterrows():
+            if r["error"] < best:
+                df.loc[idx, "pareto"] = True
+                best = r["error"]
+    return df
+
+
+def cfg_default_integrator(scene: str) -> str:
+    cfg, _ = resolve(VERIFICATION / scene, [])
+    return cfg["solver"]["time_integration"]
+
+
+def pareto_figure(df: pd.DataFrame) -> plt.Figure:
+    cases = list(dict.fromkeys(df["case"]))
+    n = len(cases)
+    cols = 3
+    fig, axes = plt.subplots((n + cols - 1) // cols, cols, figsize=(11.7, 8.3), squeeze=False)
+    markers = {"steps": "o", "tolerance": "^", "default": "s"}
+    colors = {"backward_euler": "tab:blue", "bdf2": "tab:orange"}
+    for ax, case in zip(axes.ravel(), cases):
+        g = df[df["case"] == case]
+        for (ti, mode), h in g.groupby(["integrator", "mode"]):
+            ax.scatter(
+                h["wall_s"],
+                h["error"],
+                marker=markers[mode],
+                color=colors[ti],
+                alpha=0.7,
+                label=f"{ti}, {mode}",
+            )
+        front = g[g["pareto"]].sort_values("wall_s")
+        ax.plot(front["wall_s"], front["error"], "k-", lw=1, label="Pareto front")
+        d = g[g["default"]]
+        ax.scatter(d["wall_s"], d["error"], s=160, facecolors="none", edgecolors="red", lw=2, label="default")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("wall time (s)")
+        ax.set_ylabel("max error (relative)")
+        ax.set_title(case)
+        ax.grid(True, which="both", alpha=0.3)
+    for ax in axes.ravel()[n:]:
+        ax.axis("off")
+    handles, labels = axes.ravel()[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower right", fontsize=7)
+    fig.suptitle("Run time against error (markers: mesh level / step count / tolerance variants)")
+    fig.tight_layout()
+    return fig
+
+
+# ---------------------------------------------------------------- stress tests
+
+
+def _pressure_check(
+    traces: pd.DataFrame, cols: list[str], bound_frac: float, cap: float | None
+) -> tuple[bool, str]:
+    vals = traces[cols].to_numpy()
+    if not np.all(np.isfinite(vals)):
+        return False, "non-finite outputs"
+    peak = np.abs(vals).max()
+    low = vals.min()
+    msg = f"min/peak = {low / peak:+.2e}" if peak else "no pressure"
+    ok = low >= -bound_frac * peak
+    if cap is not None:
+        over = vals.max() / cap - 1
+        msg += f", max/applied - 1 = {over:+.2e}"
+        ok &= over <= 1e-9
+    return bool(ok), msg
+
+
+def stress(quick: bool = False) -> pd.DataFrame:
+    rows = []
+
+    def case(name: str, path: Path, over: list[str], check):
+        t0 = time.perf_counter()
+        try:
+            cfg, out, _ = _timed(path, over)
+            ok, msg = check(cfg, out)
+            outcome = "converged" if ok else "converged, bound violated"
+        except Exception as exc:  # a clear diagnostic is an acceptable outcome; say which
+            ok, msg, outcome = False, f"{type(exc).__name__}: {exc}", "stopped"
+            out = None
+        rows.append(
+            {
+                "case": name,
+                "overrides": " ".join(over),
+                "outcome": outcome,
+                "passes": ok,
+                "detail": msg,
+                "wall_s": time.perf_counter() - t0,
+                "steps": out.stats.steps if out is not None else None,
+            }
+        )
+
+    creep = VERIFICATION / "confined_creep.toml"
+    for rel in (1e-8, 1e-6, 1e-4, 1e-2):
+        case(
+            f"first step {rel:g} Tc",
+            creep,
+            [f"solver.first_step_rel={rel}", 'solver.time_integration="bdf2"'],
+            lambda cfg, out: _pressure_check(out.traces, ["p_bottom_MPa"], 0.01, cfg["load"]["target"]),
+        )
+    unconf = VERIFICATION / "unconfined_relaxation.toml"
+    for k in (1e-4, 1e4) if quick else (1e-4, 1e-2, 1.0, 1e2, 1e4):
+        case(
+            f"permeability {k:g} (8 decades)",
+            unconf,
+            [f"material.k_mm4_Ns={k}", 'solver.time_integration="bdf2"'],
+            lambda cfg, out: (
+                bool(np.isfinite(out.traces.to_numpy()).all()),
+                f"F end {out.traces['F_N'].iloc[-1]:.4g} N",
+            ),
+        )
+    for nu in (0.0, 0.499) if quick else (0.0, 0.2, 0.45, 0.49, 0.499):
+        case(
+            f"nu = {nu}",
+            unconf,
+            [f"material.nu={nu}", 'solver.time_integration="bdf2"'],
+            lambda cfg, out: (
+                bool(np.isfinite(out.traces.to_numpy()).all()),
+                f"F(0+) {out.traces['F_N'].iloc[0]:.4g} N",
+            ),
+        )
+    g = CONFIGS / "model_G.toml"
+    pcols = ["P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa"]
+    for factor in (1000.0,) if quick else (0.1, 10.0, 100.0, 1000.0):
+        case(
+            f"meniscus / disc stiffness {factor:g}",
+            g,
+            [f"meniscus.E_MPa={0.4 * factor}", "instruments.noise=false"],
+            lambda cfg, out: _pressure_check(out.traces, pcols, 0.05, None),
+        )
+    f = CONFIGS / "model_F.toml"
+    for level in (15.0,) if quick else (5.0, 15.0):
+        case(
+            f"load {level:g} N (local strain)",
+            f,
+            [f"load.level_N={level}", "instruments.noise=false"],
+            lambda cfg, out: _pressure_check(out.traces, pcols, 0.05, None),
+        )
+    for nu in (0.0, 0.49):
+        case(
+            f"rig nu = {nu}",
+            f,
+            [f"disc.nu={nu}", "instruments.noise=false"],
+            lambda cfg, out: _pressure_check(out.traces, pcols, 0.05, None),
+        )
+    return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------- skips
+
+
+@contextmanager
+def _patched(module, **values):
+    old = {k: getattr(module, k) for k in values}
+    try:
+        for k, v in values.items():
+            setattr(module, k, v)
+        yield
+    finally:
+        for k, v in old.items():
+            setattr(module, k, v)
+
+
+def skips(repeat: int = 3) -> pd.DataFrame:
+    import vlab.contact_solver as cs
+    import vlab.solver as sv
+    from vlab.rig import instruments as ins
+
+    rows = []
+
+    def measure(name, on, off, note):
+        t_on = min(on() for _ in range(repeat))
+        t_off = min(off() for _ in range(repeat))
+        rows.append(
+            {
+                "skip": name,
+                "on_s": t_on,
+                "off_s": t_off,
+                "saving": 1 - t_on / t_off if t_off else 0,
+                "note": note,
+            }
+        )
+
+    def run(path, over):
+        return lambda: _timed(path, over)[2]
+
+    f, g = CONFIGS / "model_F.toml", CONFIGS / "model_G.toml"
+    quiet = ["instruments.noise=false"]
+    measure(
+        "no meniscus: no meniscus mesh or contact",
+        run(f, quiet),
+        run(g, quiet),
+        "off = the same disc with the meniscus built (model G): its mesh, two more contact surfaces",
+    )
+    measure(
+        "elastic solid: no history",
+        run(f, quiet),
+        run(f, quiet + ['disc.material="PU15_maxwell"', "disc.E0_MPa=0.4", "disc.E1_MPa=1e-12"]),
+        "off = a Maxwell solid with a negligible branch (same answer) carries its branch state",
+    )
+
+    def cache_off():
+        with _patched(sv, MAX_CACHED_FACTORS=0), _patched(cs, MAX_CONSTRAINT_FACTORS=0, MAX_BORDER=0):
+            return _timed(f, quiet)[2]
+
+    measure(
+        "an unchanged matrix is factorised once",
+        run(f, quiet),
+        cache_off,
+        "off = every solve refactorises (no cache, no bordered updates)",
+    )
+
+    def border_off():
+        with _patched(cs, MAX_BORDER=0):
+            return _timed(f, quiet)[2]
+
+    measure(
+        "a changed contact set is a bordered update",
+        run(f, quiet),
+        border_off,
+        "off = every new active set is factorised",
+    )
+    creep = VERIFICATION / "unconfined_relaxation.toml"
+    measure(
+        "equilibrium only: one drained solve",
+        run(creep, ["output.equilibrium_only=true"]),
+        run(creep, ["load.hold_s=50000.0"]),
+        "off = march the consolidation to equilibrium",
+    )
+    measure(
+        "outputs only at requested times keep no fields",
+        run(f, quiet),
+        run(f, quiet + ["output.fields=true", "output.n_field_times=1201"]),
+        "off = keep and convert the full state at every output time",
+    )
+    cfg, src = resolve(f, quiet)
+    tr = execute(cfg, src).traces
+    gauges, lvdt = ins.default_instruments()
+    adc = ins.Adc()
+
+    def acq(noise):
+        def go():
+            t0 = time.perf_counter()
+            ins.acquire(tr, gauges, lvdt, adc, np.random.default_rng(1) if noise else None, noise=noise)
+            return time.perf_counter() - t0
+
+        return go
+
+    measure("instruments off generate no noise", acq(False), acq(True), "the acquisition step alone")
+    return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------- speed and memory goals
+
+SPEED_SCRIPT = """
+import resource, sys, time, json
+t0 = time.perf_counter()
+from vlab.cli import main
+rc = main(sys.argv[1:])
+print(json.dumps({"rc": rc, "wall_s": time.perf_counter() - t0,
+                  "max_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+"""
+
+
+def speed(out_dir: Path, quick: bool = False) -> pd.DataFrame:
+    jobs = [
+        (
+            "virtual experiment (model B)",
+            ["run", str(CONFIGS / "model_B.toml"), "--out", str(out_dir / "B")],
+            1.0,
+            300,
+        ),
+        (
+            "virtual experiment (model G)",
+            ["run", str(CONFIGS / "model_G.toml"), "--out", str(out_dir / "G")],
+            3.0,
+            300,
+        ),
+    ]
+    if not quick:
+        jobs.append(
+            (
+                "study (calibration, 3 predictions)",
+                ["study", str(CONFIGS / "study.toml"), "--out", str(out_dir / "study")],
+                180.0,
+                1024,
+            )
+        )
+    rows = []
+    for name, argv, goal_s, goal_mb in jobs:
+        r = subprocess.run(
+            [sys.executable, "-c", SPEED_SCRIPT, *argv],
+            capture_output=True,
+            text=True,
+            env={**os.environ, "PYTHONHASHSEED": "0"},
+        )
+        try:
+            rec = json.loads(r.stdout.strip().splitlines()[-1])
+        except (IndexError, json.JSONDecodeError):
+            rec = {
+                "rc": r.returncode,
+                "wall_s": float("nan"),
+                "max_rss_MB": float("nan"),
+                "error": r.stderr[-500:],
+            }
+        rows.append(
+            {
+                "job": name,
+                "wall_s": rec["wall_s"],
+                "goal_s": goal_s,
+                "meets_time": rec["wall_s"] <= goal_s,
+                "max_rss_MB": rec["max_rss_MB"],
+                "goal_MB": goal_mb,
+                "meets_memory": rec["max_rss_MB"] <= goal_mb,
+                "exit": rec["rc"],
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------- report
+
+
+def _table_page(pdf: PdfPages, title: str, df: pd.DataFrame, floatfmt: str = "{:.3g}") -> None:
+    fig, ax = plt.subplots(figsize=(11.7, 8.3))
+    ax.axis("off")
+    ax.set_title(title, fontsize=13, loc="left")
+    cells = [
+        [floatfmt.format(v) if isinstance(v, (float, np.floating)) else str(v) for v in row]
+        for row in df.itertuples(index=False)
+    ]
+    tab = ax.table(cellText=cells[:40], colLabels=list(df.columns), loc="upper left", cellLoc="left")
+    tab.auto_set_font_size(False)
+    tab.set_fontsize(7)
+    tab.scale(1, 1.3)
+    pdf.savefig(fig)
+    plt.close(fig)
+
+
+def run_bench(
+    out_dir: Path | str,
+    quick: bool = False,
+    parts: tuple[str, ...] = ("pareto", "stress", "skips", "speed"),
+    repeat: int = 1,
+) -> dict:
+    out = check_writable(Path(out_dir))
+    t0 = time.perf_counter()
+    results: dict[str, pd.DataFrame] = {}
+    if "pareto" in parts:
+        results["pareto"] = pareto(quick, repeat)
+    if "stress" in parts:
+        results["stress"] = stress(quick)
+    if "skips" in parts:
+        results["skips"] = skips(repeat=max(repeat, 2))
+    if "speed" in parts:
+        results["speed"] = speed(out / "speed_runs", quick)
+    for name, df in results.items():
+        write_csv(out / f"{name}.csv", df.fillna(""))
+
+    def pdf_writer(path):
+        with PdfPages(path, metadata={"Title": "vlab benchmarks", "Author": "vlab"}) as pdf:
+            if "pareto" in results:
+                fig = pareto_figure(results["pareto"])
+                pdf.savefig(fig)
+                plt.close(fig)
+                front = results["pareto"][results["pareto"]["pareto"] | results["pareto"]["default"]]
+                _table_page(
+                    pdf,
+                    "Pareto front and defaults",
+                    front[
+                        [
+                            "case",
+                            "refine",
+                            "integrator",
+                            "mode",
+                            "setting",
+                            "steps",
+                            "wall_s",
+                            "error",
+                            "default",
+                        ]
+                    ],
+                )
+            if "stress" in results:
+                _table_page(
+                    pdf,
+                    "Stability stress tests",
+                    results["stress"][["case", "outcome", "passes", "detail", "wall_s"]],
+                )
+            if "skips" in results:
+                _table_page(pdf, "Skipping what a scene does not need (on / off)", results["skips"])
+            if "speed" in results:
+                _table_page(pdf, "Speed and memory goals", results["speed"])
+
+    atomic_write(out / "bench_report.pdf", pdf_writer)
+    if "pareto" in results:
+        fig = pareto_figure(results["pareto"])
+        atomic_write(out / "pareto.pdf", lambda p: fig.savefig(p, format="pdf"))
+        plt.close(fig)
+    rec = {
+        "versions": versions(),
+        "platform": platform.platform(),
+        "cpus": os.cpu_count(),
+        "quick": quick,
+        "wall_s": time.perf_counter() - t0,
+        "results": {k: v.to_dict(orient="records") for k, v in results.items()},
+        "max_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    }
+    write_json(out / "bench.json", rec)
+    return rec

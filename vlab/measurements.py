@@ -1,0 +1,545 @@
+"""The rig's acquisition files: reading, writing, averaging repeats, checking a scene against a file.
+
+No trace of the real rig survives (/work/shared/RIG_FACTS.md), so vlab defines the file format.
+A measurement file is a CSV whose first lines are a header of ``# key: value`` comment lines, then
+the column header, then the data::
+
+    # vlab_measurement: 1
+    # configuration: B
+    # meniscus: none
+    # level_N: 1.5
+    # repeat: 1
+    # units: volts
+    # rate_Hz: 100.0
+    # calibration_kPa_per_V: 0.9824, 0.9833, 0.9831, 0.9825
+    # lvdt_mm_per_V: 0.1219
+    # synthetic: true
+    # description: ...
+    t_s,P1_V,P2_V,P3_V,P4_V,V_V
+    0.0,-0.0082397460937500,...
+
+Header keys (:data:`HEADER_KEYS`; unknown or repeated keys are errors):
+
+* ``vlab_measurement`` (required) -- the format version, 1;
+* ``configuration`` (required) -- the experiment, A, B, C or D (001 Table 2);
+* ``meniscus`` (required) -- the meniscus material of the configuration: none (B), PU15 (A),
+  PU10 (C), PU20 (D); a mismatch with ``configuration`` is an error;
+* ``level_N`` (required, > 0) -- the nominal main-load increment (0.75, 1.5, 2.25 N in the documents);
+* ``repeat`` (integer >= 1) -- which repeat of the level; an averaged file has ``repeats``
+  (a comma-separated list of the averaged repeats) and ``n_repeats`` instead; exactly one of
+  ``repeat`` / ``repeats`` is required;
+* ``units`` (required) -- ``volts`` (what the acquisition stores: columns
+  ``t_s, P1_V, P2_V, P3_V, P4_V, V_V``) or ``engineering`` (``t_s, V_mm, P1_kPa, ..., P4_kPa``);
+  ``F_N`` (the main-load increment, N) is optional in both; engineering files with ``repeats``
+  may carry ``<column>_sd`` columns (the scatter over the repeats);
+* ``rate_Hz`` (required, > 0) -- the sampling rate;
+* ``calibration_kPa_per_V`` -- four gauge calibrations dp/dV of P1-P4, applied to volts files
+  (default: the documents' Table E1, 0.9824, 0.9833, 0.9831, 0.9825); recorded only in
+  engineering files;
+* ``lvdt_mm_per_V`` -- the LVDT calibration, applied to volts files (default 0.1219, 001 App. E);
+* ``synthetic`` (true / false) -- the data were made by a model, not measured; see the JSON
+  sidecar of the same name;
+* ``description`` -- free text on one line.
+
+Data are in the engineering units of the project once read (P in kPa, V in mm, compression
+positive, t = 0 at the start of the main load); a volts file is converted with its own
+calibrations, P_i = c_i V_i and u = c_V V.  Every problem raises :class:`MeasurementFileError`
+naming the file, the header key or the column and row, and what is allowed.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import re
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from vlab.config import ConfigError
+from vlab.output import atomic_write
+from vlab.rig import instruments as ins
+
+FORMAT_VERSION = 1
+CONFIGURATIONS = ("A", "B", "C", "D")
+MENISCI = ("none", "PU10", "PU15", "PU20")
+CONFIGURATION_MENISCUS = {"A": "PU15", "B": "none", "C": "PU10", "D": "PU20"}  # 001 Table 2
+UNITS = ("volts", "engineering")
+CHANNELS = ("P1", "P2", "P3", "P4")
+TABLE_E1_KPA_PER_V = tuple(g.kPa_per_V for g in ins.default_instruments().gauges)
+LVDT_MM_PER_V = ins.Lvdt().mm_per_V
+
+VOLTS_COLUMNS = ("t_s", *(f"{c}_V" for c in CHANNELS), "V_V")
+ENGINEERING_COLUMNS = ("t_s", "V_mm", *(f"{c}_kPa" for c in CHANNELS))
+FORCE_COLUMN = "F_N"
+VALUE_COLUMNS = ("V_mm", *(f"{c}_kPa" for c in CHANNELS), FORCE_COLUMN)  # may have <col>_sd
+SD_SUFFIX = "_sd"
+REL_TOL = 1e-9  # level and rate comparisons
+
+# key -> (required, description of what is allowed); the canonical order of a written header
+HEADER_KEYS: dict[str, tuple[bool, str]] = {
+    "vlab_measurement": (True, f"the format version, {FORMAT_VERSION}"),
+    "configuration": (True, "one of " + ", ".join(CONFIGURATIONS)),
+    "meniscus": (True, "one of " + ", ".join(MENISCI)),
+    "level_N": (True, "a number > 0"),
+    "repeat": (False, "an integer >= 1 (or 'repeats' in an averaged file)"),
+    "repeats": (False, "a comma-separated list of integers >= 1 (averaged files)"),
+    "n_repeats": (False, "the number of entries of 'repeats'"),
+    "units": (True, "one of " + ", ".join(UNITS)),
+    "rate_Hz": (True, "a number > 0"),
+    "calibration_kPa_per_V": (False, f"{len(CHANNELS)} numbers > 0 (P1-P4), comma-separated"),
+    "lvdt_mm_per_V": (False, "a number > 0"),
+    "synthetic": (False, "true or false"),
+    "description": (False, "free text on one line"),
+}
+_ALLOWED_KEYS = ", ".join(HEADER_KEYS)
+_HEADER_LINE = re.compile(r"^#\s*([A-Za-z_][A-Za-z0-9_]*)\s*:\s*(.*?)\s*$")
+_INT = re.compile(r"^[+]?\d+$")
+
+
+class MeasurementFileError(ValueError):
+    """A measurement file (or data meant for one) that breaks the format; names file and place."""
+
+
+@dataclass(frozen=True, eq=False)
+class Measurement:
+    """One acquisition record (or the mean of repeats).
+
+    ``meta`` the typed header (volts files get the calibration defaults filled in); ``data`` in
+    engineering units: ``t_s, V_mm, P1_kPa, ..., P4_kPa`` [+ ``F_N``] [+ ``<col>_sd``]; ``path`` the
+    file (None for an average, whose files are in ``sources``); ``raw`` the columns as stored in
+    the file (the voltages of a volts file), None for an average.
+    """
+
+    meta: dict
+    data: pd.DataFrame
+    path: Path | None
+    raw: pd.DataFrame | None = None
+    sources: tuple[Path, ...] = field(default_factory=tuple)
+
+    @property
+    def label(self) -> str:
+        """The file, or for an average the files it was made from."""
+        if self.path is not None:
+            return str(self.path)
+        return "mean of " + " + ".join(str(p) for p in self.sources) if self.sources else "<measurement>"
+
+    @property
+    def configuration(self) -> str:
+        return self.meta["configuration"]
+
+    @property
+    def level_N(self) -> float:
+        return self.meta["level_N"]
+
+
+# ----------------------------------------------------------------------------- header
+
+def _fail(where: str, message: str) -> MeasurementFileError:
+    return MeasurementFileError(f"{where}: {message}")
+
+
+def _key_error(label: str, key: str, message: str) -> MeasurementFileError:
+    return _fail(label, f"header key {key!r}: {message}; allowed: {HEADER_KEYS[key][1]}")
+
+
+def _float(label: str, key: str, text: str, positive: bool = True) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise _key_error(label, key, f"not a number: {text!r}") from None
+    if not math.isfinite(x) or (positive and x <= 0):
+        raise _key_error(label, key, f"{text!r} is not allowed")
+    return x
+
+
+def _int(label: str, key: str, text: str) -> int:
+    if not _INT.match(text) or int(text) < 1:
+        raise _key_error(label, key, f"{text!r} is not allowed")
+    return int(text)
+
+
+def _parse_value(label: str, key: str, text: str) -> Any:
+    if key == "vlab_measurement":
+        if not _INT.match(text):
+            raise _key_error(label, key, f"not an integer: {text!r}")
+        if int(text) != FORMAT_VERSION:
+            raise _key_error(label, key, f"version {int(text)} is not supported (this vlab reads "
+                                         f"version {FORMAT_VERSION})")
+        return int(text)
+    if key in ("configuration", "meniscus", "units"):
+        choices = {"configuration": CONFIGURATIONS, "meniscus": MENISCI, "units": UNITS}[key]
+        if text not in choices:
+            raise _key_error(label, key, f"{text!r} is not allowed")
+        return text
+    if key in ("level_N", "rate_Hz", "lvdt_mm_per_V"):
+        return _float(label, key, text)
+    if key in ("repeat", "n_repeats"):
+        return _int(label, key, text)
+    if key == "repeats":
+        items = [s.strip() for s in text.split(",")]
+        return [_int(label, key, s) for s in items]
+    if key == "calibration_kPa_per_V":
+        items = [s.strip() for s in text.split(",")]
+        if len(items) != len(CHANNELS):
+            raise _key_error(label, key, f"{len(items)} values given, {len(CHANNELS)} needed")
+        return [_float(label, key, s) for s in items]
+    if key == "synthetic":
+        if text.lower() not in ("true", "false"):
+            raise _key_error(label, key, f"{text!r} is not allowed")
+        return text.lower() == "true"
+    return text  # description
+
+
+def _check_meta(label: str, meta: dict) -> dict:
+    """Cross-key rules of a parsed header; fills the volts calibrations' defaults."""
+    for key, (required, allowed) in HEADER_KEYS.items():
+        if required and key not in meta:
+            raise _fail(label, f"missing header key {key!r} ({allowed}); a file starts with "
+                               f"'# key: value' lines, required: "
+                               + ", ".join(k for k, (r, _) in HEADER_KEYS.items() if r))
+    conf, men = meta["configuration"], meta["meniscus"]
+    if CONFIGURATION_MENISCUS[conf] != men:
+        raise _fail(label, f"header key 'meniscus': {men!r} does not match configuration {conf} "
+                           f"(allowed: " + ", ".join(f"{c} {m}" for c, m in CONFIGURATION_MENISCUS.items())
+                    + ")")
+    if ("repeat" in meta) == ("repeats" in meta):
+        raise _fail(label, "header key 'repeat': exactly one of 'repeat' (a single record) and 'repeats' "
+                           "(an average) is required")
+    if "n_repeats" in meta:
+        if "repeats" not in meta:
+            raise _key_error(label, "n_repeats", "given without 'repeats'")
+        if meta["n_repeats"] != len(meta["repeats"]):
+            raise _key_error(label, "n_repeats", f"{meta['n_repeats']} does not match the "
+                                                 f"{len(meta['repeats'])} entries of 'repeats'")
+    if "repeats" in meta and len(set(meta["repeats"])) != len(meta["repeats"]):
+        raise _key_error(label, "repeats", f"repeated entries in {meta['repeats']}")
+    if meta["units"] == "volts":
+        meta.setdefault("calibration_kPa_per_V", list(TABLE_E1_KPA_PER_V))
+        meta.setdefault("lvdt_mm_per_V", LVDT_MM_PER_V)
+    return meta
+
+
+# ----------------------------------------------------------------------------- reading
+
+def _columns_allowed(meta: dict) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(required, optional) columns of a file with this header."""
+    if meta["units"] == "volts":
+        return VOLTS_COLUMNS, (FORCE_COLUMN,)
+    optional: tuple[str, ...] = (FORCE_COLUMN,)
+    if "repeats" in meta:
+        optional += tuple(c + SD_SUFFIX for c in VALUE_COLUMNS)
+    return ENGINEERING_COLUMNS, optional
+
+
+def _parse(text: str, label: str) -> tuple[dict, pd.DataFrame]:
+    """Header and the file's columns (as stored) of a measurement file's text."""
+    lines = text.splitlines()
+    meta: dict[str, Any] = {}
+    i = 0
+    while i < len(lines) and (lines[i].lstrip().startswith("#") or not lines[i].strip()):
+        line = lines[i].strip()
+        i += 1
+        if not line:
+            continue
+        m = _HEADER_LINE.match(line)
+        if not m:
+            raise _fail(label, f"line {i}: expected a header line '# key: value' (keys: {_ALLOWED_KEYS})")
+        key, value = m.group(1), m.group(2)
+        if key not in HEADER_KEYS:
+            raise _fail(label, f"line {i}: unknown header key {key!r}; allowed: {_ALLOWED_KEYS}")
+        if key in meta:
+            raise _fail(label, f"line {i}: header key {key!r} given twice")
+        meta[key] = _parse_value(label, key, value)
+    if not meta:
+        raise _fail(label, f"no header: a measurement file starts with '# key: value' lines "
+                           f"(keys: {_ALLOWED_KEYS})")
+    meta = _check_meta(label, meta)
+    if i >= len(lines):
+        raise _fail(label, "no column header after the '#' header lines")
+    header_line = i + 1
+    header = [h.strip() for h in next(csv.reader([lines[i]]))]
+    required, optional = _columns_allowed(meta)
+    allowed = required + optional
+    for c in header:
+        if c not in allowed:
+            raise _fail(label, f"line {header_line}: unknown column {c!r} for units = {meta['units']}; "
+                               f"allowed: {', '.join(allowed)}")
+    dup = sorted({c for c in header if header.count(c) > 1})
+    if dup:
+        raise _fail(label, f"line {header_line}: column {dup[0]!r} given twice")
+    missing = [c for c in required if c not in header]
+    if missing:
+        raise _fail(label, f"missing column {', '.join(repr(c) for c in missing)} (units = "
+                           f"{meta['units']} needs {', '.join(required)}; found {', '.join(header)})")
+    rows = [(n, line) for n, line in enumerate(lines[i + 1:], start=header_line + 1) if line.strip()]
+    if len(rows) < 2:
+        raise _fail(label, f"needs at least 2 data rows, found {len(rows)}")
+    values = np.empty((len(rows), len(header)))
+    for r, (n, line) in enumerate(rows, start=1):
+        fields = line.split(",")
+        if len(fields) != len(header):
+            raise _fail(label, f"row {r} (line {n}): {len(fields)} fields, the column header has "
+                               f"{len(header)}")
+        for j, s in enumerate(fields):
+            try:
+                x = float(s)
+            except ValueError:
+                raise _fail(label, f"column {header[j]}, row {r} (line {n}): not a number: {s.strip()!r} "
+                                   "(allowed: finite numbers)") from None
+            if not math.isfinite(x):
+                raise _fail(label, f"column {header[j]}, row {r} (line {n}): non-finite value {s.strip()!r} "
+                                   "(allowed: finite numbers)")
+            values[r - 1, j] = x
+    raw = pd.DataFrame(values, columns=header)
+    t = raw["t_s"].to_numpy()
+    bad = np.flatnonzero(np.diff(t) <= 0)
+    if bad.size:
+        r = int(bad[0]) + 2
+        raise _fail(label, f"column t_s, row {r} (line {rows[r - 1][0]}): time not strictly increasing "
+                           f"({t[r - 1]!r} after {t[r - 2]!r})")
+    for c in header:
+        if c.endswith(SD_SUFFIX):
+            neg = np.flatnonzero(raw[c].to_numpy() < 0)
+            if neg.size:
+                r = int(neg[0]) + 1
+                raise _fail(label, f"column {c}, row {r} (line {rows[r - 1][0]}): negative standard "
+                                   "deviation (allowed: >= 0)")
+    order = [c for c in allowed if c in header]
+    return meta, raw[order]
+
+
+def _engineering(meta: dict, raw: pd.DataFrame) -> pd.DataFrame:
+    """The data in engineering units, columns in the canonical order."""
+    if meta["units"] == "engineering":
+        data = raw.copy()
+    else:
+        cal = meta["calibration_kPa_per_V"]
+        data = pd.DataFrame({"t_s": raw["t_s"], "V_mm": meta["lvdt_mm_per_V"] * raw["V_V"],
+                             **{f"{c}_kPa": cal[i] * raw[f"{c}_V"] for i, c in enumerate(CHANNELS)}})
+        if FORCE_COLUMN in raw:
+            data[FORCE_COLUMN] = raw[FORCE_COLUMN]
+    order = [*ENGINEERING_COLUMNS, FORCE_COLUMN, *(c + SD_SUFFIX for c in VALUE_COLUMNS)]
+    return data[[c for c in order if c in data.columns]].reset_index(drop=True)
+
+
+def read_measurement(path: str | Path) -> Measurement:
+    """Read a measurement file (module docstring for the format); volts are converted with the
+    file's own calibrations.  Raises :class:`MeasurementFileError` naming the file and the place."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise _fail(str(path), "file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise _fail(str(path), f"cannot be read ({exc})") from None
+    meta, raw = _parse(text, str(path))
+    return Measurement(meta, _engineering(meta, raw), path, raw)
+
+
+# ----------------------------------------------------------------------------- writing
+
+def _format_value(key: str, value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return ", ".join(_format_value(key, v) for v in value)
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    text = str(value)
+    if "\n" in text or "\r" in text:
+        raise MeasurementFileError(f"header key {key!r}: must be one line")
+    return text
+
+
+def format_measurement(meta: dict, data: pd.DataFrame) -> str:
+    """The text of a measurement file (the header in canonical order; numbers as Python's shortest
+    repr, which reads back to the identical float)."""
+    unknown = [k for k in meta if k not in HEADER_KEYS]
+    if unknown:
+        raise MeasurementFileError(f"unknown header key {unknown[0]!r}; allowed: {_ALLOWED_KEYS}")
+    meta = dict(meta)
+    if meta.get("units") == "volts":
+        meta.setdefault("calibration_kPa_per_V", list(TABLE_E1_KPA_PER_V))
+        meta.setdefault("lvdt_mm_per_V", LVDT_MM_PER_V)
+    lines = [f"# {k}: {_format_value(k, meta[k])}" for k in HEADER_KEYS if k in meta]
+    if not isinstance(data, pd.DataFrame):
+        raise MeasurementFileError(f"data must be a pandas DataFrame, got {type(data).__name__}")
+    cols = [str(c) for c in data.columns]
+    lines.append(",".join(cols))
+    try:
+        arr = data.to_numpy(dtype=float)
+    except (TypeError, ValueError):
+        raise MeasurementFileError("data: every column must be numeric") from None
+    lines.extend(",".join(map(repr, row)) for row in arr.tolist())
+    return "\n".join(lines) + "\n"
+
+
+def write_measurement(path: str | Path, meta: dict, data: pd.DataFrame) -> Path:
+    """Write a measurement file atomically (temporary file beside it, then renamed).
+
+    ``data`` holds the columns of the file's ``units`` (volts: ``t_s, P1_V .. P4_V, V_V`` [+ F_N];
+    engineering: ``t_s, V_mm, P1_kPa .. P4_kPa`` [+ F_N] [+ ``_sd`` columns with ``repeats``]).
+    The text is checked with the reader's rules before anything is written, so every file written
+    reads back, to the identical floats.
+    """
+    path = Path(path)
+    text = format_measurement(meta, data)
+    _parse(text, str(path))  # the reader's checks; raises MeasurementFileError naming the file
+    def write(tmp: Path) -> None:
+        tmp.write_text(text, encoding="utf-8")
+        readable_by_all(tmp)
+
+    atomic_write(path, write)
+    return path
+
+
+def readable_by_all(path: Path) -> None:
+    """Give a file the permissions of an ordinary new file (0o666 less the umask): the temporary
+    files of :func:`vlab.output.atomic_write` are created private (0o600)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)
+
+
+# ----------------------------------------------------------------------------- repeats
+
+def _same(a: float, b: float) -> bool:
+    return abs(a - b) <= REL_TOL * max(abs(a), abs(b))
+
+
+def average_repeats(measurements: Sequence[Measurement]) -> Measurement:
+    """The mean of repeats of one level (001 §2.5: the lab averaged them), with the scatter kept.
+
+    All must have the same configuration and level.  If their sample times differ, every record
+    is interpolated (linearly) onto the first one's times inside the intersection of their time
+    ranges.  Returns engineering data with the mean columns and ``<col>_sd``, the sample standard
+    deviation over the repeats (0 for a single record); meta ``repeats`` (the repeat numbers) and
+    ``n_repeats``; ``synthetic`` is true if any input says so.
+    """
+    ms = list(measurements)
+    if not ms:
+        raise MeasurementFileError("average_repeats: no measurements given")
+    first = ms[0]
+    for m in ms:
+        if "repeats" in m.meta:
+            raise MeasurementFileError(f"{m.label}: header key 'repeats': already an average of repeats "
+                                       "(average the single records instead)")
+    for m in ms[1:]:
+        if m.meta["configuration"] != first.meta["configuration"]:
+            raise MeasurementFileError(f"{m.label}: header key 'configuration': "
+                                       f"{m.meta['configuration']!r} differs from {first.label} "
+                                       f"({first.meta['configuration']!r}); only repeats of one "
+                                       "configuration and level can be averaged")
+        if not _same(m.meta["level_N"], first.meta["level_N"]):
+            raise MeasurementFileError(f"{m.label}: header key 'level_N': {m.meta['level_N']!r} differs "
+                                       f"from {first.label} ({first.meta['level_N']!r}); only repeats of one "
+                                       "configuration and level can be averaged")
+    reps = [m.meta["repeat"] for m in ms]
+    if len(set(reps)) != len(reps):
+        given = ", ".join(f"{m.label}: {r}" for m, r in zip(ms, reps))
+        raise MeasurementFileError(f"average_repeats: header key 'repeat': the same repeat given twice "
+                                   f"({given})")
+    cols = [c for c in (*ENGINEERING_COLUMNS[1:], FORCE_COLUMN) if all(c in m.data for m in ms)]
+    t0 = first.data["t_s"].to_numpy()
+    same_times = all(np.array_equal(m.data["t_s"].to_numpy(), t0) for m in ms)
+    if same_times:
+        t = t0
+        stack = np.stack([m.data[cols].to_numpy(dtype=float) for m in ms])
+    else:
+        lo = max(float(m.data["t_s"].iloc[0]) for m in ms)
+        hi = min(float(m.data["t_s"].iloc[-1]) for m in ms)
+        eps = 1e-9 * max(1.0, abs(hi))
+        t = t0[(t0 >= lo - eps) & (t0 <= hi + eps)]
+        if t.size < 2:
+            names = ", ".join(m.label for m in ms)
+            raise MeasurementFileError(f"average_repeats: the time ranges of {names} overlap on fewer "
+                                       f"than 2 samples of {first.label}")
+        stack = np.stack([np.column_stack([np.interp(t, m.data["t_s"].to_numpy(), m.data[c].to_numpy())
+                                           for c in cols]) for m in ms])
+    mean = stack.mean(axis=0)
+    sd = stack.std(axis=0, ddof=1) if len(ms) > 1 else np.zeros_like(mean)
+    data = pd.DataFrame({"t_s": t, **{c: mean[:, j] for j, c in enumerate(cols)},
+                         **{c + SD_SUFFIX: sd[:, j] for j, c in enumerate(cols)}})
+    meta = {"vlab_measurement": FORMAT_VERSION, "configuration": first.meta["configuration"],
+            "meniscus": first.meta["meniscus"], "level_N": first.meta["level_N"],
+            "repeats": reps, "n_repeats": len(ms), "units": "engineering", "rate_Hz": first.meta["rate_Hz"]}
+    if any("synthetic" in m.meta for m in ms):
+        meta["synthetic"] = any(m.meta.get("synthetic", False) for m in ms)
+    how = "" if same_times else ", interpolated onto the first file's times"
+    meta["description"] = (f"mean of {len(ms)} repeat(s) {', '.join(map(str, reps))}{how}: "
+                           + "; ".join(m.label for m in ms))
+    sources = tuple(p for m in ms for p in ((m.path,) if m.path is not None else m.sources))
+    return Measurement(meta, data, None, None, sources)
+
+
+# ----------------------------------------------------------------------------- scene check
+
+def check_scene(measurement: Measurement, cfg: dict, source: str) -> None:
+    """Raise :class:`vlab.config.ConfigError` if a resolved rig scene does not match the file:
+    the kind, the meniscus presence, ``load.level_N`` (relative 1e-9) and ``instruments.rate_Hz``."""
+    label, meta = measurement.label, measurement.meta
+    if cfg.get("kind") != "indentation_rig":
+        raise ConfigError(source, "kind", f"{cfg.get('kind')!r} cannot be compared with the measurement "
+                                          f"{label}; expected 'indentation_rig'")
+    present = bool(cfg["meniscus"]["present"])
+    want = meta["meniscus"] != "none"
+    if present != want:
+        raise ConfigError(source, "meniscus.present",
+                          f"{str(present).lower()} does not match the measurement {label} (configuration "
+                          f"{meta['configuration']}, meniscus {meta['meniscus']}): expected "
+                          f"{str(want).lower()}")
+    for key, file_key in (("load.level_N", "level_N"), ("instruments.rate_Hz", "rate_Hz")):
+        section, name = key.split(".")
+        v = float(cfg[section][name])
+        if not _same(v, float(meta[file_key])):
+            raise ConfigError(source, key, f"{v!r} does not match the measurement {label} "
+                                           f"({file_key} = {meta[file_key]!r})")
+
+
+# ----------------------------------------------------------------------------- weights
+
+def sensor_sd(columns: Iterable[str], t_end_s: float = 12.0) -> dict[str, float]:
+    """Standard deviation of one reading of each sensor, for weighting a fit.
+
+    From the instruments' error budget (:mod:`vlab.rig.instruments`, which reads the documents'
+    accuracies P = 0.98 V +- 0.06 kPa and u +- 0.0074 mm, 001 App. E, as the bound the error of a
+    whole 12 s record stays within in 95 % of tests): white noise, interference, zero offset and
+    zero drift.  The drift's share grows with time, so we take the root mean square over a record
+    of ``t_end_s`` (default 12 s): sqrt(noise^2 + interference^2 + offset^2 + (drift t_end)^2 / 3),
+    i.e. the single-reading sd at t = t_end / sqrt(3).  About 0.014 kPa per gauge (0.06 kPa is
+    about 4 of these) and 0.0018 mm for the LVDT.  Quantisation (0.0003 kPa steps) is negligible.
+    Offset, drift and interference are correlated in time, so a fit that weights the samples as
+    independent understates its standard errors.
+
+    ``columns``: ``P1_kPa`` .. ``P4_kPa`` (or ``P1`` ..), ``V_mm`` (or ``V``); the result is keyed
+    by the names given.
+    """
+    if not (math.isfinite(t_end_s) and t_end_s >= 0):
+        raise ValueError(f"sensor_sd: t_end_s must be finite and >= 0, got {t_end_s!r}")
+    gauges, lvdt = ins.default_instruments()
+    t_rep = t_end_s / math.sqrt(3.0)
+    by_name = {g.name: float(g.error_sd_kPa(t_rep)) for g in gauges}
+    by_name["V"] = float(lvdt.error_sd_mm(t_rep))
+    aliases = {**{g.name: g.name for g in gauges}, **{g.column: g.name for g in gauges}, "V": "V",
+               lvdt.column: "V"}
+    out = {}
+    for c in columns:
+        if c not in aliases:
+            raise ValueError(f"sensor_sd: unknown sensor column {c!r}; allowed: "
+                             + ", ".join([g.column for g in gauges] + [lvdt.column]))
+        out[c] = by_name[aliases[c]]
+    return out
+
+
+__all__ = ["CONFIGURATIONS", "CONFIGURATION_MENISCUS", "HEADER_KEYS", "MENISCI", "Measurement",
+           "MeasurementFileError", "average_repeats", "check_scene", "format_measurement", "read_measurement",
+           "readable_by_all", "sensor_sd", "write_measurement"]
+
