@@ -37,9 +37,9 @@ def synthetic_b(tmp: str, noise: bool) -> Path:
     return path
 
 
-def _calibration(path: Path) -> Calibration:
+def _calibration(path: Path, offsets: bool = False) -> Calibration:
     return Calibration(MODEL_B, read_measurement(path), ["disc.E_MPa", "disc.k_mm4_Ns"],
-                       Windows(t_max_s=5.0), SHORT + ['disc.material="PU15"'])
+                       Windows(t_max_s=5.0, offsets=offsets), SHORT + ['disc.material="PU15"'])
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +64,7 @@ def test_truth_within_three_standard_errors_with_the_rig_noise(tmpdir_module):
     """The rig's sensor errors are correlated (zero offset, drift, band-limited interference):
     with the offsets fitted and the autocorrelation-robust errors the truth lies within 3 SE;
     the white-noise errors alone would be several times too small."""
-    cal = _calibration(synthetic_b(tmpdir_module, noise=True))
+    cal = _calibration(synthetic_b(tmpdir_module, noise=True), offsets=True)
     res = cal.fit(starts=1, ci=True, chi2_map=3, workers=2)
     print(report(res))
     for path, truth in TRUTH.items():

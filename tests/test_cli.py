@@ -142,3 +142,15 @@ def test_python_dash_m_entry_point(tmp_out: Path):
                         "--set", "output.n_times=10"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert (tmp_out / "traces.csv").exists()
+
+
+def test_time_steps_from_a_list(tmp_out: Path, capsys):
+    scene = VERIFICATION / "confined_ramp_creep.toml"
+    steps = "[50.0, 100.0, 150.0, 200.0, 1000.0, 2000.0, 4200.0]"
+    assert main(["run", str(scene), "--out", str(tmp_out), "--set", f"solver.step_times_s={steps}"]) == 0
+    rec = json.loads((tmp_out / "run.json").read_text())
+    assert rec["solver"]["steps"] == 7
+    assert main(["run", str(scene), "--out", str(tmp_out / "bad"), "--set",
+                 "solver.step_times_s=[50.0, 10.0, 4200.0]"]) == 2
+    err = capsys.readouterr().err
+    assert "solver.step_times_s" in err and str(scene) in err

@@ -73,3 +73,34 @@ def test_expelled_fluid_equals_solid_volume_change(scene):
         u_top = np.array([-x[2 * top[0] + 1] for x in states])
         assert np.allclose(dv, np.pi * sc.radius_mm**2 * u_top, rtol=1e-9, atol=1e-12 * scale)
     assert dv[-1] > 0.5 * scale  # fluid really left: the check is not vacuous
+
+
+def test_failed_steps_are_cut_back_and_recorded():
+    """A step whose nonlinear solve fails is halved and retried; the run says so and still
+    reaches the same answer (only the failing steps change)."""
+    from vlab.solver import SolverStats, StepFailure, StepSolver
+
+    class Fragile(StepSolver):
+        """Refuses steps longer than a limit, as a contact iteration might."""
+
+        limit = 40.0
+
+        def solve(self, c, b, t, dt=None, undrained=False):
+            if dt is not None and dt > self.limit:
+                raise StepFailure(f"step of {dt:g} s refused")
+            return super().solve(c, b, t, dt, undrained)
+
+    cfg, source = resolve(VERIFICATION / "confined_ramp_creep.toml", ['solver.time_integration="bdf2"'])
+    sc = scene_from_config(cfg, source)
+    model, probes = build_model(sc, 0)
+    hist = load_history(sc.ramp_s, sc.hold_s)
+    sched = make_schedule([hist], sc.t_end, sc.characteristic_time_s, cfg["solver"], 1e-5)
+    assert sched.dts.max() > Fragile.limit
+    t_out = np.array([100.0, 1000.0, sc.t_end])
+    stats = SolverStats()
+    res = integrate(model, sched, INTEGRATORS["bdf2"], probes, t_out, step_solver=Fragile(model, stats),
+                    stats=stats)
+    ref = integrate(model, sched, INTEGRATORS["bdf2"], probes, t_out)
+    assert stats.cutbacks > 0 and any("cut back" in n for n in stats.notes)
+    assert stats.steps > sched.n_steps
+    assert np.allclose(res.values["u_top_mm"], ref.values["u_top_mm"], rtol=2e-3)

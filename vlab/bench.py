@@ -76,97 +76,55 @@ def rig_error(traces: pd.DataFrame, ref: pd.DataFrame) -> float:
 # ---------------------------------------------------------------- Pareto sweep
 
 
+def _sweep_settings(ti: str, steps: tuple[int, ...], tols: tuple[float, ...]) -> list[tuple]:
+    """(mode, override, value) triples: fixed step counts, tolerances and the default."""
+    out = [("steps", f"solver.steps_per_level={s}", s) for s in steps]
+    out += [("tolerance", f"solver.tolerance={tol}", tol) for tol in tols]
+    return out + [("default", None, None)]
+
+
+def _point(path: Path, case: str, refine: int, ti: str, setting: tuple, base: list[str], repeat: int,
+           error, is_default: bool) -> dict:
+    """One point of the Pareto sweep: run, time, measure its error."""
+    mode, over, value = setting
+    o = base + [f"solver.refine={refine}", f'solver.time_integration="{ti}"'] + ([over] if over else [])
+    cfg, out, wall = _timed(path, o, repeat)
+    return {"case": case, "refine": refine, "integrator": ti, "mode": mode, "setting": value,
+            "steps": out.stats.steps, "factorizations": out.stats.factorizations, "wall_s": wall,
+            "error": error(cfg, out.traces), "default": mode == "default" and is_default}
+
+
 def pareto(quick: bool = False, repeat: int = 1) -> pd.DataFrame:
     rows = []
     integrators = ("backward_euler", "bdf2")
-    scenes = (
-        ["confined_creep.toml", "unconfined_relaxation.toml"]
-        if quick
-        else [
-            "confined_creep.toml",
-            "confined_ramp_creep.toml",
-            "confined_relaxation.toml",
-            "unconfined_relaxation.toml",
-        ]
-    )
-    levels = (0, 1) if quick else (0, 1, 2)
+    scenes = (["confined_creep.toml", "unconfined_relaxation.toml"] if quick else
+              ["confined_creep.toml", "confined_ramp_creep.toml", "confined_relaxation.toml",
+               "unconfined_relaxation.toml"])
+    tols = (1e-3,) if quick else (1e-2, 1e-3, 1e-4)
     for scene in scenes:
-        for refine in levels:
+        default_ti = cfg_default_integrator(scene)
+        for refine in (0, 1) if quick else (0, 1, 2):
             for ti in integrators:
-                spls = (16, 128) if ti == "backward_euler" else (2, 8)
-                settings = [("steps", f"solver.steps_per_level={s}", s) for s in spls]
-                settings += [
-                    ("tolerance", f"solver.tolerance={tol}", tol)
-                    for tol in ((1e-3,) if quick else (1e-2, 1e-3, 1e-4))
-                ]
-                settings.append(("default", None, None))
-                for mode, over, value in settings:
-                    o = [f"solver.refine={refine}", f'solver.time_integration="{ti}"'] + (
-                        [over] if over else []
-                    )
-                    cfg, out, wall = _timed(VERIFICATION / scene, o, repeat)
-                    rows.append(
-                        {
-                            "case": scene.removesuffix(".toml"),
-                            "refine": refine,
-                            "integrator": ti,
-                            "mode": mode,
-                            "setting": value,
-                            "steps": out.stats.steps,
-                            "factorizations": out.stats.factorizations,
-                            "wall_s": wall,
-                            "error": verification_error(cfg, out.traces),
-                            "default": mode == "default"
-                            and refine == 0
-                            and ti == cfg_default_integrator(scene),
-                        }
-                    )
+                steps = (16, 128) if ti == "backward_euler" else (2, 8)
+                for setting in _sweep_settings(ti, steps, tols):
+                    rows.append(_point(VERIFICATION / scene, scene.removesuffix(".toml"), refine, ti, setting,
+                                       [], repeat, verification_error, refine == 0 and ti == default_ti))
     for model in ("model_F.toml", "model_G.toml"):
-        ref_over = [
-            "instruments.noise=false",
-            "solver.refine=1" if quick else "solver.refine=2",
-            "solver.time_refine=2",
-        ]
-        _, ref_out, _ = _timed(CONFIGS / model, ref_over)
+        quiet = ["instruments.noise=false"]
+        _, ref_out, _ = _timed(CONFIGS / model, quiet + [f"solver.refine={1 if quick else 2}",
+                                                         "solver.time_refine=2"])
         ref = ref_out.traces
         for refine in (0, 1):
             for ti in integrators:
-                settings = [
-                    ("steps", f"solver.steps_per_level={s}", s) for s in ((2, 8) if not quick else (4,))
-                ]
-                settings += [
-                    ("tolerance", f"solver.tolerance={tol}", tol)
-                    for tol in ((1e-2, 1e-3) if not quick else (1e-3,))
-                ]
-                settings.append(("default", None, None))
-                for mode, over, value in settings:
-                    o = [
-                        "instruments.noise=false",
-                        f"solver.refine={refine}",
-                        f'solver.time_integration="{ti}"',
-                    ]
-                    o += [over] if over else []
-                    _, out, wall = _timed(CONFIGS / model, o, repeat)
-                    rows.append(
-                        {
-                            "case": model.removesuffix(".toml"),
-                            "refine": refine,
-                            "integrator": ti,
-                            "mode": mode,
-                            "setting": value,
-                            "steps": out.stats.steps,
-                            "factorizations": out.stats.factorizations,
-                            "wall_s": wall,
-                            "error": rig_error(out.traces, ref),
-                            "default": mode == "default" and refine == 0 and ti == "bdf2",
-                        }
-                    )
+                for setting in _sweep_settings(ti, (4,) if quick else (2, 8), tols[:2]):
+                    rows.append(_point(CONFIGS / model, model.removesuffix(".toml"), refine, ti, setting,
+                                       quiet, repeat, lambda cfg, tr, ref=ref: rig_error(tr, ref),
+                                       refine == 0 and ti == "bdf2"))
     df = pd.DataFrame(rows)
     df["pareto"] = False
     for _, g in df.groupby("case"):
-        order = g.sort_values("wall_s")
         best = np.inf
-        for idx, r in order.iterrows():
+        for idx, r in g.sort_values("wall_s").iterrows():
             if r["error"] < best:
                 df.loc[idx, "pareto"] = True
                 best = r["error"]

@@ -160,12 +160,18 @@ class ForwardModel:
 class Windows:
     """Which channels and time windows enter the fit, and whether each channel's zero offset is
     a nuisance parameter (the sensors' stated accuracy includes zero drift, 001 App. E; a
-    constant offset per channel is then profiled out of the least squares exactly)."""
+    constant offset per channel is then profiled out of the least squares exactly).
+
+    Fitting offsets makes the inference right when the model class is right (the truth then
+    lies within a few standard errors; without them the sensors' zero errors bias E and k by
+    10-15 standard errors).  When the model class is wrong the offsets absorb model error
+    instead (in the synthetic study P1's offset comes out at 24 sensor sd), so they are off by
+    default and their fitted values are reported as a diagnostic."""
 
     channels: tuple[str, ...] = CHANNELS
     t_min_s: float = 0.0
     t_max_s: float = V_END_S
-    offsets: bool = True
+    offsets: bool = False
 
     def mask(self, t: np.ndarray) -> np.ndarray:
         return (t >= self.t_min_s) & (t <= self.t_max_s)

@@ -83,6 +83,8 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--starts", type=int, default=1, help="multi-start: number of initial guesses")
     p.add_argument("--ci", action="store_true", help="profile-likelihood confidence intervals")
     p.add_argument("--map", type=int, default=0, metavar="N", help="chi-square map on an N x N grid")
+    p.add_argument("--offsets", action="store_true",
+                   help="fit each channel's zero offset as a nuisance parameter (sensor zero drift)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default: runs/calibration)")
     p.set_defaults(func=_cmd_calibrate)
 
@@ -108,7 +110,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         except ValueError:
             raise ConfigError("--window", args.window, "expected T0:T1 in seconds") from None
     try:
-        cal = Calibration(args.scene, meas, args.vary.split(","), Windows(channels, t0, t1), args.overrides)
+        cal = Calibration(args.scene, meas, args.vary.split(","), Windows(channels, t0, t1, args.offsets),
+                          args.overrides)
         res = cal.two_point() if args.method == "two-point" else cal.fit(args.starts, args.ci, args.map)
     except CalibrationError as exc:
         raise ConfigError(str(args.scene), "--vary", str(exc)) from None

@@ -49,6 +49,7 @@ SCHEMA = {
         "starts": Field("int", 3, lo=1, hi=16),
         "confidence_intervals": Field("bool", True),
         "chi2_map": Field("int", 5, lo=0, hi=25),
+        "fit_offsets": Field("bool", False, doc="fit each channel's zero offset (see calibration.Windows)"),
         "reference_material": Field("str", "PU15", doc="characterisation values the fit corrects"),
     },
     "prediction": Field("table", {}, doc="name -> {scene, measured, meniscus_material}"),
@@ -101,7 +102,7 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
     cal_cfg = cfg["calibration"]
     measured_b, files_b = _measured(cal_cfg["measured"], base, source, "calibration.measured")
     cal = Calibration(base / cal_cfg["scene"], measured_b, cal_cfg["vary"].split(","),
-                      Windows(), _override_list(cal_cfg["overrides"]))
+                      Windows(offsets=cal_cfg["fit_offsets"]), _override_list(cal_cfg["overrides"]))
     if cal_cfg["method"] == "full":
         result = cal.fit(starts=cal_cfg["starts"], ci=cal_cfg["confidence_intervals"],
                          chi2_map=cal_cfg["chi2_map"])

@@ -64,6 +64,9 @@ SOLVER_SCHEMA = {
                                  "8 for bdf2, 128 for backward_euler: about the same accuracy)"),
     "dt_max_rel": Field("float", 0.05, lo=0.0, lo_open=True,
                         doc="largest step as a fraction of the characteristic time"),
+    "step_times_s": Field("floats", None, lo=0.0, lo_open=True, nullable=True,
+                          doc="explicit step end times (increasing, ending at the end of the run); "
+                              "replaces the generated steps"),
     "tolerance": Field("float", None, lo=0.0, hi=1.0, lo_open=True, hi_open=True, nullable=True,
                        doc="accuracy-driven stepping: local error allowed per step, relative to "
                            "the largest displacement and pressure (off when not given)"),
@@ -101,7 +104,7 @@ def steps_per_level(solver_cfg: dict) -> int:
 
 def make_schedule(histories: list[PiecewiseLinear], t_end: float, t_char: float,
                   solver_cfg: dict, default_first_rel: float, min_first_s: float = 0.0,
-                  forced: list[float] | None = None, t_start: float = 0.0) -> Schedule:
+                  forced: list[float] | None = None, t_start: float = 0.0, source: str = "") -> Schedule:
     """Steps restarting their growth at every load breakpoint; ramps get a minimum step count."""
     bps = sorted({b for h in histories for b in h.breakpoints()})
     jumps = sorted({j for h in histories for j in h.jumps()})
@@ -110,6 +113,12 @@ def make_schedule(histories: list[PiecewiseLinear], t_end: float, t_char: float,
     for i, (a, b) in enumerate(zip(pts[:-1], pts[1:])):
         if any(abs(h(b, left=True) - h(a)) > 1e-15 for h in histories):
             ramp_segments.add(i)
+    explicit = solver_cfg.get("step_times_s")
+    if explicit:
+        try:
+            return explicit_schedule(explicit, bps, jumps, t_start, t_end)
+        except ConfigError as exc:
+            raise ConfigError(source, exc.key, exc.message) from None
     rel = solver_cfg.get("first_step_rel") or default_first_rel
     dt_first = max(rel * t_char, min_first_s)
     dt_max = solver_cfg.get("dt_max_rel", None)
@@ -117,6 +126,20 @@ def make_schedule(histories: list[PiecewiseLinear], t_end: float, t_char: float,
                           dt_max=None if dt_max is None else dt_max * t_char,
                           ramp_segments=ramp_segments, substeps=2 ** solver_cfg["time_refine"],
                           forced=forced, t_start=t_start)
+
+
+def explicit_schedule(times: list[float], breakpoints: list[float], jumps: list[float], t_start: float,
+                      t_end: float) -> Schedule:
+    """A schedule from the user's step end times; load breakpoints are added as step times
+    (the integrator restarts its history there)."""
+    t = np.asarray(times, float)
+    if np.any(np.diff(t) <= 0) or abs(t[-1] - t_end) > 1e-9 * max(1.0, t_end) or t[0] <= t_start:
+        raise ConfigError("", "solver.step_times_s", f"step times must increase from after {t_start:g} s "
+                          f"and end at the end of the run, {t_end:g} s")
+    pts = sorted({t_start, *t.tolist(), *(b for b in breakpoints if t_start < b < t_end)})
+    bset = set(breakpoints)
+    restart = [k == 0 or pts[k] in bset for k in range(len(pts) - 1)]
+    return Schedule(np.array(pts), np.array(restart, dtype=bool), tuple(sorted(set(jumps))))
 
 
 def adaptive_control(solver_cfg: dict, t_char: float, default_first_rel: float,

@@ -203,9 +203,12 @@ def scene_from_config(cfg: dict, source: str) -> RigScene:
         if params is None:
             continue
         try:
-            make_material(params)
+            mat = make_material(params)
         except ValueError as exc:
             raise ConfigError(source, f"{name}.material", str(exc)) from None
+        if mat.permeability.strain_dependent:
+            raise ConfigError(source, f"{name}.material", "a strain-dependent permeability is available in "
+                              "the verification scenes; the rig's contact solver needs a constant one")
     return RigScene(cfg, source, geo, disc, menp, preload, hist, arm, ld["t_end_s"])
 
 
@@ -304,7 +307,7 @@ def simulate(scene: RigScene, history: loading.ForceHistory | None = None,
     disc_params = scene.disc_params
     tc = _characteristic_time(disc_params, scene.geometry.disc_height_mm)
     hist_bp = _StepHistory(history)
-    schedule = make_schedule([hist_bp], scene.t_end_s, tc, solver_cfg, FIRST_STEP_REL)
+    schedule = make_schedule([hist_bp], scene.t_end_s, tc, solver_cfg, FIRST_STEP_REL, source=scene.source)
     t_out = schedule.times if at_steps else ins.sample_times(scene.t_end_s, cfg["instruments"]["rate_Hz"])
     slices = step.extra_slices()
     probes = _probes(rig, step, slices, w_pre, history)

@@ -200,7 +200,7 @@ def run(cfg: dict, source: str) -> RunOutput:
     model, probes = build_model(scene, solver_cfg["refine"])
     tc = scene.characteristic_time_s
     history = load_history(scene.ramp_s, scene.hold_s)
-    schedule = make_schedule([history], scene.t_end, tc, solver_cfg, STEP_FIRST_REL)
+    schedule = make_schedule([history], scene.t_end, tc, solver_cfg, STEP_FIRST_REL, source=source)
     t_out = output_times(history.breakpoints(), scene.t_end, cfg["output"]["n_times"],
                          OUTPUT_FIRST_REL * tc)
     ftimes = field_subset(t_out, cfg["output"]["n_field_times"]) if cfg["output"]["fields"] else None
