@@ -146,11 +146,6 @@ def conductivity_local(basis: Basis, k: np.ndarray) -> np.ndarray:
     return np.einsum("egia,eab,egjb,eg->eij", basis.dMdx, k, basis.dMdx, basis.dV, optimize=True)
 
 
-def volume_local(basis: Basis) -> np.ndarray:
-    """int M_j dV per element, shape (e, 4): partition of the element volume among corners."""
-    return np.einsum("gj,eg->ej", basis.M, basis.dV)
-
-
 def element_metric(mesh: Mesh) -> np.ndarray:
     """Per element the tensor h h^T = 4 J J^T at the centre: squared sizes along each direction."""
     _, dn = q9(np.zeros(1), np.zeros(1))
@@ -198,6 +193,3 @@ class EdgeQuadrature:
         np.add.at(f, 2 * self.edges, f_local[..., 0])
         np.add.at(f, 2 * self.edges + 1, f_local[..., 1])
         return f
-
-    def area(self) -> float:
-        return float(self.dA.sum())

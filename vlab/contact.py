@@ -147,11 +147,6 @@ class SphereContact:
         g, _ = self._normals(u, w)
         return self.hats @ g
 
-    def gradient(self, u: np.ndarray, w: float) -> sp.csr_array:
-        """d g_i / d(u, w) at the current configuration: (n_chain x (2 n_nodes + 1))."""
-        _, nrm = self._normals(u, w)
-        return self._gradient(nrm)
-
     def force(self, u: np.ndarray, w: float, lam: np.ndarray, reference: bool = False) -> np.ndarray:
         """G^T lambda over (u-dofs, w): nodal contact forces and the force on the indenter.
 
@@ -245,8 +240,6 @@ class FlatContact:
         full = np.concatenate([u.ravel(), [w]])
         return self.G0 @ full
 
-    def gradient(self, u: np.ndarray, w: float) -> sp.csr_array:
-        return self.G0
 
 
 @dataclass

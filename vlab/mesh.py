@@ -328,13 +328,5 @@ def _check_jacobians(mesh: Mesh) -> None:
         )
 
 
-def edges_outward_normals(mesh: Mesh, edges: np.ndarray) -> np.ndarray:
-    """Unit outward normals at the middle node of each edge."""
-    x = mesh.points[edges]
-    t = x[:, 2] - x[:, 0]
-    n = np.stack([t[:, 1], -t[:, 0]], axis=-1)
-    return n / np.linalg.norm(n, axis=1, keepdims=True)
-
-
 __all__ = ["Arc", "Block", "BoundaryLayer", "Line", "Mesh", "MeshError", "Q9_EDGES", "build_mesh",
-           "chain_edges", "edges_outward_normals", "graded"]
+           "chain_edges", "graded"]

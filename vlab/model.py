@@ -152,9 +152,6 @@ class BiphasicModel:
             f += ld.vector * ld.history(t)
         return f
 
-    def histories(self) -> list[PiecewiseLinear]:
-        return [ld.history for ld in self.bcs.loads] + [pd.history for pd in self.bcs.prescribed]
-
     # ------------------------------------------------------------------ block matrices
     def saddle_blocks(self) -> tuple[sp.csr_array, sp.csr_array]:
         """A0, A1 with A(c) = A0 + c A1 = [[K, -Q], [-Q^T, -S - c H]]."""
