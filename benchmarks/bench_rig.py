@@ -9,10 +9,9 @@ and its split between assembly, factorisation, solves, contact logic and the res
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
-from vlab.runner import execute, resolve
+from vlab.bench import timed_run
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -24,15 +23,7 @@ def main() -> None:
     print(f"{'model':8s} {'dofs':>6s} {'steps':>6s} {'iters':>6s} {'LUs':>4s} {'wall s':>7s} "
           f"{'assembly':>9s} {'factor':>7s} {'solve':>7s} {'contact':>8s} {'other':>7s}")
     for name in ("model_F", "model_G", "model_B", "model_A", "model_J"):
-        cfg, src = resolve(ROOT / "rig_configs" / f"{name}.toml", [])
-        best = None
-        for _ in range(args.repeat):
-            t0 = time.perf_counter()
-            out = execute(cfg, src)
-            wall = time.perf_counter() - t0
-            if best is None or wall < best[0]:
-                best = (wall, out)
-        wall, out = best
+        _, out, wall = timed_run(ROOT / "rig_configs" / f"{name}.toml", [], args.repeat)
         s = out.stats.as_dict()
         other = wall - s["assembly_s"] - s["factorization_s"] - s["solve_s"] - s["contact_s"]
         print(f"{name:8s} {s['n_dofs']:6d} {s['steps']:6d} {s['newton_iterations']:6d} "

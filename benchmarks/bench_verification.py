@@ -11,11 +11,10 @@ wall time spent outside sparse factorisation and solves.
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-from vlab.runner import execute, resolve  # noqa: E402
+from vlab.bench import timed_run  # noqa: E402
 from vlab.scenes.verification import analytic_errors as compute_errors  # noqa: E402
 
 SCENES = ["confined_creep.toml", "confined_ramp_creep.toml", "confined_relaxation.toml",
@@ -34,15 +33,7 @@ def main() -> None:
             over = [f"solver.refine={refine}"]
             if args.integrator:
                 over.append(f'solver.time_integration="{args.integrator}"')
-            cfg, src = resolve(ROOT / "rig_configs" / "verification" / scene, over)
-            best = None
-            for _ in range(args.repeat):
-                t0 = time.perf_counter()
-                out = execute(cfg, src)
-                wall = time.perf_counter() - t0
-                if best is None or wall < best[0]:
-                    best = (wall, out)
-            wall, out = best
+            cfg, out, wall = timed_run(ROOT / "rig_configs" / "verification" / scene, over, args.repeat)
             st = out.stats
             err = max(compute_errors(cfg, out.traces).values())
             outside = 1 - (st.factorization_s + st.solve_s) / st.wall_s

@@ -45,7 +45,8 @@ VERIFICATION = CONFIGS / "verification"
 RIG_CHANNELS = ("P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa", "V_mm")
 
 
-def _timed(path: Path, overrides: list[str], repeat: int = 1):
+def timed_run(path: Path, overrides: list[str], repeat: int = 1):
+    """Resolve and run a scene ``repeat`` times; (config, the fastest run's output, its wall time)."""
     cfg, src = resolve(path, overrides)
     best = None
     for _ in range(repeat):
@@ -88,7 +89,7 @@ def _point(path: Path, case: str, refine: int, ti: str, setting: tuple, base: li
     """One point of the Pareto sweep: run, time, measure its error."""
     mode, over, value = setting
     o = base + [f"solver.refine={refine}", f'solver.time_integration="{ti}"'] + ([over] if over else [])
-    cfg, out, wall = _timed(path, o, repeat)
+    cfg, out, wall = timed_run(path, o, repeat)
     return {"case": case, "refine": refine, "integrator": ti, "mode": mode, "setting": value,
             "steps": out.stats.steps, "factorizations": out.stats.factorizations, "wall_s": wall,
             "error": error(cfg, out.traces), "default": mode == "default" and is_default}
@@ -111,7 +112,7 @@ def pareto(quick: bool = False, repeat: int = 1) -> pd.DataFrame:
                                        [], repeat, verification_error, refine == 0 and ti == default_ti))
     for model in ("model_F.toml", "model_G.toml"):
         quiet = ["instruments.noise=false"]
-        _, ref_out, _ = _timed(CONFIGS / model, quiet + [f"solver.refine={1 if quick else 2}",
+        _, ref_out, _ = timed_run(CONFIGS / model, quiet + [f"solver.refine={1 if quick else 2}",
                                                          "solver.time_refine=2"])
         ref = ref_out.traces
         for refine in (0, 1):
@@ -199,7 +200,7 @@ def stress(quick: bool = False) -> pd.DataFrame:
     def case(name: str, path: Path, over: list[str], check):
         t0 = time.perf_counter()
         try:
-            cfg, out, _ = _timed(path, over)
+            cfg, out, _ = timed_run(path, over)
             ok, msg = check(cfg, out)
             outcome = "converged" if ok else "converged, bound violated"
         except Exception as exc:  # a clear diagnostic is an acceptable outcome; say which
@@ -309,7 +310,7 @@ def skips(repeat: int = 3) -> pd.DataFrame:
         )
 
     def run(path, over):
-        return lambda: _timed(path, over)[2]
+        return lambda: timed_run(path, over)[2]
 
     f, g = CONFIGS / "model_F.toml", CONFIGS / "model_G.toml"
     quiet = ["instruments.noise=false"]
@@ -328,7 +329,7 @@ def skips(repeat: int = 3) -> pd.DataFrame:
 
     def cache_off():
         with _patched(sv, MAX_CACHED_FACTORS=0), _patched(cs, MAX_CONSTRAINT_FACTORS=0, MAX_BORDER=0):
-            return _timed(f, quiet)[2]
+            return timed_run(f, quiet)[2]
 
     measure(
         "an unchanged matrix is factorised once",
@@ -339,7 +340,7 @@ def skips(repeat: int = 3) -> pd.DataFrame:
 
     def border_off():
         with _patched(cs, MAX_BORDER=0):
-            return _timed(f, quiet)[2]
+            return timed_run(f, quiet)[2]
 
     measure(
         "a changed contact set is a bordered update",

@@ -47,7 +47,7 @@ MAX_ITERATIONS = 60
 GAP_TOL_MM = 1e-9  # mean gap over a node's hat, for a closed contact
 FORCE_TOL = 1e-7  # force residual of the chord iteration, relative to the indenter force
 MAX_BORDER = 16  # constraints that may differ from the factorised base
-MAX_CONSTRAINT_FACTORS = 16
+MAX_CONSTRAINT_FACTORS = 8
 
 ConstraintId = tuple  # ("c", contact, node) | ("d", p_dof) | ("t", p_upper, p_lower)
 

@@ -26,7 +26,7 @@ import scipy.sparse.linalg as spla
 from vlab.model import BiphasicModel
 from vlab.timestepping import Integrator, Schedule
 
-MAX_CACHED_FACTORS = 12
+MAX_CACHED_FACTORS = 8  # steps revisit few step sizes; each factor of a fine mesh is tens of MB
 # SuperLU options: a symmetric ordering and threshold pivoting that prefers the diagonal.  For
 # c > 0 the matrix is symmetric quasi-definite, which needs little pivoting; every solve is
 # checked and the factorisation redone with full partial pivoting if the residual is poor.
