@@ -90,9 +90,14 @@ def _point(path: Path, case: str, refine: int, ti: str, setting: tuple, base: li
     mode, over, value = setting
     o = base + [f"solver.refine={refine}", f'solver.time_integration="{ti}"'] + ([over] if over else [])
     cfg, out, wall = timed_run(path, o, repeat)
+    _progress(f"pareto {case} refine {refine} {ti} {mode} {value}: {wall:.2f} s")
     return {"case": case, "refine": refine, "integrator": ti, "mode": mode, "setting": value,
             "steps": out.stats.steps, "factorizations": out.stats.factorizations, "wall_s": wall,
             "error": error(cfg, out.traces), "default": mode == "default" and is_default}
+
+
+def _progress(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
 
 
 def pareto(quick: bool = False, repeat: int = 1) -> pd.DataFrame:

@@ -435,11 +435,13 @@ class AdaptiveStepping:
     After each step the solution is compared with the polynomial extrapolation of
     the previous steps (linear for backward Euler, quadratic for BDF2); the local
     error is about ``C`` times their difference (C = 1/3 and 2/11 for equal steps).
-    Its norm is taken relative to the largest displacement and pressure seen so far;
+    Its root-mean-square norm is taken relative to the largest displacement and
+    pressure seen so far;
     a step is accepted when that norm is below ``tolerance``, and the next step is
     ``SAFETY (tol / err)^(1 / (p + 1))`` times the current one, within
-    [MIN_FACTOR, MAX_FACTOR].  Step sizes are rounded down to the lattice
-    dt_first * 2^(k / LATTICE_PER_DOUBLING) so that equal sizes recur and
+    [MIN_FACTOR, MAX_FACTOR].  Step sizes live on the lattice dt_first * 2^k and
+    a step only grows when the controller would allow twice its size (a dead band,
+    as in DASSL-type codes), so equal sizes recur for long stretches and the
     factorisations are reused.  Steps hit every breakpoint and must-point of the
     schedule; after a load change the step restarts from ``dt_first``.
     """
@@ -447,7 +449,7 @@ class AdaptiveStepping:
     SAFETY = 0.8
     MIN_FACTOR = 0.2
     MAX_FACTOR = 2.0
-    LATTICE_PER_DOUBLING = 4
+    LATTICE_PER_DOUBLING = 1
     MAX_REJECTS = 30
     C_ERROR = {1: 1.0 / 3.0, 2: 2.0 / 11.0}
 
@@ -482,8 +484,10 @@ class AdaptiveStepping:
         d = self.C_ERROR[order] * (x_new[:n] - pred)
         self._u_scale = max(self._u_scale, float(np.abs(x_new[:n_u]).max()))
         self._p_scale = max(self._p_scale, float(np.abs(x_new[n_u:n]).max()) if n > n_u else 0.0)
-        eu = np.abs(d[:n_u]).max() / max(self._u_scale, 1e-300)
-        ep = np.abs(d[n_u:]).max() / max(self._p_scale, 1e-300) if n > n_u else 0.0
+        # root-mean-square norms: a single node switching between drained and in contact is a
+        # kink of the discrete model, not an integration error, and must not steer the steps
+        eu = np.sqrt(np.mean(d[:n_u] ** 2)) / max(self._u_scale, 1e-300)
+        ep = np.sqrt(np.mean(d[n_u:] ** 2)) / max(self._p_scale, 1e-300) if n > n_u else 0.0
         return max(eu, ep) / self.tol
 
     def steps(self, schedule: Schedule, hist_fn, restart_fn, solver, n_u: int, n: int, order: int,
@@ -518,7 +522,7 @@ class AdaptiveStepping:
                 grow = self.MAX_FACTOR if err == 0 else min(self.MAX_FACTOR,
                                                            self.SAFETY * err ** (-1.0 / (order + 1)))
                 if h_try < remaining:  # a step cut to land on a mark says nothing about the next
-                    h = h_try * grow
+                    h = h_try * 2.0 if grow >= 2.0 else h_try  # dead band: keep the size until it can double
                 t += h_try
             if mark in starts:
                 restart_fn()
