@@ -211,6 +211,7 @@ def stress(quick: bool = False) -> pd.DataFrame:
         except Exception as exc:  # a clear diagnostic is an acceptable outcome; say which
             ok, msg, outcome = False, f"{type(exc).__name__}: {exc}", "stopped"
             out = None
+        _progress(f"stress {name}: {outcome} ({msg})")
         rows.append(
             {
                 "case": name,

@@ -121,11 +121,19 @@ def make_schedule(histories: list[PiecewiseLinear], t_end: float, t_char: float,
             raise ConfigError(source, exc.key, exc.message) from None
     rel = solver_cfg.get("first_step_rel") or default_first_rel
     dt_first = max(rel * t_char, min_first_s)
-    dt_max = solver_cfg.get("dt_max_rel", None)
     return build_schedule(bps, jumps, t_end, dt_first, steps_per_level(solver_cfg),
-                          dt_max=None if dt_max is None else dt_max * t_char,
+                          dt_max=largest_step(solver_cfg, t_char, t_end - t_start),
                           ramp_segments=ramp_segments, substeps=2 ** solver_cfg["time_refine"],
                           forced=forced, t_start=t_start)
+
+
+MIN_STEPS_PER_RUN = 200  # the step cap never forces more steps than this over the run
+
+
+def largest_step(solver_cfg: dict, t_char: float, run_s: float) -> float:
+    """dt_max_rel of the characteristic time, but never so small that a run far longer than it
+    (a very permeable specimen held long: at equilibrium almost at once) needs millions of steps."""
+    return max(solver_cfg.get("dt_max_rel", 0.05) * t_char, run_s / MIN_STEPS_PER_RUN)
 
 
 def explicit_schedule(times: list[float], breakpoints: list[float], jumps: list[float], t_start: float,
@@ -142,7 +150,7 @@ def explicit_schedule(times: list[float], breakpoints: list[float], jumps: list[
     return Schedule(np.array(pts), np.array(restart, dtype=bool), tuple(sorted(set(jumps))))
 
 
-def adaptive_control(solver_cfg: dict, t_char: float, default_first_rel: float,
+def adaptive_control(solver_cfg: dict, t_char: float, default_first_rel: float, run_s: float,
                      forced: list[float] | None = None):
     """The accuracy-driven step control asked for by ``solver.tolerance`` (None if not)."""
     tol = solver_cfg.get("tolerance")
@@ -151,7 +159,7 @@ def adaptive_control(solver_cfg: dict, t_char: float, default_first_rel: float,
     from vlab.solver import AdaptiveStepping
 
     rel = solver_cfg.get("first_step_rel") or default_first_rel
-    return AdaptiveStepping(tol, rel * t_char, solver_cfg.get("dt_max_rel", 0.05) * t_char, forced)
+    return AdaptiveStepping(tol, rel * t_char, largest_step(solver_cfg, t_char, run_s), forced)
 
 
 def load_history(ramp_s: float, hold_s: float) -> PiecewiseLinear:

@@ -316,7 +316,8 @@ def simulate(scene: RigScene, history: loading.ForceHistory | None = None,
         probes = {k: v for k, v in probes.items() if k in traces_only}
     strides = {k: (1 if at_steps else CONTACT_STRIDE) for k in probes if k not in traces_only}
     ftimes = field_subset(t_out, cfg["output"]["n_field_times"]) if field_output else None
-    adaptive = adaptive_control(solver_cfg, tc, FIRST_STEP_REL, forced=list(COMPARISON_TIMES_S))
+    adaptive = adaptive_control(solver_cfg, tc, FIRST_STEP_REL, scene.t_end_s,
+                                forced=list(COMPARISON_TIMES_S))
     res = integrate(model, schedule, INTEGRATORS[solver_cfg["time_integration"]], probes, t_out,
                     x0=x0, field_times=ftimes, step_solver=step, stats=stats, strides=strides,
                     adaptive=adaptive)

@@ -207,7 +207,7 @@ def run(cfg: dict, source: str) -> RunOutput:
     stats = SolverStats()
     res = integrate(model, schedule, INTEGRATORS[solver_cfg["time_integration"]], probes, t_out,
                     field_times=ftimes, stats=stats,
-                    adaptive=adaptive_control(solver_cfg, tc, STEP_FIRST_REL))
+                    adaptive=adaptive_control(solver_cfg, tc, STEP_FIRST_REL, scene.t_end))
     traces = pd.DataFrame({"t_s": res.t, **res.values})
     info = {
         "characteristic_time_s": tc,
