@@ -82,6 +82,27 @@ def test_model_J_creeps_after_the_pressure_has_gone():
     assert growth["model_J.toml"] > 3 * growth["model_F.toml"]  # the solid creeps, not the fluid
 
 
+def test_rig_maxwell_overrides_and_a_vanishing_branch_is_elastic():
+    """The rig takes E0/E1/tau1 overrides for a Maxwell disc; with E1 -> 0 it is the elastic disc
+    of modulus E0 (same traces as model F with E = E0), and an override the law does not read
+    is refused rather than ignored."""
+    def traces(*over):
+        cfg, src = resolve(ROOT / "rig_configs" / "model_F.toml", ["instruments.noise=false", *over])
+        return rig.simulate(rig.scene_from_config(cfg, src)).traces
+    ve = traces('disc.material="PU15_maxwell"', "disc.E0_MPa=0.4", "disc.E1_MPa=1e-12", "disc.nu=0.38",
+                "disc.k_mm4_Ns=22.5")
+    el = traces("disc.E_MPa=0.4", "disc.nu=0.38", "disc.k_mm4_Ns=22.5")
+    for c in ("P1_kPa", "V_mm"):
+        scale = np.abs(el[c]).max()
+        assert np.max(np.abs(ve[c] - el[c])) < 1e-8 * scale
+    stiff = traces('disc.material="PU15_maxwell"', "disc.E0_MPa=0.4", "disc.E1_MPa=0.4", "disc.nu=0.38",
+                   "disc.k_mm4_Ns=22.5", "disc.tau1_s=100.0")
+    assert stiff["V_mm"].iloc[-1] < 0.8 * el["V_mm"].iloc[-1]  # a slow branch stiffens the 12 s test
+    with pytest.raises(rig.ConfigError, match="disc.E_MPa.*maxwell.*E0_MPa"):
+        cfg, src = resolve(ROOT / "rig_configs" / "model_J.toml", ["disc.E_MPa=0.5"])
+        rig.scene_from_config(cfg, src)
+
+
 # ---------------------------------------------------------------- strain-dependent permeability
 
 def _reference_1d(law, sigma0, ramp_s, t_eval, H=1.0, HA=None, n=400):

@@ -479,17 +479,24 @@ def run_bench(
 ) -> dict:
     out = check_writable(Path(out_dir))
     t0 = time.perf_counter()
+    runners = {
+        "pareto": lambda: pareto(quick, repeat),
+        "stress": lambda: stress(quick),
+        "skips": lambda: skips(repeat=max(repeat, 2)),
+        "speed": lambda: speed(out / "speed_runs", quick),
+    }
     results: dict[str, pd.DataFrame] = {}
-    if "pareto" in parts:
-        results["pareto"] = pareto(quick, repeat)
-    if "stress" in parts:
-        results["stress"] = stress(quick)
-    if "skips" in parts:
-        results["skips"] = skips(repeat=max(repeat, 2))
-    if "speed" in parts:
-        results["speed"] = speed(out / "speed_runs", quick)
-    for name, df in results.items():
-        write_csv(out / f"{name}.csv", df.fillna(""))
+    failures: dict[str, str] = {}
+    for name in runners:
+        if name in parts:
+            try:  # each part is written when it is done; a failing part does not lose the others
+                results[name] = runners[name]()
+                write_csv(out / f"{name}.csv", results[name].fillna(""))
+            except Exception as exc:
+                failures[name] = f"{type(exc).__name__}: {exc}"
+                _progress(f"part {name} failed: {failures[name]}")
+        elif (out / f"{name}.csv").exists():  # earlier results of parts not rerun go into the report
+            results[name] = pd.read_csv(out / f"{name}.csv")
 
     def pdf_writer(path):
         with PdfPages(path, metadata={"Title": "vlab benchmarks", "Author": "vlab"}) as pdf:
@@ -538,6 +545,7 @@ def run_bench(
         "quick": quick,
         "wall_s": time.perf_counter() - t0,
         "results": {k: v.to_dict(orient="records") for k, v in results.items()},
+        "failures": failures,
         "max_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
     write_json(out / "bench.json", rec)

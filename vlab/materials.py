@@ -343,6 +343,13 @@ _PERM_KEYS = {
 }
 
 
+def parameter_keys(params: dict) -> tuple[str, ...]:
+    """The keys the solid and permeability laws named in ``params`` read."""
+    solid = params.get("solid") or "elastic"
+    perm = params.get("permeability") or "constant"
+    return _SOLID_KEYS.get(solid, ()) + _PERM_KEYS.get(perm, ())
+
+
 class ParameterError(MaterialError):
     """A material parameter missing or out of range, naming the key."""
 

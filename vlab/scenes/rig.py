@@ -28,6 +28,7 @@ import pandas as pd
 
 from vlab.config import ConfigError, Field
 from vlab.contact_solver import ContactStepSolver
+from vlab.materials import parameter_keys
 from vlab.rig import instruments as ins
 from vlab.rig import loading
 from vlab.rig.geometry import GeometryError, Meniscus, RigGeometry
@@ -53,7 +54,13 @@ CHANNEL_NAMES = ("P1", "P2", "P3", "P4")
 
 _MATERIAL = {
     "material": Field("str", "PU15_fitted", doc="a name from the material library"),
-    "E_MPa": Field("float", None, lo=0.0, lo_open=True, nullable=True, doc="override"),
+    "E_MPa": Field("float", None, lo=0.0, lo_open=True, nullable=True, doc="override (elastic solids)"),
+    "E0_MPa": Field("float", None, lo=0.0, lo_open=True, nullable=True,
+                    doc="override: equilibrium modulus (maxwell solids)"),
+    "E1_MPa": Field("float", None, lo=0.0, lo_open=True, nullable=True,
+                    doc="override: Maxwell-branch modulus (maxwell solids)"),
+    "tau1_s": Field("float", None, lo=0.0, lo_open=True, nullable=True,
+                    doc="override: Maxwell-branch relaxation time (maxwell solids)"),
     "nu": Field("float", None, lo=-1.0, hi=0.5, lo_open=True, hi_open=True, nullable=True),
     "k_mm4_Ns": Field("float", None, lo=0.0, lo_open=True, nullable=True),
 }
@@ -139,12 +146,22 @@ class RigScene:
         return self.geometry.meniscus is not None
 
 
+_OVERRIDES = ("E_MPa", "E0_MPa", "E1_MPa", "tau1_s", "nu", "k_mm4_Ns")
+
+
 def _material(cfg: dict, section: str, source: str) -> dict:
     sec = cfg[section]
     try:
-        return material_parameters(sec["material"], {k: sec[k] for k in ("E_MPa", "nu", "k_mm4_Ns")})
+        params = material_parameters(sec["material"])
     except MaterialLookupError as exc:
         raise ConfigError(source, f"{section}.material", str(exc)) from None
+    used = parameter_keys(params)
+    for key in _OVERRIDES:  # an override the material's law does not read would be silently ignored
+        if sec[key] is not None and key not in used:
+            raise ConfigError(source, f"{section}.{key}",
+                              f"material {sec['material']!r} is a {params.get('solid') or 'elastic'} solid "
+                              f"and does not use {key}; it takes {', '.join(used)}")
+    return material_parameters(sec["material"], {k: sec[k] for k in _OVERRIDES})
 
 
 def scene_from_config(cfg: dict, source: str) -> RigScene:
