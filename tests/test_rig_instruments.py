@@ -15,6 +15,7 @@ from vlab.rig.instruments import (
     MeasurementError,
     PressureGauge,
     acquire,
+    ar1_filter,
     default_instruments,
     sample_times,
 )
@@ -41,6 +42,25 @@ def flat_gauge(**errors: float) -> PressureGauge:
 
 
 QUIET_LVDT = Lvdt(noise_sd_mm=0.0, offset_sd_mm=0.0, drift_mm_per_s=0.0)
+
+
+@pytest.mark.parametrize("phi", [0.0, 0.5, 0.9, 0.999, 0.999999])
+def test_ar1_filter_is_the_recursion(phi):
+    """The blocked vectorised AR(1) filter equals the plain recursion and scipy's lfilter."""
+    from scipy.signal import lfilter
+
+    e = np.random.default_rng(3).standard_normal(5000)
+    x = np.empty_like(e)
+    prev = 0.0
+    for i, ei in enumerate(e):
+        prev = phi * prev + ei
+        x[i] = prev
+    got = ar1_filter(e, phi)
+    scale = np.max(np.abs(x))
+    assert np.max(np.abs(got - x)) <= 1e-12 * scale
+    assert np.max(np.abs(got - lfilter([1.0], [1.0, -phi], e))) <= 1e-12 * scale
+    with pytest.raises(ValueError, match="phi"):
+        ar1_filter(e, 1.0)
 
 
 # ----------------------------------------------------------------------------- the documents' instruments

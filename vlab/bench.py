@@ -386,13 +386,21 @@ def skips(repeat: int = 3) -> pd.DataFrame:
 
 # ---------------------------------------------------------------- speed and memory goals
 
+# Peak memory from /proc/self/status VmHWM (this process's own address space): on Linux
+# getrusage's ru_maxrss also counts the parent's memory at the fork before exec, which made
+# every job look as big as the benchmark process itself (930 MB instead of 160 MB).
 SPEED_SCRIPT = """
 import resource, sys, time, json
 t0 = time.perf_counter()
 from vlab.cli import main
 rc = main(sys.argv[1:])
-print(json.dumps({"rc": rc, "wall_s": time.perf_counter() - t0,
-                  "max_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+wall = time.perf_counter() - t0
+try:
+    with open("/proc/self/status") as f:
+        mb = next(int(l.split()[1]) for l in f if l.startswith("VmHWM")) / 1024
+except (OSError, StopIteration):
+    mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps({"rc": rc, "wall_s": wall, "max_rss_MB": mb}))
 """
 
 

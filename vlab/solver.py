@@ -143,6 +143,7 @@ class LinearSystem:
         self.a0_ff, self.a1_ff = self.terms[0][0], self.terms[1][0]
         self.uses_dt = model.viscoelastic is not None
         self.cache = FactorCache(stats)
+        self._fc: dict[tuple, sp.csr_array] = {}
 
     def key(self, c: float, dt: float | None) -> tuple:
         return (step_key(c), step_key(dt or 0.0) if self.uses_dt else None)
@@ -164,12 +165,25 @@ class LinearSystem:
         """Free-dof right-hand side b_f - A_fc(c, dt) x_c."""
         r = b_full[self.free]
         if x_fixed.any():
-            r = r.copy()
-            for _, fc, coef in self.terms:
+            r = r - self._coupling(c, dt) @ x_fixed
+        return r
+
+    def _coupling(self, c: float, dt: float | None) -> sp.csr_array:
+        """A_fc(c, dt), summed once per step key: one matrix-vector product per step instead of
+        one per term (scipy's per-product overhead dominated small meshes' time stepping)."""
+        key = self.key(c, dt)
+        fc = self._fc.get(key)
+        if fc is None:
+            fc = self.terms[0][1] * self.terms[0][2](c, dt)
+            for _, term_fc, coef in self.terms[1:]:
                 k = coef(c, dt)
                 if k:
-                    r -= k * (fc @ x_fixed)
-        return r
+                    fc = fc + k * term_fc
+            fc = sp.csr_array(fc)
+            if len(self._fc) >= 64:
+                self._fc.pop(next(iter(self._fc)))
+            self._fc[key] = fc
+        return fc
 
 
 class StepSolver:

@@ -59,7 +59,6 @@ from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
-from scipy.signal import lfilter
 
 
 class MeasurementError(ValueError):
@@ -239,7 +238,31 @@ def _interference(rng: np.random.Generator, n: int, sd: float, tau_s: float, dt_
     phi = math.exp(-dt_s / tau_s)
     e = rng.standard_normal(n) * (sd * math.sqrt(1.0 - phi * phi))
     e[0] *= 1.0 / math.sqrt(1.0 - phi * phi)  # start in the stationary distribution
-    return lfilter([1.0], [1.0, -phi], e)
+    return ar1_filter(e, phi)
+
+
+def ar1_filter(e: np.ndarray, phi: float) -> np.ndarray:
+    """x[i] = phi x[i-1] + e[i], x[-1] = 0, for 0 <= phi < 1 (what ``lfilter([1], [1, -phi], e)`` does).
+
+    Vectorised in blocks: inside a block x[s+k] = phi^k (phi x[s-1] + sum_j<=k e[s+j] phi^-j), with the
+    block short enough that phi^-k stays far from overflow; the partial sums grow monotonically in scale,
+    so the rounding error stays of order eps times the result. Written out because importing
+    scipy.signal for this one recursion costs half a second per ``vlab run`` (measured with -X importtime).
+    """
+    e = np.asarray(e, dtype=float)
+    if not 0.0 <= phi < 1.0:
+        raise ValueError(f"ar1_filter: phi must be in [0, 1), got {phi!r}")
+    if phi == 0.0:
+        return e.copy()
+    m = max(1, min(e.size, int(200.0 / -math.log(phi))))  # phi^-m <= e^200
+    x = np.empty_like(e)
+    prev = 0.0
+    for s in range(0, e.size, m):
+        k = np.arange(min(m, e.size - s))
+        grow = np.exp(-k * math.log(phi))  # phi^-k
+        x[s:s + k.size] = (phi * prev + np.cumsum(e[s:s + k.size] * grow)) / grow
+        prev = x[s + k.size - 1]
+    return x
 
 
 def _zero_and_noise(rng: np.random.Generator, elapsed_s: np.ndarray, offset_sd: float, drift_sd: float,
