@@ -126,11 +126,17 @@ def pareto(quick: bool = False, repeat: int = 1) -> pd.DataFrame:
                     rows.append(_point(CONFIGS / model, model.removesuffix(".toml"), refine, ti, setting,
                                        quiet, repeat, lambda cfg, tr, ref=ref: rig_error(tr, ref),
                                        refine == 0 and ti == "bdf2"))
-    df = pd.DataFrame(rows)
+    return mark_pareto(pd.DataFrame(rows))
+
+
+def mark_pareto(df: pd.DataFrame) -> pd.DataFrame:
+    """Add a ``pareto`` column: per case, True where no other point is at once faster and more
+    accurate (walking the points by wall time, a point is on the front if it beats every faster one)."""
+    df = df.copy()
     df["pareto"] = False
     for _, g in df.groupby("case"):
         best = np.inf
-        for idx, r in g.sort_values("wall_s").iterrows():
+        for idx, r in g.sort_values("wall_s", kind="stable").iterrows():
             if r["error"] < best:
                 df.loc[idx, "pareto"] = True
                 best = r["error"]
