@@ -125,6 +125,41 @@ def test_no_penetration_and_meniscus_slides_outward():
     assert np.median(slide) > 0  # the meniscus moves outward relative to the disc
 
 
+def test_soft_meniscus_contact_cycle_is_held_closed_with_negligible_tension(monkeypatch):
+    """A meniscus ten times softer than the disc makes one meniscus-disc node cycle (closed with
+    tension, open with penetration: opening drains both faces, which lets it close again). The
+    solver holds it closed; the run converges with force balance and no penetration, and the
+    tension left at the held node is far below the load. Without the allowance the step fails
+    with a diagnostic instead of an unconverged result."""
+    import vlab.contact_solver as cs
+    from vlab.solver import SolverError
+
+    soft = ("model_G.toml", "meniscus.E_MPa=0.04", "instruments.noise=false")
+    r = rig.simulate(scene(*soft), at_steps=True)
+    assert r.stats.contact_cycles_held >= 1
+    assert 0.0 < r.stats.held_tension_rel <= cs.HELD_TENSION_TOL
+    c = r.contact
+    f = c["F_applied_N"].to_numpy()
+    assert np.max(np.abs(c["F_contact_disc_N"] + c["F_contact_meniscus_N"] - f)) < 1e-6 * f.max()
+    assert np.all(np.isfinite(r.traces.to_numpy()))
+    monkeypatch.setattr(cs, "HELD_TENSION_TOL", 0.0)
+    with pytest.raises(SolverError, match="active set cycles"):
+        rig.simulate(scene(*soft), at_steps=True)
+
+
+def test_a_stopped_solver_is_one_message_and_writes_nothing(tmp_path, capsys, monkeypatch):
+    import vlab.contact_solver as cs
+
+    monkeypatch.setattr(cs, "HELD_TENSION_TOL", 0.0)
+    out = tmp_path / "out"
+    rc = main(["run", str(CONFIGS / "model_G.toml"), "--out", str(out), "--set", "meniscus.E_MPa=0.04",
+               "--set", "load.t_end_s=2.0"])
+    err = capsys.readouterr().err
+    assert rc == 1
+    assert "solver stopped" in err and "cut-backs" in err and "Traceback" not in err
+    assert not list(out.glob("*.csv")) and not (out / "run.json").exists()
+
+
 def _final_state(sc):
     """State at the end of the record (the rig's step solver keeps its last state)."""
     from vlab.scenes.rig import simulate

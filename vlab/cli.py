@@ -14,8 +14,10 @@ from vlab.config import ConfigError
 from vlab.measurements import MeasurementFileError
 from vlab.output import OutputError
 from vlab.rig.loading import LoadFileError
+from vlab.solver import SolverError
 
 EXIT_USAGE = 2
+EXIT_SOLVER = 1  # the input was valid but the solver stopped (a step failed after its cut-backs)
 
 
 def _add_run(sub: argparse._SubParsersAction) -> None:
@@ -228,6 +230,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, OutputError, MeasurementFileError, LoadFileError) as exc:
         print(f"vlab: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except SolverError as exc:
+        print(f"vlab: solver stopped, nothing written: {exc}", file=sys.stderr)
+        return EXIT_SOLVER
 
 
 if __name__ == "__main__":

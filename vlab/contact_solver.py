@@ -46,6 +46,10 @@ from vlab.solver import FactorCache, LinearSystem, SolverError, SolverStats, Ste
 MAX_ITERATIONS = 60
 GAP_TOL_MM = 1e-9  # mean gap over a node's hat, for a closed contact
 FORCE_TOL = 1e-7  # force residual of the chord iteration, relative to the indenter force
+# An active-set cycle (a node closing with penetration, then releasing with tension, ...) is
+# broken by holding the cycling nodes closed; the step is accepted only if their tension stays
+# below this fraction of the indenter force (far below the discretisation error, ~1e-3).
+HELD_TENSION_TOL = 1e-4
 MAX_BORDER = 16  # constraints that may differ from the factorised base
 MAX_CONSTRAINT_FACTORS = 8
 
@@ -265,6 +269,8 @@ class ContactStepSolver:
         force_scale = max(abs(self.indenter_force(t)), 1e-12)
         corr = self._correction(x_k, w, state)
         contacts = self.interfaces.all()
+        held = {cc.name: np.zeros(cc.n, dtype=bool) for cc in contacts}
+        visited = {_signature(state, contacts)}
         for _ in range(MAX_ITERATIONS):
             ids = self._ids(state, fluid)
             u_k = x_k[:nu].reshape(-1, 2)
@@ -295,17 +301,24 @@ class ContactStepSolver:
                 if cid[0] == "c":
                     new_state.lam[cid[1]][cid[2]] = v
             changed, gaps_closed = False, True
+            gaps = {}
             for cc in contacts:
-                gap = cc.gaps(u_new, w_new) / cc.w  # mean gap over each hat (mm)
+                gap = gaps[cc.name] = cc.gaps(u_new, w_new) / cc.w  # mean gap over each hat (mm)
                 act = state.active[cc.name]
                 lam = new_state.lam[cc.name]
-                release = act & (lam < 0.0)
+                release = act & (lam < 0.0) & ~held[cc.name]
                 close = ~act & (gap < -GAP_TOL_MM)
-                new_act = (act & ~release) | close
+                new_state.active[cc.name] = (act & ~release) | close
+            if _signature(new_state, contacts) in visited - {_signature(state, contacts)}:
+                for cc in contacts:  # a cycle: hold the nodes that keep switching closed
+                    held[cc.name] |= new_state.active[cc.name] != state.active[cc.name]
+                    new_state.active[cc.name] |= held[cc.name]
+            visited.add(_signature(new_state, contacts))
+            for cc in contacts:
+                act, new_act = state.active[cc.name], new_state.active[cc.name]
                 changed |= bool(np.any(new_act != act))
-                gaps_closed &= not np.any(np.abs(gap[act & new_act]) > GAP_TOL_MM)
-                lam[~new_act] = 0.0
-                new_state.active[cc.name] = new_act
+                gaps_closed &= not np.any(np.abs(gaps[cc.name][act & new_act]) > GAP_TOL_MM)
+                new_state.lam[cc.name][~new_act] = 0.0
             corr_new = self._correction(x_new, w_new, new_state)
             force_residual = np.abs(corr_new - corr).max() / force_scale
             x_k, w, state, corr = x_new, w_new, new_state, corr_new
@@ -317,6 +330,16 @@ class ContactStepSolver:
                               f"at t = {t:.6g} s")
         if not np.all(np.isfinite(x_k)):
             raise StepFailure(f"non-finite solution at t = {t:.6g} s")
+        if any(h.any() for h in held.values()):
+            tension = max(float(np.max(-state.lam[name][h], initial=0.0))
+                          for name, h in held.items() if h.any()) / force_scale
+            if tension > HELD_TENSION_TOL:
+                self.stats.contact_s += time.perf_counter() - t_start
+                raise StepFailure(f"contact active set cycles at t = {t:.6g} s: holding the cycling "
+                                  f"nodes closed leaves a tension of {tension:.1e} of the load "
+                                  f"(allowed {HELD_TENSION_TOL:g})")
+            self.stats.contact_cycles_held += 1
+            self.stats.held_tension_rel = max(self.stats.held_tension_rel, tension)
         self.state, self.w, self._x_last = state, w, x_k
         self.stats.contact_s += time.perf_counter() - t_start
         return np.concatenate([x_k, self.extra()])
@@ -342,3 +365,8 @@ class ContactStepSolver:
         if fixed_u.size == 0 or not x[fixed_u].any():
             return np.zeros(G.shape[0])
         return G[:, fixed_u] @ x[fixed_u]
+
+
+def _signature(state: ContactState, contacts) -> tuple:
+    """A hashable active set over all contacts."""
+    return tuple(state.active[cc.name].tobytes() for cc in contacts)

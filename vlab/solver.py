@@ -61,6 +61,8 @@ class SolverStats:
     contact_s: float = 0.0
     wall_s: float = 0.0
     n_dofs: int = 0
+    contact_cycles_held: int = 0  # steps whose contact active-set cycle was broken by holding nodes closed
+    held_tension_rel: float = 0.0  # largest tension at a held node, relative to the indenter force
     notes: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict:
