@@ -477,8 +477,8 @@ def _table_page(pdf: PdfPages, title: str, df: pd.DataFrame, floatfmt: str = "{:
         [floatfmt.format(v) if isinstance(v, (float, np.floating)) else str(v) for v in row]
         for row in df.itertuples(index=False)
     ]
-    widths = np.array([max([len(str(c))] + [len(r[j]) for r in cells[:40]]) for j, c in enumerate(df.columns)],
-                      dtype=float)
+    widths = np.array([max([len(str(c))] + [len(r[j]) for r in cells[:40]])
+                       for j, c in enumerate(df.columns)], dtype=float)
     tab = ax.table(cellText=cells[:40], colLabels=list(df.columns), loc="upper left", cellLoc="left",
                    colWidths=list(widths / widths.sum()))
     tab.auto_set_font_size(False)
