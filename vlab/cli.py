@@ -189,7 +189,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def _add_bench(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmarks: run time against error, stress tests, skips, speed")
     p.add_argument("--out", type=Path, default=Path("runs/bench"))
-    p.add_argument("--quick", action="store_true", help="a smaller sweep (minutes instead of tens)")
+    p.add_argument("--quick", action="store_true",
+                   help="a smaller sweep (about 3 minutes instead of 10 on 2 cores)")
     p.add_argument("--parts", default="pareto,stress,skips,speed",
                    help="comma-separated subset of pareto, stress, skips, speed")
     p.add_argument("--repeat", type=int, default=1, help="best of N timings")
