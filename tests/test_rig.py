@@ -37,7 +37,7 @@ def summary(name: str, *overrides: str) -> dict:
             "V_end": float(tr["V_mm"].iloc[-1]), "traces": tr}
 
 
-@pytest.mark.parametrize("name", ["model_F.toml", "model_G.toml"])
+@pytest.mark.parametrize("name", ["model_F.toml", "model_G.toml", "model_J.toml", "model_K.toml"])
 def test_global_equilibrium_at_every_step(name):
     """Applied force = integrated contact pressure = reaction at the disc bottom."""
     c = run_at_steps(name).contact

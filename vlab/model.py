@@ -197,7 +197,7 @@ class BiphasicModel:
         """Constraint reactions at u-dofs: K u + sum K_i v_i - Q p - f (the force the support
         exerts).  ``x`` is a state as the integrator records it; a viscoelastic model's branch
         displacements v_i are its last entries."""
-        key = (id(dofs), len(dofs))
+        key = np.asarray(dofs).tobytes()  # by content: an id could be recycled by another array
         if key not in self._reaction_rows:
             rows = [sp.hstack([self.K[dofs], -self.Q[dofs]], format="csr")]
             if self.viscoelastic is not None:

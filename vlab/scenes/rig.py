@@ -413,8 +413,8 @@ def _probes(rig: RigModel, step: ContactStepSolver, slices: dict, w_pre: float,
     probes["F_applied_N"] = lambda x, t: step.indenter_force(t)
     probes["F_contact_disc_N"] = f_disc
     probes["F_contact_meniscus_N"] = f_men
-    probes["F_reaction_bottom_N"] = lambda x, t: float(np.sum(model.reaction(x[: model.dofs.n], t,
-                                                                              rig.bottom_uz)))
+    # the whole state: a viscoelastic solid's branch displacements (its last entries) carry load too
+    probes["F_reaction_bottom_N"] = lambda x, t: float(np.sum(model.reaction(x, t, rig.bottom_uz)))
     probes["meniscus_load_percent"] = lambda x, t: 100.0 * f_men(x, t) / max(step.indenter_force(t), 1e-300)
     probes["contact_radius_mm"] = lambda x, t: _contact_radius(disc_c, x[slices[disc_c.name]])
     probes["contact_edge_mm"] = lambda x, t: _contact_edge(disc_c.r, x[slices[disc_c.name]])
