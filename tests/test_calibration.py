@@ -11,6 +11,7 @@ import pytest
 
 from vlab.calibration import Calibration, Windows, parse_vary, report
 from vlab.cli import main
+from vlab.config import override, parse_override
 from vlab.measurements import read_measurement, write_measurement
 from vlab.runner import execute, resolve
 
@@ -91,6 +92,9 @@ def test_two_point_reproduces_its_targets(tmpdir_module):
     # from a model-class measurement the two points recover the truth too
     for path, truth in TRUTH.items():
         assert res.values[path] == pytest.approx(truth, rel=1e-3)
+    # the values go on as scene overrides (the study's predictions): they must read back exactly
+    for path, v in res.values.items():
+        assert parse_override(override(path, v))[1] == v
 
 
 def test_vary_specification():

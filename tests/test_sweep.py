@@ -16,7 +16,7 @@ from conftest import ROOT, VERIFICATION
 
 from vlab import runner
 from vlab.cli import main
-from vlab.config import ConfigError, parse_override
+from vlab.config import ConfigError, parse_override, toml_literal
 from vlab.output import OutputError
 from vlab.sweep import (
     DaskExecutor,
@@ -28,7 +28,6 @@ from vlab.sweep import (
     read_table,
     run_id,
     run_sweep,
-    toml_literal,
 )
 
 CREEP = VERIFICATION / "confined_ramp_creep.toml"

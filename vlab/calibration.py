@@ -37,6 +37,7 @@ from scipy.optimize import root
 
 from vlab.config import ConfigError, get
 from vlab.measurements import Measurement, check_scene, sensor_sd
+from vlab.output import write_csv, write_json, write_text
 from vlab.rig.library import material_parameters
 from vlab.runner import resolve
 from vlab.scenes import rig
@@ -423,7 +424,7 @@ class Calibration:
 
         z0 = [v.to_param(v.initial) for v in self.varied]
         sol = root(equations, z0, method="hybr", options={"xtol": 1e-10, "eps": EPSFCN})
-        values = {v.path: v.from_param(zi) for v, zi in zip(self.varied, sol.x)}
+        values = {v.path: float(v.from_param(zi)) for v, zi in zip(self.varied, sol.x)}
         fitted = self.forward.traces(values)
         chi = self.chisqr(values)
         n = int(sum(len(self.data) for _ in self.windows.channels))
@@ -565,3 +566,15 @@ def report(res: CalibrationResult) -> str:
             lines.append(f"    {path}: [{vals[0]:.6g}, {vals[-1]:.6g}] at {100 * level:.1f} % "
                          f"(best {res.values[path]:.6g})")
     return "\n".join(lines) + "\n"
+
+
+def write_calibration(out: Path, cal: Calibration, res: CalibrationResult) -> str:
+    """Write ``calibration.json``, ``calibration_report.txt`` and ``calibration_traces.csv``
+    (measured beside fitted, ``*_model``) into ``out``; return the report text."""
+    text = report(res)
+    write_json(out / "calibration.json", res.as_dict())
+    write_text(out / "calibration_report.txt", text)
+    fitted = res.fitted.rename(columns={c: f"{c}_model" for c in CHANNELS}).drop(columns="t_s")
+    write_csv(out / "calibration_traces.csv",
+              pd.concat([cal.data[["t_s", *CHANNELS]].reset_index(drop=True), fitted], axis=1))
+    return text

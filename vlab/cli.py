@@ -79,8 +79,8 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--method", choices=("full", "two-point"), default="full")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="scene overrides applied before calibrating")
-    p.add_argument("--channels", default=",".join(("P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa", "V_mm")),
-                   help="channels in the fit (full method)")
+    p.add_argument("--channels", default=None,
+                   help="channels in the fit (full method; default P1_kPa,P2_kPa,P3_kPa,P4_kPa,V_mm)")
     p.add_argument("--window", default=None, metavar="T0:T1", help="time window of the fit, s")
     p.add_argument("--starts", type=int, default=1, help="multi-start: number of initial guesses")
     p.add_argument("--ci", action="store_true", help="profile-likelihood confidence intervals")
@@ -92,20 +92,19 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    import pandas as pd
-
-    from vlab.calibration import CHANNELS, Calibration, CalibrationError, Windows, report
+    from vlab.calibration import CHANNELS, Calibration, CalibrationError, Windows, write_calibration
     from vlab.measurements import average_repeats, read_measurement
-    from vlab.output import check_writable, write_csv, write_json, write_text
+    from vlab.output import check_writable
 
     out = check_writable(args.out or Path("runs") / "calibration")
     files = [Path(f) for f in args.measured.split(",") if f]
     meas = average_repeats([read_measurement(f) for f in files])
-    channels = tuple(c.strip() for c in args.channels.split(",") if c.strip())
+    channels = (tuple(c.strip() for c in args.channels.split(",") if c.strip()) if args.channels
+                else Windows.channels)
     bad = [c for c in channels if c not in CHANNELS]
     if bad:
         raise ConfigError("--channels", ",".join(bad), f"unknown channel; allowed: {', '.join(CHANNELS)}")
-    t0, t1 = 0.0, 12.0
+    t0, t1 = Windows.t_min_s, Windows.t_max_s
     if args.window:
         try:
             t0, t1 = (float(v) for v in args.window.split(":"))
@@ -117,12 +116,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         res = cal.two_point() if args.method == "two-point" else cal.fit(args.starts, args.ci, args.map)
     except CalibrationError as exc:
         raise ConfigError(str(args.scene), "--vary", str(exc)) from None
-    write_json(out / "calibration.json", res.as_dict())
-    write_text(out / "calibration_report.txt", report(res))
-    fitted = res.fitted.rename(columns={c: f"{c}_model" for c in CHANNELS}).drop(columns="t_s")
-    write_csv(out / "calibration_traces.csv",
-              pd.concat([cal.data[["t_s", *CHANNELS]].reset_index(drop=True), fitted], axis=1))
-    print(report(res), end="")
+    print(write_calibration(out, cal, res), end="")
     print(f"-> {out}/calibration.json, {out}/calibration_report.txt, {out}/calibration_traces.csv")
     return 0
 

@@ -11,7 +11,9 @@ unknown keys, missing keys, wrong types and out-of-range values all raise one
 from __future__ import annotations
 
 import copy
+import json
 import math
+import numbers
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -204,3 +206,27 @@ def get(data: Mapping, dotted: str) -> Any:
     for p in dotted.split("."):
         node = node[p]
     return node
+
+
+def toml_literal(value: Any) -> str:
+    """``value`` as a TOML literal that :func:`vlab.config.parse_override` reads back exactly."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
+    if isinstance(value, numbers.Real):
+        return repr(float(value))
+    if isinstance(value, str):
+        return json.dumps(value)  # a TOML basic string: JSON's escapes are TOML's
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_literal(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} as a TOML value")
+
+
+def override(path: str, value: Any) -> str:
+    """A ``--set`` item for ``path = value``, checked to read back as exactly ``value``."""
+    item = f"{path}={toml_literal(value)}"
+    back = parse_override(item)[1]
+    if back != value or type(back) is not type(value):
+        raise ConfigError("", path, f"the value {value!r} does not survive --set formatting ({item!r})")
+    return item

@@ -305,10 +305,9 @@ def _study_base_dirs(rec: dict, folder: Path) -> list[Path]:
 def _study_scenes(res: StudyResults) -> tuple[dict[str, tuple[dict, str]], str]:
     """Resolved rig configurations of the study's configurations (B from the calibration),
     looked up beside the study file; the rig's defaults where a scene file cannot be found."""
-    from vlab.config import validate
+    from vlab.config import override, validate
     from vlab.runner import resolve
     from vlab.scenes import rig
-    from vlab.sweep import override
 
     rec = res.record
     cfg = rec.get("config", {})

@@ -24,10 +24,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from vlab.calibration import CHANNELS, Calibration, Windows, report
-from vlab.config import ConfigError, Field, read_toml, validate
+from vlab.calibration import CHANNELS, Calibration, Windows, write_calibration
+from vlab.config import ConfigError, Field, override, read_toml, validate
 from vlab.measurements import average_repeats, check_scene, read_measurement
-from vlab.output import check_writable, config_hash, versions, write_csv, write_json, write_text
+from vlab.output import check_writable, config_hash, versions, write_csv, write_json
 from vlab.rig.library import material_parameters
 from vlab.runner import resolve
 from vlab.scenes import rig
@@ -57,15 +57,7 @@ SCHEMA = {
 
 
 def _override_list(table: dict) -> list[str]:
-    return [f"{k}={_literal(v)}" for k, v in table.items()]
-
-
-def _literal(v) -> str:
-    if isinstance(v, str):
-        return '"' + v.replace('"', '\\"') + '"'
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    return repr(v)
+    return [override(k, v) for k, v in table.items()]
 
 
 def load_study(path: Path | str) -> tuple[dict, str]:
@@ -115,8 +107,8 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
     k_fit = result.values.get("disc.k_mm4_Ns", ref["k_mm4_Ns"])
     f_e, f_k = e_fit / ref["E_MPa"], k_fit / ref["k_mm4_Ns"]
     derived = {}
-    disc_over = [f"disc.material={_literal(cal_cfg['reference_material'])}",
-                 f"disc.E_MPa={e_fit!r}", f"disc.k_mm4_Ns={k_fit!r}"]
+    disc_over = [override("disc.material", cal_cfg["reference_material"]),
+                 override("disc.E_MPa", float(e_fit)), override("disc.k_mm4_Ns", float(k_fit))]
     rows, trace_rows, summary = [], [], {}
     b_fit = result.fitted
     summary["B"] = {"measured": _key_values(measured_b.data), "predicted": _key_values(b_fit)}
@@ -126,8 +118,9 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
         char = material_parameters(mat_name)
         men = {"E_MPa": char["E_MPa"] * f_e, "k_mm4_Ns": char["k_mm4_Ns"] * f_k, "nu": char["nu"]}
         derived[name] = {"meniscus_material": mat_name, **men}
-        over = disc_over + [f"meniscus.material={_literal(mat_name)}", f"meniscus.E_MPa={men['E_MPa']!r}",
-                            f"meniscus.k_mm4_Ns={men['k_mm4_Ns']!r}", "instruments.noise=false"]
+        over = disc_over + [override("meniscus.material", mat_name),
+                            override("meniscus.E_MPa", float(men["E_MPa"])),
+                            override("meniscus.k_mm4_Ns", float(men["k_mm4_Ns"])), "instruments.noise=false"]
         scfg, ssrc = resolve(base / p["scene"], over)
         check_scene(meas, scfg, ssrc)
         pred = rig.simulate(rig.scene_from_config(scfg, ssrc), contact_table=False).traces
@@ -149,16 +142,11 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
                          "files": [str(f) for f in files]}
     facts = _facts(summary)
     convergence = _convergence(base / cal_cfg["scene"], _override_list(cal_cfg["overrides"]) + [
-        f"{p}={float(v)!r}" for p, v in result.values.items()])
+        override(p, float(v)) for p, v in result.values.items()])
     table = pd.DataFrame(rows)
     traces = pd.concat(trace_rows, ignore_index=True) if trace_rows else pd.DataFrame()
     # ---- write (all computed first)
-    write_json(out / "calibration.json", result.as_dict())
-    write_text(out / "calibration_report.txt", report(result))
-    fitted = result.fitted.rename(columns={c: f"{c}_model" for c in CHANNELS})
-    cal_tr = pd.concat([cal.data[["t_s", *CHANNELS]].reset_index(drop=True),
-                        fitted.drop(columns="t_s")], axis=1)
-    write_csv(out / "calibration_traces.csv", cal_tr)
+    write_calibration(out, cal, result)
     write_csv(out / "predictions.csv", table.fillna(0.0))
     if not traces.empty:
         write_csv(out / "prediction_traces.csv", traces)

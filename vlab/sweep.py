@@ -68,7 +68,7 @@ import numpy as np
 import pandas as pd
 
 from vlab import runner
-from vlab.config import ConfigError, Field, parse_override, read_toml, validate
+from vlab.config import ConfigError, Field, override, read_toml, validate
 from vlab.output import (
     OutputError,
     atomic_write,
@@ -212,29 +212,6 @@ class Sweep:
                 "output": {"times_s": None if self.times_s is None else list(self.times_s),
                            "format": self.format},
                 "fingerprint": self.fingerprint}
-
-
-def toml_literal(value: Any) -> str:
-    """``value`` as a TOML literal that :func:`vlab.config.parse_override` reads back exactly."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (int, np.integer)):
-        return str(int(value))
-    if isinstance(value, (float, np.floating)):
-        return repr(float(value))
-    if isinstance(value, str):
-        return json.dumps(value)  # a TOML basic string: JSON's escapes are TOML's
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(toml_literal(v) for v in value) + "]"
-    raise TypeError(f"cannot write {value!r} as a TOML value")
-
-
-def override(path: str, value: Any) -> str:
-    item = f"{path}={toml_literal(value)}"
-    back = parse_override(item)[1]
-    if back != value or type(back) is not type(value):
-        raise ConfigError("", path, f"the value {value!r} does not survive --set formatting ({item!r})")
-    return item
 
 
 def run_id(overrides: Iterable[str]) -> str:
