@@ -267,6 +267,11 @@ class Calibration:
             ps.add(v.name, value=v.to_param(x0), min=v.to_param(v.lower), max=v.to_param(v.upper))
         return ps
 
+    def minimizer(self, start: dict[str, float] | None = None) -> lmfit.Minimizer:
+        """The least-squares problem from ``start``; the finite-difference step is the
+        Minimizer's own setting, so conf_interval's profile refits use it too."""
+        return lmfit.Minimizer(self.residual, self.parameters(start), epsfcn=EPSFCN)
+
     def values_of(self, params: lmfit.Parameters) -> dict[str, float]:
         return {v.path: float(v.from_param(params[v.name].value)) for v in self.varied}
 
@@ -356,8 +361,7 @@ class Calibration:
             agree = all(all(abs(math.log(r.values[p] / best.values[p])) < 0.01 for p in r.values)
                         for r in runs)
         # the best optimum once more in this process, for the covariance and the fitted traces
-        mini = lmfit.Minimizer(self.residual, self.parameters(best.values))
-        res = mini.minimize(method="leastsq", epsfcn=EPSFCN)
+        res = self.minimizer(best.values).minimize(method="leastsq")
         values = self.values_of(res.params)
         intervals: dict = {}
         if ci and res.errorbars:
@@ -463,7 +467,7 @@ def _pmap(fn, items: list, workers: int) -> list:
 def _task_fit(args) -> tuple[StartResult, int]:
     spec, start = args
     cal = Calibration(*spec)
-    res = lmfit.Minimizer(cal.residual, cal.parameters(start)).minimize(method="leastsq", epsfcn=EPSFCN)
+    res = cal.minimizer(start).minimize(method="leastsq")
     found = StartResult(start, cal.values_of(res.params), float(res.chisqr), int(res.nfev))
     return found, cal.forward.n_solves
 
@@ -472,8 +476,8 @@ def _task_ci(args) -> tuple[list | str, int]:
     """lmfit's profile-likelihood interval of one parameter, re-converged at the optimum."""
     spec, values, name = args
     cal = Calibration(*spec)
-    mini = lmfit.Minimizer(cal.residual, cal.parameters(values))
-    res = mini.minimize(method="leastsq", epsfcn=EPSFCN)
+    mini = cal.minimizer(values)
+    res = mini.minimize(method="leastsq")
     try:
         raw = lmfit.conf_interval(mini, res, p_names=[name], sigmas=CI_SIGMAS)
         return [(float(s), float(v)) for s, v in raw[name]], cal.forward.n_solves
