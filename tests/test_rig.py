@@ -257,13 +257,14 @@ def test_csv_force_history(tmp_path):
     ("load.preload_N=-0.5", "load.preload_N"),
     ("instruments.channels_r_mm=[0.0, 7.0, 14.0, 30.0]", "instruments.channels_r_mm[3]"),
     ("disc.material=\"PU99\"", "disc.material"),
+    ("load.model=\"csv\"", "load.csv_file"),
 ])
 def test_bad_rig_input(tmp_path, capsys, setting, key):
     out = tmp_path / "o"
     argv = ["run", str(CONFIGS / "model_G.toml"), "--out", str(out), "--set", setting]
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert key in err and "model_G.toml" in err and err.count("\n") == 1
+    assert key in err and err.count("model_G.toml") == 1 and err.count("\n") == 1
     assert not out.exists() or not any(out.iterdir())
 
 

@@ -104,3 +104,16 @@ def test_failed_steps_are_cut_back_and_recorded():
     assert stats.cutbacks > 0 and any("cut back" in n for n in stats.notes)
     assert stats.steps > sched.n_steps
     assert np.allclose(res.values["u_top_mm"], ref.values["u_top_mm"], rtol=2e-3)
+
+
+def test_solver_stats_of_repeats_add_up():
+    """Repeats report their summed effort; the worst held contact tension; one mesh size."""
+    from vlab.solver import SolverStats
+
+    a = SolverStats(steps=3, rejected_steps=1, contact_cycles_held=1, held_tension_rel=2e-7, wall_s=0.5,
+                    n_dofs=10, notes=["a"])
+    b = SolverStats(steps=4, rejected_steps=2, contact_cycles_held=0, held_tension_rel=1e-7, wall_s=0.25,
+                    n_dofs=10, notes=["b"])
+    a.add(b)
+    assert (a.steps, a.rejected_steps, a.contact_cycles_held, a.n_dofs) == (7, 3, 1, 10)
+    assert a.held_tension_rel == 2e-7 and a.wall_s == 0.75 and a.notes == ["a", "b"]

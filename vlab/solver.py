@@ -13,6 +13,7 @@ Nothing but those three states is kept in memory.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections import OrderedDict
@@ -64,6 +65,15 @@ class SolverStats:
     contact_cycles_held: int = 0  # steps whose contact active-set cycle was broken by holding nodes closed
     held_tension_rel: float = 0.0  # largest tension at a held node, relative to the indenter force
     notes: list[str] = field(default_factory=list)
+
+    def add(self, other: SolverStats) -> None:
+        """Accumulate another run's effort (repeats of one scene): counts and times add, the
+        held tension is the worst of both, the mesh size is the same."""
+        for f in dataclasses.fields(self):
+            if f.name == "held_tension_rel":
+                self.held_tension_rel = max(self.held_tension_rel, other.held_tension_rel)
+            elif f.name != "n_dofs":
+                setattr(self, f.name, getattr(self, f.name) + getattr(other, f.name))
 
     def as_dict(self) -> dict:
         d = dict(self.__dict__)

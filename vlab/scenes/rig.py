@@ -191,6 +191,8 @@ def scene_from_config(cfg: dict, source: str) -> RigScene:
         raise ConfigError(source, "load.t_end_s", f"{ld['t_end_s']:g} is outside the allowed range "
                           f"[load.ramp_s = {ld['ramp_s']:g}, inf): the record covers the whole load")
     arm = None
+    if ld["model"] == "csv" and not ld["csv_file"]:
+        raise ConfigError(source, "load.csv_file", "load.model = 'csv' needs a force history file")
     try:
         if ld["model"] == "ramp":
             hist = loading.ramp(ld["level_N"], ld["ramp_s"])
@@ -199,8 +201,6 @@ def scene_from_config(cfg: dict, source: str) -> RigScene:
                                      ld["open_s"], ld["close_s"], ld["counterweight_imbalance_N"])
             hist = arm.history()
         else:
-            if not ld["csv_file"]:
-                raise ConfigError(source, "load.csv_file", "load.model = 'csv' needs a force history file")
             path = Path(ld["csv_file"])
             if not path.is_absolute():
                 path = Path(source).parent / path
@@ -480,11 +480,7 @@ def run(cfg: dict, source: str) -> RunOutput:
     first = runs[0]
     stats = first.stats
     for r in runs[1:]:
-        for key in ("steps", "newton_iterations", "factorizations", "solves", "cutbacks"):
-            setattr(stats, key, getattr(stats, key) + getattr(r.stats, key))
-        for key in ("assembly_s", "factorization_s", "solve_s", "contact_s", "wall_s"):
-            setattr(stats, key, getattr(stats, key) + getattr(r.stats, key))
-        stats.notes += r.stats.notes
+        stats.add(r.stats)
     c = first.contact
     info = {
         "preload": first.preload,
