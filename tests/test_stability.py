@@ -8,9 +8,9 @@ from conftest import VERIFICATION
 
 from vlab.model import BiphasicModel
 from vlab.runner import resolve
-from vlab.scenes.common import load_history, make_schedule
+from vlab.scenes.common import adaptive_control, load_history, make_schedule
 from vlab.scenes.verification import build_model, scene_from_config
-from vlab.solver import integrate
+from vlab.solver import SolverStats, StepFailure, StepSolver, integrate
 from vlab.timestepping import INTEGRATORS
 
 
@@ -75,21 +75,20 @@ def test_expelled_fluid_equals_solid_volume_change(scene):
     assert dv[-1] > 0.5 * scale  # fluid really left: the check is not vacuous
 
 
+class Fragile(StepSolver):
+    """Refuses steps longer than a limit, as a contact iteration might."""
+
+    limit = 40.0
+
+    def solve(self, c, b, t, dt=None, undrained=False):
+        if dt is not None and dt > self.limit:
+            raise StepFailure(f"step of {dt:g} s refused")
+        return super().solve(c, b, t, dt, undrained)
+
+
 def test_failed_steps_are_cut_back_and_recorded():
     """A step whose nonlinear solve fails is halved and retried; the run says so and still
     reaches the same answer (only the failing steps change)."""
-    from vlab.solver import SolverStats, StepFailure, StepSolver
-
-    class Fragile(StepSolver):
-        """Refuses steps longer than a limit, as a contact iteration might."""
-
-        limit = 40.0
-
-        def solve(self, c, b, t, dt=None, undrained=False):
-            if dt is not None and dt > self.limit:
-                raise StepFailure(f"step of {dt:g} s refused")
-            return super().solve(c, b, t, dt, undrained)
-
     cfg, source = resolve(VERIFICATION / "confined_ramp_creep.toml", ['solver.time_integration="bdf2"'])
     sc = scene_from_config(cfg, source)
     model, probes = build_model(sc, 0)
@@ -117,3 +116,29 @@ def test_solver_stats_of_repeats_add_up():
     a.add(b)
     assert (a.steps, a.rejected_steps, a.contact_cycles_held, a.n_dofs) == (7, 3, 1, 10)
     assert a.held_tension_rel == 2e-7 and a.wall_s == 0.75 and a.notes == ["a", "b"]
+
+
+def test_outputs_inside_cut_back_adaptive_steps_follow_the_substeps():
+    """With error control, steps grow until the step solver refuses them and they are cut back
+    into many substeps; output times inside such a step are interpolated between its substeps
+    (they were extrapolated from its last two, 17 % off), and agree with an unhindered run."""
+    cfg, source = resolve(VERIFICATION / "confined_ramp_creep.toml",
+                          ['solver.time_integration="bdf2"', "solver.tolerance=1e-3"])
+    sc = scene_from_config(cfg, source)
+    model, probes = build_model(sc, 0)
+    sched = make_schedule([load_history(sc.ramp_s, sc.hold_s)], sc.t_end, sc.characteristic_time_s,
+                          cfg["solver"], 1e-5)
+    t_out = np.array([1.0, 5.0, 10.0, 20.0, 50.0, 80.0, 100.0, 150.0, 200.0, 1000.0])
+
+    def run(step_solver=None, stats=None):
+        control = adaptive_control(cfg["solver"], sc.characteristic_time_s, 1e-5, sc.t_end)
+        return integrate(model, sched, INTEGRATORS["bdf2"], probes, t_out, step_solver=step_solver,
+                         stats=stats, adaptive=control)
+
+    stats = SolverStats()
+    fragile = Fragile(model, stats)
+    fragile.limit = 5.0
+    res, ref = run(fragile, stats), run()
+    assert stats.cutbacks > 100  # the hindered run really is made of cut-back steps
+    assert np.all(np.diff(res.step_times) > 0)
+    assert np.allclose(res.values["u_top_mm"], ref.values["u_top_mm"], rtol=2e-3)

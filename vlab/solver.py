@@ -13,6 +13,7 @@ Nothing but those three states is kept in memory.
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import math
 import time
@@ -396,8 +397,8 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
 
     def advance(ta: float, tb: float) -> np.ndarray:
         """The step ta -> tb; a StepFailure halves the failing (sub)step, up to MAX_CUTBACKS times.
-        Completed substeps join the history; the state at tb is returned."""
-        nonlocal hist
+        Completed substeps join the history (untrimmed: output times inside the step are
+        interpolated between them); the state at tb is returned."""
         pending = [(ta, tb, 0)]
         while True:
             a, b, depth = pending[-1]
@@ -417,7 +418,6 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
             if not pending:
                 return x_b
             hist.append((b, x_b))
-            hist = hist[-3:]
             stats.steps += 1
 
     if t0 in jumps:
@@ -428,12 +428,12 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
         steps = ((schedule.times[k], schedule.times[k + 1], bool(schedule.restart[k]))
                  for k in range(schedule.n_steps))
     else:
-        def trim() -> None:
+        def set_hist(h: list) -> None:
             nonlocal hist
-            hist = hist[-1:]
+            hist = h
 
         steps = ((ta, tb, False) for ta, tb in adaptive.steps(
-            schedule, lambda: hist, trim, solver, n_u=nu, n=n, order=integrator.order,
+            schedule, lambda: hist, set_hist, solver, n_u=nu, n=n, order=integrator.order,
             advance=advance, stats=stats))
     t_last = schedule.times[-1]
     step_times = [t0]
@@ -444,12 +444,12 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
         step_times.append(tb)
         stats.steps += 1
         hist.append((tb, x))
-        hist = hist[-3:]
         if tb in jumps and tb < t_last:
             emit_until(tb - 1e-12 * max(1.0, tb))
             x = _instantaneous(solver, model, Qt, x, tb)
             hist = [(tb, x)]
         emit_until(tb)
+        hist = hist[-3:]  # what the integrator and the next output times need
     stats.wall_s += time.perf_counter() - wall0
     values = {k: out[:, i] for i, k in enumerate(names)}
     return SolveResult(t_out, values, fields, stats, x, np.array(step_times))
@@ -516,22 +516,25 @@ class AdaptiveStepping:
         ep = np.sqrt(np.mean(d[n_u:] ** 2)) / max(self._p_scale, 1e-300) if n > n_u else 0.0
         return max(eu, ep) / self.tol
 
-    def steps(self, schedule: Schedule, hist_fn, restart_fn, solver, n_u: int, n: int, order: int,
+    def steps(self, schedule: Schedule, hist_fn, set_hist, solver, n_u: int, n: int, order: int,
               advance, stats: SolverStats):
-        """Yield accepted steps (ta, tb); the accepted state is left in ``accepted``."""
+        """Yield accepted steps (ta, tb); the accepted state is left in ``accepted``.
+
+        ``hist_fn()`` is the integrator's history, ``set_hist(h)`` replaces it: a rejected step
+        rewinds it (a cut-back inside the step may have added substeps), a load change trims it."""
         t_start, t_end = schedule.times[0], schedule.times[-1]
         starts = {schedule.times[k] for k in range(schedule.n_steps) if schedule.restart[k]}
         marks = sorted(m for m in starts | set(self.forced) | {t_end} if t_start < m <= t_end)
         t, h = t_start, self.dt_first
         if t_start in starts or schedule.restart[0]:
-            restart_fn()
+            set_hist(hist_fn()[-1:])
         for mark in marks:
             while t < mark - 1e-12 * max(1.0, abs(mark)):
                 remaining = mark - t
                 h_try = self._lattice(h)
                 if h_try >= remaining * (1 - 1e-9) or remaining - h_try < 0.2 * h_try:
                     h_try = remaining
-                snap = solver.snapshot()
+                snap, hist0 = solver.snapshot(), list(hist_fn())
                 for _ in range(self.MAX_REJECTS):
                     x_new = advance(t, t + h_try)
                     err = self._error(hist_fn(), x_new, t + h_try, n_u, n, order)
@@ -539,6 +542,7 @@ class AdaptiveStepping:
                         break
                     self.rejected += 1
                     solver.restore(snap)
+                    set_hist(list(hist0))
                     h_try = min(self._lattice(max(h_try * max(self.MIN_FACTOR,
                                                             self.SAFETY * err ** (-1.0 / (order + 1))),
                                                   1e-6 * self.dt_first)), remaining)
@@ -551,7 +555,7 @@ class AdaptiveStepping:
                     h = h_try * 2.0 if grow >= 2.0 else h_try  # dead band: keep the size until it can double
                 t += h_try
             if mark in starts:
-                restart_fn()
+                set_hist(hist_fn()[-1:])
                 h = self.dt_first
 
 
@@ -573,15 +577,17 @@ def _instantaneous(solver: StepSolver, model: BiphasicModel, Qt: sp.csr_array,
 
 
 def _interpolate(hist: list[tuple[float, np.ndarray]], t: float) -> np.ndarray:
-    """State at t from the newest history points (quadratic when three are available)."""
+    """State at t from the history points around it: quadratic through the point at or after t
+    and the two before it, linear when only one is before it."""
     ts = [h[0] for h in hist]
     if len(hist) == 1 or t >= ts[-1]:
         return hist[-1][1]
-    if len(hist) == 2 or t < ts[-2]:
-        (ta, xa), (tb, xb) = hist[-2], hist[-1]
+    i = max(1, bisect.bisect_left(ts, t))  # ts[i-1] < t <= ts[i]
+    if i == 1:
+        (ta, xa), (tb, xb) = hist[0], hist[1]
         w = (t - ta) / (tb - ta)
         return (1 - w) * xa + w * xb
-    (t0, x0), (t1, x1), (t2, x2) = hist[-3], hist[-2], hist[-1]
+    (t0, x0), (t1, x1), (t2, x2) = hist[i - 2], hist[i - 1], hist[i]
     l0 = (t - t1) * (t - t2) / ((t0 - t1) * (t0 - t2))
     l1 = (t - t0) * (t - t2) / ((t1 - t0) * (t1 - t2))
     l2 = (t - t0) * (t - t1) / ((t2 - t0) * (t2 - t1))
