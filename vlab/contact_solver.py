@@ -96,7 +96,6 @@ class ContactStepSolver:
         self.pos[n] = self.free.size
         col = np.arange(2 * model.mesh.n_nodes + 1)
         self._u_pos = self.pos[np.where(col == model.dofs.n_u, n, col)]  # (u-dofs, w) -> unknowns
-        self._contacts = {c.name: c for c in interfaces.all()}
         self._mapped = {c.name: self._rows(c.G0) for c in interfaces.all()}
         self._row_cache: dict[ConstraintId, sp.csr_array] = {}
         self._bases: dict[tuple, _Base] = {}
@@ -198,12 +197,9 @@ class ContactStepSolver:
             self._bases[bkey] = base
             removed, added = (), ()
         factor_key = base.key
-        C0 = None
 
         def build():
-            nonlocal C0
-            C0 = self._stack(base.ids)
-            return self._matrix(c, dt, C0)
+            return self._matrix(c, dt, self._stack(base.ids))
 
         r = np.concatenate([y_rhs, [-d.get(cid, 0.0) if cid in in_s else 0.0 for cid in base.ids]])
         if not removed and not added:
@@ -270,7 +266,7 @@ class ContactStepSolver:
         corr = self._correction(x_k, w, state)
         contacts = self.interfaces.all()
         held = {cc.name: np.zeros(cc.n, dtype=bool) for cc in contacts}
-        visited = {_signature(state, contacts)}
+        visited = {state.signature()}
         for _ in range(MAX_ITERATIONS):
             ids = self._ids(state, fluid)
             u_k = x_k[:nu].reshape(-1, 2)
@@ -309,11 +305,11 @@ class ContactStepSolver:
                 release = act & (lam < 0.0) & ~held[cc.name]
                 close = ~act & (gap < -GAP_TOL_MM)
                 new_state.active[cc.name] = (act & ~release) | close
-            if _signature(new_state, contacts) in visited - {_signature(state, contacts)}:
+            if new_state.signature() in visited - {state.signature()}:
                 for cc in contacts:  # a cycle: hold the nodes that keep switching closed
                     held[cc.name] |= new_state.active[cc.name] != state.active[cc.name]
                     new_state.active[cc.name] |= held[cc.name]
-            visited.add(_signature(new_state, contacts))
+            visited.add(new_state.signature())
             for cc in contacts:
                 act, new_act = state.active[cc.name], new_state.active[cc.name]
                 changed |= bool(np.any(new_act != act))
@@ -365,8 +361,3 @@ class ContactStepSolver:
         if fixed_u.size == 0 or not x[fixed_u].any():
             return np.zeros(G.shape[0])
         return G[:, fixed_u] @ x[fixed_u]
-
-
-def _signature(state: ContactState, contacts) -> tuple:
-    """A hashable active set over all contacts."""
-    return tuple(state.active[cc.name].tobytes() for cc in contacts)

@@ -26,7 +26,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from vlab.model import BiphasicModel
-from vlab.timestepping import Integrator, Schedule
+from vlab.timestepping import Integrator, Schedule, step_key
 
 MAX_CACHED_FACTORS = 8  # steps revisit few step sizes; each factor of a fine mesh is tens of MB
 # SuperLU options: a symmetric ordering and threshold pivoting that prefers the diagonal.  For
@@ -81,12 +81,6 @@ class SolverStats:
         d["other_s"] = max(0.0, self.wall_s - self.assembly_s - self.factorization_s - self.solve_s
                            - self.contact_s)
         return d
-
-
-def step_key(c: float) -> float:
-    """Cache key of a step coefficient: c to 10 significant digits (step sizes recomputed
-    from times differ in the last bits)."""
-    return float(f"{c:.10e}")
 
 
 class FactorCache:
@@ -153,7 +147,6 @@ class LinearSystem:
         for mat, coef in model.step_terms():
             rows = mat[self.free]
             self.terms.append((rows[:, self.free].tocsc(), rows[:, fixed].tocsr(), coef))
-        self.a0_ff, self.a1_ff = self.terms[0][0], self.terms[1][0]
         self.uses_dt = model.viscoelastic is not None
         self.cache = FactorCache(stats)
         self._fc: dict[tuple, sp.csr_array] = {}

@@ -24,6 +24,12 @@ GROWTH = 2.0  # step size ratio between consecutive blocks
 RAMP_MIN_STEPS = 16  # a ramp segment is never crossed in fewer steps
 
 
+def step_key(c: float) -> float:
+    """Cache key of a step coefficient: c to 10 significant digits (step sizes recomputed
+    from times differ in the last bits)."""
+    return float(f"{c:.10e}")
+
+
 @dataclass(frozen=True)
 class PiecewiseLinear:
     """Amplitude a(t) through breakpoints; a repeated time is a jump (right-continuous)."""
@@ -120,7 +126,7 @@ class Schedule:
 
     def distinct_dts(self) -> int:
         """Number of different step sizes (to 10 significant digits, as factorisations are cached)."""
-        return len({float(f"{d:.10e}") for d in self.dts})
+        return len({step_key(d) for d in self.dts})
 
 
 def segment_steps(length: float, dt_first: float, steps_per_level: int,

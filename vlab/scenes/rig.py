@@ -302,15 +302,11 @@ def simulate(scene: RigScene, history: loading.ForceHistory | None = None,
     refine = solver_cfg["refine"]
     stats = SolverStats()
     rig = build(scene, refine)
-    drained = build(scene, refine, transient=False)
     model = rig.model
     n = model.dofs.n
-    # ---- preload: one drained equilibrium (Hertz's radius as the first guess of the contact zone)
-    pre = ContactStepSolver(drained.model, stats, rig.interfaces, lambda t: scene.preload_N, drained=True)
+    # ---- preload: one drained equilibrium (the drained solve reads only the model's stiffness)
+    pre = _drained_contact(scene, rig, stats, scene.preload_N)
     disc_c = rig.interfaces.spheres[0]
-    a0 = hertz_radius_mm(max(scene.preload_N, 1e-9), scene.geometry.indenter_radius_mm,
-                         _equilibrium_modulus(scene.disc_params), scene.disc_params.get("nu") or 0.3)
-    pre.state.active[disc_c.name] |= disc_c.r < 0.8 * a0
     x_pre = pre.solve(0.0, np.zeros(n), 0.0)[:n]
     w_pre = pre.w
     preload = {"F_N": scene.preload_N, "w_mm": w_pre,
@@ -433,6 +429,17 @@ def _summary(traces: pd.DataFrame) -> dict:
     return out
 
 
+def _drained_contact(scene: RigScene, rig, stats: SolverStats, force_N: float) -> ContactStepSolver:
+    """A drained contact solver under a constant force, its contact zone first guessed from
+    Hertz's radius."""
+    solver = ContactStepSolver(rig.model, stats, rig.interfaces, lambda t: force_N, drained=True)
+    disc_c = rig.interfaces.spheres[0]
+    a0 = hertz_radius_mm(max(force_N, 1e-9), scene.geometry.indenter_radius_mm,
+                         _equilibrium_modulus(scene.disc_params), scene.disc_params.get("nu") or 0.3)
+    solver.state.active[disc_c.name] |= disc_c.r < 0.8 * a0
+    return solver
+
+
 def equilibrium(scene: RigScene) -> RunOutput:
     """Preload and final-load drained equilibria: two drained solves, no time march."""
     stats = SolverStats()
@@ -441,12 +448,7 @@ def equilibrium(scene: RigScene) -> RunOutput:
     n = drained.model.dofs.n
     ws = []
     for force in (scene.preload_N, scene.preload_N + scene.history.final_N):
-        solver = ContactStepSolver(drained.model, stats, drained.interfaces, lambda t, f=force: f,
-                                   drained=True)
-        disc_c = drained.interfaces.spheres[0]
-        a0 = hertz_radius_mm(max(force, 1e-9), scene.geometry.indenter_radius_mm,
-                             _equilibrium_modulus(scene.disc_params), scene.disc_params.get("nu") or 0.3)
-        solver.state.active[disc_c.name] |= disc_c.r < 0.8 * a0
+        solver = _drained_contact(scene, drained, stats, force)
         solver.solve(0.0, np.zeros(n), 0.0)
         ws.append(solver.w)
     stats.wall_s = time.perf_counter() - t0
