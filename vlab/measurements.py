@@ -51,7 +51,6 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -62,7 +61,7 @@ import numpy as np
 import pandas as pd
 
 from vlab.config import ConfigError
-from vlab.output import atomic_write
+from vlab.output import write_text
 from vlab.rig import instruments as ins
 
 FORMAT_VERSION = 1
@@ -393,20 +392,8 @@ def write_measurement(path: str | Path, meta: dict, data: pd.DataFrame) -> Path:
     path = Path(path)
     text = format_measurement(meta, data)
     _parse(text, str(path))  # the reader's checks; raises MeasurementFileError naming the file
-    def write(tmp: Path) -> None:
-        tmp.write_text(text, encoding="utf-8")
-        readable_by_all(tmp)
-
-    atomic_write(path, write)
+    write_text(path, text)
     return path
-
-
-def readable_by_all(path: Path) -> None:
-    """Give a file the permissions of an ordinary new file (0o666 less the umask): the temporary
-    files of :func:`vlab.output.atomic_write` are created private (0o600)."""
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(path, 0o666 & ~umask)
 
 
 # ----------------------------------------------------------------------------- repeats
@@ -541,5 +528,5 @@ def sensor_sd(columns: Iterable[str], t_end_s: float = 12.0) -> dict[str, float]
 
 __all__ = ["CONFIGURATIONS", "CONFIGURATION_MENISCUS", "HEADER_KEYS", "MENISCI", "Measurement",
            "MeasurementFileError", "average_repeats", "check_scene", "format_measurement", "read_measurement",
-           "readable_by_all", "sensor_sd", "write_measurement"]
+           "sensor_sd", "write_measurement"]
 

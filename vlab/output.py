@@ -79,15 +79,22 @@ def check_writable(folder: Path) -> Path:
     return folder
 
 
+def _file_mode() -> int:
+    umask = os.umask(0)  # the only way to read it; set back at once, at import (no threads yet)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+_FILE_MODE = _file_mode()  # an ordinary new file's permissions
+
+
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
     """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it over ``path``."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
     tmp_path = Path(tmp)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp makes the file private; results are for sharing
+    os.chmod(tmp_path, _FILE_MODE)  # mkstemp makes the file private; results are for sharing
     try:
         write(tmp_path)
         os.replace(tmp_path, path)

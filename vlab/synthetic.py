@@ -43,7 +43,6 @@ from vlab.measurements import (
     CONFIGURATION_MENISCUS,
     CONFIGURATIONS,
     VOLTS_COLUMNS,
-    readable_by_all,
     write_measurement,
 )
 from vlab.output import check_writable, config_hash, versions, write_json
@@ -239,7 +238,6 @@ def _one(out: Path, out_arg: str | Path, conf: str, level: float, rep: int, repe
         "versions": vers,
     }
     write_json(out / f"{stem}.json", sidecar)
-    readable_by_all(out / f"{stem}.json")
     return csv_path
 
 
