@@ -971,32 +971,14 @@ def _analytic_applies(cfg: dict) -> bool:
 
 
 def verification_reference(cfg: dict, t: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, float]]:
-    """The analytical solution of a verification scene at times ``t`` (the formulas of
-    tests/conftest.py's ``reference()``) and each trace's scale (its equilibrium value)."""
-    from vlab import analytic
+    """The analytical solution of a verification scene at times ``t`` and each checked trace's
+    scale (its equilibrium value), as the tests and benchmarks use them."""
+    from vlab.scenes.verification import analytic_reference, analytic_scales
 
-    m, sp, ld = cfg["material"], cfg["specimen"], cfg["load"]
-    e = analytic.elastic_moduli(m["E_MPa"], m["nu"])
-    ha, k = e.HA_MPa, m["k_mm4_Ns"]
-    if cfg["kind"] == "confined_compression":
-        if ld["control"] == "stress":
-            ref = analytic.confined_creep(t, height_mm=sp["height_mm"], HA_MPa=ha, k_mm4_Ns=k,
-                                          stress_MPa=ld["target"], ramp_s=ld["ramp_s"])
-            scales = {"u_top_mm": ld["target"] * sp["height_mm"] / ha, "p_bottom_MPa": ld["target"]}
-        else:
-            ref = analytic.confined_relaxation(t, height_mm=sp["height_mm"], HA_MPa=ha, k_mm4_Ns=k,
-                                               strain=ld["target"], ramp_s=ld["ramp_s"])
-            s_eq = ha * ld["target"]
-            scales = {"sigma_top_MPa": s_eq, "p_bottom_MPa": s_eq}
-        cols = ("u_top_mm", "p_bottom_MPa", "sigma_top_MPa")
-    else:
-        ref = analytic.unconfined_relaxation(t, radius_mm=sp["radius_mm"], height_mm=sp["height_mm"],
-                                             E_MPa=m["E_MPa"], nu=m["nu"], k_mm4_Ns=k, strain=ld["target"],
-                                             ramp_s=ld["ramp_s"])
-        a = sp["radius_mm"]
-        scales = {"F_N": m["E_MPa"] * ld["target"] * np.pi * a**2, "ur_edge_mm": m["nu"] * ld["target"] * a}
-        cols = ("F_N", "u_top_mm", "ur_edge_mm")
-    return {c: np.asarray(getattr(ref, c), float) for c in cols}, scales
+    ref = analytic_reference(cfg, t)
+    cols = (("u_top_mm", "p_bottom_MPa", "sigma_top_MPa") if cfg["kind"] == "confined_compression"
+            else ("F_N", "u_top_mm", "ur_edge_mm"))
+    return {c: np.asarray(getattr(ref, c), float) for c in cols}, analytic_scales(cfg)
 
 
 def _verification_errors(res: RunResults):

@@ -261,30 +261,30 @@ def analytic_reference(cfg: dict, t: np.ndarray):
                                           strain=ld["target"], ramp_s=ld["ramp_s"])
 
 
-def analytic_errors(cfg: dict, traces: pd.DataFrame) -> dict[str, float]:
-    """Max error over the whole history of each trace, relative to its equilibrium scale.
+def analytic_scales(cfg: dict) -> dict[str, float]:
+    """Each checked trace's equilibrium scale.
 
     Confined creep: u_top by the equilibrium settlement, p_bottom by the applied stress;
     confined relaxation: sigma_top and p_bottom by the equilibrium stress H_A eps;
     unconfined: F by the equilibrium force E eps pi a^2, ur_edge by nu eps a.
     """
-    t = traces["t_s"].to_numpy()
-    ref = analytic_reference(cfg, t)
     ha, _, _ = moduli(cfg)
     sp, ld, m = cfg["specimen"], cfg["load"], cfg["material"]
     if cfg["kind"] == "confined_compression":
         if ld["control"] == "stress":
-            scales = {"u_top_mm": ld["target"] * sp["height_mm"] / ha, "p_bottom_MPa": ld["target"]}
-            refs = {"u_top_mm": ref.u_top_mm, "p_bottom_MPa": ref.p_bottom_MPa}
-        else:
-            s_eq = ha * ld["target"]
-            scales = {"sigma_top_MPa": s_eq, "p_bottom_MPa": s_eq}
-            refs = {"sigma_top_MPa": ref.sigma_top_MPa, "p_bottom_MPa": ref.p_bottom_MPa}
-    else:
-        a = sp["radius_mm"]
-        scales = {"F_N": m["E_MPa"] * ld["target"] * np.pi * a**2, "ur_edge_mm": m["nu"] * ld["target"] * a}
-        refs = {"F_N": ref.F_N, "ur_edge_mm": ref.ur_edge_mm}
-    return {k: float(np.max(np.abs(traces[k].to_numpy() - refs[k])) / scales[k]) for k in scales}
+            return {"u_top_mm": ld["target"] * sp["height_mm"] / ha, "p_bottom_MPa": ld["target"]}
+        s_eq = ha * ld["target"]
+        return {"sigma_top_MPa": s_eq, "p_bottom_MPa": s_eq}
+    a = sp["radius_mm"]
+    return {"F_N": m["E_MPa"] * ld["target"] * np.pi * a**2, "ur_edge_mm": m["nu"] * ld["target"] * a}
+
+
+def analytic_errors(cfg: dict, traces: pd.DataFrame) -> dict[str, float]:
+    """Max error over the whole history of each trace, relative to its equilibrium scale
+    (:func:`analytic_scales`)."""
+    ref = analytic_reference(cfg, traces["t_s"].to_numpy())
+    return {k: float(np.max(np.abs(traces[k].to_numpy() - getattr(ref, k))) / s)
+            for k, s in analytic_scales(cfg).items()}
 
 
 CONFINED_SCHEMA = _schema("confined_compression")
