@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from vlab.bench import timed_run
+from vlab.runner import timed_run
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -35,27 +35,14 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
 
+from vlab import report_pages as rp  # noqa: E402
 from vlab.output import atomic_write, check_writable, versions, write_csv, write_json  # noqa: E402
-from vlab.runner import execute, resolve  # noqa: E402
+from vlab.runner import execute, resolve, timed_run  # noqa: E402
 from vlab.scenes.verification import analytic_errors  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "rig_configs"
 VERIFICATION = CONFIGS / "verification"
-RIG_CHANNELS = ("P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa", "V_mm")
-
-
-def timed_run(path: Path, overrides: list[str], repeat: int = 1):
-    """Resolve and run a scene ``repeat`` times; (config, the fastest run's output, its wall time)."""
-    cfg, src = resolve(path, overrides)
-    best = None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = execute(cfg, src)
-        wall = time.perf_counter() - t0
-        if best is None or wall < best[0]:
-            best = (wall, out)
-    return cfg, best[1], best[0]
 
 
 # ---------------------------------------------------------------- errors
@@ -69,7 +56,7 @@ def verification_error(cfg: dict, traces: pd.DataFrame) -> float:
 def rig_error(traces: pd.DataFrame, ref: pd.DataFrame) -> float:
     """Max error of P1-P4 (relative to the reference's P1 peak) and V (to its final value)."""
     p_scale = ref["P1_kPa"].abs().max()
-    e = [np.max(np.abs(traces[c] - ref[c])) / p_scale for c in RIG_CHANNELS[:4]]
+    e = [np.max(np.abs(traces[c] - ref[c])) / p_scale for c in rp.P_CHANNELS]
     e.append(np.max(np.abs(traces["V_mm"] - ref["V_mm"])) / abs(ref["V_mm"].iloc[-1]))
     return float(max(e))
 
@@ -77,7 +64,7 @@ def rig_error(traces: pd.DataFrame, ref: pd.DataFrame) -> float:
 # ---------------------------------------------------------------- Pareto sweep
 
 
-def _sweep_settings(ti: str, steps: tuple[int, ...], tols: tuple[float, ...]) -> list[tuple]:
+def _sweep_settings(steps: tuple[int, ...], tols: tuple[float, ...]) -> list[tuple]:
     """(mode, override, value) triples: fixed step counts, tolerances and the default."""
     out = [("steps", f"solver.steps_per_level={s}", s) for s in steps]
     out += [("tolerance", f"solver.tolerance={tol}", tol) for tol in tols]
@@ -112,7 +99,7 @@ def pareto(quick: bool = False, repeat: int = 1) -> pd.DataFrame:
         for refine in (0, 1) if quick else (0, 1, 2):
             for ti in integrators:
                 steps = (16, 128) if ti == "backward_euler" else (2, 8)
-                for setting in _sweep_settings(ti, steps, tols):
+                for setting in _sweep_settings(steps, tols):
                     rows.append(_point(VERIFICATION / scene, scene.removesuffix(".toml"), refine, ti, setting,
                                        [], repeat, verification_error, refine == 0 and ti == default_ti))
     for model in ("model_F.toml", "model_G.toml"):
@@ -122,7 +109,7 @@ def pareto(quick: bool = False, repeat: int = 1) -> pd.DataFrame:
         ref = ref_out.traces
         for refine in (0, 1):
             for ti in integrators:
-                for setting in _sweep_settings(ti, (4,) if quick else (2, 8), tols[:2]):
+                for setting in _sweep_settings((4,) if quick else (2, 8), tols[:2]):
                     rows.append(_point(CONFIGS / model, model.removesuffix(".toml"), refine, ti, setting,
                                        quiet, repeat, lambda cfg, tr, ref=ref: rig_error(tr, ref),
                                        refine == 0 and ti == "bdf2"))
@@ -260,7 +247,7 @@ def stress(quick: bool = False) -> pd.DataFrame:
             ),
         )
     g = CONFIGS / "model_G.toml"
-    pcols = ["P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa"]
+    pcols = list(rp.P_CHANNELS)
     for factor in (1000.0,) if quick else (0.1, 10.0, 100.0, 1000.0):
         case(
             f"meniscus / disc stiffness {factor:g}",
@@ -469,23 +456,18 @@ def speed(out_dir: Path, quick: bool = False) -> pd.DataFrame:
 # ---------------------------------------------------------------- report
 
 
-def _table_page(pdf: PdfPages, title: str, df: pd.DataFrame, floatfmt: str = "{:.3g}") -> None:
-    fig, ax = plt.subplots(figsize=(11.7, 8.3))
-    ax.axis("off")
-    ax.set_title(title, fontsize=13, loc="left")
-    cells = [
-        [floatfmt.format(v) if isinstance(v, (float, np.floating)) else str(v) for v in row]
-        for row in df.itertuples(index=False)
-    ]
-    widths = np.array([max([len(str(c))] + [len(r[j]) for r in cells[:40]])
-                       for j, c in enumerate(df.columns)], dtype=float)
-    tab = ax.table(cellText=cells[:40], colLabels=list(df.columns), loc="upper left", cellLoc="left",
-                   colWidths=list(widths / widths.sum()))
-    tab.auto_set_font_size(False)
-    tab.set_fontsize(7)
-    tab.scale(1, 1.3)
-    pdf.savefig(fig)
-    plt.close(fig)
+def _table_page(pdf: PdfPages, title: str, df: pd.DataFrame) -> None:
+    """``df`` as ruled tables (the report's own table layout), as many pages as it takes."""
+    rows = [[rp.fmt(v, 3) for v in r] for r in df.itertuples(index=False)]
+    pages = range(0, max(len(rows), 1), MAX_TABLE_ROWS)
+    for i, start in enumerate(pages):
+        fig = rp.new_page(title if len(pages) == 1 else f"{title} ({i + 1}/{len(pages)})")
+        rp.draw_table(fig, (rp.MARGIN_L, rp.CONTENT_TOP, rp.MARGIN_R - rp.MARGIN_L), list(df.columns),
+                      rows[start:start + MAX_TABLE_ROWS])
+        pdf.savefig(fig)
+
+
+MAX_TABLE_ROWS = 35  # what one page holds
 
 
 def run_bench(
@@ -515,12 +497,13 @@ def run_bench(
         elif (out / f"{name}.csv").exists():  # earlier results of parts not rerun go into the report
             results[name] = pd.read_csv(out / f"{name}.csv")
 
+    fig = pareto_figure(results["pareto"]) if "pareto" in results else None
+
     def pdf_writer(path):
-        with PdfPages(path, metadata={"Title": "vlab benchmarks", "Author": "vlab"}) as pdf:
-            if "pareto" in results:
-                fig = pareto_figure(results["pareto"])
+        with plt.rc_context(rp.RC), PdfPages(path, metadata={"Title": "vlab benchmarks",
+                                                            "Author": "vlab"}) as pdf:
+            if fig is not None:
                 pdf.savefig(fig)
-                plt.close(fig)
                 front = results["pareto"][results["pareto"]["pareto"] | results["pareto"]["default"]]
                 _table_page(
                     pdf,
@@ -551,8 +534,7 @@ def run_bench(
                 _table_page(pdf, "Speed and memory goals", results["speed"])
 
     atomic_write(out / "bench_report.pdf", pdf_writer)
-    if "pareto" in results:
-        fig = pareto_figure(results["pareto"])
+    if fig is not None:
         atomic_write(out / "pareto.pdf", lambda p: fig.savefig(p, format="pdf"))
         plt.close(fig)
     rec = {

@@ -32,6 +32,19 @@ def execute(cfg: dict, source: str) -> RunOutput:
     return KINDS[cfg["kind"]].run(cfg, source)
 
 
+def timed_run(path: Path | str, overrides: list[str], repeat: int = 1) -> tuple[dict, RunOutput, float]:
+    """Resolve and run a scene ``repeat`` times; (config, the fastest run's output, its wall time)."""
+    cfg, src = resolve(path, overrides)
+    best = None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = execute(cfg, src)
+        wall = time.perf_counter() - t0
+        if best is None or wall < best[0]:
+            best = (wall, out)
+    return cfg, best[1], best[0]
+
+
 def write_results(out_dir: Path, cfg: dict, source: str, result: RunOutput, wall_s: float) -> None:
     """Write traces, extra tables, fields and run.json (each atomically; run.json last)."""
     out_dir = Path(out_dir)
