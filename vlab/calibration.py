@@ -35,7 +35,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import root
 
-from vlab.config import ConfigError, get
+from vlab.config import ConfigError, get, override
 from vlab.measurements import Measurement, check_scene, sensor_sd
 from vlab.output import write_csv, write_json, write_text
 from vlab.rig.library import material_parameters
@@ -134,22 +134,18 @@ class ForwardModel:
         self.base = list(base_overrides) + ["instruments.noise=false", "repeats=1"]
         self.times = np.asarray(times, float)
         self.n_solves = 0
-        self.solve_s = 0.0
         cfg, _ = resolve(self.scene_path, self.base)
         if cfg["kind"] != "indentation_rig":
             raise CalibrationError(f"{scene_path}: calibration needs an indentation_rig scene")
-        self.config = cfg
         self._cache: dict[tuple, pd.DataFrame] = {}
 
     def traces(self, values: dict[str, float]) -> pd.DataFrame:
         key = tuple(sorted((p, float(v)) for p, v in values.items()))
         if key in self._cache:
             return self._cache[key]
-        over = self.base + [f"{p}={float(v)!r}" for p, v in values.items()]
+        over = self.base + [override(p, float(v)) for p, v in values.items()]
         cfg, source = resolve(self.scene_path, over)
-        t0 = time.perf_counter()
         tr = rig.simulate(rig.scene_from_config(cfg, source), contact_table=False).traces
-        self.solve_s += time.perf_counter() - t0
         self.n_solves += 1
         out = pd.DataFrame({"t_s": self.times, **{c: np.interp(self.times, tr["t_s"], tr[c])
                                                    for c in CHANNELS}})

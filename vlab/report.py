@@ -789,7 +789,6 @@ def _sweep_page(table: pd.DataFrame):
     fig.text(rp.MARGIN_L, 0.965, title, fontsize=15, weight="bold", va="top")
     fig.text(rp.MARGIN_L, 0.925, "vlab sweep rig_configs/sweeps/meniscus_study.toml: one line per meniscus k "
              "(mm^4/(N s)); G, H, I of 001 Table 4 labelled", fontsize=8.5, va="top", color="0.25")
-    fig.vlab_title = title
     return fig
 
 

@@ -76,7 +76,6 @@ def new_page(title: str, subtitle: str = "") -> Figure:
     fig.text(MARGIN_L, 0.965, title, fontsize=15, weight="bold", va="top")
     if subtitle:
         fig.text(MARGIN_L, 0.925, wrap(subtitle, 190), fontsize=8.5, va="top", color="0.25")
-    fig.vlab_title = title
     return fig
 
 
@@ -120,8 +119,8 @@ def _lines(cell: str) -> list[str]:
 
 def draw_table(fig: Figure, rect: tuple[float, float, float], header: Sequence[str],
                rows: Sequence[Sequence], *, title: str = "", col_widths: Sequence[float] | None = None,
-               colours: Mapping[tuple[int, int], str] | None = None, style: TableStyle = TableStyle(),
-               align: Sequence[str] | None = None) -> float:
+               colours: Mapping[tuple[int, int], str] | None = None,
+               style: TableStyle = TableStyle()) -> float:
     """A ruled table with a shaded header at ``rect = (left, top, width)`` (figure fractions).
 
     Column widths follow ``col_widths`` (relative) or the longest text of each column; the font
@@ -163,9 +162,6 @@ def draw_table(fig: Figure, rect: tuple[float, float, float], header: Sequence[s
         cell.set_linewidth(0.5)
         cell.set_edgecolor("0.45")
         cell.PAD = min(0.45, CELL_PAD_IN / max(widths[j] * width_in, 1e-3))
-        if align is not None:
-            cell.get_text().set_horizontalalignment(align[j])
-            cell._loc = align[j]
         if i == 0:
             cell.set_facecolor(HEADER_BG)
             cell.get_text().set_weight("bold")

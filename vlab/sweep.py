@@ -201,9 +201,6 @@ class Sweep:
         return config_hash({"base": self.base_config, "paths": self.paths,
                             "times_s": None if self.times_s is None else list(self.times_s)})
 
-    def runs(self) -> list[Run]:
-        return expand(self)
-
     def as_dict(self) -> dict:
         return {"source": self.source, "base": str(self.base), "mode": self.mode,
                 "description": self.description, "fixed": list(self.fixed),

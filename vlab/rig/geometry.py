@@ -77,12 +77,6 @@ class RigGeometry:
         r = np.asarray(r, float)
         return self.indenter_center_z_mm - np.sqrt(self.indenter_radius_mm**2 - r**2)
 
-    def meniscus_heights(self) -> tuple[float, float]:
-        """Heights of the meniscus' inner and outer edges above the disc top."""
-        m = self.meniscus
-        h = self.disc_height_mm
-        return float(self.sphere_z(m.r_inner_mm) - h), float(self.sphere_z(m.r_outer_mm) - h)
-
     def validate(self) -> None:
         """Raise GeometryError for geometry the rig cannot have."""
         h, rd, rs = self.disc_height_mm, self.disc_radius_mm, self.indenter_radius_mm

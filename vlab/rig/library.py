@@ -2,7 +2,7 @@
 
 The library is the TOML file ``materials.toml`` beside this module; each entry
 cites where its numbers come from.  :func:`material_parameters` returns an
-entry with a scene's overrides applied, :func:`make_material` the law.
+entry with a scene's overrides applied (:func:`vlab.materials.from_parameters` makes the law).
 """
 
 from __future__ import annotations
@@ -10,8 +10,6 @@ from __future__ import annotations
 import tomllib
 from functools import cache
 from pathlib import Path
-
-from vlab.materials import Biphasic, from_parameters
 
 LIBRARY = Path(__file__).with_name("materials.toml")
 
@@ -27,10 +25,6 @@ def library(path: Path = LIBRARY) -> dict[str, dict]:
         return tomllib.load(f)
 
 
-def names() -> list[str]:
-    return sorted(library())
-
-
 def material_parameters(name: str, overrides: dict | None = None) -> dict:
     """The library entry ``name`` with ``overrides`` (non-None values) applied."""
     lib = library()
@@ -39,8 +33,3 @@ def material_parameters(name: str, overrides: dict | None = None) -> dict:
     params = dict(lib[name])
     params.update({k: v for k, v in (overrides or {}).items() if v is not None})
     return params
-
-
-def make_material(params: dict) -> Biphasic:
-    """A biphasic material from library-style parameters (see vlab.materials.from_parameters)."""
-    return from_parameters(params)

@@ -30,13 +30,6 @@ class RigModel:
     channels: dict[str, tuple[np.ndarray, np.ndarray]]  # name -> (p dofs, weights)
     bottom_uz: np.ndarray  # fixed u_z dofs of the disc bottom (for the reaction)
 
-    @property
-    def has_meniscus(self) -> bool:
-        return self.geometry.meniscus is not None
-
-    def channel_pressures_kPa(self, x: np.ndarray) -> dict[str, float]:
-        return {k: 1000.0 * float(w @ x[d]) for k, (d, w) in self.channels.items()}
-
 
 def build_rig_model(geo: RigGeometry, disc: Biphasic, meniscus: Biphasic | None,
                     channels_r_mm: dict[str, float], channel_diameter_mm: float,

@@ -28,11 +28,11 @@ import pandas as pd
 
 from vlab.config import ConfigError, Field
 from vlab.contact_solver import ContactStepSolver
-from vlab.materials import parameter_keys
+from vlab.materials import from_parameters, parameter_keys
 from vlab.rig import instruments as ins
 from vlab.rig import loading
 from vlab.rig.geometry import GeometryError, Meniscus, RigGeometry
-from vlab.rig.library import MaterialLookupError, make_material, material_parameters
+from vlab.rig.library import MaterialLookupError, material_parameters
 from vlab.rig.model import RigModel, build_rig_model
 from vlab.scenes.common import (
     OUTPUT_SCHEMA,
@@ -141,10 +141,6 @@ class RigScene:
     arm: loading.BalanceArm | None
     t_end_s: float
 
-    @property
-    def has_meniscus(self) -> bool:
-        return self.geometry.meniscus is not None
-
 
 _OVERRIDES = ("E_MPa", "E0_MPa", "E1_MPa", "tau1_s", "nu", "k_mm4_Ns")
 
@@ -220,7 +216,7 @@ def scene_from_config(cfg: dict, source: str) -> RigScene:
         if params is None:
             continue
         try:
-            mat = make_material(params)
+            mat = from_parameters(params)
         except ValueError as exc:
             raise ConfigError(source, f"{name}.material", str(exc)) from None
         if mat.permeability.strain_dependent:
@@ -231,7 +227,7 @@ def scene_from_config(cfg: dict, source: str) -> RigScene:
 
 def _characteristic_time(params: dict, height_mm: float) -> float:
     """The disc's H^2 / (H_A k), or its longest relaxation time if that is longer."""
-    mat = make_material(params)
+    mat = from_parameters(params)
     return max([height_mm**2 / mat.consolidation_coefficient_mm2_s]
                + [tau for _, tau in mat.solid.branches()])
 
@@ -254,12 +250,12 @@ def build(scene: RigScene, refine: int, transient: bool = True) -> RigModel:
     inst = scene.config["instruments"]
     dcfg = scene.config["disc"]
     chans = dict(zip(CHANNEL_NAMES, inst["channels_r_mm"]))
-    layer = make_material(layer_parameters(scene.disc_params, dcfg["layer_E_factor"],
+    layer = from_parameters(layer_parameters(scene.disc_params, dcfg["layer_E_factor"],
                                            dcfg["layer_k_factor"]))
     layers = {name: layer for name, thick in (("disc_top_layer", dcfg["top_layer_mm"]),
                                                ("disc_bottom_layer", dcfg["bottom_layer_mm"])) if thick > 0}
-    return build_rig_model(scene.geometry, make_material(scene.disc_params),
-                           make_material(scene.meniscus_params) if scene.meniscus_params else None,
+    return build_rig_model(scene.geometry, from_parameters(scene.disc_params),
+                           from_parameters(scene.meniscus_params) if scene.meniscus_params else None,
                            chans, inst["channel_diameter_mm"], refine, transient, layers)
 
 
