@@ -38,13 +38,14 @@ from scipy.optimize import root
 from vlab.config import ConfigError, get, override
 from vlab.measurements import Measurement, check_scene, sensor_sd
 from vlab.output import write_csv, write_json, write_text
+from vlab.rig import COMPARISON_TIMES, TRACE_CHANNELS, V_TIME_S
 from vlab.rig.library import material_parameters
 from vlab.runner import resolve
 from vlab.scenes import rig
 
-CHANNELS = ("P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa", "V_mm")
-T2_S = 1.72
-V_END_S = 12.0
+CHANNELS = TRACE_CHANNELS
+T2_S = COMPARISON_TIMES["T2"]
+V_END_S = V_TIME_S
 EPSFCN = 1e-6  # finite-difference step ~ sqrt(EPSFCN) = 1e-3 relative: above the solver's tolerance
 LOG_SUFFIXES = ("k_mm4_Ns",)
 CI_SIGMAS = (1,)  # profile-likelihood intervals at 1 sigma (each level costs ~100 forward solves)

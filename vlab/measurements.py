@@ -62,6 +62,7 @@ import pandas as pd
 
 from vlab.config import ConfigError
 from vlab.output import write_text
+from vlab.rig import GAUGES
 from vlab.rig import instruments as ins
 
 FORMAT_VERSION = 1
@@ -69,7 +70,7 @@ CONFIGURATIONS = ("A", "B", "C", "D")
 MENISCI = ("none", "PU10", "PU15", "PU20")
 CONFIGURATION_MENISCUS = {"A": "PU15", "B": "none", "C": "PU10", "D": "PU20"}  # 001 Table 2
 UNITS = ("volts", "engineering")
-CHANNELS = ("P1", "P2", "P3", "P4")
+CHANNELS = GAUGES
 TABLE_E1_KPA_PER_V = tuple(g.kPa_per_V for g in ins.default_instruments().gauges)
 LVDT_MM_PER_V = ins.Lvdt().mm_per_V
 

@@ -777,7 +777,7 @@ def _sweep_page(table: pd.DataFrame):
               if all(p in table.columns and (table[p] == x).any() for p, x in v.items())}
     ts = sorted(table["t_s"].unique())
     t_v = rp.V_TIME_S if rp.V_TIME_S in ts else ts[-1]
-    t_p = 1.72 if 1.72 in ts else ts[0]
+    t_p = rp.TIMES["T2"] if rp.TIMES["T2"] in ts else ts[0]
     fig = plot_sweep(table, "meniscus.E_MPa", ["P1_kPa", "V_mm"], t_s=[t_p, t_v], group="meniscus.k_mm4_Ns",
                      logx=True, labels=labels)
     fig.set_size_inches(*rp.PAGE_SIZE_IN)

@@ -21,15 +21,15 @@ from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
+from vlab.rig import COMPARISON_TIMES, P_CHANNELS, TRACE_CHANNELS, V_TIME_S  # noqa: F401 (re-exported)
+
 PAGE_SIZE_IN = (11.69, 8.27)  # A4 landscape
 RC = {"pdf.fonttype": 42, "ps.fonttype": 42, "font.size": 8, "axes.titlesize": 9, "axes.labelsize": 8,
       "legend.fontsize": 7, "xtick.labelsize": 7, "ytick.labelsize": 7, "svg.fonttype": "none"}
 MARGIN_L, MARGIN_R = 0.045, 0.975  # content area, figure fractions
 CONTENT_TOP, CONTENT_BOTTOM = 0.885, 0.07
-P_CHANNELS = ("P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa")
-CHANNELS = (*P_CHANNELS, "V_mm")
-TIMES = {"T1": 0.8, "T2": 1.72, "T3": 2.5, "T4": 3.5, "T5": 5.0}  # 001 Fig. 12
-V_TIME_S = 12.0
+CHANNELS = TRACE_CHANNELS
+TIMES = COMPARISON_TIMES
 COLOURS = {"P1_kPa": "C0", "P2_kPa": "C1", "P3_kPa": "C2", "P4_kPa": "C3", "V_mm": "C4"}
 HOLDS_BG, FAILS_BG, HEADER_BG = "#d8f0d8", "#f6d5d5", "#e4e4e4"
 

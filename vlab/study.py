@@ -28,12 +28,11 @@ from vlab.calibration import CHANNELS, Calibration, Windows, write_calibration
 from vlab.config import ConfigError, Field, override, read_toml, validate
 from vlab.measurements import average_repeats, check_scene, read_measurement
 from vlab.output import check_writable, config_hash, versions, write_csv, write_json
+from vlab.rig import COMPARISON_TIMES, V_TIME_S
 from vlab.rig.library import material_parameters
 from vlab.runner import resolve
 from vlab.scenes import rig
 
-COMPARISON_TIMES = {"T1": 0.8, "T2": 1.72, "T3": 2.5, "T4": 3.5, "T5": 5.0}
-V_TIME_S = 12.0
 # the documents' qualitative facts (001 §2.5)
 DOCUMENT_P1_RATIO_BA = 2.5
 DOCUMENT_V_RATIO_BA = 3.5

@@ -29,8 +29,8 @@ import pandas as pd
 from vlab.config import ConfigError, Field
 from vlab.contact_solver import ContactStepSolver
 from vlab.materials import from_parameters, parameter_keys
+from vlab.rig import COMPARISON_TIMES, GAUGES, loading
 from vlab.rig import instruments as ins
-from vlab.rig import loading
 from vlab.rig.geometry import GeometryError, Meniscus, RigGeometry
 from vlab.rig.library import MaterialLookupError, material_parameters
 from vlab.rig.model import RigModel, build_rig_model
@@ -47,10 +47,10 @@ from vlab.timestepping import INTEGRATORS
 
 INDENTER_WEIGHT_N = 0.25  # 001 §2.4, Table 2
 MENISCUS_EXTRA_PRELOAD_N = 1.0  # "to ensure all surfaces touch"
-COMPARISON_TIMES_S = (0.8, 1.72, 2.5, 3.5, 5.0)  # T1-T5 (001 Fig. 12)
+COMPARISON_TIMES_S = tuple(COMPARISON_TIMES.values())  # T1-T5
 FIRST_STEP_REL = 1e-2  # first step after a load change, fraction of the disc's H^2 / (H_A k)
 STEPS_PER_LEVEL = 4  # time error ~0.4 % of the P1 peak, 0.2 % of V (benchmarks/bench_rig.py)
-CHANNEL_NAMES = ("P1", "P2", "P3", "P4")
+CHANNEL_NAMES = GAUGES
 
 _MATERIAL = {
     "material": Field("str", "PU15_fitted", doc="a name from the material library"),
@@ -416,7 +416,7 @@ def _probes(rig: RigModel, step: ContactStepSolver, slices: dict, w_pre: float,
 def _summary(traces: pd.DataFrame) -> dict:
     t = traces["t_s"].to_numpy()
     out = {}
-    for name, ti in zip(("T1", "T2", "T3", "T4", "T5"), COMPARISON_TIMES_S):
+    for name, ti in COMPARISON_TIMES.items():
         if ti <= t[-1]:
             out[name] = {"t_s": ti, **{c: float(np.interp(ti, t, traces[c]))
                                        for c in traces.columns if c.endswith("_kPa")}}
@@ -480,15 +480,16 @@ def run(cfg: dict, source: str) -> RunOutput:
     for r in runs[1:]:
         stats.add(r.stats)
     c = first.contact
+    t2 = COMPARISON_TIMES["T2"]
     info = {
         "preload": first.preload,
         "load": scene.history.describe(),
         "summary": _summary(first.traces),
         "n_dofs": stats.n_dofs,
-        "meniscus_load_percent": {"at_T2": float(np.interp(1.72, c["t_s"], c["meniscus_load_percent"])),
+        "meniscus_load_percent": {"at_T2": float(np.interp(t2, c["t_s"], c["meniscus_load_percent"])),
                                   "at_end": float(c["meniscus_load_percent"].iloc[-1])},
         "contact_radius_mm": {"preload": first.preload["contact_radius_mm"],
-                              "at_T2": float(np.interp(1.72, c["t_s"], c["contact_radius_mm"])),
+                              "at_T2": float(np.interp(t2, c["t_s"], c["contact_radius_mm"])),
                               "at_end": float(c["contact_radius_mm"].iloc[-1])},
         "force_balance_max_N": float(np.max(np.abs(c["F_applied_N"] - c["F_reaction_bottom_N"]))),
         "repeats": cfg["repeats"],
