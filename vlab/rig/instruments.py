@@ -60,15 +60,11 @@ from typing import NamedTuple
 import numpy as np
 import pandas as pd
 
+from vlab.rig import check_value
+
 
 class MeasurementError(ValueError):
     """Physical input the acquisition cannot take (missing columns, non-finite values, bad times)."""
-
-
-def _check(owner: str, name: str, value: float, *, positive: bool) -> None:
-    ok = math.isfinite(value) and (value > 0 if positive else value >= 0)
-    if not ok:
-        raise ValueError(f"{owner}.{name} must be finite and {'> 0' if positive else '>= 0'}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -95,12 +91,12 @@ class PressureGauge:
     def __post_init__(self) -> None:
         if not self.name:
             raise ValueError("PressureGauge.name must be a non-empty string")
-        _check("PressureGauge", "r_mm", self.r_mm, positive=False)
-        _check("PressureGauge", "kPa_per_V", self.kPa_per_V, positive=True)
-        _check("PressureGauge", "interference_tau_s", self.interference_tau_s, positive=True)
+        check_value("PressureGauge", "r_mm", self.r_mm, positive=False)
+        check_value("PressureGauge", "kPa_per_V", self.kPa_per_V, positive=True)
+        check_value("PressureGauge", "interference_tau_s", self.interference_tau_s, positive=True)
         for name in ("calibration_sd_kPa", "noise_sd_kPa", "interference_kPa", "drift_kPa_per_s",
                      "offset_sd_kPa"):
-            _check("PressureGauge", name, getattr(self, name), positive=False)
+            check_value("PressureGauge", name, getattr(self, name), positive=False)
 
     @property
     def column(self) -> str:
@@ -132,9 +128,9 @@ class Lvdt:
     drift_mm_per_s: float = 0.0001
 
     def __post_init__(self) -> None:
-        _check("Lvdt", "mm_per_V", self.mm_per_V, positive=True)
+        check_value("Lvdt", "mm_per_V", self.mm_per_V, positive=True)
         for name in ("noise_sd_mm", "offset_sd_mm", "drift_mm_per_s"):
-            _check("Lvdt", name, getattr(self, name), positive=False)
+            check_value("Lvdt", name, getattr(self, name), positive=False)
 
     @property
     def column(self) -> str:
@@ -162,8 +158,8 @@ class Adc:
     def __post_init__(self) -> None:
         if not (isinstance(self.bits, int) and 2 <= self.bits <= 32):
             raise ValueError(f"Adc.bits must be an integer in [2, 32], got {self.bits!r}")
-        _check("Adc", "range_V", self.range_V, positive=True)
-        _check("Adc", "rate_Hz", self.rate_Hz, positive=True)
+        check_value("Adc", "range_V", self.range_V, positive=True)
+        check_value("Adc", "rate_Hz", self.rate_Hz, positive=True)
 
     @property
     def lsb_V(self) -> float:

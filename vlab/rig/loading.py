@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vlab.rig import check_value
+
 DOCUMENT_LEVELS_N = (0.75, 1.5, 2.25)  # main-load levels tested (001 §2.4, 000 §4.1.3)
 NEGATIVE_FORCE_TOL_N = 1e-9  # a measured increment down to -this is read as 0
 
@@ -77,12 +79,6 @@ class ForceHistory:
                 "breakpoints_s": list(self.breakpoints)}
 
 
-def _positive(owner: str, name: str, value: float) -> float:
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{owner}.{name} must be finite and > 0, got {value!r}")
-    return float(value)
-
-
 # ----------------------------------------------------------------------------- a) linear ramp
 
 def _ramp_profile(level_N: float, ramp_s: float, t: np.ndarray) -> np.ndarray:
@@ -91,8 +87,8 @@ def _ramp_profile(level_N: float, ramp_s: float, t: np.ndarray) -> np.ndarray:
 
 def ramp(level_N: float, ramp_s: float) -> ForceHistory:
     """Linear ramp from 0 to ``level_N`` over ``ramp_s``, then held (the DIANA load, 001 App. F)."""
-    level = _positive("ramp", "level_N", level_N)
-    duration = _positive("ramp", "ramp_s", ramp_s)
+    level = check_value("ramp", "level_N", level_N)
+    duration = check_value("ramp", "ramp_s", ramp_s)
     return ForceHistory(kind="ramp", breakpoints=(0.0, duration), final_N=level, peak_N=level,
                         t_peak_s=duration, parameters=(("level_N", level), ("ramp_s", duration)),
                         profile=partial(_ramp_profile, level, duration))
@@ -171,10 +167,8 @@ class BalanceArm:
 
     def __post_init__(self) -> None:
         for name in ("level_N", "stream_s", "lever_ratio", "open_s", "close_s", "g_m_s2"):
-            _positive("BalanceArm", name, getattr(self, name))
-        if not (math.isfinite(self.fall_height_mm) and self.fall_height_mm >= 0):
-            raise ValueError(f"BalanceArm.fall_height_mm must be finite and >= 0, "
-                             f"got {self.fall_height_mm!r}")
+            check_value("BalanceArm", name, getattr(self, name))
+        check_value("BalanceArm", "fall_height_mm", self.fall_height_mm, positive=False)
         if not math.isfinite(self.counterweight_imbalance_N):
             raise ValueError(f"BalanceArm.counterweight_imbalance_N must be finite, "
                              f"got {self.counterweight_imbalance_N!r}")
