@@ -322,6 +322,12 @@ class Biphasic:
         """c = H_A k: the diffusivity of the pore pressure (equilibrium modulus, reference k)."""
         return self.solid.aggregate_modulus_MPa * self.permeability.k_mm4_Ns
 
+    def characteristic_time_s(self, length_mm: float) -> float:
+        """L^2 / (H_A k) over a drainage length L, or the solid's longest relaxation time if that
+        is longer: the time scale a run's steps are sized by."""
+        return max([length_mm**2 / self.consolidation_coefficient_mm2_s]
+                   + [tau for _, tau in self.solid.branches()])
+
     @classmethod
     def isotropic(cls, E_MPa: float, nu: float, k_mm4_Ns: float) -> Biphasic:
         return cls(LinearElastic(E_MPa, nu), ConstantPermeability(k_mm4_Ns))

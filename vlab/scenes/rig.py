@@ -227,9 +227,7 @@ def scene_from_config(cfg: dict, source: str) -> RigScene:
 
 def _characteristic_time(params: dict, height_mm: float) -> float:
     """The disc's H^2 / (H_A k), or its longest relaxation time if that is longer."""
-    mat = from_parameters(params)
-    return max([height_mm**2 / mat.consolidation_coefficient_mm2_s]
-               + [tau for _, tau in mat.solid.branches()])
+    return from_parameters(params).characteristic_time_s(height_mm)
 
 
 MODULUS_KEYS = ("E_MPa", "E0_MPa", "E1_MPa", "E_inf_MPa", "branch_E_MPa", "E_L_MPa", "E_T_MPa", "G_L_MPa")

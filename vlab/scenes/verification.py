@@ -103,9 +103,7 @@ class CompressionScene:
     def characteristic_time_s(self) -> float:
         """H^2 / (H_A k) (confined) or a^2 / (H_A k) (unconfined), or the longest relaxation
         time of a viscoelastic solid if that is longer."""
-        length = self.height_mm if self.confined else self.radius_mm
-        t = length**2 / self.material.consolidation_coefficient_mm2_s
-        return max([t] + [tau for _, tau in self.material.solid.branches()])
+        return self.material.characteristic_time_s(self.height_mm if self.confined else self.radius_mm)
 
 
 def scene_from_config(cfg: dict, source: str) -> CompressionScene:
