@@ -240,7 +240,8 @@ class NewtonStepSolver(StepSolver):
 
     def __init__(self, model: BiphasicModel, stats: SolverStats):
         super().__init__(model, stats)
-        self._terms = model.step_terms()
+        terms = model.step_terms()
+        self._terms = [terms[0], *terms[2:]]  # A0 and the viscous branches: c H(x) replaces c A1
         self._x_last: np.ndarray | None = None
         self.residuals: list[list[float]] = []  # per step: the relative residual of each iteration
 
@@ -262,24 +263,25 @@ class NewtonStepSolver(StepSolver):
         x = m.dirichlet_values(t)
         if self._x_last is not None:
             x[free] = self._x_last[free]
-        a_lin = None
+        a_lin = None  # the part of the step matrix that does not depend on x, once per step
         for mat, coef in self._terms:
             k = coef(c, dt)
             if k:
                 a_lin = k * mat if a_lin is None else a_lin + k * mat
-        # the linear terms hold -c H(k0); replace it by -c H(k(x)) below
-        a_lin = a_lin + c * sp.block_array([[sp.csr_array((nu, nu)), None], [None, m.H]], format="csr")
+        a_ff = a_lin[free][:, free]
+        no_u_rows = sp.csr_array((nu, m.dofs.n))
         scale = max(np.linalg.norm(b_full[free]), 1e-300)
         history = []
         for _ in range(NEWTON_MAXITER):
             h, tangent = m.conductivity(x)
-            jac_p = sp.block_array([[sp.csr_array((nu, nu)), None], [tangent, h]], format="csr")
-            a = a_lin - c * sp.block_array([[sp.csr_array((nu, nu)), None], [None, h]], format="csr")
-            r = (a @ x - b_full)[free]
+            r = a_lin @ x - b_full
+            r[nu:] -= c * (h @ x[nu:])
+            r = r[free]
             history.append(float(np.linalg.norm(r) / scale))
             if history[-1] <= NEWTON_TOL:
                 break
-            jac = (a_lin - c * jac_p)[free][:, free].tocsc()
+            jac_p = sp.vstack([no_u_rows, sp.hstack([tangent, h])], format="csr")  # d(H(x) p)/dx
+            jac = (a_ff - c * jac_p[free][:, free]).tocsc()
             t0 = time.perf_counter()
             try:
                 lu = spla.splu(jac, **LU_FALLBACK)
