@@ -351,18 +351,16 @@ class Calibration:
         guesses = spread_starts(self.varied, starts)
         outs = _pmap(_task_fit, [(self.spec, g) for g in guesses], workers)
         runs = [o[0] for o in outs]
-        solves = sum(o[1] for o in outs)
-        best = min(runs, key=lambda r: r.chisqr)
+        solves = sum(o[2] for o in outs)
+        best, res = min(((o[0], o[1]) for o in outs), key=lambda o: o[0].chisqr)
         agree = None
         if len(runs) > 1:
             agree = all(all(abs(math.log(r.values[p] / best.values[p])) < 0.01 for p in r.values)
                         for r in runs)
-        # the best optimum once more in this process, for the covariance and the fitted traces
-        res = self.minimizer(best.values).minimize(method="leastsq")
-        values = self.values_of(res.params)
+        values = self.values_of(res.params)  # the best start's own result carries the covariance
         intervals: dict = {}
         if ci and res.errorbars:
-            outs = _pmap(_task_ci, [(self.spec, values, v.name) for v in self.varied], workers)
+            outs = _pmap(_task_ci, [(self.spec, res, v.name) for v in self.varied], workers)
             for v, (pts, n) in zip(self.varied, outs):
                 solves += n
                 intervals[v.path] = (pts if isinstance(pts, str)
@@ -461,20 +459,19 @@ def _pmap(fn, items: list, workers: int) -> list:
         return list(pool.map(fn, items))
 
 
-def _task_fit(args) -> tuple[StartResult, int]:
+def _task_fit(args) -> tuple[StartResult, lmfit.minimizer.MinimizerResult, int]:
     spec, start = args
     cal = Calibration(*spec)
     res = cal.minimizer(start).minimize(method="leastsq")
     found = StartResult(start, cal.values_of(res.params), float(res.chisqr), int(res.nfev))
-    return found, cal.forward.n_solves
+    return found, res, cal.forward.n_solves
 
 
 def _task_ci(args) -> tuple[list | str, int]:
-    """lmfit's profile-likelihood interval of one parameter, re-converged at the optimum."""
-    spec, values, name = args
+    """lmfit's profile-likelihood interval of one parameter around the fit's optimum ``res``."""
+    spec, res, name = args
     cal = Calibration(*spec)
-    mini = cal.minimizer(values)
-    res = mini.minimize(method="leastsq")
+    mini = cal.minimizer({v.path: v.from_param(res.params[v.name].value) for v in cal.varied})
     try:
         raw = lmfit.conf_interval(mini, res, p_names=[name], sigmas=CI_SIGMAS)
         return [(float(s), float(v)) for s, v in raw[name]], cal.forward.n_solves
