@@ -214,15 +214,13 @@ class FlatContact:
             partner[int(nd)] = int(lower[j])
         self.partner = np.array([partner[int(v)] for v in self.quad.nodes])
         # gap_i = sum_j W_ij (u_z(upper_j) - u_z(lower_j)), W the lumped-consistent hat integrals
-        hw = sp.csr_array(self.quad.hat_matrix())
         q = self.quad
         n_mesh = mesh.n_nodes
         rows, cols, vals = [], [], []
-        upper_to_lower = dict(zip(self.quad.nodes.tolist(), self.partner.tolist()))
-        hw_coo = hw.tocoo()
+        hw_coo = q.hat_matrix().tocoo()
         for k in range(3):
             nk = q.q_edge_nodes[:, k]
-            lk = np.array([upper_to_lower[int(v)] for v in nk])
+            lk = np.array([partner[int(v)] for v in nk])
             val = hw_coo.data * q.q_N[hw_coo.col, k]
             rows += [hw_coo.row, hw_coo.row]
             cols += [2 * nk[hw_coo.col] + 1, 2 * lk[hw_coo.col] + 1]

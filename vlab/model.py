@@ -80,6 +80,7 @@ class BiphasicModel:
         self.materials = materials
         self.bcs = bcs
         self.transient = transient
+        self._step_terms: list | None = None
         self.dofs = DofMap.for_mesh(mesh)
         self.basis = Basis(mesh)
         regions = [materials[r] for r in mesh.regions]
@@ -181,8 +182,11 @@ class BiphasicModel:
         """The step matrix as sum coef(c, dt) M: A0, c A1 and, per viscous branch, g_i(dt) K_i.
 
         c is the mass balance's step coefficient (dt for backward Euler, 0 for an
-        instantaneous jump), dt the step length seen by the solid's history.
+        instantaneous jump), dt the step length seen by the solid's history.  Assembled once per
+        model (every linear system of a run -- transient, undrained, contact -- shares them).
         """
+        if self._step_terms is not None:
+            return list(self._step_terms)
         a0, a1 = self.saddle_blocks()
         terms: list[tuple[sp.csr_array, object]] = [(a0, lambda c, dt: 1.0), (a1, lambda c, dt: c)]
         if self.viscoelastic is not None:
@@ -190,7 +194,8 @@ class BiphasicModel:
             for i, K in enumerate(self.viscoelastic.K):
                 block = sp.block_array([[K, None], [None, sp.csr_array((npr, npr))]], format="csr")
                 terms.append((block, lambda c, dt, i=i: float(self.viscoelastic.coefficients(dt)[1][i])))
-        return terms
+        self._step_terms = terms
+        return list(terms)
 
     # ------------------------------------------------------------------ derived quantities
     def reaction(self, x: np.ndarray, t: float, dofs: np.ndarray) -> np.ndarray:

@@ -340,8 +340,7 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
     if step_solver is None:
         step_solver = (NewtonStepSolver if model.nonlinear_permeability else StepSolver)(model, stats)
     solver = step_solver
-    Qt = model.Q.T.tocsr()
-    history_op = sp.hstack([Qt, model.S], format="csr")  # g = Q^T h_u + S h_p
+    history_op = sp.hstack([model.Q.T, model.S], format="csr")  # g = Q^T h_u + S h_p
     n, nu = model.dofs.n, model.dofs.n_u
     ve = model.viscoelastic
     n_ve = ve.size if ve is not None else 0
@@ -416,7 +415,7 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
             stats.steps += 1
 
     if t0 in jumps:
-        x = _instantaneous(solver, model, Qt, x, t0)
+        x = _instantaneous(solver, model, history_op, x, t0)
         hist = [(t0, x)]
     emit_until(t0)
     if adaptive is None:
@@ -441,7 +440,7 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
         hist.append((tb, x))
         if tb in jumps and tb < t_last:
             emit_until(tb - 1e-12 * max(1.0, tb))
-            x = _instantaneous(solver, model, Qt, x, tb)
+            x = _instantaneous(solver, model, history_op, x, tb)
             hist = [(tb, x)]
         emit_until(tb)
         hist = hist[-3:]  # what the integrator and the next output times need
@@ -554,20 +553,20 @@ class AdaptiveStepping:
                 h = self.dt_first
 
 
-def _instantaneous(solver: StepSolver, model: BiphasicModel, Qt: sp.csr_array,
+def _instantaneous(solver: StepSolver, model: BiphasicModel, history_op: sp.csr_array,
                    x_before: np.ndarray, t: float) -> np.ndarray:
     """Undrained response to a load jump: Q^T (u+ - u-) + S (p+ - p-) = 0 everywhere, drained
     edges included (the c -> 0 limit of a step, with no fluid crossing any boundary); a
     viscoelastic solid responds with its instantaneous modulus."""
     nu, n = model.dofs.n_u, model.dofs.n
-    g = -(Qt @ x_before[:nu]) - model.S @ x_before[nu:n]
-    b = _rhs(model, t, g)
+    b = _rhs(model, t, -(history_op @ x_before[:n]))
     ve = model.viscoelastic
-    if ve is None:
-        return solver.solve(0.0, b, t, None, undrained=True)
-    v = x_before[-ve.size:]
-    b[:nu] += ve.force(None, x_before[:nu], v)
+    if ve is not None:
+        v = x_before[-ve.size:]
+        b[:nu] += ve.force(None, x_before[:nu], v)
     sol = solver.solve(0.0, b, t, None, undrained=True)
+    if ve is None:
+        return sol
     return np.concatenate([sol, ve.update(None, x_before[:nu], sol[:nu], v)])
 
 
