@@ -39,7 +39,7 @@ from vlab.config import ConfigError, get, override
 from vlab.measurements import Measurement, check_scene, sensor_sd
 from vlab.output import write_csv, write_json, write_text
 from vlab.rig import COMPARISON_TIMES, TRACE_CHANNELS, V_TIME_S
-from vlab.rig.library import material_parameters
+from vlab.rig.library import library_value
 from vlab.runner import resolve
 from vlab.scenes import rig
 
@@ -85,10 +85,8 @@ def _scene_value(cfg: dict, path: str) -> float | None:
         v = get(cfg, path)
     except (KeyError, TypeError):
         raise CalibrationError(f"{path}: not a key of the scene") from None
-    if v is None and path.count(".") == 1:
-        section, key = path.split(".")
-        if isinstance(cfg.get(section), dict) and "material" in cfg[section]:
-            v = material_parameters(cfg[section]["material"]).get(key)
+    if v is None:
+        v = library_value(cfg, path)
     if v is not None and not isinstance(v, (int, float)):
         raise CalibrationError(f"{path}: {v!r} is not a number and cannot be calibrated")
     return None if v is None else float(v)

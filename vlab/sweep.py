@@ -78,6 +78,7 @@ from vlab.output import (
     write_json,
     write_text,
 )
+from vlab.rig.library import library_value
 
 MODES = ("one_at_a_time", "factorial", "random")
 FORMATS = ("csv", "parquet")
@@ -250,22 +251,6 @@ def _scene_value(cfg: dict, path: str, source: str, key: str, base: Path) -> Any
     return node
 
 
-def _library_value(cfg: dict, path: str) -> Any:
-    """A value a scene leaves null because it comes from its named material (the rig)."""
-    parent, _, leaf = path.rpartition(".")
-    section = cfg
-    for part in parent.split(".") if parent else []:
-        section = section.get(part, {}) if isinstance(section, dict) else {}
-    if not isinstance(section, dict) or not isinstance(section.get("material"), str):
-        return None
-    try:
-        from vlab.rig.library import material_parameters
-
-        return material_parameters(section["material"]).get(leaf)
-    except Exception:
-        return None
-
-
 def _normalise(value: Any, base_value: Any) -> Any:
     """An integer where the scene holds a float becomes that float (one literal per value)."""
     if isinstance(base_value, float) and isinstance(value, int) and not isinstance(value, bool):
@@ -285,7 +270,7 @@ def _grid_parameter(path: str, spec: dict, cfg: dict, sweep: dict, source: str, 
         raise ConfigError(source, key, "give either values = [...] or factors = [...] (not both)")
     reference = spec["reference"]
     if reference is None:
-        reference = base_value if base_value is not None else _library_value(cfg, path)
+        reference = base_value if base_value is not None else library_value(cfg, path)
         if isinstance(reference, int) and not isinstance(reference, bool) and base_value is None:
             reference = float(reference)
     if spec["factors"] is not None:

@@ -25,6 +25,21 @@ def library(path: Path = LIBRARY) -> dict[str, dict]:
         return tomllib.load(f)
 
 
+def library_value(cfg: dict, path: str):
+    """The value behind a scene key left null because it comes from the section's named library
+    material (``disc.E_MPa`` with ``disc.material = "PU15"``); None if there is no such value."""
+    parent, _, leaf = path.rpartition(".")
+    section = cfg
+    for part in parent.split(".") if parent else []:
+        section = section.get(part, {}) if isinstance(section, dict) else {}
+    if not isinstance(section, dict) or not isinstance(section.get("material"), str):
+        return None
+    try:
+        return material_parameters(section["material"]).get(leaf)
+    except MaterialLookupError:
+        return None
+
+
 def material_parameters(name: str, overrides: dict | None = None) -> dict:
     """The library entry ``name`` with ``overrides`` (non-None values) applied."""
     lib = library()
