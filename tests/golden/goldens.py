@@ -1,0 +1,64 @@
+"""Golden traces: the regression guard of refactors that must not change the physics.
+
+The traces (and, for the rig, ``contact.csv`` and ``measured.csv``) of models B, G, J and K and of every shipped
+verification scene are stored in ``tests/golden/*.npz`` (one compressed file per scene, one
+float64 array per column).  ``tests/test_golden.py`` recomputes them and compares to 1e-12 of
+each column's largest magnitude.
+
+When the physics changes on purpose, regenerate them and say why in the commit message::
+
+    .venv/bin/python -m tests.golden.goldens
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+HERE = Path(__file__).resolve().parent
+RIG = ("model_B", "model_G", "model_J", "model_K")
+VERIFICATION = ("confined_creep", "confined_ramp_creep", "confined_relaxation", "unconfined_relaxation")
+SCENES = {**{name: ROOT / "rig_configs" / f"{name}.toml" for name in RIG},
+          **{name: ROOT / "rig_configs" / "verification" / f"{name}.toml" for name in VERIFICATION}}
+REL_TOL = 1e-12
+
+
+def compute(name: str) -> dict[str, np.ndarray]:
+    """The golden arrays of one scene: ``traces/<column>`` and ``contact/<column>``."""
+    from vlab.runner import execute, resolve
+
+    cfg, source = resolve(SCENES[name], [])
+    run = execute(cfg, source)
+    tables = {"traces": run.traces}
+    for extra in ("contact", "measured"):  # the rig's contact table and its acquisition (seeded noise)
+        if extra in run.tables:
+            tables[extra] = run.tables[extra]
+    out = {}
+    for table, df in tables.items():
+        for col in df.columns:
+            out[f"{table}/{col}"] = df[col].to_numpy(dtype=float)
+    return out
+
+
+def path_of(name: str) -> Path:
+    return HERE / f"{name}.npz"
+
+
+def load(name: str) -> dict[str, np.ndarray]:
+    with np.load(path_of(name)) as z:
+        return {k: z[k] for k in z.files}
+
+
+def main(argv: list[str]) -> int:
+    names = argv or list(SCENES)
+    for name in names:
+        np.savez_compressed(path_of(name), **compute(name))
+        print(f"{path_of(name).relative_to(ROOT)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,23 @@
+"""Golden traces: models B, G, J, K and every verification scene reproduce their stored traces
+(and contact tables) to 1e-12 of each column's scale.  A refactor must leave them untouched; a
+deliberate change of the physics regenerates them (``python -m tests.golden.goldens``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.golden import goldens
+
+
+@pytest.mark.parametrize("name", list(goldens.SCENES))
+def test_traces_match_the_goldens(name):
+    stored = goldens.load(name)
+    now = goldens.compute(name)
+    assert sorted(now) == sorted(stored), "the set of trace columns changed"
+    for key, ref in stored.items():
+        got = now[key]
+        assert got.shape == ref.shape, key
+        scale = max(float(np.max(np.abs(ref))), 1e-300)
+        err = float(np.max(np.abs(got - ref))) / scale
+        assert err <= goldens.REL_TOL, f"{name}: {key} differs by {err:.2e} of its scale"
