@@ -12,8 +12,8 @@ import argparse
 import time
 from pathlib import Path
 
-from vlab.calibration import Calibration
-from vlab.measurements import average_repeats, read_measurement
+from vlab.workflows.calibration import Calibration
+from vlab.rig.measurements import average_repeats, read_measurement
 
 ROOT = Path(__file__).resolve().parents[1]
 

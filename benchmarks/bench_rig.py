@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from vlab.runner import timed_run
+from vlab.workflows.runner import timed_run
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -23,8 +23,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from vlab.runner import execute, resolve
-from vlab.sweep import ProcessExecutor, SerialExecutor, expand, load_sweep, run_sweep
+from vlab.workflows.runner import execute, resolve
+from vlab.workflows.sweep import ProcessExecutor, SerialExecutor, expand, load_sweep, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from vlab.runner import execute, resolve
+from vlab.workflows.runner import execute, resolve
 from vlab.scenes.verification import analytic_errors as compute_errors  # noqa: F401
 from vlab.scenes.verification import analytic_reference as reference  # noqa: F401
 from vlab.scenes.verification import moduli  # noqa: F401

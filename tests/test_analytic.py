@@ -1,4 +1,4 @@
-"""Independent verification of the analytical biphasic solutions in :mod:`vlab.analytic`.
+"""Independent verification of the analytical biphasic solutions in :mod:`vlab.physics.analytic`.
 
 The references never re-evaluate the series of the implementation:
 
@@ -22,7 +22,7 @@ import pytest
 from scipy import optimize, sparse, special
 from scipy.integrate import solve_ivp
 
-from vlab import analytic as an
+from vlab.physics import analytic as an
 
 # ----------------------------------------------------------------------------
 # references

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from vlab.bench import mark_pareto, rig_error
+from vlab.workflows.bench import mark_pareto, rig_error
 
 
 def test_pareto_front_is_exactly_the_non_dominated_points():

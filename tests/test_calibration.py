@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vlab.calibration import Calibration, Windows, parse_vary, report
+from vlab.workflows.calibration import Calibration, Windows, parse_vary, report
 from vlab.cli import main
-from vlab.config import override, parse_override
-from vlab.measurements import read_measurement, write_measurement
-from vlab.runner import execute, resolve
+from vlab.io.config import override, parse_override
+from vlab.rig.measurements import read_measurement, write_measurement
+from vlab.workflows.runner import execute, resolve
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL_B = ROOT / "rig_configs" / "model_B.toml"

@@ -125,7 +125,7 @@ def test_extends_chain_and_cycle(tmp_path, capsys):
     base = _write(tmp_path, BASE)
     child = tmp_path / "child.toml"
     child.write_text('extends = "scene.toml"\n[material]\nE_MPa = 0.8\n')
-    from vlab.runner import resolve
+    from vlab.workflows.runner import resolve
 
     cfg, _ = resolve(child)
     assert cfg["material"]["E_MPa"] == 0.8 and cfg["material"]["nu"] == 0.1

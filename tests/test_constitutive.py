@@ -10,13 +10,13 @@ from scipy.integrate import solve_ivp
 from scipy.sparse import diags
 
 from vlab.cli import main
-from vlab.materials import ParameterError, TransverselyIsotropic, from_parameters, isotropic_d
-from vlab.runner import resolve
-from vlab.scenes import rig
+from vlab.physics.materials import ParameterError, TransverselyIsotropic, from_parameters, isotropic_d
+from vlab.workflows.runner import resolve
+from vlab.scenes import indentation as rig
 from vlab.scenes.common import load_history, make_schedule
 from vlab.scenes.verification import STEP_FIRST_REL, build_model, scene_from_config
-from vlab.solver import NewtonStepSolver, SolverStats, drained_solve, integrate
-from vlab.timestepping import INTEGRATORS
+from vlab.solve.solver import NewtonStepSolver, SolverStats, drained_solve, integrate
+from vlab.solve.timestepping import INTEGRATORS
 
 PRONY = ['material.solid="prony"', "material.E_inf_MPa=0.3", "material.branch_E_MPa=[0.2, 0.1]",
          "material.branch_tau_s=[1.7, 20.0]"]

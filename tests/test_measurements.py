@@ -12,8 +12,8 @@ import pandas as pd
 import pytest
 from conftest import ROOT
 
-from vlab.config import ConfigError
-from vlab.measurements import (
+from vlab.io.config import ConfigError
+from vlab.rig.measurements import (
     CONFIGURATION_MENISCUS,
     Measurement,
     MeasurementFileError,
@@ -24,7 +24,7 @@ from vlab.measurements import (
     write_measurement,
 )
 from vlab.rig import instruments as ins
-from vlab.runner import resolve
+from vlab.workflows.runner import resolve
 
 MEASUREMENTS = ROOT / "measurements"
 RIG_CONFIGS = ROOT / "rig_configs"
@@ -328,7 +328,7 @@ def test_shipped_physics_is_plausible():
 # ----------------------------------------------------------------------------- the generator
 
 def test_generator_is_reproducible_and_physical(tmp_path: Path):
-    from vlab.synthetic import generate
+    from vlab.workflows.synthetic import generate
 
     a = generate(tmp_path / "a", "B", (1.5,), repeats=1, t_end_s=2.0)
     b = generate(tmp_path / "b", "B", (1.5,), repeats=1, t_end_s=2.0)
@@ -348,7 +348,7 @@ def test_generator_is_reproducible_and_physical(tmp_path: Path):
 def test_shipped_file_matches_its_regeneration(tmp_path: Path):
     """Regenerating a shipped file from its sidecar's recipe gives the same volts (to the ADC step:
     exact on the platform that made it; a rounding flip elsewhere is one step)."""
-    from vlab.synthetic import generate
+    from vlab.workflows.synthetic import generate
 
     new = generate(tmp_path, "B", (0.75,), repeats=1)[0]
     old = read_measurement(MEASUREMENTS / new.name)

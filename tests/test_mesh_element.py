@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
 
-from vlab.assembly import Basis, DofMap, assemble, stiffness_local
-from vlab.element import Q9_NODES, QuadratureRule, q4, q9
-from vlab.materials import isotropic_d
-from vlab.mesh import Arc, Block, BoundaryLayer, MeshError, build_mesh, graded
+from vlab.fem.assembly import Basis, DofMap, assemble, stiffness_local
+from vlab.fem.element import Q9_NODES, QuadratureRule, q4, q9
+from vlab.physics.materials import isotropic_d
+from vlab.fem.mesh import Arc, Block, BoundaryLayer, MeshError, build_mesh, graded
 
 
 def test_shape_functions_partition_of_unity_and_nodal():

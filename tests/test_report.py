@@ -1,4 +1,4 @@
-"""Report PDFs (vlab.report): pages, their titles, labels and units, metadata, and rendered pages
+"""Report PDFs (vlab.report.build): pages, their titles, labels and units, metadata, and rendered pages
 that are not empty; for a real single run of model F, a verification run, and a small fake study
 folder written here (the real study takes minutes)."""
 
@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 from vlab.cli import main
-from vlab.report import build_report, default_output
+from vlab.report.build import build_report, default_output
 
 pymupdf = pytest.importorskip("pymupdf")
 # a page that cannot be drawn becomes a placeholder page and a warning: here that is a failure
@@ -57,7 +57,7 @@ def _traces(name: str, t: np.ndarray, model: bool, rng) -> dict[str, np.ndarray]
 
 
 def write_fake_study(folder: Path, convergence: bool = True, sweep: bool = True) -> dict:
-    """A study folder as vlab.study writes it, with plausible (invented) numbers."""
+    """A study folder as vlab.workflows.study writes it, with plausible (invented) numbers."""
     rng = np.random.default_rng(6)
     folder.mkdir(parents=True, exist_ok=True)
     t = np.round(np.arange(0, 1201) * 0.01, 10)

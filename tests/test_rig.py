@@ -11,10 +11,10 @@ import pandas as pd
 import pytest
 
 from vlab.cli import main
-from vlab.contact_solver import ContactStepSolver
-from vlab.runner import resolve
-from vlab.scenes import rig
-from vlab.solver import SolverStats
+from vlab.contact.solver import ContactStepSolver
+from vlab.workflows.runner import resolve
+from vlab.scenes import indentation as rig
+from vlab.solve.solver import SolverStats
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "rig_configs"
@@ -131,8 +131,8 @@ def test_soft_meniscus_contact_cycle_is_held_closed_with_negligible_tension(monk
     solver holds it closed; the run converges with force balance and no penetration, and the
     tension left at the held node is far below the load. Without the allowance the step fails
     with a diagnostic instead of an unconverged result."""
-    import vlab.contact_solver as cs
-    from vlab.solver import SolverError
+    import vlab.contact.solver as cs
+    from vlab.solve.solver import SolverError
 
     soft = ("model_G.toml", "meniscus.E_MPa=0.04", "instruments.noise=false")
     r = rig.simulate(scene(*soft), at_steps=True)
@@ -148,7 +148,7 @@ def test_soft_meniscus_contact_cycle_is_held_closed_with_negligible_tension(monk
 
 
 def test_a_stopped_solver_is_one_message_and_writes_nothing(tmp_path, capsys, monkeypatch):
-    import vlab.contact_solver as cs
+    import vlab.contact.solver as cs
 
     monkeypatch.setattr(cs, "HELD_TENSION_TOL", 0.0)
     out = tmp_path / "out"
@@ -162,7 +162,7 @@ def test_a_stopped_solver_is_one_message_and_writes_nothing(tmp_path, capsys, mo
 
 def _final_state(sc):
     """State at the end of the record (the rig's step solver keeps its last state)."""
-    from vlab.scenes.rig import simulate
+    from vlab.scenes.indentation import simulate
 
     captured = {}
     orig = ContactStepSolver.solve

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 from conftest import VERIFICATION
 
-from vlab.model import BiphasicModel
-from vlab.runner import resolve
+from vlab.physics.model import BiphasicModel
+from vlab.workflows.runner import resolve
 from vlab.scenes.common import adaptive_control, load_history, make_schedule
 from vlab.scenes.verification import build_model, scene_from_config
-from vlab.solver import SolverStats, StepFailure, StepSolver, integrate
-from vlab.timestepping import INTEGRATORS
+from vlab.solve.solver import SolverStats, StepFailure, StepSolver, integrate
+from vlab.solve.timestepping import INTEGRATORS
 
 
 def _all_states(first_step_rel: float, integrator: str = "backward_euler", alpha: float | None = None,
@@ -107,7 +107,7 @@ def test_failed_steps_are_cut_back_and_recorded():
 
 def test_solver_stats_of_repeats_add_up():
     """Repeats report their summed effort; the worst held contact tension; one mesh size."""
-    from vlab.solver import SolverStats
+    from vlab.solve.solver import SolverStats
 
     a = SolverStats(steps=3, rejected_steps=1, contact_cycles_held=1, held_tension_rel=2e-7, wall_s=0.5,
                     n_dofs=10, notes=["a"])

@@ -14,11 +14,11 @@ import pandas as pd
 import pytest
 from conftest import ROOT, VERIFICATION
 
-from vlab import runner
+from vlab.workflows import runner
 from vlab.cli import main
-from vlab.config import ConfigError, parse_override, toml_literal
-from vlab.output import OutputError
-from vlab.sweep import (
+from vlab.io.config import ConfigError, parse_override, toml_literal
+from vlab.io.output import OutputError
+from vlab.workflows.sweep import (
     DaskExecutor,
     ProcessExecutor,
     SerialExecutor,

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from conftest import VERIFICATION, compute_errors, moduli, run_scene
 
-from vlab import analytic
-from vlab.runner import resolve
+from vlab.physics import analytic
+from vlab.workflows.runner import resolve
 from vlab.scenes.common import load_history, make_schedule
 from vlab.scenes.verification import STEP_FIRST_REL, build_model, scene_from_config
-from vlab.solver import drained_solve, integrate
-from vlab.timestepping import INTEGRATORS
+from vlab.solve.solver import drained_solve, integrate
+from vlab.solve.timestepping import INTEGRATORS
 
 SCENES = ["confined_creep.toml", "confined_ramp_creep.toml", "confined_relaxation.toml",
           "unconfined_relaxation.toml"]

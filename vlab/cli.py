@@ -1,4 +1,4 @@
-"""Command-line interface: a thin layer over :mod:`vlab.runner` and friends.
+"""Command-line interface: a thin layer over :mod:`vlab.workflows.runner` and friends.
 
 Errors a user can fix (configuration, input files, output folder) print one
 line naming the file, the key and the allowed range, and exit with status 2.
@@ -10,11 +10,11 @@ import argparse
 import sys
 from pathlib import Path
 
-from vlab.config import ConfigError
-from vlab.measurements import MeasurementFileError
-from vlab.output import OutputError
+from vlab.io.config import ConfigError
+from vlab.rig.measurements import MeasurementFileError
+from vlab.io.output import OutputError
 from vlab.rig.loading import LoadFileError
-from vlab.solver import SolverError
+from vlab.solve.solver import SolverError
 
 EXIT_USAGE = 2
 EXIT_SOLVER = 1  # the input was valid but the solver stopped (a step failed after its cut-backs)
@@ -31,7 +31,7 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from vlab.runner import run_scene
+    from vlab.workflows.runner import run_scene
 
     out = args.out or Path("runs") / args.scene.stem
     result = run_scene(args.scene, out, args.overrides)
@@ -55,7 +55,7 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from vlab.sweep import run_sweep
+    from vlab.workflows.sweep import run_sweep
 
     out = args.out or Path("runs") / args.sweep.stem
     res = run_sweep(args.sweep, out, workers=args.workers, scheduler=args.scheduler,
@@ -92,9 +92,9 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from vlab.calibration import CHANNELS, Calibration, CalibrationError, Windows, write_calibration
-    from vlab.measurements import average_repeats, read_measurement
-    from vlab.output import check_writable
+    from vlab.workflows.calibration import CHANNELS, Calibration, CalibrationError, Windows, write_calibration
+    from vlab.rig.measurements import average_repeats, read_measurement
+    from vlab.io.output import check_writable
 
     out = check_writable(args.out or Path("runs") / "calibration")
     files = [Path(f) for f in args.measured.split(",") if f]
@@ -129,7 +129,7 @@ def _add_study(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
-    from vlab.study import run_study
+    from vlab.workflows.study import run_study
 
     rec = run_study(args.study, args.out)
     cal = rec["calibration"]
@@ -156,7 +156,7 @@ def _add_synthesize(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_synthesize(args: argparse.Namespace) -> int:
-    from vlab.synthetic import generate
+    from vlab.workflows.synthetic import generate
 
     paths = generate(args.out, args.configurations, args.levels, args.repeats, args.t_end_s,
                      progress=lambda path: print(f"{path} (+ {path.with_suffix('.json').name})"))
@@ -173,7 +173,7 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from vlab.report import build_report, default_output
+    from vlab.report.build import build_report, default_output
 
     out = build_report(args.folder, args.out or default_output(args.folder))
     print(f"{args.folder} -> {out}")
@@ -192,7 +192,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from vlab.bench import run_bench
+    from vlab.workflows.bench import run_bench
 
     parts = tuple(x.strip() for x in args.parts.split(",") if x.strip())
     bad = [x for x in parts if x not in ("pareto", "stress", "skips", "speed")]

@@ -28,7 +28,7 @@ REL_TOL = 1e-12
 
 def compute(name: str) -> dict[str, np.ndarray]:
     """The golden arrays of one scene: ``traces/<column>`` and ``contact/<column>``."""
-    from vlab.runner import execute, resolve
+    from vlab.workflows.runner import execute, resolve
 
     cfg, source = resolve(SCENES[name], [])
     run = execute(cfg, source)

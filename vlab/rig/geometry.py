@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vlab.mesh import Arc, Block, BoundaryLayer, Mesh, build_mesh
+from vlab.fem.mesh import Arc, Block, BoundaryLayer, Mesh, build_mesh
 
 GEOMETRY_TOL_MM = 1e-6
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from vlab.scenes import rig, verification
+from vlab.scenes import indentation, verification
 from vlab.scenes.common import RunOutput
 
 
@@ -25,7 +25,7 @@ KINDS: dict[str, SceneKind] = {
                                       "confined compression (Terzaghi) creep or relaxation"),
     "unconfined_compression": SceneKind(verification.UNCONFINED_SCHEMA, verification.run,
                                         "unconfined compression relaxation (Armstrong et al. 1984)"),
-    "indentation_rig": SceneKind(rig.SCHEMA, rig.run, "the indentation rig: a virtual experiment"),
+    "indentation_rig": SceneKind(indentation.SCHEMA, indentation.run, "the indentation rig: a virtual experiment"),
 }
 
 __all__ = ["KINDS", "RunOutput", "SceneKind"]

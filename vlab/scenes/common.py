@@ -8,10 +8,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from vlab.config import ConfigError, Field
-from vlab.materials import PERMEABILITIES, SOLIDS, Biphasic, ParameterError, from_parameters
-from vlab.solver import SolverStats
-from vlab.timestepping import INTEGRATORS, PiecewiseLinear, Schedule, build_schedule
+from vlab.io.config import ConfigError, Field
+from vlab.physics.materials import PERMEABILITIES, SOLIDS, Biphasic, ParameterError, from_parameters
+from vlab.solve.solver import SolverStats
+from vlab.solve.timestepping import INTEGRATORS, PiecewiseLinear, Schedule, build_schedule
 
 _POS = {"lo": 0.0, "lo_open": True, "nullable": True}
 MATERIAL_SCHEMA = {
@@ -156,7 +156,7 @@ def adaptive_control(solver_cfg: dict, t_char: float, default_first_rel: float, 
     tol = solver_cfg.get("tolerance")
     if tol is None:
         return None
-    from vlab.solver import AdaptiveStepping
+    from vlab.solve.solver import AdaptiveStepping
 
     rel = solver_cfg.get("first_step_rel") or default_first_rel
     return AdaptiveStepping(tol, rel * t_char, largest_step(solver_cfg, t_char, run_s), forced)

@@ -4,7 +4,7 @@ Confined compression: rigid impervious bottom and confining wall, drained top
 loaded through a porous platen, either by a stress (creep) or a displacement
 (relaxation).  Unconfined compression: frictionless impervious platens, free
 draining lateral surface, displacement control.  Both have analytical
-solutions (:mod:`vlab.analytic`).
+solutions (:mod:`vlab.physics.analytic`).
 
 Traces use compression-positive signs: ``u_top_mm`` is the downward top
 displacement, ``p_bottom_MPa`` the pore pressure at the bottom centre,
@@ -20,12 +20,12 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from vlab import analytic
-from vlab.assembly import DofMap
-from vlab.config import ConfigError, Field
-from vlab.materials import Biphasic
-from vlab.mesh import Block, BoundaryLayer, Mesh, build_mesh
-from vlab.model import BiphasicModel, BoundaryConditions, NodalLoad, PrescribedDisplacement, pressure_load
+from vlab.physics import analytic
+from vlab.fem.assembly import DofMap
+from vlab.io.config import ConfigError, Field
+from vlab.physics.materials import Biphasic
+from vlab.fem.mesh import Block, BoundaryLayer, Mesh, build_mesh
+from vlab.physics.model import BiphasicModel, BoundaryConditions, NodalLoad, PrescribedDisplacement, pressure_load
 from vlab.scenes.common import (
     MATERIAL_SCHEMA,
     OUTPUT_SCHEMA,
@@ -37,8 +37,8 @@ from vlab.scenes.common import (
     make_schedule,
     material_from_config,
 )
-from vlab.solver import SolverStats, drained_solve, integrate
-from vlab.timestepping import INTEGRATORS, output_times
+from vlab.solve.solver import SolverStats, drained_solve, integrate
+from vlab.solve.timestepping import INTEGRATORS, output_times
 
 # base element counts at refine = 0 (doubled per level), with a boundary layer of small
 # elements at the drained surface, where a load change starts a thin diffusion layer
@@ -216,7 +216,7 @@ def run(cfg: dict, source: str) -> RunOutput:
     }
     fields = None
     if ftimes is not None:
-        from vlab.fields import FieldSeries
+        from vlab.fem.fields import FieldSeries
 
         fields = FieldSeries.from_states(model, res.fields)
     return RunOutput(traces, stats, info, fields=fields)

@@ -28,9 +28,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from vlab.assembly import TWO_PI
-from vlab.element import edge_quadratic, gauss_legendre
-from vlab.mesh import Mesh, chain_edges
+from vlab.fem.assembly import TWO_PI
+from vlab.fem.element import edge_quadratic, gauss_legendre
+from vlab.fem.mesh import Mesh, chain_edges
 
 HALF_EDGE_POINTS = 4  # Gauss points on each half of a quadratic edge
 

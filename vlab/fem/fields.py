@@ -15,8 +15,8 @@ from pathlib import Path
 import meshio
 import numpy as np
 
-from vlab.assembly import strain_operator
-from vlab.element import Q9_NODES, q4, q9
+from vlab.fem.assembly import strain_operator
+from vlab.fem.element import Q9_NODES, q4, q9
 
 STRESS_NAMES = ("sigma_rr_MPa", "sigma_zz_MPa", "sigma_tt_MPa", "sigma_rz_MPa")
 

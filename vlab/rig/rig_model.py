@@ -16,9 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vlab.contact import DrainageRule, FlatContact, InterfaceSet, PressureTie, Sphere, SphereContact
-from vlab.materials import Biphasic
-from vlab.model import BiphasicModel, BoundaryConditions
+from vlab.contact.surfaces import DrainageRule, FlatContact, InterfaceSet, PressureTie, Sphere, SphereContact
+from vlab.physics.materials import Biphasic
+from vlab.physics.model import BiphasicModel, BoundaryConditions
 from vlab.rig.geometry import RigGeometry, channel_weights, rig_mesh
 
 
@@ -37,7 +37,7 @@ def build_rig_model(geo: RigGeometry, disc: Biphasic, meniscus: Biphasic | None,
                     layers: dict[str, Biphasic] | None = None) -> RigModel:
     """The rig's model; ``layers`` gives the materials of the disc's surface layers."""
     mesh = rig_mesh(geo, refine)
-    from vlab.assembly import DofMap
+    from vlab.fem.assembly import DofMap
 
     dofs = DofMap.for_mesh(mesh)
     has_m = geo.meniscus is not None

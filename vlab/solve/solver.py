@@ -25,8 +25,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from vlab.model import BiphasicModel
-from vlab.timestepping import Integrator, Schedule, step_key
+from vlab.physics.model import BiphasicModel
+from vlab.solve.timestepping import Integrator, Schedule, step_key
 
 MAX_CACHED_FACTORS = 8  # steps revisit few step sizes; each factor of a fine mesh is tens of MB
 # SuperLU options: a symmetric ordering and threshold pivoting that prefers the diagonal.  For

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from vlab.element import QuadratureRule, edge_quadratic, gauss_legendre, q4, q9
-from vlab.mesh import Mesh
+from vlab.fem.element import QuadratureRule, edge_quadratic, gauss_legendre, q4, q9
+from vlab.fem.mesh import Mesh
 
 TWO_PI = 2.0 * np.pi
 R_AXIS_TOL = 1e-12

@@ -35,12 +35,12 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
 
-from vlab import report_pages as rp  # noqa: E402
-from vlab.output import atomic_write, check_writable, versions, write_csv, write_json  # noqa: E402
-from vlab.runner import execute, resolve, timed_run  # noqa: E402
+from vlab.report import layout as rp  # noqa: E402
+from vlab.io.output import atomic_write, check_writable, versions, write_csv, write_json  # noqa: E402
+from vlab.workflows.runner import execute, resolve, timed_run  # noqa: E402
 from vlab.scenes.verification import analytic_errors  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CONFIGS = ROOT / "rig_configs"
 VERIFICATION = CONFIGS / "verification"
 
@@ -289,8 +289,8 @@ def _patched(module, **values):
 
 
 def skips(repeat: int = 3) -> pd.DataFrame:
-    import vlab.contact_solver as cs
-    import vlab.solver as sv
+    import vlab.contact.solver as cs
+    import vlab.solve.solver as sv
     from vlab.rig import instruments as ins
 
     rows = []

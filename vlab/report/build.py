@@ -14,7 +14,7 @@ convergence evidence; the meniscus sweep (when the folder has one).
 
 Run report (indentation rig): summary; geometry and mesh; load history; traces; five-time bars
 of the model; contact radius and meniscus load share; solver statistics.  Verification run:
-summary; traces against the analytical solution (:mod:`vlab.analytic`); their error; solver
+summary; traces against the analytical solution (:mod:`vlab.physics.analytic`); their error; solver
 statistics.
 
 The PDF's metadata carry the Title, Author ``vlab``, Subject and Keywords with the
@@ -35,9 +35,9 @@ import matplotlib
 import numpy as np
 import pandas as pd
 
-from vlab import report_pages as rp
-from vlab.config import ConfigError
-from vlab.output import atomic_write, check_writable
+from vlab.report import layout as rp
+from vlab.io.config import ConfigError
+from vlab.io.output import atomic_write, check_writable
 
 SWEEP_LABELS = {"G": {"meniscus.E_MPa": 0.4, "meniscus.k_mm4_Ns": 22.5},
                 "H": {"meniscus.E_MPa": 0.2, "meniscus.k_mm4_Ns": 45.0},
@@ -115,7 +115,7 @@ def read_study(folder: Path | str) -> StudyResults:
     sweep = None
     table = folder / "meniscus_study" / "results.csv"
     if table.is_file():
-        from vlab.sweep import read_table
+        from vlab.workflows.sweep import read_table
 
         sweep = read_table(table)
     return StudyResults(folder, rec, _csv(folder / "calibration_traces.csv", folder),
@@ -180,7 +180,7 @@ def _meta(title: str, subject: str, cfg_hash: str, extra: str = "") -> dict:
     """PDF metadata (keys starting with ``_`` are the report's own, not written to the PDF)."""
     return {"Title": title, "Author": "vlab", "Subject": subject,
             "Keywords": f"vlab; config_hash {cfg_hash}; {extra}".strip("; "),
-            "Creator": "vlab.report (matplotlib PdfPages)", "_hash": cfg_hash}
+            "Creator": "vlab.report.build (matplotlib PdfPages)", "_hash": cfg_hash}
 
 
 def _mtime(path: Path) -> str:
@@ -206,7 +206,7 @@ def _versions_table(fig, rect, versions: Mapping, platform: str = "") -> float:
 def _scene_geometry(cfg: dict, source: str):
     """(scene, mesh) of a rig configuration; nothing is solved."""
     from vlab.rig.geometry import rig_mesh
-    from vlab.scenes.rig import scene_from_config
+    from vlab.scenes.indentation import scene_from_config
 
     cfg = {**cfg, "load": {**cfg["load"], "model": "ramp"}}  # the geometry needs no load file
     scene = scene_from_config(cfg, source)
@@ -288,7 +288,7 @@ def load_page(histories: list[tuple[str, np.ndarray, np.ndarray, float]], subtit
 
 
 def _history_from_config(cfg: dict, source: str, t: np.ndarray):
-    from vlab.scenes.rig import scene_from_config
+    from vlab.scenes.indentation import scene_from_config
 
     scene = scene_from_config(cfg, source)
     return scene.history(t), scene.preload_N
@@ -298,16 +298,16 @@ def _history_from_config(cfg: dict, source: str, t: np.ndarray):
 
 def _study_base_dirs(rec: dict, folder: Path) -> list[Path]:
     src = Path(rec.get("source", ""))
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     return [src.parent, root / src.parent, folder, root / "rig_configs"]
 
 
 def _study_scenes(res: StudyResults) -> tuple[dict[str, tuple[dict, str]], str]:
     """Resolved rig configurations of the study's configurations (B from the calibration),
     looked up beside the study file; the rig's defaults where a scene file cannot be found."""
-    from vlab.config import override, validate
-    from vlab.runner import resolve
-    from vlab.scenes import rig
+    from vlab.io.config import override, validate
+    from vlab.workflows.runner import resolve
+    from vlab.scenes import indentation as rig
 
     rec = res.record
     cfg = rec.get("config", {})
@@ -591,7 +591,7 @@ def _calibration_page(res: StudyResults):
 
 def _residual_axes(fig, ct: pd.DataFrame, top: float) -> None:
     """Model − measured of the calibration on B, with one reading's sensor sd shaded."""
-    from vlab.measurements import sensor_sd
+    from vlab.rig.measurements import sensor_sd
 
     sd = sensor_sd(list(rp.CHANNELS))
     t = ct["t_s"].to_numpy(float)
@@ -770,7 +770,7 @@ def _convergence_page(conv, folder: Path):
 
 
 def _sweep_page(table: pd.DataFrame):
-    from vlab.sweep import plot_sweep
+    from vlab.workflows.sweep import plot_sweep
 
     title = "Meniscus study: E and k around model G"
     labels = {k: v for k, v in SWEEP_LABELS.items()
@@ -1028,7 +1028,7 @@ def _verification_traces_page(res: RunResults, subtitle: str, errors: bool):
     cols = [c for c in tr.columns if c != "t_s"]
     title = ("Error against the analytical solution" if errors
              else "Traces and the analytical solution")
-    fig = rp.new_page(title, subtitle + f" — reference: vlab.analytic ({cfg.get('kind')})")
+    fig = rp.new_page(title, subtitle + f" — reference: vlab.physics.analytic ({cfg.get('kind')})")
     t = tr["t_s"].to_numpy(float)
     pos = t > 0
     gs = fig.add_gridspec(1, len(cols), left=rp.MARGIN_L + 0.02, right=rp.MARGIN_R, bottom=0.13, top=0.84,

@@ -39,9 +39,9 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from vlab.contact import ContactState, InterfaceSet, SphereContact
-from vlab.model import BiphasicModel
-from vlab.solver import FactorCache, LinearSystem, SolverError, SolverStats, StepFailure
+from vlab.contact.surfaces import ContactState, InterfaceSet, SphereContact
+from vlab.physics.model import BiphasicModel
+from vlab.solve.solver import FactorCache, LinearSystem, SolverError, SolverStats, StepFailure
 
 MAX_ITERATIONS = 60
 GAP_TOL_MM = 1e-9  # mean gap over a node's hat, for a closed contact

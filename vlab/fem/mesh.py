@@ -8,7 +8,7 @@ coincident nodes; blocks of different bodies stay separate (they interact only
 through contact).
 
 The result is a :class:`Mesh` of 9-node quadrilaterals (VTK ``quad9`` order, see
-:mod:`vlab.element`) with named boundary edges.
+:mod:`vlab.fem.element`) with named boundary edges.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from vlab.element import Q9_EDGES, QuadratureRule, q9
+from vlab.fem.element import Q9_EDGES, QuadratureRule, q9
 
 Point = tuple[float, float]
 EDGE_NAMES = ("bottom", "right", "top", "left")
@@ -177,7 +177,7 @@ class Mesh:
     middle, end), each edge oriented counter-clockwise around its body, so the
     outward normal of an edge with tangent (dr, dz) is (dz, -dr).
     ``boundary_cells[name]`` gives, per edge, the element it belongs to and the
-    local edge number (see :mod:`vlab.element`).
+    local edge number (see :mod:`vlab.fem.element`).
     """
 
     points: np.ndarray

@@ -35,13 +35,13 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import root
 
-from vlab.config import ConfigError, get, override
-from vlab.measurements import Measurement, check_scene, sensor_sd
-from vlab.output import write_csv, write_json, write_text
+from vlab.io.config import ConfigError, get, override
+from vlab.rig.measurements import Measurement, check_scene, sensor_sd
+from vlab.io.output import write_csv, write_json, write_text
 from vlab.rig import COMPARISON_TIMES, TRACE_CHANNELS, V_TIME_S
 from vlab.rig.library import library_value
-from vlab.runner import resolve
-from vlab.scenes import rig
+from vlab.workflows.runner import resolve
+from vlab.scenes import indentation as rig
 
 CHANNELS = TRACE_CHANNELS
 T2_S = COMPARISON_TIMES["T2"]

@@ -26,14 +26,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from vlab.config import ConfigError, Field
-from vlab.contact_solver import ContactStepSolver
-from vlab.materials import from_parameters, parameter_keys
+from vlab.io.config import ConfigError, Field
+from vlab.contact.solver import ContactStepSolver
+from vlab.physics.materials import from_parameters, parameter_keys
 from vlab.rig import COMPARISON_TIMES, GAUGES, loading
 from vlab.rig import instruments as ins
 from vlab.rig.geometry import GeometryError, Meniscus, RigGeometry
 from vlab.rig.library import MaterialLookupError, material_parameters
-from vlab.rig.model import RigModel, build_rig_model
+from vlab.rig.rig_model import RigModel, build_rig_model
 from vlab.scenes.common import (
     OUTPUT_SCHEMA,
     SOLVER_SCHEMA,
@@ -42,8 +42,8 @@ from vlab.scenes.common import (
     field_subset,
     make_schedule,
 )
-from vlab.solver import SolverStats, integrate
-from vlab.timestepping import INTEGRATORS
+from vlab.solve.solver import SolverStats, integrate
+from vlab.solve.timestepping import INTEGRATORS
 
 INDENTER_WEIGHT_N = 0.25  # 001 §2.4, Table 2
 MENISCUS_EXTRA_PRELOAD_N = 1.0  # "to ensure all surfaces touch"
@@ -339,7 +339,7 @@ def simulate(scene: RigScene, history: loading.ForceHistory | None = None,
         contact = pd.DataFrame()
     fields = None
     if ftimes is not None:
-        from vlab.fields import FieldSeries
+        from vlab.fem.fields import FieldSeries
 
         fields = FieldSeries.from_states(model, [(t, x[:n]) for t, x in res.fields])
     return RigRun(traces, contact, stats, preload, fields, res.step_times)

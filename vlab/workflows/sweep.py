@@ -67,9 +67,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from vlab import runner
-from vlab.config import ConfigError, Field, override, read_toml, validate
-from vlab.output import (
+from vlab.workflows import runner
+from vlab.io.config import ConfigError, Field, override, read_toml, validate
+from vlab.io.output import (
     OutputError,
     atomic_write,
     check_writable,

@@ -24,14 +24,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from vlab.calibration import CHANNELS, Calibration, Windows, write_calibration
-from vlab.config import ConfigError, Field, override, read_toml, validate
-from vlab.measurements import average_repeats, check_scene, read_measurement
-from vlab.output import check_writable, config_hash, versions, write_csv, write_json
+from vlab.workflows.calibration import CHANNELS, Calibration, Windows, write_calibration
+from vlab.io.config import ConfigError, Field, override, read_toml, validate
+from vlab.rig.measurements import average_repeats, check_scene, read_measurement
+from vlab.io.output import check_writable, config_hash, versions, write_csv, write_json
 from vlab.rig import COMPARISON_TIMES, V_TIME_S
 from vlab.rig.library import material_parameters
-from vlab.runner import resolve
-from vlab.scenes import rig
+from vlab.workflows.runner import resolve
+from vlab.scenes import indentation as rig
 
 # the documents' qualitative facts (001 §2.5)
 DOCUMENT_P1_RATIO_BA = 2.5

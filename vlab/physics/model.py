@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from vlab.assembly import (
+from vlab.fem.assembly import (
     Basis,
     DofMap,
     EdgeQuadrature,
@@ -26,10 +26,10 @@ from vlab.assembly import (
     element_metric,
     stiffness_local,
 )
-from vlab.materials import Biphasic
-from vlab.mesh import Mesh
-from vlab.timestepping import PiecewiseLinear
-from vlab.viscoelastic import ViscoelasticHistory
+from vlab.physics.materials import Biphasic
+from vlab.fem.mesh import Mesh
+from vlab.solve.timestepping import PiecewiseLinear
+from vlab.physics.viscoelastic import ViscoelasticHistory
 
 # Pressure stabilisation (after Rodrigo, Gaspar, Hu & Zikatanov 2016, CMAME 298): the mass
 # balance gains  -div(beta grad dp/dt),  beta = alpha h h^T / H_A  per element (h h^T the

@@ -60,8 +60,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from vlab.config import ConfigError
-from vlab.output import write_text
+from vlab.io.config import ConfigError
+from vlab.io.output import write_text
 from vlab.rig import GAUGES
 from vlab.rig import instruments as ins
 

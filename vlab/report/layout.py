@@ -1,4 +1,4 @@
-"""Drawing helpers of the report PDFs (:mod:`vlab.report`): pages, ruled tables and the figures
+"""Drawing helpers of the report PDFs (:mod:`vlab.report.build`): pages, ruled tables and the figures
 that study and single-run reports share.
 
 Everything draws on plain :class:`matplotlib.figure.Figure` objects with an Agg canvas (no
