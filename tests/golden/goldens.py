@@ -21,8 +21,23 @@ ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
 RIG = ("model_B", "model_G", "model_J", "model_K")
 VERIFICATION = ("confined_creep", "confined_ramp_creep", "confined_relaxation", "unconfined_relaxation")
-SCENES = {**{name: ROOT / "rig_configs" / f"{name}.toml" for name in RIG},
-          **{name: ROOT / "rig_configs" / "verification" / f"{name}.toml" for name in VERIFICATION}}
+_V = ROOT / "rig_configs" / "verification"
+# name -> (scene file, --set overrides); the variants cover the adaptive step control, Newton's
+# method (strain-dependent permeability) and a viscoelastic solid in a verification kind
+SCENES: dict[str, tuple[Path, list[str]]] = {
+    **{name: (ROOT / "rig_configs" / f"{name}.toml", []) for name in RIG},
+    **{name: (_V / f"{name}.toml", []) for name in VERIFICATION},
+    "model_F_adaptive": (ROOT / "rig_configs" / "model_F.toml", ["solver.tolerance=1e-2"]),
+    "confined_creep_adaptive": (_V / "confined_creep.toml",
+                                ["solver.tolerance=1e-3", 'solver.time_integration="bdf2"']),
+    "confined_creep_newton": (_V / "confined_creep.toml",
+                              ['material.permeability="exponential"', "material.M=5.0",
+                               'solver.time_integration="bdf2"']),
+    "unconfined_maxwell_adaptive": (_V / "unconfined_relaxation.toml",
+                                    ['material.solid="maxwell"', "material.E0_MPa=0.3",
+                                     "material.E1_MPa=0.2", "material.tau1_s=50.0",
+                                     'solver.time_integration="bdf2"', "solver.tolerance=1e-3"]),
+}
 REL_TOL = 1e-12
 
 
@@ -30,7 +45,8 @@ def compute(name: str) -> dict[str, np.ndarray]:
     """The golden arrays of one scene: ``traces/<column>`` and ``contact/<column>``."""
     from vlab.workflows.runner import execute, resolve
 
-    cfg, source = resolve(SCENES[name], [])
+    path, overrides = SCENES[name]
+    cfg, source = resolve(path, overrides)
     run = execute(cfg, source)
     tables = {"traces": run.traces}
     for extra in ("contact", "measured"):  # the rig's contact table and its acquisition (seeded noise)
