@@ -12,8 +12,8 @@ import argparse
 import time
 from pathlib import Path
 
-from vlab.workflows.calibration import Calibration
 from vlab.rig.measurements import average_repeats, read_measurement
+from vlab.workflows.calibration import Calibration
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -14,8 +14,8 @@ import argparse
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-from vlab.workflows.runner import timed_run  # noqa: E402
 from vlab.scenes.verification import analytic_errors as compute_errors  # noqa: E402
+from vlab.workflows.runner import timed_run  # noqa: E402
 
 SCENES = ["confined_creep.toml", "confined_ramp_creep.toml", "confined_relaxation.toml",
           "unconfined_relaxation.toml"]

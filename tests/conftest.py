@@ -6,10 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from vlab.workflows.runner import execute, resolve
 from vlab.scenes.verification import analytic_errors as compute_errors  # noqa: F401
 from vlab.scenes.verification import analytic_reference as reference  # noqa: F401
 from vlab.scenes.verification import moduli  # noqa: F401
+from vlab.workflows.runner import execute, resolve
 
 ROOT = Path(__file__).resolve().parents[1]
 VERIFICATION = ROOT / "rig_configs" / "verification"

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from conftest import ROOT, run_scene
 
-from vlab.workflows.runner import resolve
 from vlab.scenes import indentation as rig
+from vlab.workflows.runner import resolve
 
 
 @pytest.mark.parametrize("integrator,order", [("backward_euler", 1), ("bdf2", 2)])

@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vlab.workflows.calibration import Calibration, Windows, parse_vary, report
 from vlab.cli import main
 from vlab.io.config import override, parse_override
 from vlab.rig.measurements import read_measurement, write_measurement
+from vlab.workflows.calibration import Calibration, Windows, parse_vary, report
 from vlab.workflows.runner import execute, resolve
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,7 +29,7 @@ def synthetic_b(tmp: str, noise: bool) -> Path:
     cfg, src = resolve(MODEL_B, over)
     out = execute(cfg, src)
     m = out.tables["measured"] if noise else out.traces
-    data = m[["t_s", "V_mm", "P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa"]]
+    data = m[["t_s", "P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa", "V_mm"]]
     meta = {"vlab_measurement": 1, "configuration": "B", "meniscus": "none", "level_N": 1.5, "repeat": 1,
             "units": "engineering", "rate_Hz": 100.0, "synthetic": True,
             "description": "made by the fitted model class for a recovery test"}

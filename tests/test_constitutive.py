@@ -10,13 +10,14 @@ from scipy.integrate import solve_ivp
 from scipy.sparse import diags
 
 from vlab.cli import main
-from vlab.physics.materials import ParameterError, TransverselyIsotropic, from_parameters, isotropic_d
-from vlab.workflows.runner import resolve
+from vlab.core.errors import ConfigError, ParameterError
+from vlab.physics.materials import TransverselyIsotropic, from_parameters, isotropic_d
 from vlab.scenes import indentation as rig
 from vlab.scenes.common import load_history, make_schedule
 from vlab.scenes.verification import STEP_FIRST_REL, build_model, scene_from_config
 from vlab.solve.solver import NewtonStepSolver, SolverStats, drained_solve, integrate
 from vlab.solve.timestepping import INTEGRATORS
+from vlab.workflows.runner import resolve
 
 PRONY = ['material.solid="prony"', "material.E_inf_MPa=0.3", "material.branch_E_MPa=[0.2, 0.1]",
          "material.branch_tau_s=[1.7, 20.0]"]
@@ -98,7 +99,7 @@ def test_rig_maxwell_overrides_and_a_vanishing_branch_is_elastic():
     stiff = traces('disc.material="PU15_maxwell"', "disc.E0_MPa=0.4", "disc.E1_MPa=0.4", "disc.nu=0.38",
                    "disc.k_mm4_Ns=22.5", "disc.tau1_s=100.0")
     assert stiff["V_mm"].iloc[-1] < 0.8 * el["V_mm"].iloc[-1]  # a slow branch stiffens the 12 s test
-    with pytest.raises(rig.ConfigError, match="disc.E_MPa.*maxwell.*E0_MPa"):
+    with pytest.raises(ConfigError, match="disc.E_MPa.*maxwell.*E0_MPa"):
         cfg, src = resolve(ROOT / "rig_configs" / "model_J.toml", ["disc.E_MPa=0.5"])
         rig.scene_from_config(cfg, src)
 

@@ -12,18 +12,17 @@ import pandas as pd
 import pytest
 from conftest import ROOT
 
-from vlab.io.config import ConfigError
+from vlab.core.errors import ConfigError, MeasurementFileError
+from vlab.rig import instruments as ins
+from vlab.rig.instruments import sensor_sd
 from vlab.rig.measurements import (
     CONFIGURATION_MENISCUS,
     Measurement,
-    MeasurementFileError,
     average_repeats,
     check_scene,
     read_measurement,
-    sensor_sd,
     write_measurement,
 )
-from vlab.rig import instruments as ins
 from vlab.workflows.runner import resolve
 
 MEASUREMENTS = ROOT / "measurements"
@@ -54,7 +53,7 @@ def _engineering(n: int = 50, seed: int = 1, t0: float = 0.0, rate: float = 100.
     for c in ("P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa"):
         df[c] = rng.normal(size=n)
     df["F_N"] = np.abs(rng.normal(size=n)) * 1e-7 + math.pi
-    return df
+    return df[["t_s", "P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa", "V_mm", "F_N"]]  # the canonical order
 
 
 def _write_text(path: Path, text: str) -> Path:
@@ -82,7 +81,7 @@ def test_volts_round_trip_is_exact_and_uses_each_channels_calibration(tmp_path: 
     m = read_measurement(path)
     assert m.path == path and m.meta == _meta()
     pd.testing.assert_frame_equal(m.raw, volts, check_exact=True)
-    assert list(m.data.columns) == ["t_s", "V_mm", "P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa"]
+    assert list(m.data.columns) == ["t_s", "P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa", "V_mm"]
     for i, c in enumerate(("P1", "P2", "P3", "P4")):
         np.testing.assert_array_equal(m.data[f"{c}_kPa"], CAL[i] * volts[f"{c}_V"])
     np.testing.assert_array_equal(m.data["V_mm"], 0.125 * volts["V_V"])
@@ -173,7 +172,7 @@ def test_write_refuses_what_it_could_not_read_back(tmp_path: Path):
     bad.loc[7, "P1_V"] = np.nan
     with pytest.raises(MeasurementFileError, match=r"w\.csv: column P1_V, row 8"):
         write_measurement(tmp_path / "w.csv", _meta(), bad)
-    with pytest.raises(MeasurementFileError, match="unknown column 'V_mm' for units = volts"):
+    with pytest.raises(MeasurementFileError, match="unknown column 'P1_kPa' for units = volts"):
         write_measurement(tmp_path / "w.csv", _meta(), _engineering())  # engineering data, volts header
     with pytest.raises(MeasurementFileError, match="missing column 'V_V'"):
         write_measurement(tmp_path / "w.csv", _meta(), _volts().drop(columns="V_V"))

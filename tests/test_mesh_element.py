@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
 
+from vlab.core.errors import MeshError
 from vlab.fem.assembly import Basis, DofMap, assemble, stiffness_local
 from vlab.fem.element import Q9_NODES, QuadratureRule, q4, q9
+from vlab.fem.mesh import Arc, Block, BoundaryLayer, build_mesh, graded
 from vlab.physics.materials import isotropic_d
-from vlab.fem.mesh import Arc, Block, BoundaryLayer, MeshError, build_mesh, graded
 
 
 def test_shape_functions_partition_of_unity_and_nodal():

@@ -12,9 +12,9 @@ import pytest
 
 from vlab.cli import main
 from vlab.contact.solver import ContactStepSolver
-from vlab.workflows.runner import resolve
 from vlab.scenes import indentation as rig
 from vlab.solve.solver import SolverStats
+from vlab.workflows.runner import resolve
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "rig_configs"
@@ -132,7 +132,7 @@ def test_soft_meniscus_contact_cycle_is_held_closed_with_negligible_tension(monk
     tension left at the held node is far below the load. Without the allowance the step fails
     with a diagnostic instead of an unconverged result."""
     import vlab.contact.solver as cs
-    from vlab.solve.solver import SolverError
+    from vlab.core.errors import SolverError
 
     soft = ("model_G.toml", "meniscus.E_MPa=0.04", "instruments.noise=false")
     r = rig.simulate(scene(*soft), at_steps=True)
@@ -199,7 +199,7 @@ def test_traces_start_at_the_preloaded_equilibrium(tmp_path):
     out = tmp_path / "B"
     assert main(["run", str(CONFIGS / "model_B.toml"), "--out", str(out)]) == 0
     tr = pd.read_csv(out / "traces.csv")
-    assert list(tr.columns) == ["t_s", "F_N", "V_mm", "P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa"]
+    assert list(tr.columns) == ["t_s", "F_N", "P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa", "V_mm"]
     assert tr.iloc[0].abs().max() == 0.0  # t = 0: no main load, no travel, no pressure yet
     assert np.allclose(np.diff(tr["t_s"]), 0.01)  # 100 Hz
     m = pd.read_csv(out / "measured.csv")

@@ -8,7 +8,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from vlab.rig.loading import DOCUMENT_LEVELS_N, BalanceArm, LoadFileError, from_csv, ramp, to_csv
+from vlab.core.errors import LoadFileError
+from vlab.rig.loading import DOCUMENT_LEVELS_N, BalanceArm, from_csv, ramp, to_csv
 
 G = 9.81
 

@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 from conftest import VERIFICATION
 
+from vlab.core.errors import StepFailure
 from vlab.physics.model import BiphasicModel
-from vlab.workflows.runner import resolve
 from vlab.scenes.common import adaptive_control, load_history, make_schedule
 from vlab.scenes.verification import build_model, scene_from_config
-from vlab.solve.solver import SolverStats, StepFailure, StepSolver, integrate
+from vlab.solve.solver import SolverStats, StepSolver, integrate
 from vlab.solve.timestepping import INTEGRATORS
+from vlab.workflows.runner import resolve
 
 
 def _all_states(first_step_rel: float, integrator: str = "backward_euler", alpha: float | None = None,

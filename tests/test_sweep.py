@@ -14,10 +14,10 @@ import pandas as pd
 import pytest
 from conftest import ROOT, VERIFICATION
 
-from vlab.workflows import runner
 from vlab.cli import main
-from vlab.io.config import ConfigError, parse_override, toml_literal
-from vlab.io.output import OutputError
+from vlab.core.errors import ConfigError, OutputError
+from vlab.io.config import parse_override, toml_literal
+from vlab.workflows import runner
 from vlab.workflows.sweep import (
     DaskExecutor,
     ProcessExecutor,

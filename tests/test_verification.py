@@ -11,11 +11,11 @@ import pytest
 from conftest import VERIFICATION, compute_errors, moduli, run_scene
 
 from vlab.physics import analytic
-from vlab.workflows.runner import resolve
 from vlab.scenes.common import load_history, make_schedule
 from vlab.scenes.verification import STEP_FIRST_REL, build_model, scene_from_config
 from vlab.solve.solver import drained_solve, integrate
 from vlab.solve.timestepping import INTEGRATORS
+from vlab.workflows.runner import resolve
 
 SCENES = ["confined_creep.toml", "confined_ramp_creep.toml", "confined_relaxation.toml",
           "unconfined_relaxation.toml"]

@@ -10,11 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from vlab.io.config import ConfigError
-from vlab.rig.measurements import MeasurementFileError
-from vlab.io.output import OutputError
-from vlab.rig.loading import LoadFileError
-from vlab.solve.solver import SolverError
+from vlab.core.errors import ConfigError, LoadFileError, MeasurementFileError, OutputError, SolverError
 
 EXIT_USAGE = 2
 EXIT_SOLVER = 1  # the input was valid but the solver stopped (a step failed after its cut-backs)
@@ -92,9 +88,10 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from vlab.workflows.calibration import CHANNELS, Calibration, CalibrationError, Windows, write_calibration
-    from vlab.rig.measurements import average_repeats, read_measurement
+    from vlab.core.errors import CalibrationError
     from vlab.io.output import check_writable
+    from vlab.rig.measurements import average_repeats, read_measurement
+    from vlab.workflows.calibration import CHANNELS, Calibration, Windows, write_calibration
 
     out = check_writable(args.out or Path("runs") / "calibration")
     files = [Path(f) for f in args.measured.split(",") if f]

@@ -40,8 +40,9 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from vlab.contact.surfaces import ContactState, InterfaceSet, SphereContact
+from vlab.core.errors import SolverError, StepFailure
 from vlab.physics.model import BiphasicModel
-from vlab.solve.solver import FactorCache, LinearSystem, SolverError, SolverStats, StepFailure
+from vlab.solve.solver import FactorCache, LinearSystem, SolverStats
 
 MAX_ITERATIONS = 60
 GAP_TOL_MM = 1e-9  # mean gap over a node's hat, for a closed contact

@@ -19,14 +19,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
+from vlab.core.errors import MeshError
 from vlab.fem.element import Q9_EDGES, QuadratureRule, q9
 
 Point = tuple[float, float]
 EDGE_NAMES = ("bottom", "right", "top", "left")
 
 
-class MeshError(ValueError):
-    """Raised for blocks that cannot be meshed (inverted or degenerate geometry)."""
 
 
 @dataclass(frozen=True)

@@ -20,17 +20,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from vlab.core.errors import ConfigError
+
 REQUIRED = object()
 
 
-class ConfigError(ValueError):
-    """A configuration problem, reported as ``file: key: what is wrong``."""
-
-    def __init__(self, source: str, key: str, message: str):
-        self.source, self.key, self.message = source, key, message
-        where = f"{source}: " if source else ""
-        what = f"{key}: " if key else ""
-        super().__init__(f"{where}{what}{message}")
 
 
 @dataclass(frozen=True)

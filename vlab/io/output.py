@@ -23,11 +23,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from vlab.core.errors import OutputError
+
 PACKAGES = ("vlab", "numpy", "scipy", "pandas", "matplotlib", "lmfit", "meshio")
 
 
-class OutputError(OSError):
-    """The output folder cannot be created or written."""
 
 
 def versions() -> dict[str, str]:

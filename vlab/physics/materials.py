@@ -12,12 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vlab.core.errors import MaterialError, ParameterError
+
 # Voigt order (rr, zz, tt, rz), engineering shear
 VOIGT_M = np.array([1.0, 1.0, 1.0, 0.0])
 
 
-class MaterialError(ValueError):
-    """A material parameter outside its admissible range."""
 
 
 def _check(name: str, value: float, lo: float | None, hi: float | None,
@@ -356,12 +356,6 @@ def parameter_keys(params: dict) -> tuple[str, ...]:
     return _SOLID_KEYS.get(solid, ()) + _PERM_KEYS.get(perm, ())
 
 
-class ParameterError(MaterialError):
-    """A material parameter missing or out of range, naming the key."""
-
-    def __init__(self, key: str, message: str):
-        self.key = key
-        super().__init__(message)
 
 
 def from_parameters(params: dict) -> Biphasic:

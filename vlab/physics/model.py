@@ -26,10 +26,10 @@ from vlab.fem.assembly import (
     element_metric,
     stiffness_local,
 )
-from vlab.physics.materials import Biphasic
 from vlab.fem.mesh import Mesh
-from vlab.solve.timestepping import PiecewiseLinear
+from vlab.physics.materials import Biphasic
 from vlab.physics.viscoelastic import ViscoelasticHistory
+from vlab.solve.timestepping import PiecewiseLinear
 
 # Pressure stabilisation (after Rodrigo, Gaspar, Hu & Zikatanov 2016, CMAME 298): the mass
 # balance gains  -div(beta grad dp/dt),  beta = alpha h h^T / H_A  per element (h h^T the

@@ -35,9 +35,9 @@ import matplotlib
 import numpy as np
 import pandas as pd
 
-from vlab.report import layout as rp
-from vlab.io.config import ConfigError
+from vlab.core.errors import ConfigError
 from vlab.io.output import atomic_write, check_writable
+from vlab.report import layout as rp
 
 SWEEP_LABELS = {"G": {"meniscus.E_MPa": 0.4, "meniscus.k_mm4_Ns": 22.5},
                 "H": {"meniscus.E_MPa": 0.2, "meniscus.k_mm4_Ns": 45.0},
@@ -306,8 +306,8 @@ def _study_scenes(res: StudyResults) -> tuple[dict[str, tuple[dict, str]], str]:
     """Resolved rig configurations of the study's configurations (B from the calibration),
     looked up beside the study file; the rig's defaults where a scene file cannot be found."""
     from vlab.io.config import override, validate
-    from vlab.workflows.runner import resolve
     from vlab.scenes import indentation as rig
+    from vlab.workflows.runner import resolve
 
     rec = res.record
     cfg = rec.get("config", {})
@@ -591,7 +591,7 @@ def _calibration_page(res: StudyResults):
 
 def _residual_axes(fig, ct: pd.DataFrame, top: float) -> None:
     """Model − measured of the calibration on B, with one reading's sensor sd shaded."""
-    from vlab.rig.measurements import sensor_sd
+    from vlab.rig.instruments import sensor_sd
 
     sd = sensor_sd(list(rp.CHANNELS))
     t = ct["t_s"].to_numpy(float)

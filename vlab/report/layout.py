@@ -22,6 +22,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
 from vlab.rig import COMPARISON_TIMES, P_CHANNELS, TRACE_CHANNELS, V_TIME_S  # noqa: F401 (re-exported)
+from vlab.rig.instruments import INSTRUMENTS
 
 PAGE_SIZE_IN = (11.69, 8.27)  # A4 landscape
 RC = {"pdf.fonttype": 42, "ps.fonttype": 42, "font.size": 8, "axes.titlesize": 9, "axes.labelsize": 8,
@@ -30,7 +31,7 @@ MARGIN_L, MARGIN_R = 0.045, 0.975  # content area, figure fractions
 CONTENT_TOP, CONTENT_BOTTOM = 0.885, 0.07
 CHANNELS = TRACE_CHANNELS
 TIMES = COMPARISON_TIMES
-COLOURS = {"P1_kPa": "C0", "P2_kPa": "C1", "P3_kPa": "C2", "P4_kPa": "C3", "V_mm": "C4"}
+COLOURS = {i.column: i.colour for i in INSTRUMENTS.values()}
 HOLDS_BG, FAILS_BG, HEADER_BG = "#d8f0d8", "#f6d5d5", "#e4e4e4"
 
 

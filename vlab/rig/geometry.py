@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vlab.core.errors import GeometryError
 from vlab.fem.mesh import Arc, Block, BoundaryLayer, Mesh, build_mesh
 
 GEOMETRY_TOL_MM = 1e-6
@@ -36,12 +37,6 @@ N_MENISCUS_HEIGHT = 4
 N_LAYER = 3  # elements through each surface layer of a layered disc
 
 
-class GeometryError(ValueError):
-    """Rig geometry that cannot be built (overlaps, no contact, positions outside the disc)."""
-
-    def __init__(self, key: str, message: str):
-        self.key = key
-        super().__init__(message)
 
 
 @dataclass(frozen=True)

@@ -53,22 +53,62 @@ not a limit of the converter.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
-import pandas as pd
 
-from vlab.rig import check_value
+if TYPE_CHECKING:
+    import pandas as pd
+
+from vlab.core.errors import MeasurementError
+from vlab.core.ranges import NON_NEGATIVE, POSITIVE
+from vlab.core.registry import Registry
 
 
-class MeasurementError(ValueError):
-    """Physical input the acquisition cannot take (missing columns, non-finite values, bad times)."""
+class Instrument:
+    """What every channel of the acquisition shares (gauges and the LVDT; a new instrument is one
+    subclass and one :data:`INSTRUMENTS` entry).
+
+    ``name`` and ``unit`` make the trace column (``P1_kPa``, ``V_mm``) and the voltage column
+    (``P1_V``); ``per_V`` is the calibration (engineering unit per volt); ``accuracy`` the stated
+    accuracy of the documents (001 App. E); ``quantity`` the physical quantity the channel reads
+    (``"pore_pressure"`` under the disc at ``r_mm``, or ``"indenter_travel"``); ``colour`` its
+    colour in plots.  Subclasses give the error model: :meth:`error_sd` and :meth:`draw_errors`.
+    """
+
+    name: str
+    unit: str
+    quantity: str
+    accuracy: float
+    colour: str
+
+    @property
+    def column(self) -> str:
+        return f"{self.name}_{self.unit}"
+
+    @property
+    def voltage_column(self) -> str:
+        return f"{self.name}_V"
+
+    @property
+    def per_V(self) -> float:
+        raise NotImplementedError
+
+    def error_sd(self, elapsed_s: float | np.ndarray) -> float | np.ndarray:
+        """Standard deviation of the total error at ``elapsed_s`` after the record start (without
+        quantisation)."""
+        raise NotImplementedError
+
+    def draw_errors(self, rng: np.random.Generator, elapsed_s: np.ndarray, dt_s: float) -> tuple[np.ndarray, ...]:
+        """One record's error terms at the sample times (engineering unit), drawn from ``rng`` in
+        order; the acquisition adds them to the true value one after the other."""
+        raise NotImplementedError
 
 
 @dataclass(frozen=True)
-class PressureGauge:
+class PressureGauge(Instrument):
     """One pore-pressure channel (KPZ20G + MCA100), gauge pressure in kPa.
 
     ``kPa_per_V`` is the calibration dp/dV (Table E1); ``calibration_sd_kPa`` its residual S.
@@ -87,34 +127,40 @@ class PressureGauge:
     drift_kPa_per_s: float = 0.0007
     offset_sd_kPa: float = 0.008
     interference_tau_s: float = 0.1
+    colour: str = "C0"
+    unit = "kPa"
+    quantity = "pore_pressure"
+    accuracy = 0.06  # kPa, 001 App. E: P = 0.98 V +- 0.06 kPa
 
     def __post_init__(self) -> None:
         if not self.name:
             raise ValueError("PressureGauge.name must be a non-empty string")
-        check_value("PressureGauge", "r_mm", self.r_mm, positive=False)
-        check_value("PressureGauge", "kPa_per_V", self.kPa_per_V, positive=True)
-        check_value("PressureGauge", "interference_tau_s", self.interference_tau_s, positive=True)
+        NON_NEGATIVE.check("PressureGauge.r_mm", self.r_mm)
+        POSITIVE.check("PressureGauge.kPa_per_V", self.kPa_per_V)
+        POSITIVE.check("PressureGauge.interference_tau_s", self.interference_tau_s)
         for name in ("calibration_sd_kPa", "noise_sd_kPa", "interference_kPa", "drift_kPa_per_s",
                      "offset_sd_kPa"):
-            check_value("PressureGauge", name, getattr(self, name), positive=False)
+            NON_NEGATIVE.check(f"PressureGauge.{name}", getattr(self, name))
 
     @property
-    def column(self) -> str:
-        return f"{self.name}_kPa"
+    def per_V(self) -> float:
+        return self.kPa_per_V
 
-    @property
-    def voltage_column(self) -> str:
-        return f"{self.name}_V"
-
-    def error_sd_kPa(self, elapsed_s: float | np.ndarray) -> float | np.ndarray:
-        """Standard deviation of the total error at ``elapsed_s`` after the record start (without
-        quantisation): sqrt(noise^2 + interference^2 + offset^2 + (drift t)^2)."""
+    def error_sd(self, elapsed_s: float | np.ndarray) -> float | np.ndarray:
+        """sqrt(noise^2 + interference^2 + offset^2 + (drift t)^2)."""
         return np.sqrt(self.noise_sd_kPa**2 + self.interference_kPa**2 + self.offset_sd_kPa**2
                        + (self.drift_kPa_per_s * np.asarray(elapsed_s)) ** 2)
 
+    error_sd_kPa = error_sd
+
+    def draw_errors(self, rng: np.random.Generator, elapsed_s: np.ndarray, dt_s: float) -> tuple[np.ndarray, ...]:
+        """Zero offset and drift with white noise, then the band-limited interference."""
+        zero = _zero_and_noise(rng, elapsed_s, self.offset_sd_kPa, self.drift_kPa_per_s, self.noise_sd_kPa)
+        return zero, _interference(rng, elapsed_s.size, self.interference_kPa, self.interference_tau_s, dt_s)
+
 
 @dataclass(frozen=True)
-class Lvdt:
+class Lvdt(Instrument):
     """The indenter-displacement channel (Schaevitz 050DC-D), V in mm, positive down.
 
     Calibration u = 0.1219 mm/V * V (001 App. E.2).  Error terms (standard deviations in mm, module
@@ -126,25 +172,29 @@ class Lvdt:
     noise_sd_mm: float = 0.0013
     offset_sd_mm: float = 0.001
     drift_mm_per_s: float = 0.0001
+    name: str = "V"
+    colour: str = "C4"
+    unit = "mm"
+    quantity = "indenter_travel"
+    accuracy = 0.0074  # mm, 001 App. E.2
 
     def __post_init__(self) -> None:
-        check_value("Lvdt", "mm_per_V", self.mm_per_V, positive=True)
+        POSITIVE.check("Lvdt.mm_per_V", self.mm_per_V)
         for name in ("noise_sd_mm", "offset_sd_mm", "drift_mm_per_s"):
-            check_value("Lvdt", name, getattr(self, name), positive=False)
+            NON_NEGATIVE.check(f"Lvdt.{name}", getattr(self, name))
 
     @property
-    def column(self) -> str:
-        return "V_mm"
+    def per_V(self) -> float:
+        return self.mm_per_V
 
-    @property
-    def voltage_column(self) -> str:
-        return "V_V"
-
-    def error_sd_mm(self, elapsed_s: float | np.ndarray) -> float | np.ndarray:
-        """Standard deviation of the total error at ``elapsed_s`` after the record start (without
-        quantisation)."""
+    def error_sd(self, elapsed_s: float | np.ndarray) -> float | np.ndarray:
         return np.sqrt(self.noise_sd_mm**2 + self.offset_sd_mm**2
                        + (self.drift_mm_per_s * np.asarray(elapsed_s)) ** 2)
+
+    error_sd_mm = error_sd
+
+    def draw_errors(self, rng: np.random.Generator, elapsed_s: np.ndarray, dt_s: float) -> tuple[np.ndarray, ...]:
+        return (_zero_and_noise(rng, elapsed_s, self.offset_sd_mm, self.drift_mm_per_s, self.noise_sd_mm),)
 
 
 @dataclass(frozen=True)
@@ -158,8 +208,8 @@ class Adc:
     def __post_init__(self) -> None:
         if not (isinstance(self.bits, int) and 2 <= self.bits <= 32):
             raise ValueError(f"Adc.bits must be an integer in [2, 32], got {self.bits!r}")
-        check_value("Adc", "range_V", self.range_V, positive=True)
-        check_value("Adc", "rate_Hz", self.rate_Hz, positive=True)
+        POSITIVE.check("Adc.range_V", self.range_V)
+        POSITIVE.check("Adc.rate_Hz", self.rate_Hz)
 
     @property
     def lsb_V(self) -> float:
@@ -175,19 +225,55 @@ class Adc:
         return np.clip(code, lo, hi) * self.lsb_V, clipped
 
 
+# The rig's channels, in acquisition order, with the documents' calibrations (001 App. E,
+# Table E1); each gauge's white noise is its calibration residual S.  Everything that lists
+# channels (traces, the acquisition, measurement files, fit weights, plot colours) loops over this.
+INSTRUMENTS: Registry[Instrument] = Registry("instrument")
+for _name, _r, _c, _s, _colour in (("P1", 0.0, 0.9824, 0.0054, "C0"), ("P2", 7.0, 0.9833, 0.0060, "C1"),
+                                   ("P3", 14.0, 0.9831, 0.0066, "C2"), ("P4", 21.0, 0.9825, 0.0063, "C3")):
+    INSTRUMENTS.add(_name, PressureGauge(_name, r_mm=_r, kPa_per_V=_c, calibration_sd_kPa=_s,
+                                         noise_sd_kPa=_s, colour=_colour))
+INSTRUMENTS.add("V", Lvdt())
+
+
 class Instruments(NamedTuple):
     gauges: tuple[PressureGauge, ...]
     lvdt: Lvdt
 
 
 def default_instruments() -> Instruments:
-    """Gauges P1-P4 (r = 0, 7, 14, 21 mm) and the LVDT with the documents' calibrations (001 App. E);
-    each gauge's white noise is its calibration residual S."""
-    table_e1 = (("P1", 0.0, 0.9824, 0.0054), ("P2", 7.0, 0.9833, 0.0060),
-                ("P3", 14.0, 0.9831, 0.0066), ("P4", 21.0, 0.9825, 0.0063))
-    gauges = tuple(PressureGauge(name, r_mm=r, kPa_per_V=c, calibration_sd_kPa=s, noise_sd_kPa=s)
-                   for name, r, c, s in table_e1)
-    return Instruments(gauges=gauges, lvdt=Lvdt())
+    """The registered gauges P1-P4 and the LVDT."""
+    items = list(INSTRUMENTS.values())
+    return Instruments(gauges=tuple(i for i in items if i.quantity == "pore_pressure"),
+                       lvdt=next(i for i in items if i.quantity == "indenter_travel"))
+
+
+def sensor_sd(columns: Iterable[str], t_end_s: float = 12.0) -> dict[str, float]:
+    """Standard deviation of one reading of each sensor, for weighting a fit.
+
+    From the instruments' error budget (module docstring, which reads the documents' accuracies
+    P = 0.98 V +- 0.06 kPa and u +- 0.0074 mm, 001 App. E, as the bound the error of a whole
+    12 s record stays within in 95 % of tests): white noise, interference, zero offset and zero
+    drift.  The drift's share grows with time, so we take the root mean square over a record of
+    ``t_end_s`` (default 12 s): sqrt(noise^2 + interference^2 + offset^2 + (drift t_end)^2 / 3),
+    i.e. the single-reading sd at t = t_end / sqrt(3).  About 0.014 kPa per gauge (0.06 kPa is
+    about 4 of these) and 0.0018 mm for the LVDT.  Quantisation (0.0003 kPa steps) is negligible.
+    Offset, drift and interference are correlated in time, so a fit that weights the samples as
+    independent understates its standard errors.
+
+    ``columns``: instrument columns (``P1_kPa``, ``V_mm``) or names (``P1``, ``V``); the result is
+    keyed by the names given.
+    """
+    NON_NEGATIVE.check("sensor_sd: t_end_s", t_end_s)
+    t_rep = t_end_s / math.sqrt(3.0)
+    lookup = {**{i.name: i for i in INSTRUMENTS.values()}, **{i.column: i for i in INSTRUMENTS.values()}}
+    out = {}
+    for c in columns:
+        if c not in lookup:
+            raise ValueError(f"sensor_sd: unknown sensor column {c!r}; allowed: "
+                             + ", ".join(i.column for i in INSTRUMENTS.values()))
+        out[c] = float(lookup[c].error_sd(t_rep))
+    return out
 
 
 def sample_times(t_end_s: float, rate_Hz: float, t_start_s: float = 0.0) -> np.ndarray:
@@ -201,6 +287,8 @@ def sample_times(t_end_s: float, rate_Hz: float, t_start_s: float = 0.0) -> np.n
 
 
 def _validated(physical: pd.DataFrame, columns: list[str], adc: Adc) -> dict[str, np.ndarray]:
+    import pandas as pd
+
     if not isinstance(physical, pd.DataFrame):
         raise MeasurementError(f"acquire: physical must be a pandas DataFrame, got {type(physical).__name__}")
     missing = [c for c in columns if c not in physical.columns]
@@ -283,31 +371,28 @@ def acquire(physical: pd.DataFrame, gauges: Sequence[PressureGauge], lvdt: Lvdt,
     nothing random is generated and the record differs from ``physical`` only by quantisation
     (and clipping).
     """
+    import pandas as pd
+
+    channels: list[Instrument] = [*gauges, lvdt]
     names = [g.name for g in gauges]
     if len(set(names)) != len(names):
         raise MeasurementError(f"acquire: gauge names must be unique, got {names}")
-    data = _validated(physical, ["t_s", lvdt.column] + [g.column for g in gauges], adc)
+    data = _validated(physical, ["t_s"] + [c.column for c in (lvdt, *gauges)], adc)
     t = data["t_s"]
     elapsed, dt = t - t[0], 1.0 / adc.rate_Hz
     random = noise and rng is not None
 
     volts: dict[str, np.ndarray] = {}
-    for g in gauges:
-        x = data[g.column]
+    for inst in channels:
+        x = data[inst.column]
         if random:
-            x = (x + _zero_and_noise(rng, elapsed, g.offset_sd_kPa, g.drift_kPa_per_s, g.noise_sd_kPa)
-                 + _interference(rng, t.size, g.interference_kPa, g.interference_tau_s, dt))
-        volts[g.voltage_column] = x / g.kPa_per_V
-    x = data[lvdt.column]
-    if random:
-        x = x + _zero_and_noise(rng, elapsed, lvdt.offset_sd_mm, lvdt.drift_mm_per_s, lvdt.noise_sd_mm)
-    volts[lvdt.voltage_column] = x / lvdt.mm_per_V
-
+            for term in inst.draw_errors(rng, elapsed, dt):
+                x = x + term
+        volts[inst.voltage_column] = x / inst.per_V
     clipped = {}
     for c, v in volts.items():
         volts[c], clipped[c] = adc.quantise(v)
-    values = {g.column: volts[g.voltage_column] * g.kPa_per_V for g in gauges}
-    values[lvdt.column] = volts[lvdt.voltage_column] * lvdt.mm_per_V
+    values = {inst.column: volts[inst.voltage_column] * inst.per_V for inst in channels}
     out = pd.DataFrame({"t_s": t, **volts, **values}, index=physical.index)
     out.attrs["clipped_samples"] = clipped
     return out

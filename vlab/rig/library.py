@@ -11,12 +11,11 @@ import tomllib
 from functools import cache
 from pathlib import Path
 
+from vlab.core.errors import MaterialLookupError
+
 LIBRARY = Path(__file__).with_name("materials.toml")
 
 
-class MaterialLookupError(KeyError):
-    def __str__(self) -> str:
-        return str(self.args[0])
 
 
 @cache

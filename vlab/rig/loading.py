@@ -32,7 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vlab.rig import check_value
+from vlab.core.errors import LoadFileError
+from vlab.core.ranges import FINITE, NON_NEGATIVE, POSITIVE
 
 DOCUMENT_LEVELS_N = (0.75, 1.5, 2.25)  # main-load levels tested (001 §2.4, 000 §4.1.3)
 NEGATIVE_FORCE_TOL_N = 1e-9  # a measured increment down to -this is read as 0
@@ -87,8 +88,8 @@ def _ramp_profile(level_N: float, ramp_s: float, t: np.ndarray) -> np.ndarray:
 
 def ramp(level_N: float, ramp_s: float) -> ForceHistory:
     """Linear ramp from 0 to ``level_N`` over ``ramp_s``, then held (the DIANA load, 001 App. F)."""
-    level = check_value("ramp", "level_N", level_N)
-    duration = check_value("ramp", "ramp_s", ramp_s)
+    level = POSITIVE.check("ramp.level_N", level_N)
+    duration = POSITIVE.check("ramp.ramp_s", ramp_s)
     return ForceHistory(kind="ramp", breakpoints=(0.0, duration), final_N=level, peak_N=level,
                         t_peak_s=duration, parameters=(("level_N", level), ("ramp_s", duration)),
                         profile=partial(_ramp_profile, level, duration))
@@ -167,11 +168,9 @@ class BalanceArm:
 
     def __post_init__(self) -> None:
         for name in ("level_N", "stream_s", "lever_ratio", "open_s", "close_s", "g_m_s2"):
-            check_value("BalanceArm", name, getattr(self, name))
-        check_value("BalanceArm", "fall_height_mm", self.fall_height_mm, positive=False)
-        if not math.isfinite(self.counterweight_imbalance_N):
-            raise ValueError(f"BalanceArm.counterweight_imbalance_N must be finite, "
-                             f"got {self.counterweight_imbalance_N!r}")
+            POSITIVE.check(f"BalanceArm.{name}", getattr(self, name))
+        NON_NEGATIVE.check("BalanceArm.fall_height_mm", self.fall_height_mm)
+        FINITE.check("BalanceArm.counterweight_imbalance_N", self.counterweight_imbalance_N)
         if self.open_s + self.close_s >= self.stream_s:
             raise ValueError(f"BalanceArm.open_s + close_s must be < stream_s = {self.stream_s} s, "
                              f"got {self.open_s} + {self.close_s} s")
@@ -277,8 +276,6 @@ class BalanceArm:
 
 # ----------------------------------------------------------------------------- c) measured record
 
-class LoadFileError(ValueError):
-    """A force-history file that cannot be read or violates the conventions."""
 
 
 def _interp_profile(t_knots: np.ndarray, f_knots: np.ndarray, t: np.ndarray) -> np.ndarray:

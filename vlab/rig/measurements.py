@@ -52,7 +52,7 @@ from __future__ import annotations
 import csv
 import math
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -60,24 +60,25 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from vlab.io.config import ConfigError
+from vlab.core.errors import ConfigError, MeasurementFileError
 from vlab.io.output import write_text
-from vlab.rig import GAUGES
-from vlab.rig import instruments as ins
+from vlab.rig.instruments import INSTRUMENTS, default_instruments
 
 FORMAT_VERSION = 1
 CONFIGURATIONS = ("A", "B", "C", "D")
 MENISCI = ("none", "PU10", "PU15", "PU20")
 CONFIGURATION_MENISCUS = {"A": "PU15", "B": "none", "C": "PU10", "D": "PU20"}  # 001 Table 2
 UNITS = ("volts", "engineering")
-CHANNELS = GAUGES
-TABLE_E1_KPA_PER_V = tuple(g.kPa_per_V for g in ins.default_instruments().gauges)
-LVDT_MM_PER_V = ins.Lvdt().mm_per_V
+_GAUGES, _LVDT = default_instruments()
+CHANNELS = tuple(g.name for g in _GAUGES)  # the gauges whose calibrations a volts file carries
+TABLE_E1_KPA_PER_V = tuple(g.kPa_per_V for g in _GAUGES)
+LVDT_MM_PER_V = _LVDT.mm_per_V
 
-VOLTS_COLUMNS = ("t_s", *(f"{c}_V" for c in CHANNELS), "V_V")
-ENGINEERING_COLUMNS = ("t_s", "V_mm", *(f"{c}_kPa" for c in CHANNELS))
+# the file's columns follow the instrument registry (acquisition order)
+VOLTS_COLUMNS = ("t_s", *(i.voltage_column for i in INSTRUMENTS.values()))
+ENGINEERING_COLUMNS = ("t_s", *(i.column for i in INSTRUMENTS.values()))
 FORCE_COLUMN = "F_N"
-VALUE_COLUMNS = ("V_mm", *(f"{c}_kPa" for c in CHANNELS), FORCE_COLUMN)  # may have <col>_sd
+VALUE_COLUMNS = (*ENGINEERING_COLUMNS[1:], FORCE_COLUMN)  # may have <col>_sd
 SD_SUFFIX = "_sd"
 REL_TOL = 1e-9  # level and rate comparisons
 
@@ -102,8 +103,6 @@ _HEADER_LINE = re.compile(r"^#\s*([A-Za-z_][A-Za-z0-9_]*)\s*:\s*(.*?)\s*$")
 _INT = re.compile(r"^[+]?\d+$")
 
 
-class MeasurementFileError(ValueError):
-    """A measurement file (or data meant for one) that breaks the format; names file and place."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -471,7 +470,7 @@ def average_repeats(measurements: Sequence[Measurement]) -> Measurement:
 # ----------------------------------------------------------------------------- scene check
 
 def check_scene(measurement: Measurement, cfg: dict, source: str) -> None:
-    """Raise :class:`vlab.config.ConfigError` if a resolved rig scene does not match the file:
+    """Raise :class:`vlab.core.errors.ConfigError` if a resolved rig scene does not match the file:
     the kind, the meniscus presence, ``load.level_N`` (relative 1e-9) and ``instruments.rate_Hz``."""
     label, meta = measurement.label, measurement.meta
     if cfg.get("kind") != "indentation_rig":
@@ -492,42 +491,7 @@ def check_scene(measurement: Measurement, cfg: dict, source: str) -> None:
                                            f"({file_key} = {meta[file_key]!r})")
 
 
-# ----------------------------------------------------------------------------- weights
-
-def sensor_sd(columns: Iterable[str], t_end_s: float = 12.0) -> dict[str, float]:
-    """Standard deviation of one reading of each sensor, for weighting a fit.
-
-    From the instruments' error budget (:mod:`vlab.rig.instruments`, which reads the documents'
-    accuracies P = 0.98 V +- 0.06 kPa and u +- 0.0074 mm, 001 App. E, as the bound the error of a
-    whole 12 s record stays within in 95 % of tests): white noise, interference, zero offset and
-    zero drift.  The drift's share grows with time, so we take the root mean square over a record
-    of ``t_end_s`` (default 12 s): sqrt(noise^2 + interference^2 + offset^2 + (drift t_end)^2 / 3),
-    i.e. the single-reading sd at t = t_end / sqrt(3).  About 0.014 kPa per gauge (0.06 kPa is
-    about 4 of these) and 0.0018 mm for the LVDT.  Quantisation (0.0003 kPa steps) is negligible.
-    Offset, drift and interference are correlated in time, so a fit that weights the samples as
-    independent understates its standard errors.
-
-    ``columns``: ``P1_kPa`` .. ``P4_kPa`` (or ``P1`` ..), ``V_mm`` (or ``V``); the result is keyed
-    by the names given.
-    """
-    if not (math.isfinite(t_end_s) and t_end_s >= 0):
-        raise ValueError(f"sensor_sd: t_end_s must be finite and >= 0, got {t_end_s!r}")
-    gauges, lvdt = ins.default_instruments()
-    t_rep = t_end_s / math.sqrt(3.0)
-    by_name = {g.name: float(g.error_sd_kPa(t_rep)) for g in gauges}
-    by_name["V"] = float(lvdt.error_sd_mm(t_rep))
-    aliases = {**{g.name: g.name for g in gauges}, **{g.column: g.name for g in gauges}, "V": "V",
-               lvdt.column: "V"}
-    out = {}
-    for c in columns:
-        if c not in aliases:
-            raise ValueError(f"sensor_sd: unknown sensor column {c!r}; allowed: "
-                             + ", ".join([g.column for g in gauges] + [lvdt.column]))
-        out[c] = by_name[aliases[c]]
-    return out
-
-
 __all__ = ["CONFIGURATIONS", "CONFIGURATION_MENISCUS", "HEADER_KEYS", "MENISCI", "Measurement",
            "MeasurementFileError", "average_repeats", "check_scene", "format_measurement", "read_measurement",
-           "sensor_sd", "write_measurement"]
+           "write_measurement"]
 

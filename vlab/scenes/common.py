@@ -8,8 +8,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from vlab.io.config import ConfigError, Field
-from vlab.physics.materials import PERMEABILITIES, SOLIDS, Biphasic, ParameterError, from_parameters
+from vlab.core.errors import ConfigError, ParameterError
+from vlab.io.config import Field
+from vlab.physics.materials import PERMEABILITIES, SOLIDS, Biphasic, from_parameters
 from vlab.solve.solver import SolverStats
 from vlab.solve.timestepping import INTEGRATORS, PiecewiseLinear, Schedule, build_schedule
 

@@ -26,13 +26,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from vlab.io.config import ConfigError, Field
 from vlab.contact.solver import ContactStepSolver
+from vlab.core.errors import ConfigError, GeometryError, MaterialLookupError
+from vlab.io.config import Field
 from vlab.physics.materials import from_parameters, parameter_keys
-from vlab.rig import COMPARISON_TIMES, GAUGES, loading
+from vlab.rig import COMPARISON_TIMES, GAUGES, P_CHANNELS, TRACE_CHANNELS, loading
 from vlab.rig import instruments as ins
-from vlab.rig.geometry import GeometryError, Meniscus, RigGeometry
-from vlab.rig.library import MaterialLookupError, material_parameters
+from vlab.rig.geometry import Meniscus, RigGeometry
+from vlab.rig.library import material_parameters
 from vlab.rig.rig_model import RigModel, build_rig_model
 from vlab.scenes.common import (
     OUTPUT_SCHEMA,
@@ -329,8 +330,7 @@ def simulate(scene: RigScene, history: loading.ForceHistory | None = None,
                     x0=x0, field_times=ftimes, step_solver=step, stats=stats, strides=strides,
                     adaptive=adaptive)
     v = res.values
-    traces = pd.DataFrame({"t_s": res.t, "F_N": v["F_N"], "V_mm": v["V_mm"],
-                           **{f"{c}_kPa": v[f"{c}_kPa"] for c in CHANNEL_NAMES}})
+    traces = pd.DataFrame({"t_s": res.t, "F_N": v["F_N"], **{c: v[c] for c in TRACE_CHANNELS}})
     if contact_table:
         keys = ("F_applied_N", "F_contact_disc_N", "F_contact_meniscus_N", "F_reaction_bottom_N",
                 "meniscus_load_percent", "contact_radius_mm", "contact_edge_mm")
@@ -446,8 +446,9 @@ def equilibrium(scene: RigScene) -> RunOutput:
         solver.solve(0.0, np.zeros(n), 0.0)
         ws.append(solver.w)
     stats.wall_s = time.perf_counter() - t0
-    traces = pd.DataFrame({"t_s": [scene.t_end_s], "F_N": [scene.history.final_N], "V_mm": [ws[1] - ws[0]],
-                           **{f"{c}_kPa": [0.0] for c in CHANNEL_NAMES}})
+    final = {c: [0.0] for c in P_CHANNELS}  # drained: no pore pressure
+    traces = pd.DataFrame({"t_s": [scene.t_end_s], "F_N": [scene.history.final_N],
+                           **{c: final.get(c, [ws[1] - ws[0]]) for c in TRACE_CHANNELS}})
     return RunOutput(traces, stats, {"equilibrium_only": True, "preload_w_mm": ws[0], "final_w_mm": ws[1]})
 
 

@@ -20,12 +20,19 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from vlab.physics import analytic
+from vlab.core.errors import ConfigError
 from vlab.fem.assembly import DofMap
-from vlab.io.config import ConfigError, Field
-from vlab.physics.materials import Biphasic
 from vlab.fem.mesh import Block, BoundaryLayer, Mesh, build_mesh
-from vlab.physics.model import BiphasicModel, BoundaryConditions, NodalLoad, PrescribedDisplacement, pressure_load
+from vlab.io.config import Field
+from vlab.physics import analytic
+from vlab.physics.materials import Biphasic
+from vlab.physics.model import (
+    BiphasicModel,
+    BoundaryConditions,
+    NodalLoad,
+    PrescribedDisplacement,
+    pressure_load,
+)
 from vlab.scenes.common import (
     MATERIAL_SCHEMA,
     OUTPUT_SCHEMA,

@@ -25,6 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from vlab.core.errors import SolverError, StepFailure
 from vlab.physics.model import BiphasicModel
 from vlab.solve.timestepping import Integrator, Schedule, step_key
 
@@ -39,12 +40,8 @@ RESIDUAL_TOL = 1e-9
 Probe = Callable[[np.ndarray, float], float]
 
 
-class SolverError(RuntimeError):
-    """A step could not be solved (singular system, non-finite result, no convergence)."""
 
 
-class StepFailure(SolverError):
-    """A step's nonlinear iteration did not converge; a shorter step may."""
 
 
 MAX_CUTBACKS = 6  # a failing step is halved at most this many times

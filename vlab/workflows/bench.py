@@ -35,10 +35,10 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
 
-from vlab.report import layout as rp  # noqa: E402
 from vlab.io.output import atomic_write, check_writable, versions, write_csv, write_json  # noqa: E402
-from vlab.workflows.runner import execute, resolve, timed_run  # noqa: E402
+from vlab.report import layout as rp  # noqa: E402
 from vlab.scenes.verification import analytic_errors  # noqa: E402
+from vlab.workflows.runner import execute, resolve, timed_run  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIGS = ROOT / "rig_configs"

@@ -35,13 +35,15 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import root
 
-from vlab.io.config import ConfigError, get, override
-from vlab.rig.measurements import Measurement, check_scene, sensor_sd
+from vlab.core.errors import CalibrationError, ConfigError
+from vlab.io.config import get, override
 from vlab.io.output import write_csv, write_json, write_text
 from vlab.rig import COMPARISON_TIMES, TRACE_CHANNELS, V_TIME_S
+from vlab.rig.instruments import sensor_sd
 from vlab.rig.library import library_value
-from vlab.workflows.runner import resolve
+from vlab.rig.measurements import Measurement, check_scene
 from vlab.scenes import indentation as rig
+from vlab.workflows.runner import resolve
 
 CHANNELS = TRACE_CHANNELS
 T2_S = COMPARISON_TIMES["T2"]
@@ -51,8 +53,6 @@ LOG_SUFFIXES = ("k_mm4_Ns",)
 CI_SIGMAS = (1,)  # profile-likelihood intervals at 1 sigma (each level costs ~100 forward solves)
 
 
-class CalibrationError(ValueError):
-    """A calibration that cannot be set up (unknown parameter, bad bounds, no data in window)."""
 
 
 @dataclass(frozen=True)

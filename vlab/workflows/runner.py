@@ -10,7 +10,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from vlab.io.config import ConfigError, apply_overrides, read_toml, validate
+from vlab.core.errors import ConfigError
+from vlab.io.config import apply_overrides, read_toml, validate
 from vlab.io.output import atomic_write, check_writable, run_record, write_csv, write_json
 from vlab.scenes import KINDS, RunOutput
 

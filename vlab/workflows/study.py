@@ -24,14 +24,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from vlab.workflows.calibration import CHANNELS, Calibration, Windows, write_calibration
-from vlab.io.config import ConfigError, Field, override, read_toml, validate
-from vlab.rig.measurements import average_repeats, check_scene, read_measurement
+from vlab.core.errors import ConfigError
+from vlab.io.config import Field, override, read_toml, validate
 from vlab.io.output import check_writable, config_hash, versions, write_csv, write_json
 from vlab.rig import COMPARISON_TIMES, V_TIME_S
 from vlab.rig.library import material_parameters
-from vlab.workflows.runner import resolve
+from vlab.rig.measurements import average_repeats, check_scene, read_measurement
 from vlab.scenes import indentation as rig
+from vlab.workflows.calibration import CHANNELS, Calibration, Windows, write_calibration
+from vlab.workflows.runner import resolve
 
 # the documents' qualitative facts (001 §2.5)
 DOCUMENT_P1_RATIO_BA = 2.5

@@ -67,10 +67,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from vlab.workflows import runner
-from vlab.io.config import ConfigError, Field, override, read_toml, validate
+from vlab.core.errors import ConfigError, OutputError
+from vlab.io.config import Field, override, read_toml, validate
 from vlab.io.output import (
-    OutputError,
     atomic_write,
     check_writable,
     config_hash,
@@ -79,6 +78,7 @@ from vlab.io.output import (
     write_text,
 )
 from vlab.rig.library import library_value
+from vlab.workflows import runner
 
 MODES = ("one_at_a_time", "factorial", "random")
 FORMATS = ("csv", "parquet")

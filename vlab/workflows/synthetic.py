@@ -38,16 +38,17 @@ from pathlib import Path
 
 import numpy as np
 
-from vlab.io.config import ConfigError, validate
+from vlab.core.errors import ConfigError
+from vlab.io.config import validate
+from vlab.io.output import check_writable, config_hash, versions, write_json
+from vlab.rig import loading
+from vlab.rig.library import material_parameters
 from vlab.rig.measurements import (
     CONFIGURATION_MENISCUS,
     CONFIGURATIONS,
     VOLTS_COLUMNS,
     write_measurement,
 )
-from vlab.io.output import check_writable, config_hash, versions, write_json
-from vlab.rig import loading
-from vlab.rig.library import material_parameters
 from vlab.scenes import indentation as rig
 
 SOURCE = "vlab synthesize"
@@ -170,7 +171,7 @@ def generate(out_dir: str | Path, configurations: str | Iterable[str] = "ABCD",
              progress: Callable[[Path], None] | None = None) -> list[Path]:
     """Run the virtual rig on the truth for each configuration x level x repeat and write
     ``<stem>.csv`` (a volts measurement file, ``synthetic: true``) and ``<stem>.json`` (the sidecar)
-    into ``out_dir``; return the CSV paths.  Bad arguments raise :class:`vlab.config.ConfigError`,
+    into ``out_dir``; return the CSV paths.  Bad arguments raise :class:`vlab.core.errors.ConfigError`,
     an unwritable folder :class:`vlab.output.OutputError`, before anything is run."""
     confs, lv = _check_args(configurations, levels, repeats, t_end_s)
     out = check_writable(Path(out_dir))

@@ -1,0 +1,80 @@
+"""Every exception a user of vlab can meet, in one light module (no numpy, no pandas).
+
+The command line turns the *input* errors into one line and exit status 2, a stopped solve
+into one line and exit status 1 (:data:`INPUT_ERRORS`, :class:`SolverError`).
+"""
+
+from __future__ import annotations
+
+
+class ConfigError(ValueError):
+    """A configuration problem, reported as ``file: key: what is wrong``."""
+
+    def __init__(self, source: str, key: str, message: str):
+        self.source, self.key, self.message = source, key, message
+        where = f"{source}: " if source else ""
+        what = f"{key}: " if key else ""
+        super().__init__(f"{where}{what}{message}")
+
+
+class OutputError(OSError):
+    """The output folder cannot be created or written."""
+
+
+class MeasurementFileError(ValueError):
+    """A measurement file (or data meant for one) that breaks the format; names file and place."""
+
+
+class LoadFileError(ValueError):
+    """A force-history file that cannot be read or violates the conventions."""
+
+
+class SolverError(RuntimeError):
+    """A step could not be solved (singular system, non-finite result, no convergence)."""
+
+
+class StepFailure(SolverError):
+    """A step's nonlinear iteration did not converge; a shorter step may."""
+
+
+class MaterialError(ValueError):
+    """A material parameter outside its admissible range."""
+
+
+class ParameterError(MaterialError):
+    """A material parameter missing or out of range, naming the key."""
+
+    def __init__(self, key: str, message: str):
+        self.key = key
+        super().__init__(message)
+
+
+class MaterialLookupError(KeyError):
+    """A material name the library does not have."""
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+class GeometryError(ValueError):
+    """A rig geometry that cannot be built, naming the configuration key."""
+
+    def __init__(self, key: str, message: str):
+        self.key = key
+        super().__init__(message)
+
+
+class MeshError(ValueError):
+    """A mesh that cannot be built (inverted or degenerate elements, bad blocks)."""
+
+
+class MeasurementError(ValueError):
+    """Physical input the acquisition cannot take (missing columns, non-finite values, bad times)."""
+
+
+class CalibrationError(ValueError):
+    """A calibration that cannot be set up (unknown parameter, bad bounds, no data in window)."""
+
+
+# what the command line reports as bad input (exit status 2)
+INPUT_ERRORS = (ConfigError, OutputError, MeasurementFileError, LoadFileError)
