@@ -13,10 +13,13 @@ from vlab.cli import main
 from vlab.core.errors import ConfigError, ParameterError
 from vlab.physics.materials import TransverselyIsotropic, from_parameters, isotropic_d
 from vlab.scenes import indentation as rig
-from vlab.scenes.common import load_history, make_schedule
+from vlab.scenes.common import load_history
 from vlab.scenes.verification import STEP_FIRST_REL, build_model, scene_from_config
-from vlab.solve.solver import NewtonStepSolver, SolverStats, drained_solve, integrate
-from vlab.solve.timestepping import INTEGRATORS
+from vlab.solve.integrate import drained_solve, integrate
+from vlab.solve.integrators import INTEGRATORS
+from vlab.solve.schedules import make_schedule
+from vlab.solve.stats import SolverStats
+from vlab.solve.step_solvers import NewtonStepSolver
 from vlab.workflows.runner import resolve
 
 PRONY = ['material.solid="prony"', "material.E_inf_MPa=0.3", "material.branch_E_MPa=[0.2, 0.1]",

@@ -13,7 +13,7 @@ import pytest
 from vlab.cli import main
 from vlab.contact.solver import ContactStepSolver
 from vlab.scenes import indentation as rig
-from vlab.solve.solver import SolverStats
+from vlab.solve.stats import SolverStats
 from vlab.workflows.runner import resolve
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -8,10 +8,13 @@ from conftest import VERIFICATION
 
 from vlab.core.errors import StepFailure
 from vlab.physics.model import BiphasicModel
-from vlab.scenes.common import adaptive_control, load_history, make_schedule
+from vlab.scenes.common import load_history
 from vlab.scenes.verification import build_model, scene_from_config
-from vlab.solve.solver import SolverStats, StepSolver, integrate
-from vlab.solve.timestepping import INTEGRATORS
+from vlab.solve.integrate import integrate
+from vlab.solve.integrators import INTEGRATORS
+from vlab.solve.schedules import adaptive_control, make_schedule
+from vlab.solve.stats import SolverStats
+from vlab.solve.step_solvers import StepSolver
 from vlab.workflows.runner import resolve
 
 
@@ -108,7 +111,7 @@ def test_failed_steps_are_cut_back_and_recorded():
 
 def test_solver_stats_of_repeats_add_up():
     """Repeats report their summed effort; the worst held contact tension; one mesh size."""
-    from vlab.solve.solver import SolverStats
+    from vlab.solve.stats import SolverStats
 
     a = SolverStats(steps=3, rejected_steps=1, contact_cycles_held=1, held_tension_rel=2e-7, wall_s=0.5,
                     n_dofs=10, notes=["a"])

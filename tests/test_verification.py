@@ -11,10 +11,11 @@ import pytest
 from conftest import VERIFICATION, compute_errors, moduli, run_scene
 
 from vlab.physics import analytic
-from vlab.scenes.common import load_history, make_schedule
+from vlab.scenes.common import load_history
 from vlab.scenes.verification import STEP_FIRST_REL, build_model, scene_from_config
-from vlab.solve.solver import drained_solve, integrate
-from vlab.solve.timestepping import INTEGRATORS
+from vlab.solve.integrate import drained_solve, integrate
+from vlab.solve.integrators import INTEGRATORS
+from vlab.solve.schedules import make_schedule
 from vlab.workflows.runner import resolve
 
 SCENES = ["confined_creep.toml", "confined_ramp_creep.toml", "confined_relaxation.toml",

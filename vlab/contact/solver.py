@@ -24,7 +24,7 @@ grows, so the system of a new active set is solved by bordering a factorised
 *base* system: constraints added to or released from the base become k extra
 columns, costing k back-substitutions and a k x k dense solve instead of a new
 factorisation.  The base is refactorised when the step coefficient changes or
-more than ``MAX_BORDER`` constraints differ.  Unconverged steps raise
+more than ``settings.max_border`` constraints differ.  Unconverged steps raise
 :class:`~vlab.solver.StepFailure`, which the time integrator answers by halving
 the step.
 """
@@ -42,7 +42,8 @@ import scipy.sparse as sp
 from vlab.contact.surfaces import ContactState, InterfaceSet, SphereContact
 from vlab.core.errors import SolverError, StepFailure
 from vlab.physics.model import BiphasicModel
-from vlab.solve.solver import FactorCache, LinearSystem, SolverStats
+from vlab.solve.linear import FactorCache, LinearSystem, SolverSettings
+from vlab.solve.stats import SolverStats
 
 MAX_ITERATIONS = 60
 GAP_TOL_MM = 1e-9  # mean gap over a node's hat, for a closed contact
@@ -51,8 +52,6 @@ FORCE_TOL = 1e-7  # force residual of the chord iteration, relative to the inden
 # broken by holding the cycling nodes closed; the step is accepted only if their tension stays
 # below this fraction of the indenter force (far below the discretisation error, ~1e-3).
 HELD_TENSION_TOL = 1e-4
-MAX_BORDER = 16  # constraints that may differ from the factorised base
-MAX_CONSTRAINT_FACTORS = 8
 
 ConstraintId = tuple  # ("c", contact, node) | ("d", p_dof) | ("t", p_upper, p_lower)
 
@@ -75,13 +74,14 @@ class ContactStepSolver:
 
     def __init__(self, model: BiphasicModel, stats: SolverStats, interfaces: InterfaceSet,
                  indenter_force: Callable[[float], float], drained: bool = False,
-                 state: ContactState | None = None):
+                 state: ContactState | None = None, settings: SolverSettings | None = None):
         self.model = model
+        self.settings = settings or SolverSettings()
         self.stats = stats
         self.interfaces = interfaces
         self.indenter_force = indenter_force
         self.drained = drained
-        self.cache = FactorCache(stats, MAX_CONSTRAINT_FACTORS)
+        self.cache = FactorCache(stats, self.settings.factor_cache)
         n = model.dofs.n
         if drained:
             self.free, self.fixed = model.u_free, model.u_fixed
@@ -89,7 +89,7 @@ class ContactStepSolver:
             self._a0 = K[self.free][:, self.free].tocsc()
             self._a0_fc = K[self.free][:, self.fixed].tocsr()
         else:
-            self._linear = LinearSystem(model, stats)
+            self._linear = LinearSystem(model, stats, settings=self.settings)
             self.free, self.fixed = self._linear.free, self._linear.fixed
         self.n_y = self.free.size + 1  # free dofs and w
         self.pos = np.full(n + 1, -1, dtype=int)  # global dof (or n for w) -> unknown index
@@ -111,6 +111,13 @@ class ContactStepSolver:
 
     def restore(self, snap) -> None:
         self.state, self.w, self._x_last = snap[0].copy(), snap[1], snap[2]
+
+    def start_from(self, x: np.ndarray, w: float | None = None) -> None:
+        """Start the first step from the model state ``x`` (and indenter travel ``w``), e.g. the
+        preloaded equilibrium."""
+        self._x_last = np.array(x, float)
+        if w is not None:
+            self.w = float(w)
 
     # ------------------------------------------------------------------ layout of the extra state
     def extra(self) -> np.ndarray:
@@ -191,7 +198,7 @@ class ContactStepSolver:
         if base is not None:
             removed = tuple(cid for cid in base.ids if cid not in in_s)
             added = tuple(cid for cid in ids if cid not in base.index)
-            if len(removed) + len(added) > MAX_BORDER:
+            if len(removed) + len(added) > self.settings.max_border:
                 base = None
         if base is None:
             base = _Base((bkey, len(self._bases), time.perf_counter()), list(ids))

@@ -27,9 +27,9 @@ from vlab.fem.assembly import (
     stiffness_local,
 )
 from vlab.fem.mesh import Mesh
+from vlab.physics.loads import PiecewiseLinear
 from vlab.physics.materials import Biphasic
 from vlab.physics.viscoelastic import ViscoelasticHistory
-from vlab.solve.timestepping import PiecewiseLinear
 
 # Pressure stabilisation (after Rodrigo, Gaspar, Hu & Zikatanov 2016, CMAME 298): the mass
 # balance gains  -div(beta grad dp/dt),  beta = alpha h h^T / H_A  per element (h h^T the

@@ -1,6 +1,6 @@
 """Scene kinds: each has a configuration schema and a run function.
 
-A scene kind turns a validated configuration into a :class:`RunOutput`
+A scene kind turns a validated configuration into a :class:`RunResult`
 (physical traces, solver statistics, extra tables, optional fields).
 """
 
@@ -10,13 +10,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from vlab.scenes import indentation, verification
-from vlab.scenes.common import RunOutput
+from vlab.scenes.common import RunResult
 
 
 @dataclass(frozen=True)
 class SceneKind:
     schema: dict
-    run: Callable[[dict, str], RunOutput]
+    run: Callable[[dict, str], RunResult]
     doc: str
 
 
@@ -28,4 +28,4 @@ KINDS: dict[str, SceneKind] = {
     "indentation_rig": SceneKind(indentation.SCHEMA, indentation.run, "the indentation rig: a virtual experiment"),
 }
 
-__all__ = ["KINDS", "RunOutput", "SceneKind"]
+__all__ = ["KINDS", "RunResult", "SceneKind"]

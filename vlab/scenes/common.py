@@ -10,9 +10,10 @@ import pandas as pd
 
 from vlab.core.errors import ConfigError, ParameterError
 from vlab.io.config import Field
+from vlab.physics.loads import PiecewiseLinear
 from vlab.physics.materials import PERMEABILITIES, SOLIDS, Biphasic, from_parameters
-from vlab.solve.solver import SolverStats
-from vlab.solve.timestepping import INTEGRATORS, PiecewiseLinear, Schedule, build_schedule
+from vlab.solve.integrators import INTEGRATORS
+from vlab.solve.stats import SolverStats
 
 _POS = {"lo": 0.0, "lo_open": True, "nullable": True}
 MATERIAL_SCHEMA = {
@@ -68,6 +69,11 @@ SOLVER_SCHEMA = {
     "step_times_s": Field("floats", None, lo=0.0, lo_open=True, nullable=True,
                           doc="explicit step end times (increasing, ending at the end of the run); "
                               "replaces the generated steps"),
+    "factor_cache": Field("int", 8, lo=0, hi=64, doc="LU factorisations kept per linear system "
+                                                     "(0: every solve refactorises)"),
+    "max_border": Field("int", 16, lo=0, hi=256, doc="contact constraints a new active set may differ "
+                                                     "from a factorised one and still be solved by a "
+                                                     "bordered update (0: always refactorise)"),
     "tolerance": Field("float", None, lo=0.0, hi=1.0, lo_open=True, hi_open=True, nullable=True,
                        doc="accuracy-driven stepping: local error allowed per step, relative to "
                            "the largest displacement and pressure (off when not given)"),
@@ -84,7 +90,7 @@ OUTPUT_SCHEMA = {
 
 
 @dataclass
-class RunOutput:
+class RunResult:
     """What a scene run produces: traces, extra tables and metadata for run.json."""
 
     traces: pd.DataFrame
@@ -92,75 +98,6 @@ class RunOutput:
     info: dict[str, Any] = field(default_factory=dict)
     tables: dict[str, pd.DataFrame] = field(default_factory=dict)
     fields: Any = None  # vlab.fields.FieldSeries or None
-
-
-# default steps per doubling of the step size, per integrator (same accuracy, about 0.3 %)
-STEPS_PER_LEVEL = {"bdf2": 8, "backward_euler": 128}
-
-
-def steps_per_level(solver_cfg: dict) -> int:
-    spl = solver_cfg.get("steps_per_level")
-    return int(spl) if spl else STEPS_PER_LEVEL[solver_cfg["time_integration"]]
-
-
-def make_schedule(histories: list[PiecewiseLinear], t_end: float, t_char: float,
-                  solver_cfg: dict, default_first_rel: float, min_first_s: float = 0.0,
-                  forced: list[float] | None = None, t_start: float = 0.0, source: str = "") -> Schedule:
-    """Steps restarting their growth at every load breakpoint; ramps get a minimum step count."""
-    bps = sorted({b for h in histories for b in h.breakpoints()})
-    jumps = sorted({j for h in histories for j in h.jumps()})
-    ramp_segments = set()
-    pts = sorted({t for t in bps if t_start <= t <= t_end} | {t_start, t_end})
-    for i, (a, b) in enumerate(zip(pts[:-1], pts[1:])):
-        if any(abs(h(b, left=True) - h(a)) > 1e-15 for h in histories):
-            ramp_segments.add(i)
-    explicit = solver_cfg.get("step_times_s")
-    if explicit:
-        try:
-            return explicit_schedule(explicit, bps, jumps, t_start, t_end)
-        except ConfigError as exc:
-            raise ConfigError(source, exc.key, exc.message) from None
-    rel = solver_cfg.get("first_step_rel") or default_first_rel
-    dt_first = max(rel * t_char, min_first_s)
-    return build_schedule(bps, jumps, t_end, dt_first, steps_per_level(solver_cfg),
-                          dt_max=largest_step(solver_cfg, t_char, t_end - t_start),
-                          ramp_segments=ramp_segments, substeps=2 ** solver_cfg["time_refine"],
-                          forced=forced, t_start=t_start)
-
-
-MIN_STEPS_PER_RUN = 200  # the step cap never forces more steps than this over the run
-
-
-def largest_step(solver_cfg: dict, t_char: float, run_s: float) -> float:
-    """dt_max_rel of the characteristic time, but never so small that a run far longer than it
-    (a very permeable specimen held long: at equilibrium almost at once) needs millions of steps."""
-    return max(solver_cfg.get("dt_max_rel", 0.05) * t_char, run_s / MIN_STEPS_PER_RUN)
-
-
-def explicit_schedule(times: list[float], breakpoints: list[float], jumps: list[float], t_start: float,
-                      t_end: float) -> Schedule:
-    """A schedule from the user's step end times; load breakpoints are added as step times
-    (the integrator restarts its history there)."""
-    t = np.asarray(times, float)
-    if np.any(np.diff(t) <= 0) or abs(t[-1] - t_end) > 1e-9 * max(1.0, t_end) or t[0] <= t_start:
-        raise ConfigError("", "solver.step_times_s", f"step times must increase from after {t_start:g} s "
-                          f"and end at the end of the run, {t_end:g} s")
-    pts = sorted({t_start, *t.tolist(), *(b for b in breakpoints if t_start < b < t_end)})
-    bset = set(breakpoints)
-    restart = [k == 0 or pts[k] in bset for k in range(len(pts) - 1)]
-    return Schedule(np.array(pts), np.array(restart, dtype=bool), tuple(sorted(set(jumps))))
-
-
-def adaptive_control(solver_cfg: dict, t_char: float, default_first_rel: float, run_s: float,
-                     forced: list[float] | None = None):
-    """The accuracy-driven step control asked for by ``solver.tolerance`` (None if not)."""
-    tol = solver_cfg.get("tolerance")
-    if tol is None:
-        return None
-    from vlab.solve.solver import AdaptiveStepping
-
-    rel = solver_cfg.get("first_step_rel") or default_first_rel
-    return AdaptiveStepping(tol, rel * t_char, largest_step(solver_cfg, t_char, run_s), forced)
 
 
 def load_history(ramp_s: float, hold_s: float) -> PiecewiseLinear:

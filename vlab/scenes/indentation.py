@@ -38,13 +38,14 @@ from vlab.rig.rig_model import RigModel, build_rig_model
 from vlab.scenes.common import (
     OUTPUT_SCHEMA,
     SOLVER_SCHEMA,
-    RunOutput,
-    adaptive_control,
+    RunResult,
     field_subset,
-    make_schedule,
 )
-from vlab.solve.solver import SolverStats, integrate
-from vlab.solve.timestepping import INTEGRATORS
+from vlab.solve.integrate import integrate
+from vlab.solve.integrators import INTEGRATORS
+from vlab.solve.linear import SolverSettings
+from vlab.solve.schedules import adaptive_control, make_schedule
+from vlab.solve.stats import SolverStats
 
 INDENTER_WEIGHT_N = 0.25  # 001 §2.4, Table 2
 MENISCUS_EXTRA_PRELOAD_N = 1.0  # "to ensure all surfaces touch"
@@ -309,8 +310,8 @@ def simulate(scene: RigScene, history: loading.ForceHistory | None = None,
     # ---- main load
     base_force = scene.preload_N
     step = ContactStepSolver(model, stats, rig.interfaces, lambda t: base_force + float(history(t)),
-                             state=pre.state.copy())
-    step.w, step._x_last = w_pre, x_pre.copy()
+                             state=pre.state.copy(), settings=SolverSettings.from_config(solver_cfg))
+    step.start_from(x_pre, w=w_pre)
     x0 = np.concatenate([x_pre, step.extra()])
     disc_params = scene.disc_params
     tc = _characteristic_time(disc_params, scene.geometry.disc_height_mm)
@@ -426,7 +427,8 @@ def _summary(traces: pd.DataFrame) -> dict:
 def _drained_contact(scene: RigScene, rig, stats: SolverStats, force_N: float) -> ContactStepSolver:
     """A drained contact solver under a constant force, its contact zone first guessed from
     Hertz's radius."""
-    solver = ContactStepSolver(rig.model, stats, rig.interfaces, lambda t: force_N, drained=True)
+    solver = ContactStepSolver(rig.model, stats, rig.interfaces, lambda t: force_N, drained=True,
+                               settings=SolverSettings.from_config(scene.config["solver"]))
     disc_c = rig.interfaces.spheres[0]
     a0 = hertz_radius_mm(max(force_N, 1e-9), scene.geometry.indenter_radius_mm,
                          _equilibrium_modulus(scene.disc_params), scene.disc_params.get("nu") or 0.3)
@@ -434,7 +436,7 @@ def _drained_contact(scene: RigScene, rig, stats: SolverStats, force_N: float) -
     return solver
 
 
-def equilibrium(scene: RigScene) -> RunOutput:
+def equilibrium(scene: RigScene) -> RunResult:
     """Preload and final-load drained equilibria: two drained solves, no time march."""
     stats = SolverStats()
     t0 = time.perf_counter()
@@ -449,10 +451,10 @@ def equilibrium(scene: RigScene) -> RunOutput:
     final = {c: [0.0] for c in P_CHANNELS}  # drained: no pore pressure
     traces = pd.DataFrame({"t_s": [scene.t_end_s], "F_N": [scene.history.final_N],
                            **{c: final.get(c, [ws[1] - ws[0]]) for c in TRACE_CHANNELS}})
-    return RunOutput(traces, stats, {"equilibrium_only": True, "preload_w_mm": ws[0], "final_w_mm": ws[1]})
+    return RunResult(traces, stats, {"equilibrium_only": True, "preload_w_mm": ws[0], "final_w_mm": ws[1]})
 
 
-def run(cfg: dict, source: str) -> RunOutput:
+def run(cfg: dict, source: str) -> RunResult:
     scene = scene_from_config(cfg, source)
     if cfg["output"]["equilibrium_only"]:
         return equilibrium(scene)
@@ -499,4 +501,4 @@ def run(cfg: dict, source: str) -> RunOutput:
                                              ignore_index=True)
         tables["measured_repeats"] = pd.concat([m.assign(repeat=i + 1) for i, m in enumerate(measured)],
                                                ignore_index=True)
-    return RunOutput(first.traces, stats, info, tables, first.fields)
+    return RunResult(first.traces, stats, info, tables, first.fields)

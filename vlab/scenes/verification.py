@@ -37,15 +37,16 @@ from vlab.scenes.common import (
     MATERIAL_SCHEMA,
     OUTPUT_SCHEMA,
     SOLVER_SCHEMA,
-    RunOutput,
-    adaptive_control,
+    RunResult,
     field_subset,
     load_history,
-    make_schedule,
     material_from_config,
 )
-from vlab.solve.solver import SolverStats, drained_solve, integrate
-from vlab.solve.timestepping import INTEGRATORS, output_times
+from vlab.solve.integrate import drained_solve, integrate
+from vlab.solve.integrators import INTEGRATORS
+from vlab.solve.linear import SolverSettings
+from vlab.solve.schedules import adaptive_control, make_schedule, output_times
+from vlab.solve.stats import SolverStats
 
 # base element counts at refine = 0 (doubled per level), with a boundary layer of small
 # elements at the drained surface, where a load change starts a thin diffusion layer
@@ -197,7 +198,7 @@ def build_model(scene: CompressionScene, refine: int = 0,
     return model, dofs_probe
 
 
-def run(cfg: dict, source: str) -> RunOutput:
+def run(cfg: dict, source: str) -> RunResult:
     scene = scene_from_config(cfg, source)
     solver_cfg = cfg["solver"]
     if cfg["output"]["equilibrium_only"]:
@@ -212,7 +213,8 @@ def run(cfg: dict, source: str) -> RunOutput:
     stats = SolverStats()
     res = integrate(model, schedule, INTEGRATORS[solver_cfg["time_integration"]], probes, t_out,
                     field_times=ftimes, stats=stats,
-                    adaptive=adaptive_control(solver_cfg, tc, STEP_FIRST_REL, scene.t_end))
+                    adaptive=adaptive_control(solver_cfg, tc, STEP_FIRST_REL, scene.t_end),
+                    settings=SolverSettings.from_config(solver_cfg))
     traces = pd.DataFrame({"t_s": res.t, **res.values})
     info = {
         "characteristic_time_s": tc,
@@ -226,10 +228,10 @@ def run(cfg: dict, source: str) -> RunOutput:
         from vlab.fem.fields import FieldSeries
 
         fields = FieldSeries.from_states(model, res.fields)
-    return RunOutput(traces, stats, info, fields=fields)
+    return RunResult(traces, stats, info, fields=fields)
 
 
-def _equilibrium(scene: CompressionScene, refine: int) -> RunOutput:
+def _equilibrium(scene: CompressionScene, refine: int) -> RunResult:
     """The drained equilibrium at the final load: one elastic solve, no time march."""
     stats = SolverStats()
     t0 = time.perf_counter()
@@ -239,7 +241,7 @@ def _equilibrium(scene: CompressionScene, refine: int) -> RunOutput:
     stats.wall_s = time.perf_counter() - t0
     row = {"t_s": [scene.t_end], **{k: [float(f(x, scene.t_end))] for k, f in probes.items()}}
     info = {"equilibrium_only": True, "n_dofs": model.dofs.n_u, "steps": 0}
-    return RunOutput(pd.DataFrame(row), stats, info)
+    return RunResult(pd.DataFrame(row), stats, info)
 
 
 # ------------------------------------------------------------------ analytical references

@@ -24,7 +24,6 @@ import resource
 import subprocess
 import sys
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 import matplotlib
@@ -276,21 +275,7 @@ def stress(quick: bool = False) -> pd.DataFrame:
 # ---------------------------------------------------------------- skips
 
 
-@contextmanager
-def _patched(module, **values):
-    old = {k: getattr(module, k) for k in values}
-    try:
-        for k, v in values.items():
-            setattr(module, k, v)
-        yield
-    finally:
-        for k, v in old.items():
-            setattr(module, k, v)
-
-
 def skips(repeat: int = 3) -> pd.DataFrame:
-    import vlab.contact.solver as cs
-    import vlab.solve.solver as sv
     from vlab.rig import instruments as ins
 
     rows = []
@@ -326,25 +311,17 @@ def skips(repeat: int = 3) -> pd.DataFrame:
         "off = a Maxwell solid with a negligible branch (same answer) carries its branch state",
     )
 
-    def cache_off():
-        with _patched(sv, MAX_CACHED_FACTORS=0), _patched(cs, MAX_CONSTRAINT_FACTORS=0, MAX_BORDER=0):
-            return timed_run(f, quiet)[2]
-
     measure(
         "an unchanged matrix is factorised once",
         run(f, quiet),
-        cache_off,
+        run(f, quiet + ["solver.factor_cache=0", "solver.max_border=0"]),
         "off = every solve refactorises (no cache, no bordered updates)",
     )
-
-    def border_off():
-        with _patched(cs, MAX_BORDER=0):
-            return timed_run(f, quiet)[2]
 
     measure(
         "a changed contact set is a bordered update",
         run(f, quiet),
-        border_off,
+        run(f, quiet + ["solver.max_border=0"]),
         "off = every new active set is factorised",
     )
     creep = VERIFICATION / "unconfined_relaxation.toml"

@@ -13,7 +13,7 @@ from pathlib import Path
 from vlab.core.errors import ConfigError
 from vlab.io.config import apply_overrides, read_toml, validate
 from vlab.io.output import atomic_write, check_writable, run_record, write_csv, write_json
-from vlab.scenes import KINDS, RunOutput
+from vlab.scenes import KINDS, RunResult
 
 
 def resolve(path: Path | str, overrides: list[str] | None = None) -> tuple[dict, str]:
@@ -29,11 +29,11 @@ def resolve(path: Path | str, overrides: list[str] | None = None) -> tuple[dict,
     return validate(raw, KINDS[kind].schema, source), source
 
 
-def execute(cfg: dict, source: str) -> RunOutput:
+def execute(cfg: dict, source: str) -> RunResult:
     return KINDS[cfg["kind"]].run(cfg, source)
 
 
-def timed_run(path: Path | str, overrides: list[str], repeat: int = 1) -> tuple[dict, RunOutput, float]:
+def timed_run(path: Path | str, overrides: list[str], repeat: int = 1) -> tuple[dict, RunResult, float]:
     """Resolve and run a scene ``repeat`` times; (config, the fastest run's output, its wall time)."""
     cfg, src = resolve(path, overrides)
     best = None
@@ -46,7 +46,7 @@ def timed_run(path: Path | str, overrides: list[str], repeat: int = 1) -> tuple[
     return cfg, best[1], best[0]
 
 
-def write_results(out_dir: Path, cfg: dict, source: str, result: RunOutput, wall_s: float) -> None:
+def write_results(out_dir: Path, cfg: dict, source: str, result: RunResult, wall_s: float) -> None:
     """Write traces, extra tables, fields and run.json (each atomically; run.json last)."""
     out_dir = Path(out_dir)
     write_csv(out_dir / "traces.csv", result.traces)
@@ -60,7 +60,7 @@ def write_results(out_dir: Path, cfg: dict, source: str, result: RunOutput, wall
     write_json(out_dir / "run.json", rec)
 
 
-def run_scene(path: Path | str, out_dir: Path | str, overrides: list[str] | None = None) -> RunOutput:
+def run_scene(path: Path | str, out_dir: Path | str, overrides: list[str] | None = None) -> RunResult:
     t0 = time.perf_counter()
     cfg, source = resolve(path, overrides)
     check_writable(Path(out_dir))

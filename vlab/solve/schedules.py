@@ -1,16 +1,9 @@
-"""Load histories, time-step schedules and the implicit integrators.
+"""Time-step schedules and output times.
 
-The semi-discrete biphasic system is
-
-    K u - Q p = f(t)          (equilibrium)
-    Q^T du/dt + H p = 0       (mass balance, Darcy flow)
-
-A multistep formula du/dt ~ a0 u_{n+1} + a1 u_n + a2 u_{n-1} turns each step
-into one linear solve with the symmetric matrix [[K, -Q], [-Q^T, -c H]],
-c = 1 / a0.  The matrix depends on the step only through c, so steps of equal
-size (and equal size ratio) reuse one factorisation.  Schedules are therefore
-built from blocks of equal steps whose size doubles from block to block after
-every load change, as a consolidation code steps through log time.
+The step matrix depends on the step only through c = 1 / a0, so steps of equal size (and equal
+size ratio) reuse one factorisation.  Schedules are therefore built from blocks of equal steps
+whose size doubles from block to block after every load change, as a consolidation code steps
+through log time.  :func:`schedule_for` turns a scene's ``[solver]`` settings into a schedule.
 """
 
 from __future__ import annotations
@@ -18,6 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from vlab.core.errors import ConfigError
+from vlab.physics.loads import PiecewiseLinear
 
 # step-control constants
 GROWTH = 2.0  # step size ratio between consecutive blocks
@@ -29,84 +25,6 @@ def step_key(c: float) -> float:
     from times differ in the last bits)."""
     return float(f"{c:.10e}")
 
-
-@dataclass(frozen=True)
-class PiecewiseLinear:
-    """Amplitude a(t) through breakpoints; a repeated time is a jump (right-continuous)."""
-
-    times: tuple[float, ...]
-    values: tuple[float, ...]
-
-    def __post_init__(self) -> None:
-        t = np.asarray(self.times, float)
-        if t.size != len(self.values) or t.size == 0:
-            raise ValueError("a load history needs as many values as times, at least one")
-        if np.any(np.diff(t) < 0):
-            raise ValueError("load history times must not decrease")
-
-    def __call__(self, t: float, left: bool = False) -> float:
-        """a(t+) (or a(t-) with ``left``); constant beyond the ends; a(t<first) = first value."""
-        ts, vs = np.asarray(self.times), np.asarray(self.values)
-        if left:
-            i = np.searchsorted(ts, t, side="left")
-        else:
-            i = np.searchsorted(ts, t, side="right")
-        if i == 0:
-            return float(vs[0])
-        if i >= ts.size:
-            return float(vs[-1])
-        t0, t1, v0, v1 = ts[i - 1], ts[i], vs[i - 1], vs[i]
-        if t1 == t0:
-            return float(v1)
-        return float(v0 + (v1 - v0) * (t - t0) / (t1 - t0))
-
-    def jumps(self) -> list[float]:
-        ts, vs = self.times, self.values
-        return [ts[i] for i in range(1, len(ts)) if ts[i] == ts[i - 1] and vs[i] != vs[i - 1]]
-
-    def breakpoints(self) -> list[float]:
-        return sorted(set(self.times))
-
-    @classmethod
-    def ramp_hold(cls, ramp_s: float, hold_s: float, t0: float = 0.0) -> PiecewiseLinear:
-        """0 before t0, rising linearly to 1 over ``ramp_s`` (a jump if 0), then held."""
-        end = t0 + ramp_s + hold_s
-        return cls((t0, t0 + ramp_s, end), (0.0, 1.0, 1.0))
-
-
-# ----------------------------------------------------------------------------- integrators
-
-@dataclass(frozen=True)
-class Integrator:
-    """A BDF formula: du/dt(t_{n+1}) ~ sum_j a_j u_{n+1-j}."""
-
-    name: str
-    order: int
-
-    def coefficients(self, dts: list[float]) -> np.ndarray:
-        """Coefficients a_0..a_k given the current step and previous steps of the segment.
-
-        ``dts[0]`` is the current step, ``dts[1]`` the previous one (if any, within
-        the same smooth stretch of the load); the formula falls back to backward
-        Euler when there is no usable history.
-        """
-        h = dts[0]
-        if self.order == 1 or len(dts) < 2:
-            return np.array([1.0 / h, -1.0 / h])
-        w = h / dts[1]
-        a0 = (1 + 2 * w) / ((1 + w) * h)
-        a1 = -(1 + w) / h
-        a2 = w * w / ((1 + w) * h)
-        return np.array([a0, a1, a2])
-
-
-INTEGRATORS = {
-    "backward_euler": Integrator("backward_euler", 1),
-    "bdf2": Integrator("bdf2", 2),
-}
-
-
-# ----------------------------------------------------------------------------- schedules
 
 @dataclass(frozen=True)
 class Schedule:
@@ -206,3 +124,76 @@ def output_times(breakpoints: list[float], t_end: float, n_times: int, first: fl
         out.extend(a + np.geomspace(f, b - a, n))
     t = np.unique(np.asarray(out))
     return t
+
+
+# ----------------------------------------------------------------------------- from a scene's settings
+
+# default steps per doubling of the step size, per integrator (same accuracy, about 0.3 %)
+STEPS_PER_LEVEL = {"bdf2": 8, "backward_euler": 128}
+
+
+def steps_per_level(solver_cfg: dict) -> int:
+    spl = solver_cfg.get("steps_per_level")
+    return int(spl) if spl else STEPS_PER_LEVEL[solver_cfg["time_integration"]]
+
+
+def make_schedule(histories: list[PiecewiseLinear], t_end: float, t_char: float,
+                  solver_cfg: dict, default_first_rel: float, min_first_s: float = 0.0,
+                  forced: list[float] | None = None, t_start: float = 0.0, source: str = "") -> Schedule:
+    """Steps restarting their growth at every load breakpoint; ramps get a minimum step count."""
+    bps = sorted({b for h in histories for b in h.breakpoints()})
+    jumps = sorted({j for h in histories for j in h.jumps()})
+    ramp_segments = set()
+    pts = sorted({t for t in bps if t_start <= t <= t_end} | {t_start, t_end})
+    for i, (a, b) in enumerate(zip(pts[:-1], pts[1:])):
+        if any(abs(h(b, left=True) - h(a)) > 1e-15 for h in histories):
+            ramp_segments.add(i)
+    explicit = solver_cfg.get("step_times_s")
+    if explicit:
+        try:
+            return explicit_schedule(explicit, bps, jumps, t_start, t_end)
+        except ConfigError as exc:
+            raise ConfigError(source, exc.key, exc.message) from None
+    rel = solver_cfg.get("first_step_rel") or default_first_rel
+    dt_first = max(rel * t_char, min_first_s)
+    return build_schedule(bps, jumps, t_end, dt_first, steps_per_level(solver_cfg),
+                          dt_max=largest_step(solver_cfg, t_char, t_end - t_start),
+                          ramp_segments=ramp_segments, substeps=2 ** solver_cfg["time_refine"],
+                          forced=forced, t_start=t_start)
+
+
+MIN_STEPS_PER_RUN = 200  # the step cap never forces more steps than this over the run
+
+
+def largest_step(solver_cfg: dict, t_char: float, run_s: float) -> float:
+    """dt_max_rel of the characteristic time, but never so small that a run far longer than it
+    (a very permeable specimen held long: at equilibrium almost at once) needs millions of steps."""
+    return max(solver_cfg.get("dt_max_rel", 0.05) * t_char, run_s / MIN_STEPS_PER_RUN)
+
+
+def explicit_schedule(times: list[float], breakpoints: list[float], jumps: list[float], t_start: float,
+                      t_end: float) -> Schedule:
+    """A schedule from the user's step end times; load breakpoints are added as step times
+    (the integrator restarts its history there)."""
+    t = np.asarray(times, float)
+    if np.any(np.diff(t) <= 0) or abs(t[-1] - t_end) > 1e-9 * max(1.0, t_end) or t[0] <= t_start:
+        raise ConfigError("", "solver.step_times_s", f"step times must increase from after {t_start:g} s "
+                          f"and end at the end of the run, {t_end:g} s")
+    pts = sorted({t_start, *t.tolist(), *(b for b in breakpoints if t_start < b < t_end)})
+    bset = set(breakpoints)
+    restart = [k == 0 or pts[k] in bset for k in range(len(pts) - 1)]
+    return Schedule(np.array(pts), np.array(restart, dtype=bool), tuple(sorted(set(jumps))))
+
+
+def adaptive_control(solver_cfg: dict, t_char: float, default_first_rel: float, run_s: float,
+                     forced: list[float] | None = None):
+    """The accuracy-driven step control asked for by ``solver.tolerance`` (None if not)."""
+    tol = solver_cfg.get("tolerance")
+    if tol is None:
+        return None
+    from vlab.solve.adaptive import AdaptiveStepping
+
+    rel = solver_cfg.get("first_step_rel") or default_first_rel
+    return AdaptiveStepping(tol, rel * t_char, largest_step(solver_cfg, t_char, run_s), forced)
+
+

@@ -1,0 +1,160 @@
+"""Sparse linear systems of a step and the cache of their LU factorisations.
+
+Each step solves ``A(c) x = b`` with ``A(c) = [[K, -Q], [-Q^T, -S - c H]]`` (plus the viscous
+branches' stiffness for a viscoelastic solid) reduced to the free degrees of freedom.
+Factorisations are cached by the step key: a schedule of equal steps factorises once.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from vlab.core.errors import SolverError
+from vlab.physics.model import BiphasicModel
+from vlab.solve.schedules import step_key
+from vlab.solve.stats import SolverStats
+
+# SuperLU options: a symmetric ordering and threshold pivoting that prefers the diagonal.  For
+# c > 0 the matrix is symmetric quasi-definite, which needs little pivoting; every solve is
+# checked and the factorisation redone with full partial pivoting if the residual is poor.
+LU_OPTIONS = {"permc_spec": "MMD_AT_PLUS_A", "diag_pivot_thresh": 0.01}
+LU_FALLBACK = {"permc_spec": "COLAMD", "diag_pivot_thresh": 1.0}
+RESIDUAL_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """What a scene's ``[solver]`` table sets in the linear algebra (the skips the bench measures).
+
+    ``factor_cache``: factorisations kept per system (0: every solve refactorises); steps revisit
+    few step sizes, and each factor of a fine mesh is tens of MB.  ``max_border``: constraints a
+    contact set may differ from its factorised base and still be solved by a bordered update
+    (0: every new active set is factorised).
+    """
+
+    factor_cache: int = 8
+    max_border: int = 16
+
+    @classmethod
+    def from_config(cls, solver_cfg: dict) -> SolverSettings:
+        return cls(solver_cfg.get("factor_cache", cls.factor_cache),
+                   solver_cfg.get("max_border", cls.max_border))
+
+
+class FactorCache:
+    """Sparse LU factorisations by key, least recently used dropped first.
+
+    Every new factorisation is checked on its first solve; a poor residual means the
+    threshold pivoting was not enough, and the matrix is refactorised with full pivoting.
+    """
+
+    def __init__(self, stats: SolverStats, size: int = 8):
+        self.stats = stats
+        self.size = size
+        self._lu: OrderedDict[object, tuple[spla.SuperLU, sp.csc_array]] = OrderedDict()
+
+    def _factor(self, key, mat: sp.csc_array, options: dict) -> tuple[spla.SuperLU, sp.csc_array]:
+        t0 = time.perf_counter()
+        try:
+            lu = spla.splu(mat, **options)
+        except RuntimeError as exc:  # "Factor is exactly singular"
+            raise SolverError(f"the system matrix is singular ({exc}); a body may be "
+                              "unconstrained or out of contact") from None
+        self.stats.factorization_s += time.perf_counter() - t0
+        self.stats.factorizations += 1
+        self._lu[key] = (lu, mat)
+        if len(self._lu) > self.size:
+            self._lu.popitem(last=False)
+        return lu, mat
+
+    def solve(self, key, build, b: np.ndarray) -> np.ndarray:
+        """Solve M x = b with M = build() factorised once per key."""
+        fresh = key not in self._lu
+        if fresh:
+            lu, mat = self._factor(key, build(), LU_OPTIONS)
+        else:
+            self._lu.move_to_end(key)
+            lu, mat = self._lu[key]
+        t0 = time.perf_counter()
+        x = lu.solve(b)
+        if fresh:
+            res = np.linalg.norm(mat @ x - b) / max(np.linalg.norm(b), 1e-300)
+            if not res <= RESIDUAL_TOL:
+                self.stats.notes.append(f"LU residual {res:.1e}: refactorised with full pivoting")
+                lu, mat = self._factor(key, mat, LU_FALLBACK)
+                x = lu.solve(b)
+        self.stats.solve_s += time.perf_counter() - t0
+        self.stats.solves += 1 if b.ndim == 1 else b.shape[1]
+        return x
+
+
+class LinearSystem:
+    """A(c, dt) on the free dofs with a cache of sparse LU factorisations.
+
+    A(c, dt) = sum coef_k(c, dt) M_k over the model's step terms; for an elastic solid the
+    matrix depends on c only, for a viscoelastic one also on the step length dt.
+    """
+
+    def __init__(self, model: BiphasicModel, stats: SolverStats, free: np.ndarray | None = None,
+                 settings: SolverSettings | None = None):
+        self.model = model
+        self.settings = settings or SolverSettings()
+        self.stats = stats
+        self.free = model.free if free is None else free
+        fixed = np.setdiff1d(np.arange(model.dofs.n), self.free)
+        self.fixed = fixed
+        self.terms = []
+        for mat, coef in model.step_terms():
+            rows = mat[self.free]
+            self.terms.append((rows[:, self.free].tocsc(), rows[:, fixed].tocsr(), coef))
+        self.uses_dt = model.viscoelastic is not None
+        self.cache = FactorCache(stats, self.settings.factor_cache)
+        self._fc: dict[tuple, sp.csr_array] = {}
+
+    def key(self, c: float, dt: float | None) -> tuple:
+        return (step_key(c), step_key(dt or 0.0) if self.uses_dt else None)
+
+    def matrix(self, c: float, dt: float | None = None) -> sp.csc_array:
+        """A(c, dt) on the free dofs."""
+        m = self.terms[0][0].copy()
+        for ff, _, coef in self.terms[1:]:
+            k = coef(c, dt)
+            if k:
+                m = m + k * ff
+        return m.tocsc()
+
+    def solve(self, c: float, b: np.ndarray, dt: float | None = None) -> np.ndarray:
+        """Solve A(c, dt) x = b (b may have several columns)."""
+        return self.cache.solve(self.key(c, dt), lambda: self.matrix(c, dt), b)
+
+    def rhs(self, c: float, b_full: np.ndarray, x_fixed: np.ndarray, dt: float | None = None) -> np.ndarray:
+        """Free-dof right-hand side b_f - A_fc(c, dt) x_c."""
+        r = b_full[self.free]
+        if x_fixed.any():
+            r = r - self._coupling(c, dt) @ x_fixed
+        return r
+
+    def _coupling(self, c: float, dt: float | None) -> sp.csr_array:
+        """A_fc(c, dt), summed once per step key: one matrix-vector product per step instead of
+        one per term (scipy's per-product overhead dominated small meshes' time stepping)."""
+        key = self.key(c, dt)
+        fc = self._fc.get(key)
+        if fc is None:
+            fc = self.terms[0][1] * self.terms[0][2](c, dt)
+            for _, term_fc, coef in self.terms[1:]:
+                k = coef(c, dt)
+                if k:
+                    fc = fc + k * term_fc
+            fc = sp.csr_array(fc)
+            if len(self._fc) >= 64:
+                self._fc.pop(next(iter(self._fc)))
+            self._fc[key] = fc
+        return fc
+
+
