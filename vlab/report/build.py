@@ -306,7 +306,7 @@ def _study_scenes(res: StudyResults) -> tuple[dict[str, tuple[dict, str]], str]:
     """Resolved rig configurations of the study's configurations (B from the calibration),
     looked up beside the study file; the rig's defaults where a scene file cannot be found."""
     from vlab.io.config import override, validate
-    from vlab.scenes import indentation as rig
+    from vlab.scenes import KINDS
     from vlab.workflows.runner import resolve
 
     rec = res.record
@@ -330,7 +330,7 @@ def _study_scenes(res: StudyResults) -> tuple[dict[str, tuple[dict, str]], str]:
                 pass
         missing.append(name)
         raw = {"kind": "indentation_rig", "meniscus": {"present": meniscus}}
-        out[name] = (validate(raw, rig.SCHEMA, "rig defaults"), "rig defaults")
+        out[name] = (validate(raw, KINDS["indentation_rig"].schema(), "rig defaults"), "rig defaults")
     msg = ""
     if missing:
         msg = (f"scene files of {', '.join(missing)} not found beside the study; drawn with the rig's "

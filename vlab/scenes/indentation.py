@@ -41,6 +41,7 @@ from vlab.scenes.common import (
     RunResult,
     field_subset,
 )
+from vlab.scenes.registry import SceneKind, register
 from vlab.solve.integrate import integrate
 from vlab.solve.integrators import INTEGRATORS
 from vlab.solve.linear import SolverSettings
@@ -502,3 +503,6 @@ def run(cfg: dict, source: str) -> RunResult:
         tables["measured_repeats"] = pd.concat([m.assign(repeat=i + 1) for i, m in enumerate(measured)],
                                                ignore_index=True)
     return RunResult(first.traces, stats, info, tables, first.fields)
+
+
+register(SceneKind("indentation_rig", lambda: SCHEMA, run, "rig", "the indentation rig: a virtual experiment"))

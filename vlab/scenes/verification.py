@@ -42,6 +42,7 @@ from vlab.scenes.common import (
     load_history,
     material_from_config,
 )
+from vlab.scenes.registry import SceneKind, register
 from vlab.solve.integrate import drained_solve, integrate
 from vlab.solve.integrators import INTEGRATORS
 from vlab.solve.linear import SolverSettings
@@ -294,5 +295,7 @@ def analytic_errors(cfg: dict, traces: pd.DataFrame) -> dict[str, float]:
             for k, s in analytic_scales(cfg).items()}
 
 
-CONFINED_SCHEMA = _schema("confined_compression")
-UNCONFINED_SCHEMA = _schema("unconfined_compression")
+register(SceneKind("confined_compression", lambda: _schema("confined_compression"), run, "verification",
+                   "confined compression (Terzaghi) creep or relaxation"))
+register(SceneKind("unconfined_compression", lambda: _schema("unconfined_compression"), run, "verification",
+                   "unconfined compression relaxation (Armstrong et al. 1984)"))

@@ -26,7 +26,7 @@ def resolve(path: Path | str, overrides: list[str] | None = None) -> tuple[dict,
     if kind not in KINDS:
         raise ConfigError(source, "kind", f"unknown scene kind {kind!r}; expected one of "
                           + ", ".join(map(repr, KINDS)))
-    return validate(raw, KINDS[kind].schema, source), source
+    return validate(raw, KINDS[kind].schema(), source), source
 
 
 def execute(cfg: dict, source: str) -> RunResult:

@@ -49,6 +49,7 @@ from vlab.rig.measurements import (
     VOLTS_COLUMNS,
     write_measurement,
 )
+from vlab.scenes import KINDS
 from vlab.scenes import indentation as rig
 
 SOURCE = "vlab synthesize"
@@ -114,12 +115,12 @@ def truth_scene(configuration: str, level_N: float, repeat: int, t_end_s: float 
     of the scatter (nominal and actual level and stream time, the factors and the seeds)."""
     seed = file_seed(configuration, level_N, repeat)
     source = f"{SOURCE} [{file_stem(configuration, level_N, repeat)}]"
-    nominal = validate(_scene_raw(configuration, level_N, 1.72, t_end_s, seed), rig.SCHEMA, source)
+    nominal = validate(_scene_raw(configuration, level_N, 1.72, t_end_s, seed), KINDS["indentation_rig"].schema(), source)
     ld = nominal["load"]
     arm = loading.BalanceArm(ld["level_N"], ld["ramp_s"], ld["lever_ratio"], ld["fall_height_mm"],
                              ld["open_s"], ld["close_s"], ld["counterweight_imbalance_N"])
     actual = arm.scattered(np.random.default_rng([seed, 1]), ld["flow_cv"], ld["mass_cv"])
-    cfg = validate(_scene_raw(configuration, actual.level_N, actual.stream_s, t_end_s, seed), rig.SCHEMA,
+    cfg = validate(_scene_raw(configuration, actual.level_N, actual.stream_s, t_end_s, seed), KINDS["indentation_rig"].schema(),
                    source)
     ramps = 0.5 * (arm.open_s + arm.close_s)
     mass_factor = actual.level_N / arm.level_N
