@@ -12,7 +12,9 @@ import pytest
 
 from vlab.cli import main
 from vlab.contact.solver import ContactStepSolver
+from vlab.rig.rig_model import model_for
 from vlab.scenes import indentation as rig
+from vlab.scenes.common import RunResult
 from vlab.solve.stats import SolverStats
 from vlab.workflows.runner import resolve
 
@@ -26,7 +28,7 @@ def scene(name: str, *overrides: str) -> rig.RigScene:
 
 
 @cache
-def run_at_steps(name: str, *overrides: str) -> rig.RigRun:
+def run_at_steps(name: str, *overrides: str) -> RunResult:
     return rig.simulate(scene(name, *overrides), at_steps=True)
 
 
@@ -54,7 +56,7 @@ def test_equilibrium_indentation_is_the_drained_solve(name):
     sc = scene(name, "load.t_end_s=400.0")
     r = rig.simulate(sc, at_steps=True)
     w_transient = r.preload["w_mm"] + r.traces["V_mm"].iloc[-1]
-    drained = rig.build(sc, 0, transient=False)
+    drained = model_for(sc, 0, transient=False)
     model = drained.model
     solver = ContactStepSolver(model, SolverStats(), drained.interfaces,
                                lambda t: sc.preload_N + sc.history.final_N, drained=True)
@@ -110,7 +112,7 @@ def test_contact_radius_grows_with_load_and_no_penetration():
 
 def test_no_penetration_and_meniscus_slides_outward():
     sc = scene("model_G.toml")
-    rm = rig.build(sc, 0)
+    rm = model_for(sc, 0)
     res = rig.simulate(sc, at_steps=True, field_output=False)
     assert res.contact["F_contact_meniscus_N"].iloc[-1] > 0
     # re-run one step solve to inspect the final state's gaps and the meniscus slide
@@ -183,7 +185,7 @@ def _final_state(sc):
 def test_drainage_follows_contact():
     """Out of contact the disc top drains (p = 0); under the indenter it is impervious (p > 0)."""
     sc = scene("model_F.toml", "load.t_end_s=1.72")
-    rm = rig.build(sc, 0)
+    rm = model_for(sc, 0)
     x, w = _final_state(sc)
     disc = rm.interfaces.spheres[0]
     lam_active = disc.gaps(x[: rm.model.dofs.n_u].reshape(-1, 2), w) / disc.w < 1e-8

@@ -236,6 +236,12 @@ for _name, _r, _c, _s, _colour in (("P1", 0.0, 0.9824, 0.0054, "C0"), ("P2", 7.0
 INSTRUMENTS.add("V", Lvdt())
 
 
+def trace_columns() -> tuple[str, ...]:
+    """The trace column of every registered instrument, in acquisition order (read at call
+    time, so an instrument registered later is included)."""
+    return tuple(i.column for i in INSTRUMENTS.values())
+
+
 class Instruments(NamedTuple):
     gauges: tuple[PressureGauge, ...]
     lvdt: Lvdt

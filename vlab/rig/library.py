@@ -2,7 +2,7 @@
 
 The library is the TOML file ``materials.toml`` beside this module; each entry
 cites where its numbers come from.  :func:`material_parameters` returns an
-entry with a scene's overrides applied (:func:`vlab.materials.from_parameters` makes the law).
+entry with a scene's overrides applied (:func:`vlab.physics.materials.from_parameters` makes the law).
 """
 
 from __future__ import annotations
@@ -11,7 +11,8 @@ import tomllib
 from functools import cache
 from pathlib import Path
 
-from vlab.core.errors import MaterialLookupError
+from vlab.core.errors import MaterialLookupError, ParameterError
+from vlab.physics.materials import check_keys, from_parameters
 
 LIBRARY = Path(__file__).with_name("materials.toml")
 
@@ -20,8 +21,17 @@ LIBRARY = Path(__file__).with_name("materials.toml")
 
 @cache
 def library(path: Path = LIBRARY) -> dict[str, dict]:
+    """The library's entries, each checked against the laws it names: every key must be a
+    parameter of its solid or permeability law and the material must build."""
     with open(path, "rb") as f:
-        return tomllib.load(f)
+        entries = tomllib.load(f)
+    for name, params in entries.items():
+        try:
+            check_keys(params)
+            from_parameters(params)
+        except ParameterError as exc:
+            raise ParameterError(exc.key, f"{path.name}: [{name}] {exc}") from None
+    return entries
 
 
 def library_value(cfg: dict, path: str):

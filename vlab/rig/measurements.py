@@ -29,7 +29,7 @@ Header keys (:data:`HEADER_KEYS`; unknown or repeated keys are errors):
   (a comma-separated list of the averaged repeats) and ``n_repeats`` instead; exactly one of
   ``repeat`` / ``repeats`` is required;
 * ``units`` (required) -- ``volts`` (what the acquisition stores: columns
-  ``t_s, P1_V, P2_V, P3_V, P4_V, V_V``) or ``engineering`` (``t_s, V_mm, P1_kPa, ..., P4_kPa``);
+  ``t_s, P1_V, P2_V, P3_V, P4_V, V_V``) or ``engineering`` (``t_s, P1_kPa, ..., P4_kPa, V_mm``);
   ``F_N`` (the main-load increment, N) is optional in both; engineering files with ``repeats``
   may carry ``<column>_sd`` columns (the scatter over the repeats);
 * ``rate_Hz`` (required, > 0) -- the sampling rate;
@@ -69,16 +69,35 @@ CONFIGURATIONS = ("A", "B", "C", "D")
 MENISCI = ("none", "PU10", "PU15", "PU20")
 CONFIGURATION_MENISCUS = {"A": "PU15", "B": "none", "C": "PU10", "D": "PU20"}  # 001 Table 2
 UNITS = ("volts", "engineering")
-_GAUGES, _LVDT = default_instruments()
-CHANNELS = tuple(g.name for g in _GAUGES)  # the gauges whose calibrations a volts file carries
-TABLE_E1_KPA_PER_V = tuple(g.kPa_per_V for g in _GAUGES)
-LVDT_MM_PER_V = _LVDT.mm_per_V
-
-# the file's columns follow the instrument registry (acquisition order)
-VOLTS_COLUMNS = ("t_s", *(i.voltage_column for i in INSTRUMENTS.values()))
-ENGINEERING_COLUMNS = ("t_s", *(i.column for i in INSTRUMENTS.values()))
 FORCE_COLUMN = "F_N"
-VALUE_COLUMNS = (*ENGINEERING_COLUMNS[1:], FORCE_COLUMN)  # may have <col>_sd
+
+
+# The file's columns and calibrations follow the instrument registry (acquisition order); they
+# are read when a file is read or written, so an instrument registered later is included.
+def _gauges() -> tuple:
+    return default_instruments().gauges
+
+
+def gauge_names() -> tuple[str, ...]:
+    """The gauges whose calibrations a volts file carries (``calibration_kPa_per_V``)."""
+    return tuple(g.name for g in _gauges())
+
+
+def table_e1_kPa_per_V() -> tuple[float, ...]:
+    return tuple(g.kPa_per_V for g in _gauges())
+
+
+def volts_columns() -> tuple[str, ...]:
+    return ("t_s", *(i.voltage_column for i in INSTRUMENTS.values()))
+
+
+def engineering_columns() -> tuple[str, ...]:
+    return ("t_s", *(i.column for i in INSTRUMENTS.values()))
+
+
+def value_columns() -> tuple[str, ...]:
+    """The columns that may carry a ``<col>_sd`` in an averaged file."""
+    return (*engineering_columns()[1:], FORCE_COLUMN)
 SD_SUFFIX = "_sd"
 REL_TOL = 1e-9  # level and rate comparisons
 
@@ -93,7 +112,7 @@ HEADER_KEYS: dict[str, tuple[bool, str]] = {
     "n_repeats": (False, "the number of entries of 'repeats'"),
     "units": (True, "one of " + ", ".join(UNITS)),
     "rate_Hz": (True, "a number > 0"),
-    "calibration_kPa_per_V": (False, f"{len(CHANNELS)} numbers > 0 (P1-P4), comma-separated"),
+    "calibration_kPa_per_V": (False, "one number > 0 per gauge (P1-P4), comma-separated"),
     "lvdt_mm_per_V": (False, "a number > 0"),
     "synthetic": (False, "true or false"),
     "description": (False, "free text on one line"),
@@ -110,7 +129,7 @@ class Measurement:
     """One acquisition record (or the mean of repeats).
 
     ``meta`` the typed header (volts files get the calibration defaults filled in); ``data`` in
-    engineering units: ``t_s, V_mm, P1_kPa, ..., P4_kPa`` [+ ``F_N``] [+ ``<col>_sd``]; ``path`` the
+    engineering units: ``t_s, P1_kPa, ..., P4_kPa, V_mm`` [+ ``F_N``] [+ ``<col>_sd``]; ``path`` the
     file (None for an average, whose files are in ``sources``); ``raw`` the columns as stored in
     the file (the voltages of a volts file), None for an average.
     """
@@ -185,8 +204,8 @@ def _parse_value(label: str, key: str, text: str) -> Any:
         return [_int(label, key, s) for s in items]
     if key == "calibration_kPa_per_V":
         items = [s.strip() for s in text.split(",")]
-        if len(items) != len(CHANNELS):
-            raise _key_error(label, key, f"{len(items)} values given, {len(CHANNELS)} needed")
+        if len(items) != len(gauge_names()):
+            raise _key_error(label, key, f"{len(items)} values given, {len(gauge_names())} needed")
         return [_float(label, key, s) for s in items]
     if key == "synthetic":
         if text.lower() not in ("true", "false"):
@@ -219,8 +238,8 @@ def _check_meta(label: str, meta: dict) -> dict:
     if "repeats" in meta and len(set(meta["repeats"])) != len(meta["repeats"]):
         raise _key_error(label, "repeats", f"repeated entries in {meta['repeats']}")
     if meta["units"] == "volts":
-        meta.setdefault("calibration_kPa_per_V", list(TABLE_E1_KPA_PER_V))
-        meta.setdefault("lvdt_mm_per_V", LVDT_MM_PER_V)
+        meta.setdefault("calibration_kPa_per_V", list(table_e1_kPa_per_V()))
+        meta.setdefault("lvdt_mm_per_V", default_instruments().lvdt.mm_per_V)
     return meta
 
 
@@ -229,11 +248,11 @@ def _check_meta(label: str, meta: dict) -> dict:
 def _columns_allowed(meta: dict) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(required, optional) columns of a file with this header."""
     if meta["units"] == "volts":
-        return VOLTS_COLUMNS, (FORCE_COLUMN,)
+        return volts_columns(), (FORCE_COLUMN,)
     optional: tuple[str, ...] = (FORCE_COLUMN,)
     if "repeats" in meta:
-        optional += tuple(c + SD_SUFFIX for c in VALUE_COLUMNS)
-    return ENGINEERING_COLUMNS, optional
+        optional += tuple(c + SD_SUFFIX for c in value_columns())
+    return engineering_columns(), optional
 
 
 def _parse(text: str, label: str) -> tuple[dict, pd.DataFrame]:
@@ -320,10 +339,10 @@ def _engineering(meta: dict, raw: pd.DataFrame) -> pd.DataFrame:
     else:
         cal = meta["calibration_kPa_per_V"]
         data = pd.DataFrame({"t_s": raw["t_s"], "V_mm": meta["lvdt_mm_per_V"] * raw["V_V"],
-                             **{f"{c}_kPa": cal[i] * raw[f"{c}_V"] for i, c in enumerate(CHANNELS)}})
+                             **{f"{c}_kPa": cal[i] * raw[f"{c}_V"] for i, c in enumerate(gauge_names())}})
         if FORCE_COLUMN in raw:
             data[FORCE_COLUMN] = raw[FORCE_COLUMN]
-    order = [*ENGINEERING_COLUMNS, FORCE_COLUMN, *(c + SD_SUFFIX for c in VALUE_COLUMNS)]
+    order = [*engineering_columns(), FORCE_COLUMN, *(c + SD_SUFFIX for c in value_columns())]
     return data[[c for c in order if c in data.columns]].reset_index(drop=True)
 
 
@@ -366,8 +385,8 @@ def format_measurement(meta: dict, data: pd.DataFrame) -> str:
         raise MeasurementFileError(f"unknown header key {unknown[0]!r}; allowed: {_ALLOWED_KEYS}")
     meta = dict(meta)
     if meta.get("units") == "volts":
-        meta.setdefault("calibration_kPa_per_V", list(TABLE_E1_KPA_PER_V))
-        meta.setdefault("lvdt_mm_per_V", LVDT_MM_PER_V)
+        meta.setdefault("calibration_kPa_per_V", list(table_e1_kPa_per_V()))
+        meta.setdefault("lvdt_mm_per_V", default_instruments().lvdt.mm_per_V)
     lines = [f"# {k}: {_format_value(k, meta[k])}" for k in HEADER_KEYS if k in meta]
     if not isinstance(data, pd.DataFrame):
         raise MeasurementFileError(f"data must be a pandas DataFrame, got {type(data).__name__}")
@@ -385,7 +404,7 @@ def write_measurement(path: str | Path, meta: dict, data: pd.DataFrame) -> Path:
     """Write a measurement file atomically (temporary file beside it, then renamed).
 
     ``data`` holds the columns of the file's ``units`` (volts: ``t_s, P1_V .. P4_V, V_V`` [+ F_N];
-    engineering: ``t_s, V_mm, P1_kPa .. P4_kPa`` [+ F_N] [+ ``_sd`` columns with ``repeats``]).
+    engineering: ``t_s, P1_kPa .. P4_kPa, V_mm`` [+ F_N] [+ ``_sd`` columns with ``repeats``]).
     The text is checked with the reader's rules before anything is written, so every file written
     reads back, to the identical floats.
     """
@@ -434,7 +453,7 @@ def average_repeats(measurements: Sequence[Measurement]) -> Measurement:
         given = ", ".join(f"{m.label}: {r}" for m, r in zip(ms, reps))
         raise MeasurementFileError(f"average_repeats: header key 'repeat': the same repeat given twice "
                                    f"({given})")
-    cols = [c for c in (*ENGINEERING_COLUMNS[1:], FORCE_COLUMN) if all(c in m.data for m in ms)]
+    cols = [c for c in (*engineering_columns()[1:], FORCE_COLUMN) if all(c in m.data for m in ms)]
     t0 = first.data["t_s"].to_numpy()
     same_times = all(np.array_equal(m.data["t_s"].to_numpy(), t0) for m in ms)
     if same_times:

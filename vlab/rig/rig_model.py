@@ -17,18 +17,49 @@ from dataclasses import dataclass
 import numpy as np
 
 from vlab.contact.surfaces import DrainageRule, FlatContact, InterfaceSet, PressureTie, Sphere, SphereContact
-from vlab.physics.materials import Biphasic
+from vlab.physics.laws import modulus_keys
+from vlab.physics.materials import Biphasic, from_parameters
 from vlab.physics.model import BiphasicModel, BoundaryConditions
 from vlab.rig.geometry import RigGeometry, channel_weights, rig_mesh
+from vlab.rig.instruments import INSTRUMENTS
+from vlab.rig.loading import BalanceArm, ForceHistory
+
+INDENTER_WEIGHT_N = 0.25  # 001 §2.4, Table 2
+MENISCUS_EXTRA_PRELOAD_N = 1.0  # "to ensure all surfaces touch"
+
+
+@dataclass(frozen=True)
+class RigScene:
+    """A virtual experiment as the rig's layers see it: the resolved ``config`` and its
+    ``source``, the ``geometry``, the named parameters of the disc and meniscus materials (the
+    library entry with the scene's overrides), the ``preload_N``, the main-load ``history`` (and
+    the balance ``arm`` behind it, if any), the record's end ``t_end_s`` and the gauges'
+    positions ``channels_r_mm`` (registry order)."""
+
+    config: dict
+    source: str
+    geometry: RigGeometry
+    disc_params: dict
+    meniscus_params: dict | None
+    preload_N: float
+    history: ForceHistory
+    arm: BalanceArm | None
+    t_end_s: float
+    channels_r_mm: tuple[float, ...]
 
 
 @dataclass
 class RigModel:
+    """The rig's discrete model: the ``model`` (meshes, dofs, operators, fixed boundary
+    conditions), the contact ``interfaces``, the gauges' ``channels`` (pressure dofs and opening
+    weights by gauge name) and the disc bottom's fixed u_z dofs ``bottom_uz`` (for the
+    reaction)."""
+
     geometry: RigGeometry
     model: BiphasicModel
     interfaces: InterfaceSet
-    channels: dict[str, tuple[np.ndarray, np.ndarray]]  # name -> (p dofs, weights)
-    bottom_uz: np.ndarray  # fixed u_z dofs of the disc bottom (for the reaction)
+    channels: dict[str, tuple[np.ndarray, np.ndarray]]
+    bottom_uz: np.ndarray
 
 
 def build_rig_model(geo: RigGeometry, disc: Biphasic, meniscus: Biphasic | None,
@@ -82,3 +113,30 @@ def build_rig_model(geo: RigGeometry, disc: Biphasic, meniscus: Biphasic | None,
         nodes, w = channel_weights(mesh, "disc_bottom", r, channel_diameter_mm)
         chans[name] = (dofs.p(nodes), w)
     return RigModel(geo, model, interfaces, chans, dofs.u(bottom, 1))
+
+
+def layer_parameters(core: dict, e_factor: float, k_factor: float) -> dict:
+    """A surface layer's parameters: the core's with every modulus (the laws' declarations) and
+    k scaled."""
+    out = dict(core)
+    for key in modulus_keys():
+        v = out.get(key)
+        if v is not None:
+            out[key] = [x * e_factor for x in v] if isinstance(v, (list, tuple)) else v * e_factor
+    out["k_mm4_Ns"] = out["k_mm4_Ns"] * k_factor
+    return out
+
+
+def model_for(scene: RigScene, refine: int, transient: bool = True) -> RigModel:
+    """The rig model of a scene at mesh level ``refine`` (``transient = False``: drained only)."""
+    inst = scene.config["instruments"]
+    dcfg = scene.config["disc"]
+    gauges = [i.name for i in INSTRUMENTS.values() if i.quantity == "pore_pressure"]
+    chans = dict(zip(gauges, scene.channels_r_mm))
+    layer = from_parameters(layer_parameters(scene.disc_params, dcfg["layer_E_factor"],
+                                           dcfg["layer_k_factor"]))
+    layers = {name: layer for name, thick in (("disc_top_layer", dcfg["top_layer_mm"]),
+                                               ("disc_bottom_layer", dcfg["bottom_layer_mm"])) if thick > 0}
+    return build_rig_model(scene.geometry, from_parameters(scene.disc_params),
+                           from_parameters(scene.meniscus_params) if scene.meniscus_params else None,
+                           chans, inst["channel_diameter_mm"], refine, transient, layers)

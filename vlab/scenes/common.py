@@ -10,39 +10,33 @@ import pandas as pd
 
 from vlab.core.errors import ConfigError, ParameterError
 from vlab.io.config import Field
+from vlab.physics.laws import PERMEABILITIES, SOLIDS, all_params
 from vlab.physics.loads import PiecewiseLinear
-from vlab.physics.materials import PERMEABILITIES, SOLIDS, Biphasic, from_parameters
+from vlab.physics.materials import Biphasic, from_parameters
 from vlab.solve.integrators import INTEGRATORS
 from vlab.solve.stats import SolverStats
 
-_POS = {"lo": 0.0, "lo_open": True, "nullable": True}
-MATERIAL_SCHEMA = {
-    "solid": Field("str", "elastic", choices=SOLIDS, doc="solid matrix law"),
-    "E_MPa": Field("float", None, doc="drained Young's modulus (elastic solid)", **_POS),
-    "nu": Field("float", None, lo=-1.0, hi=0.5, lo_open=True, hi_open=True, nullable=True,
-                doc="drained Poisson ratio (elastic and viscoelastic solids)"),
-    "E0_MPa": Field("float", None, doc="maxwell: equilibrium modulus", **_POS),
-    "E1_MPa": Field("float", None, doc="maxwell: branch modulus", **_POS),
-    "tau1_s": Field("float", None, doc="maxwell: relaxation time eta1/E1", **_POS),
-    "E_inf_MPa": Field("float", None, doc="prony: equilibrium modulus", **_POS),
-    "branch_E_MPa": Field("floats", None, lo=0.0, lo_open=True, nullable=True, doc="prony: branch moduli"),
-    "branch_tau_s": Field("floats", None, lo=0.0, lo_open=True, nullable=True,
-                          doc="prony: branch relaxation times"),
-    "E_L_MPa": Field("float", None, doc="transversely isotropic: modulus along the fibres", **_POS),
-    "E_T_MPa": Field("float", None, doc="transversely isotropic: modulus across the fibres", **_POS),
-    "nu_L": Field("float", None, nullable=True, doc="transverse / longitudinal strain, fibre load"),
-    "nu_T": Field("float", None, lo=-1.0, hi=1.0, lo_open=True, hi_open=True, nullable=True),
-    "G_L_MPa": Field("float", None, doc="longitudinal shear modulus (fibres in the r-z plane)", **_POS),
-    "fibre_axis": Field("str", "theta", choices=("r", "z", "theta")),
-    "permeability": Field("str", "constant", choices=PERMEABILITIES, doc="Darcy permeability law"),
-    "k_mm4_Ns": Field("float", lo=0.0, lo_open=True, doc="Darcy permeability (reference value k0)"),
-    "M": Field("float", None, lo=0.0, nullable=True, doc="exponential / Holmes-Mow: strain coefficient"),
-    "kappa": Field("float", None, lo=0.0, nullable=True, doc="Holmes-Mow exponent"),
-    "solid_fraction": Field("float", None, lo=0.0, hi=1.0, lo_open=True, hi_open=True, nullable=True,
-                            doc="Holmes-Mow: solid volume fraction"),
-    "porosity": Field("float", None, lo=0.0, hi=1.0, lo_open=True, hi_open=True, nullable=True,
-                      doc="porosity law (000 eq. 2.23): fluid volume fraction n_f0"),
-}
+
+def law_fields() -> dict[str, Field]:
+    """A nullable schema field for every parameter of every registered material law (the laws'
+    own declarations: ranges, docs, choices), for scene sections that name their laws."""
+    out = {}
+    for name, p in all_params().items():
+        if p.kind == "choice":
+            out[name] = Field("str", p.default, choices=p.choices, doc=p.doc, nullable=True)
+        else:
+            r = p.range
+            out[name] = Field(p.kind, None, lo=r.lo, hi=r.hi, lo_open=r.lo_open, hi_open=r.hi_open,
+                              nullable=True, doc=p.describe())
+    return out
+
+
+def material_schema() -> dict:
+    """A ``[material]`` section: the solid and permeability laws by name and their parameters."""
+    return {"solid": Field("str", "elastic", choices=SOLIDS.names(), doc="solid matrix law"),
+            "permeability": Field("str", "constant", choices=PERMEABILITIES.names(),
+                                  doc="Darcy permeability law"),
+            **law_fields()}
 
 
 def material_from_config(params: dict, source: str, section: str = "material") -> Biphasic:
@@ -91,13 +85,26 @@ OUTPUT_SCHEMA = {
 
 @dataclass
 class RunResult:
-    """What a scene run produces: traces, extra tables and metadata for run.json."""
+    """What a scene run produces: the physical ``traces``, the solver ``stats``, ``info`` for
+    run.json, extra ``tables`` (``measured``, ``contact``, ...), ``fields`` (a
+    :class:`~vlab.fem.fields.FieldSeries` or None) and the solver's ``step_times``."""
 
     traces: pd.DataFrame
     stats: SolverStats
     info: dict[str, Any] = field(default_factory=dict)
     tables: dict[str, pd.DataFrame] = field(default_factory=dict)
-    fields: Any = None  # vlab.fields.FieldSeries or None
+    fields: Any = None
+    step_times: np.ndarray | None = None
+
+    @property
+    def contact(self) -> pd.DataFrame | None:
+        """The rig's contact table, if the scene has one."""
+        return self.tables.get("contact")
+
+    @property
+    def preload(self) -> dict | None:
+        """The rig's preloaded equilibrium (force, indenter travel, contact radius), if any."""
+        return self.info.get("preload")
 
 
 def load_history(ramp_s: float, hold_s: float) -> PiecewiseLinear:

@@ -20,7 +20,7 @@ Outputs (t = 0 at the start of the main load):
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -29,18 +29,20 @@ import pandas as pd
 from vlab.contact.solver import ContactStepSolver
 from vlab.core.errors import ConfigError, GeometryError, MaterialLookupError
 from vlab.io.config import Field
+from vlab.physics.laws import all_params
 from vlab.physics.materials import from_parameters, parameter_keys
-from vlab.rig import COMPARISON_TIMES, GAUGES, P_CHANNELS, TRACE_CHANNELS, loading
+from vlab.rig import COMPARISON_TIMES, loading
 from vlab.rig import instruments as ins
 from vlab.rig.geometry import Meniscus, RigGeometry
 from vlab.rig.library import material_parameters
-from vlab.rig.rig_model import RigModel, build_rig_model
-from vlab.scenes.common import (
-    OUTPUT_SCHEMA,
-    SOLVER_SCHEMA,
-    RunResult,
-    field_subset,
+from vlab.rig.probes import CONTACT_COLUMNS, contact_probes, contact_radius, hertz_radius_mm, trace_probes
+from vlab.rig.rig_model import (
+    INDENTER_WEIGHT_N,
+    MENISCUS_EXTRA_PRELOAD_N,
+    RigScene,
+    model_for,
 )
+from vlab.scenes.common import OUTPUT_SCHEMA, SOLVER_SCHEMA, RunResult, field_subset, law_fields
 from vlab.scenes.registry import SceneKind, register
 from vlab.solve.integrate import integrate
 from vlab.solve.integrators import INTEGRATORS
@@ -48,104 +50,85 @@ from vlab.solve.linear import SolverSettings
 from vlab.solve.schedules import adaptive_control, make_schedule
 from vlab.solve.stats import SolverStats
 
-INDENTER_WEIGHT_N = 0.25  # 001 §2.4, Table 2
-MENISCUS_EXTRA_PRELOAD_N = 1.0  # "to ensure all surfaces touch"
 COMPARISON_TIMES_S = tuple(COMPARISON_TIMES.values())  # T1-T5
 FIRST_STEP_REL = 1e-2  # first step after a load change, fraction of the disc's H^2 / (H_A k)
 STEPS_PER_LEVEL = 4  # time error ~0.4 % of the P1 peak, 0.2 % of V (benchmarks/bench_rig.py)
-CHANNEL_NAMES = GAUGES
-
-_MATERIAL = {
-    "material": Field("str", "PU15_fitted", doc="a name from the material library"),
-    "E_MPa": Field("float", None, lo=0.0, lo_open=True, nullable=True, doc="override (elastic solids)"),
-    "E0_MPa": Field("float", None, lo=0.0, lo_open=True, nullable=True,
-                    doc="override: equilibrium modulus (maxwell solids)"),
-    "E1_MPa": Field("float", None, lo=0.0, lo_open=True, nullable=True,
-                    doc="override: Maxwell-branch modulus (maxwell solids)"),
-    "tau1_s": Field("float", None, lo=0.0, lo_open=True, nullable=True,
-                    doc="override: Maxwell-branch relaxation time (maxwell solids)"),
-    "nu": Field("float", None, lo=-1.0, hi=0.5, lo_open=True, hi_open=True, nullable=True),
-    "k_mm4_Ns": Field("float", None, lo=0.0, lo_open=True, nullable=True),
-}
-
-SCHEMA = {
-    "kind": Field("str", choices=("indentation_rig",)),
-    "description": Field("str", ""),
-    "seed": Field("int", 1, lo=0, doc="random seed of the instruments and of the repeats"),
-    "repeats": Field("int", 1, lo=1, hi=100, doc="re-runs with run-to-run scatter in the sand flow"),
-    "geometry": {
-        "disc_radius_mm": Field("float", 26.0, lo=0.0, lo_open=True),
-        "disc_height_mm": Field("float", 10.0, lo=0.0, lo_open=True),
-        "indenter_radius_mm": Field("float", 30.0, lo=0.0, lo_open=True),
-        "indenter_center_z_mm": Field("float", 40.0),
-    },
-    "disc": {**_MATERIAL,
-             "top_layer_mm": Field("float", 0.0, lo=0.0, doc="surface layer under the indenter"),
-             "bottom_layer_mm": Field("float", 0.0, lo=0.0, doc="surface layer on the foundation"),
-             "layer_E_factor": Field("float", 1.0, lo=0.0, lo_open=True,
-                                     doc="surface layers' moduli / the core's"),
-             "layer_k_factor": Field("float", 1.0, lo=0.0, lo_open=True,
-                                     doc="surface layers' permeability / the core's")},
-    "meniscus": {
-        "present": Field("bool", False),
-        **_MATERIAL,
-        "r_inner_mm": Field("float", 10.0, lo=0.0, lo_open=True),
-        "r_outer_mm": Field("float", 20.0, lo=0.0, lo_open=True),
-        "inner_height_mm": Field("float", None, lo=0.0, lo_open=True, nullable=True,
-                                 doc="default: the indenter sphere's height at r_inner"),
-        "outer_height_mm": Field("float", None, lo=0.0, lo_open=True, nullable=True),
-    },
-    "load": {
-        "model": Field("str", "balance_arm", choices=("balance_arm", "ramp", "csv")),
-        "preload_N": Field("float", None, lo=0.0, nullable=True,
-                           doc="default: indenter weight 0.25 N, plus 1 N with a meniscus"),
-        "level_N": Field("float", 1.5, lo=0.0, lo_open=True, doc="main-load increment"),
-        "ramp_s": Field("float", 1.72, lo=0.0, lo_open=True,
-                        doc="ramp duration (ramp) or stream duration to the end of the spike"),
-        "t_end_s": Field("float", 12.0, lo=0.0, lo_open=True, doc="end of the record"),
-        "csv_file": Field("str", "", doc="force history t_s, F_N (load.model = 'csv'), "
-                                         "relative to the scene file"),
-        "lever_ratio": Field("float", 2.0, lo=0.0, lo_open=True),
-        "fall_height_mm": Field("float", 30.0, lo=0.0),
-        "open_s": Field("float", 0.05, lo=0.0, lo_open=True),
-        "close_s": Field("float", 0.05, lo=0.0, lo_open=True),
-        "counterweight_imbalance_N": Field("float", 0.0),
-        "flow_cv": Field("float", 0.03, lo=0.0, hi=0.2, doc="repeat scatter of the sand flow"),
-        "mass_cv": Field("float", 0.01, lo=0.0, hi=0.2, doc="repeat scatter of the sand mass"),
-    },
-    "instruments": {
-        "noise": Field("bool", True, doc="amplifier noise, interference and zero drift"),
-        "rate_Hz": Field("float", 100.0, lo=0.0, lo_open=True, hi=10000.0,
-                         doc="sampling rate (not given in the documents; 100 Hz puts five samples "
-                             "on the 0.05 s end-of-stream spike)"),
-        "channels_r_mm": Field("floats", [0.0, 7.0, 14.0, 21.0], lo=0.0),
-        "channel_diameter_mm": Field("float", 1.0, lo=0.0, lo_open=True,
-                                     doc="opening of each channel (not given; assumed 1 mm)"),
-        "adc_bits": Field("int", 16, lo=2, hi=32),
-        "adc_range_V": Field("float", 10.0, lo=0.0, lo_open=True),
-    },
-    "output": dict(OUTPUT_SCHEMA),
-    "solver": {**SOLVER_SCHEMA,
-               "time_integration": Field("str", "bdf2", choices=tuple(INTEGRATORS)),
-               "steps_per_level": Field("int", STEPS_PER_LEVEL, lo=1, hi=1024,
-                                        doc="equal steps before the step size doubles")},
-}
+CONTACT_STRIDE = 10  # the contact table is kept at every 10th sample (10 Hz at 100 Hz)
 
 
-@dataclass(frozen=True)
-class RigScene:
-    config: dict
-    source: str
-    geometry: RigGeometry
-    disc_params: dict
-    meniscus_params: dict | None
-    preload_N: float
-    history: loading.ForceHistory
-    arm: loading.BalanceArm | None
-    t_end_s: float
+def _material_section() -> dict:
+    """A material by library name, and an override for every parameter a registered law declares
+    (checked against the named material's law when the scene is built)."""
+    return {"material": Field("str", "PU15_fitted", doc="a name from the material library"),
+            **{k: f for k, f in law_fields().items() if f.type != "str"}}
 
 
-_OVERRIDES = ("E_MPa", "E0_MPa", "E1_MPa", "tau1_s", "nu", "k_mm4_Ns")
+def schema() -> dict:
+    """The rig scene's schema (the material sections derive from the registered laws)."""
+    return {
+        "kind": Field("str", choices=("indentation_rig",)),
+        "description": Field("str", ""),
+        "seed": Field("int", 1, lo=0, doc="random seed of the instruments and of the repeats"),
+        "repeats": Field("int", 1, lo=1, hi=100, doc="re-runs with run-to-run scatter in the sand flow"),
+        "geometry": {
+            "disc_radius_mm": Field("float", 26.0, lo=0.0, lo_open=True),
+            "disc_height_mm": Field("float", 10.0, lo=0.0, lo_open=True),
+            "indenter_radius_mm": Field("float", 30.0, lo=0.0, lo_open=True),
+            "indenter_center_z_mm": Field("float", 40.0),
+        },
+        "disc": {**_material_section(),
+                 "top_layer_mm": Field("float", 0.0, lo=0.0, doc="surface layer under the indenter"),
+                 "bottom_layer_mm": Field("float", 0.0, lo=0.0, doc="surface layer on the foundation"),
+                 "layer_E_factor": Field("float", 1.0, lo=0.0, lo_open=True,
+                                         doc="surface layers' moduli / the core's"),
+                 "layer_k_factor": Field("float", 1.0, lo=0.0, lo_open=True,
+                                         doc="surface layers' permeability / the core's")},
+        "meniscus": {
+            "present": Field("bool", False),
+            **_material_section(),
+            "r_inner_mm": Field("float", 10.0, lo=0.0, lo_open=True),
+            "r_outer_mm": Field("float", 20.0, lo=0.0, lo_open=True),
+            "inner_height_mm": Field("float", None, lo=0.0, lo_open=True, nullable=True,
+                                     doc="default: the indenter sphere's height at r_inner"),
+            "outer_height_mm": Field("float", None, lo=0.0, lo_open=True, nullable=True),
+        },
+        "load": {
+            "model": Field("str", "balance_arm", choices=("balance_arm", "ramp", "csv")),
+            "preload_N": Field("float", None, lo=0.0, nullable=True,
+                               doc="default: indenter weight 0.25 N, plus 1 N with a meniscus"),
+            "level_N": Field("float", 1.5, lo=0.0, lo_open=True, doc="main-load increment"),
+            "ramp_s": Field("float", 1.72, lo=0.0, lo_open=True,
+                            doc="ramp duration (ramp) or stream duration to the end of the spike"),
+            "t_end_s": Field("float", 12.0, lo=0.0, lo_open=True, doc="end of the record"),
+            "csv_file": Field("str", "", doc="force history t_s, F_N (load.model = 'csv'), "
+                                             "relative to the scene file"),
+            "lever_ratio": Field("float", 2.0, lo=0.0, lo_open=True),
+            "fall_height_mm": Field("float", 30.0, lo=0.0),
+            "open_s": Field("float", 0.05, lo=0.0, lo_open=True),
+            "close_s": Field("float", 0.05, lo=0.0, lo_open=True),
+            "counterweight_imbalance_N": Field("float", 0.0),
+            "flow_cv": Field("float", 0.03, lo=0.0, hi=0.2, doc="repeat scatter of the sand flow"),
+            "mass_cv": Field("float", 0.01, lo=0.0, hi=0.2, doc="repeat scatter of the sand mass"),
+        },
+        "instruments": {
+            "noise": Field("bool", True, doc="amplifier noise, interference and zero drift"),
+            "rate_Hz": Field("float", 100.0, lo=0.0, lo_open=True, hi=10000.0,
+                             doc="sampling rate (not given in the documents; 100 Hz puts five samples "
+                                 "on the 0.05 s end-of-stream spike)"),
+            "channels_r_mm": Field("floats", None, lo=0.0, nullable=True,
+                                   doc="gauge positions, one per registered gauge (default: the "
+                                       "registry's, r = 0, 7, 14, 21 mm)"),
+            "channel_diameter_mm": Field("float", 1.0, lo=0.0, lo_open=True,
+                                         doc="opening of each channel (not given; assumed 1 mm)"),
+            "adc_bits": Field("int", 16, lo=2, hi=32),
+            "adc_range_V": Field("float", 10.0, lo=0.0, lo_open=True),
+        },
+        "output": dict(OUTPUT_SCHEMA),
+        "solver": {**SOLVER_SCHEMA,
+                   "time_integration": Field("str", "bdf2", choices=tuple(INTEGRATORS)),
+                   "steps_per_level": Field("int", STEPS_PER_LEVEL, lo=1, hi=1024,
+                                            doc="equal steps before the step size doubles")},
+    }
 
 
 def _material(cfg: dict, section: str, source: str) -> dict:
@@ -155,12 +138,13 @@ def _material(cfg: dict, section: str, source: str) -> dict:
     except MaterialLookupError as exc:
         raise ConfigError(source, f"{section}.material", str(exc)) from None
     used = parameter_keys(params)
-    for key in _OVERRIDES:  # an override the material's law does not read would be silently ignored
-        if sec[key] is not None and key not in used:
+    overrides = {k: v for k, v in sec.items() if k in all_params()}
+    for key, value in overrides.items():  # an override the material's law does not read would be ignored
+        if value is not None and key not in used:
             raise ConfigError(source, f"{section}.{key}",
                               f"material {sec['material']!r} is a {params.get('solid') or 'elastic'} solid "
                               f"and does not use {key}; it takes {', '.join(used)}")
-    return material_parameters(sec["material"], {k: sec[k] for k in _OVERRIDES})
+    return material_parameters(sec["material"], overrides)
 
 
 def scene_from_config(cfg: dict, source: str) -> RigScene:
@@ -176,11 +160,14 @@ def scene_from_config(cfg: dict, source: str) -> RigScene:
     except GeometryError as exc:
         raise ConfigError(source, exc.key, str(exc)) from None
     inst = cfg["instruments"]
-    if len(inst["channels_r_mm"]) != len(CHANNEL_NAMES):
+    gauges = ins.default_instruments().gauges
+    radii = inst["channels_r_mm"] if inst["channels_r_mm"] is not None else [g.r_mm for g in gauges]
+    if len(radii) != len(gauges):
+        names = ", ".join(g.name for g in gauges)
         raise ConfigError(source, "instruments.channels_r_mm",
-                          f"expected {len(CHANNEL_NAMES)} radii (P1-P4), got {len(inst['channels_r_mm'])}")
+                          f"expected {len(gauges)} radii ({names}), got {len(radii)}")
     r_max = geo.disc_radius_mm - 0.5 * inst["channel_diameter_mm"]
-    for i, r in enumerate(inst["channels_r_mm"]):
+    for i, r in enumerate(radii):
         if r > r_max:
             raise ConfigError(source, f"instruments.channels_r_mm[{i}]",
                               f"{r:g} is outside the allowed range [0, {r_max:g}] (the opening must lie "
@@ -225,72 +212,11 @@ def scene_from_config(cfg: dict, source: str) -> RigScene:
         if mat.permeability.strain_dependent:
             raise ConfigError(source, f"{name}.material", "a strain-dependent permeability is available in "
                               "the verification scenes; the rig's contact solver needs a constant one")
-    return RigScene(cfg, source, geo, disc, menp, preload, hist, arm, ld["t_end_s"])
-
-
-def _characteristic_time(params: dict, height_mm: float) -> float:
-    """The disc's H^2 / (H_A k), or its longest relaxation time if that is longer."""
-    return from_parameters(params).characteristic_time_s(height_mm)
-
-
-MODULUS_KEYS = ("E_MPa", "E0_MPa", "E1_MPa", "E_inf_MPa", "branch_E_MPa", "E_L_MPa", "E_T_MPa", "G_L_MPa")
-
-
-def layer_parameters(core: dict, e_factor: float, k_factor: float) -> dict:
-    """A surface layer's parameters: the core's with every modulus and k scaled."""
-    out = dict(core)
-    for key in MODULUS_KEYS:
-        v = out.get(key)
-        if v is not None:
-            out[key] = [x * e_factor for x in v] if isinstance(v, list) else v * e_factor
-    out["k_mm4_Ns"] = out["k_mm4_Ns"] * k_factor
-    return out
-
-
-def build(scene: RigScene, refine: int, transient: bool = True) -> RigModel:
-    inst = scene.config["instruments"]
-    dcfg = scene.config["disc"]
-    chans = dict(zip(CHANNEL_NAMES, inst["channels_r_mm"]))
-    layer = from_parameters(layer_parameters(scene.disc_params, dcfg["layer_E_factor"],
-                                           dcfg["layer_k_factor"]))
-    layers = {name: layer for name, thick in (("disc_top_layer", dcfg["top_layer_mm"]),
-                                               ("disc_bottom_layer", dcfg["bottom_layer_mm"])) if thick > 0}
-    return build_rig_model(scene.geometry, from_parameters(scene.disc_params),
-                           from_parameters(scene.meniscus_params) if scene.meniscus_params else None,
-                           chans, inst["channel_diameter_mm"], refine, transient, layers)
-
-
-@dataclass
-class RigRun:
-    """One virtual experiment: physical traces, contact history and solver record."""
-
-    traces: pd.DataFrame
-    contact: pd.DataFrame
-    stats: SolverStats
-    preload: dict
-    fields: object = None
-    step_times: np.ndarray | None = None
-
-
-def _equilibrium_modulus(params: dict) -> float:
-    """The disc's equilibrium Young's modulus, for the Hertzian first guess of the contact."""
-    for key in ("E_MPa", "E0_MPa", "E_inf_MPa", "E_T_MPa"):
-        if params.get(key):
-            return float(params[key])
-    return 1.0
-
-
-def hertz_radius_mm(force_N: float, R_mm: float, E_MPa: float, nu: float) -> float:
-    """Contact radius of a sphere on an elastic half-space: a = (3 F R / (4 E*))^(1/3)."""
-    e_star = E_MPa / (1 - nu**2)
-    return (3 * force_N * R_mm / (4 * e_star)) ** (1.0 / 3.0)
-
-
-CONTACT_STRIDE = 10  # the contact table is kept at every 10th sample (10 Hz at 100 Hz)
+    return RigScene(cfg, source, geo, disc, menp, preload, hist, arm, ld["t_end_s"], tuple(radii))
 
 
 def simulate(scene: RigScene, history: loading.ForceHistory | None = None,
-             field_output: bool = False, at_steps: bool = False, contact_table: bool = True) -> RigRun:
+             field_output: bool = False, at_steps: bool = False, contact_table: bool = True) -> RunResult:
     """Preload equilibrium, then the main load to t_end; traces at the acquisition's sample
     times (or, with ``at_steps``, at the solver's step times, where no value is interpolated)."""
     cfg = scene.config
@@ -298,7 +224,7 @@ def simulate(scene: RigScene, history: loading.ForceHistory | None = None,
     history = history or scene.history
     refine = solver_cfg["refine"]
     stats = SolverStats()
-    rig = build(scene, refine)
+    rig = model_for(scene, refine)
     model = rig.model
     n = model.dofs.n
     # ---- preload: one drained equilibrium (the drained solve reads only the model's stiffness)
@@ -307,24 +233,22 @@ def simulate(scene: RigScene, history: loading.ForceHistory | None = None,
     x_pre = pre.solve(0.0, np.zeros(n), 0.0)[:n]
     w_pre = pre.w
     preload = {"F_N": scene.preload_N, "w_mm": w_pre,
-               "contact_radius_mm": _contact_radius(disc_c, pre.state.lam[disc_c.name])}
+               "contact_radius_mm": contact_radius(disc_c, pre.state.lam[disc_c.name])}
     # ---- main load
     base_force = scene.preload_N
     step = ContactStepSolver(model, stats, rig.interfaces, lambda t: base_force + float(history(t)),
                              state=pre.state.copy(), settings=SolverSettings.from_config(solver_cfg))
     step.start_from(x_pre, w=w_pre)
     x0 = np.concatenate([x_pre, step.extra()])
-    disc_params = scene.disc_params
-    tc = _characteristic_time(disc_params, scene.geometry.disc_height_mm)
+    tc = from_parameters(scene.disc_params).characteristic_time_s(scene.geometry.disc_height_mm)
     hist_bp = _StepHistory(history)
     schedule = make_schedule([hist_bp], scene.t_end_s, tc, solver_cfg, FIRST_STEP_REL, source=scene.source)
     t_out = schedule.times if at_steps else ins.sample_times(scene.t_end_s, cfg["instruments"]["rate_Hz"])
     slices = step.extra_slices()
-    probes = _probes(rig, step, slices, w_pre, history)
-    traces_only = {"F_N", "V_mm", *(f"{c}_kPa" for c in CHANNEL_NAMES)}
-    if not contact_table:
-        probes = {k: v for k, v in probes.items() if k in traces_only}
-    strides = {k: (1 if at_steps else CONTACT_STRIDE) for k in probes if k not in traces_only}
+    probes = trace_probes(rig, slices, w_pre, history)
+    if contact_table:
+        probes.update({k: p for k, p in contact_probes(rig, slices, step.indenter_force).items()})
+    strides = {k: (1 if at_steps else CONTACT_STRIDE) for k in CONTACT_COLUMNS}
     ftimes = field_subset(t_out, cfg["output"]["n_field_times"]) if field_output else None
     adaptive = adaptive_control(solver_cfg, tc, FIRST_STEP_REL, scene.t_end_s,
                                 forced=list(COMPARISON_TIMES_S))
@@ -332,11 +256,9 @@ def simulate(scene: RigScene, history: loading.ForceHistory | None = None,
                     x0=x0, field_times=ftimes, step_solver=step, stats=stats, strides=strides,
                     adaptive=adaptive)
     v = res.values
-    traces = pd.DataFrame({"t_s": res.t, "F_N": v["F_N"], **{c: v[c] for c in TRACE_CHANNELS}})
+    traces = pd.DataFrame({"t_s": res.t, "F_N": v["F_N"], **{c: v[c] for c in ins.trace_columns()}})
     if contact_table:
-        keys = ("F_applied_N", "F_contact_disc_N", "F_contact_meniscus_N", "F_reaction_bottom_N",
-                "meniscus_load_percent", "contact_radius_mm", "contact_edge_mm")
-        contact = pd.DataFrame({"t_s": res.t, **{k: v[k] for k in keys}}).dropna().reset_index(drop=True)
+        contact = pd.DataFrame({"t_s": res.t, **{k: v[k] for k in CONTACT_COLUMNS}}).dropna().reset_index(drop=True)
     else:
         contact = pd.DataFrame()
     fields = None
@@ -344,7 +266,7 @@ def simulate(scene: RigScene, history: loading.ForceHistory | None = None,
         from vlab.fem.fields import FieldSeries
 
         fields = FieldSeries.from_states(model, [(t, x[:n]) for t, x in res.fields])
-    return RigRun(traces, contact, stats, preload, fields, res.step_times)
+    return RunResult(traces, stats, {"preload": preload}, {"contact": contact}, fields, res.step_times)
 
 
 class _StepHistory:
@@ -361,56 +283,6 @@ class _StepHistory:
 
     def __call__(self, t: float, left: bool = False) -> float:
         return float(self.h(t))
-
-
-def _contact_radius(contact, lam: np.ndarray) -> float:
-    """Contact radius of the pressure distribution around the axis: the radius a of the
-    Hertzian distribution p0 sqrt(1 - r^2/a^2) with the same force and second moment,
-    a = sqrt(5/2 int p r^2 dA / int p dA).  Unlike the outermost loaded node it varies
-    smoothly with the load."""
-    q = contact.quad
-    p = np.einsum("qa,qa->q", q.q_hat, lam[q.q_hat_pos])
-    f = float(np.sum(p * q.q_dA))
-    if f <= 0:
-        return 0.0
-    m2 = float(np.sum(p * q.q_X[:, 0] ** 2 * q.q_dA))
-    return float(np.sqrt(2.5 * m2 / f))
-
-
-def _contact_edge(r: np.ndarray, lam: np.ndarray) -> float:
-    """Radius of the outermost node carrying contact pressure (a mesh-resolution measure)."""
-    loaded = lam > 0
-    return float(r[loaded].max()) if loaded.any() else 0.0
-
-
-def _probes(rig: RigModel, step: ContactStepSolver, slices: dict, w_pre: float,
-            history: loading.ForceHistory) -> dict:
-    model = rig.model
-    nu = model.dofs.n_u
-    probes = {
-        "F_N": lambda x, t: float(history(t)),
-        "V_mm": lambda x, t: float(x[slices["w"]][0] - w_pre),
-    }
-    for name, (dofs, w) in rig.channels.items():
-        probes[f"{name}_kPa"] = (lambda d, ww: (lambda x, t: 1000.0 * float(ww @ x[d])))(dofs, w)
-
-    def force_on(name: str):
-        c = next((s for s in rig.interfaces.spheres if s.name == name), None)
-        if c is None:
-            return lambda x, t: 0.0
-        return lambda x, t: c.force_z_N(x[:nu].reshape(-1, 2), float(x[slices["w"]][0]), x[slices[name]])
-
-    f_disc, f_men = force_on("disc"), force_on("meniscus_top")
-    disc_c = rig.interfaces.spheres[0]
-    probes["F_applied_N"] = lambda x, t: step.indenter_force(t)
-    probes["F_contact_disc_N"] = f_disc
-    probes["F_contact_meniscus_N"] = f_men
-    # the whole state: a viscoelastic solid's branch displacements (its last entries) carry load too
-    probes["F_reaction_bottom_N"] = lambda x, t: float(np.sum(model.reaction(x, t, rig.bottom_uz)))
-    probes["meniscus_load_percent"] = lambda x, t: 100.0 * f_men(x, t) / max(step.indenter_force(t), 1e-300)
-    probes["contact_radius_mm"] = lambda x, t: _contact_radius(disc_c, x[slices[disc_c.name]])
-    probes["contact_edge_mm"] = lambda x, t: _contact_edge(disc_c.r, x[slices[disc_c.name]])
-    return probes
 
 
 def _summary(traces: pd.DataFrame) -> dict:
@@ -432,7 +304,8 @@ def _drained_contact(scene: RigScene, rig, stats: SolverStats, force_N: float) -
                                settings=SolverSettings.from_config(scene.config["solver"]))
     disc_c = rig.interfaces.spheres[0]
     a0 = hertz_radius_mm(max(force_N, 1e-9), scene.geometry.indenter_radius_mm,
-                         _equilibrium_modulus(scene.disc_params), scene.disc_params.get("nu") or 0.3)
+                         from_parameters(scene.disc_params).solid.equilibrium_modulus_MPa,
+                         scene.disc_params.get("nu") or 0.3)
     solver.state.active[disc_c.name] |= disc_c.r < 0.8 * a0
     return solver
 
@@ -441,7 +314,7 @@ def equilibrium(scene: RigScene) -> RunResult:
     """Preload and final-load drained equilibria: two drained solves, no time march."""
     stats = SolverStats()
     t0 = time.perf_counter()
-    drained = build(scene, scene.config["solver"]["refine"], transient=False)
+    drained = model_for(scene, scene.config["solver"]["refine"], transient=False)
     n = drained.model.dofs.n
     ws = []
     for force in (scene.preload_N, scene.preload_N + scene.history.final_N):
@@ -449,9 +322,9 @@ def equilibrium(scene: RigScene) -> RunResult:
         solver.solve(0.0, np.zeros(n), 0.0)
         ws.append(solver.w)
     stats.wall_s = time.perf_counter() - t0
-    final = {c: [0.0] for c in P_CHANNELS}  # drained: no pore pressure
-    traces = pd.DataFrame({"t_s": [scene.t_end_s], "F_N": [scene.history.final_N],
-                           **{c: final.get(c, [ws[1] - ws[0]]) for c in TRACE_CHANNELS}})
+    final = {i.column: [0.0] if i.quantity == "pore_pressure" else [ws[1] - ws[0]]  # drained: no pore pressure
+             for i in ins.INSTRUMENTS.values()}
+    traces = pd.DataFrame({"t_s": [scene.t_end_s], "F_N": [scene.history.final_N], **final})
     return RunResult(traces, stats, {"equilibrium_only": True, "preload_w_mm": ws[0], "final_w_mm": ws[1]})
 
 
@@ -462,7 +335,7 @@ def run(cfg: dict, source: str) -> RunResult:
     rng = np.random.default_rng(cfg["seed"])
     inst_cfg = cfg["instruments"]
     gauges, lvdt = ins.default_instruments()
-    gauges = tuple(replace(g, r_mm=r) for g, r in zip(gauges, inst_cfg["channels_r_mm"]))
+    gauges = tuple(replace(g, r_mm=r) for g, r in zip(gauges, scene.channels_r_mm))
     adc = ins.Adc(inst_cfg["adc_bits"], inst_cfg["adc_range_V"], inst_cfg["rate_Hz"])
     runs, measured = [], []
     for k in range(cfg["repeats"]):
@@ -505,4 +378,4 @@ def run(cfg: dict, source: str) -> RunResult:
     return RunResult(first.traces, stats, info, tables, first.fields)
 
 
-register(SceneKind("indentation_rig", lambda: SCHEMA, run, "rig", "the indentation rig: a virtual experiment"))
+register(SceneKind("indentation_rig", schema, run, "rig", "the indentation rig: a virtual experiment"))

@@ -34,13 +34,13 @@ from vlab.physics.model import (
     pressure_load,
 )
 from vlab.scenes.common import (
-    MATERIAL_SCHEMA,
     OUTPUT_SCHEMA,
     SOLVER_SCHEMA,
     RunResult,
     field_subset,
     load_history,
     material_from_config,
+    material_schema,
 )
 from vlab.scenes.registry import SceneKind, register
 from vlab.solve.integrate import drained_solve, integrate
@@ -79,7 +79,7 @@ def _schema(kind: str) -> dict:
             "radius_mm": Field("float", lo=0.0, lo_open=True),
             "height_mm": Field("float", lo=0.0, lo_open=True),
         },
-        "material": dict(MATERIAL_SCHEMA),
+        "material": dict(material_schema()),
         "load": dict(_LOAD),
         "output": dict(OUTPUT_SCHEMA),
         "solver": dict(SOLVER_SCHEMA),

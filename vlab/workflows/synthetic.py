@@ -46,9 +46,10 @@ from vlab.rig.library import material_parameters
 from vlab.rig.measurements import (
     CONFIGURATION_MENISCUS,
     CONFIGURATIONS,
-    VOLTS_COLUMNS,
+    volts_columns,
     write_measurement,
 )
+from vlab.rig.rig_model import layer_parameters
 from vlab.scenes import KINDS
 from vlab.scenes import indentation as rig
 
@@ -196,7 +197,7 @@ def _one(out: Path, out_arg: str | Path, conf: str, level: float, rep: int, repe
     clipped = {c: n for c, n in measured.attrs.get("clipped_samples", {}).items() if n}
     if clipped:
         raise RuntimeError(f"{stem}: the ADC clipped samples {clipped}; the truth overloads the gauges")
-    volts = measured[list(VOLTS_COLUMNS)].reset_index(drop=True)
+    volts = measured[list(volts_columns())].reset_index(drop=True)
     command = regenerate_command(out_arg, conf, level, repeats, t_end_s)
     meta = {"vlab_measurement": 1, "configuration": conf, "meniscus": CONFIGURATION_MENISCUS[conf],
             "level_N": level, "repeat": rep, "units": "volts", "rate_Hz": cfg["instruments"]["rate_Hz"],
@@ -206,7 +207,7 @@ def _one(out: Path, out_arg: str | Path, conf: str, level: float, rep: int, repe
                             f"{regenerate_command(None, conf, level, repeats, t_end_s)} --out FOLDER")}
     csv_path = write_measurement(out / f"{stem}.csv", meta, volts)
     disc = material_parameters(cfg["disc"]["material"])
-    layer = rig.layer_parameters(disc, cfg["disc"]["layer_E_factor"], cfg["disc"]["layer_k_factor"])
+    layer = layer_parameters(disc, cfg["disc"]["layer_E_factor"], cfg["disc"]["layer_k_factor"])
     menp = material_parameters(cfg["meniscus"]["material"]) if cfg["meniscus"]["present"] else None
     s = result.stats
     sidecar = {
