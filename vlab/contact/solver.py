@@ -36,12 +36,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
 
 from vlab.contact.surfaces import ContactState, InterfaceSet, SphereContact
 from vlab.core.errors import SolverError, StepFailure
 from vlab.physics.model import BiphasicModel
+from vlab.solve.bordered import BorderedUpdate
 from vlab.solve.linear import FactorCache, LinearSystem, SolverSettings
 from vlab.solve.stats import SolverStats
 
@@ -63,7 +63,7 @@ class _Base:
     key: tuple
     ids: list
     index: dict = field(default_factory=dict)
-    bordered: dict = field(default_factory=dict)  # (removed, added) -> (B, W, Sc LU)
+    bordered: dict = field(default_factory=dict)  # (removed, added) -> BorderedUpdate
 
     def __post_init__(self) -> None:
         self.index = {cid: i for i, cid in enumerate(self.ids)}
@@ -226,23 +226,15 @@ class ContactStepSolver:
                     col = np.zeros(n0)
                     col[self.n_y + base.index[cid]] = 1.0
                     cols.append(col)
-                B = np.column_stack(cols)
-                W = self.cache.solve(factor_key, build, B)
-                sc = B.T @ W
-                try:
-                    lu = sla.lu_factor(sc, check_finite=True)
-                    if np.min(np.abs(np.diag(lu[0]))) <= 1e-13 * np.abs(sc).max():
-                        raise np.linalg.LinAlgError("singular capacitance matrix")
-                except (np.linalg.LinAlgError, ValueError):
-                    # the bordered system is degenerate: factorise this set directly
+                upd = BorderedUpdate.prepare(lambda rhs: self.cache.solve(factor_key, build, rhs),
+                                             np.column_stack(cols))
+                if upd is None:  # the bordered system is degenerate: factorise this set directly
                     del self._bases[bkey]
                     return self._solve_set(c, dt, fluid, ids, y_rhs, d)
-                base.bordered[bk] = (B, W, lu)
-            B, W, lu = base.bordered[bk]
+                base.bordered[bk] = upd
             z_r = self.cache.solve(factor_key, build, r)
             s = np.array([-d.get(cid, 0.0) for cid in added] + [0.0] * len(removed))
-            nu = sla.lu_solve(lu, B.T @ z_r - s)
-            z = z_r - W @ nu
+            z, nu = base.bordered[bk].solve(z_r, s)
         mult = {cid: z[self.n_y + base.index[cid]] for cid in ids if cid in base.index}
         for k, cid in enumerate(added):
             mult[cid] = nu[k]

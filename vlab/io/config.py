@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from vlab.core.errors import ConfigError
+from vlab.core.ranges import Range
 
 REQUIRED = object()
 
@@ -41,19 +42,19 @@ class Field:
     doc: str = ""
     nullable: bool = False
 
+    @property
+    def range(self) -> Range:
+        return Range(self.lo, self.hi, self.lo_open, self.hi_open)
+
     def allowed(self) -> str:
         if self.choices is not None:
             return "one of " + ", ".join(repr(c) for c in self.choices)
-        if self.lo is None and self.hi is None:
+        if not self.range.bounded:
             return {"float": "a number", "int": "an integer", "bool": "true or false",
                     "str": "a string", "floats": "a list of numbers",
                     "table": "a table"}.get(self.type, self.type)
-        lo = "-inf" if self.lo is None else f"{self.lo:g}"
-        hi = "inf" if self.hi is None else f"{self.hi:g}"
-        lb = "(" if (self.lo_open or self.lo is None) else "["
-        rb = ")" if (self.hi_open or self.hi is None) else "]"
         kind = "an integer" if self.type == "int" else "a number"
-        return f"{kind} in {lb}{lo}, {hi}{rb}"
+        return f"{kind} in {self.range.interval()}"
 
     def check(self, value: Any, source: str, key: str) -> Any:
         if value is None and self.nullable:
@@ -93,9 +94,7 @@ class Field:
         return value
 
     def _range(self, v: float, source: str, key: str) -> None:
-        bad = ((self.lo is not None and (v <= self.lo if self.lo_open else v < self.lo))
-               or (self.hi is not None and (v >= self.hi if self.hi_open else v > self.hi)))
-        if bad:
+        if v not in self.range:
             raise ConfigError(source, key, f"{v!r} is outside the allowed range: {self.allowed()}")
 
 

@@ -1,0 +1,88 @@
+"""Unit tests of the solver's pieces: the factorisation cache, the bordered update and the
+adaptive step control's lattice and dead band."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from vlab.core.errors import SolverError
+from vlab.solve.adaptive import AdaptiveStepping
+from vlab.solve.bordered import BorderedUpdate
+from vlab.solve.linear import FactorCache
+from vlab.solve.stats import SolverStats
+
+
+def _spd(n: int, seed: int = 0) -> sp.csc_array:
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(n, n))
+    return sp.csc_array(a @ a.T + n * np.eye(n))
+
+
+def test_factor_cache_factorises_a_key_once_and_drops_the_least_recently_used():
+    stats = SolverStats()
+    cache = FactorCache(stats, size=2)
+    mats = {k: _spd(6, k) for k in range(3)}
+    b = np.arange(6.0)
+    for k in (0, 0, 1, 0, 2, 0, 1):  # 2 evicts 1 (0 was used after 1); 1 comes back
+        x = cache.solve(k, lambda k=k: mats[k], b)
+        assert np.allclose(mats[k] @ x, b, rtol=0, atol=1e-12)
+    assert stats.factorizations == 4 and stats.solves == 7
+
+
+def test_factor_cache_of_size_zero_refactorises_every_solve():
+    stats = SolverStats()
+    cache = FactorCache(stats, size=0)
+    m = _spd(5)
+    for _ in range(3):
+        cache.solve("k", lambda: m, np.ones(5))
+    assert stats.factorizations == 3
+
+
+def test_a_singular_matrix_is_a_solver_error():
+    cache = FactorCache(SolverStats())
+    with pytest.raises(SolverError, match="singular"):
+        cache.solve("k", lambda: sp.csc_array(np.array([[1.0, 1.0], [1.0, 1.0]])), np.ones(2))
+
+
+def test_bordered_update_solves_the_bordered_system():
+    n, k = 12, 3
+    a = _spd(n, 4)
+    rng = np.random.default_rng(5)
+    border = rng.normal(size=(n, k))
+    r, s = rng.normal(size=n), rng.normal(size=k)
+    lu = FactorCache(SolverStats())
+    upd = BorderedUpdate.prepare(lambda rhs: lu.solve("a", lambda: a, rhs), border)
+    z, nu = upd.solve(lu.solve("a", lambda: a, r), s)
+    full = np.block([[a.toarray(), border], [border.T, np.zeros((k, k))]])
+    ref = np.linalg.solve(full, np.concatenate([r, s]))
+    assert np.allclose(np.concatenate([z, nu]), ref, rtol=1e-10, atol=1e-12)
+
+
+def test_a_degenerate_border_is_refused():
+    a = _spd(8, 1)
+    col = np.random.default_rng(2).normal(size=(8, 1))
+    lu = FactorCache(SolverStats())
+    assert BorderedUpdate.prepare(lambda rhs: lu.solve("a", lambda: a, rhs), np.hstack([col, col])) is None
+
+
+def test_adaptive_steps_live_on_a_lattice_of_doublings():
+    ctl = AdaptiveStepping(1e-3, dt_first=0.01, dt_max=1.0)
+    for h in (0.01, 0.015, 0.0199, 0.02, 0.05, 0.3):
+        lat = ctl._lattice(h)
+        k = np.log2(lat / 0.01)
+        assert abs(k - round(k)) < 1e-12 and lat <= h * (1 + 1e-12)
+    assert ctl._lattice(10.0) == 1.0  # capped at dt_max
+    with pytest.raises(ValueError, match="tolerance"):
+        AdaptiveStepping(1.0, 0.01, 1.0)
+
+
+def test_adaptive_error_estimate_is_exact_for_a_quadratic_history():
+    """Milne's device: for a state linear in time a BDF2 step's extrapolation is exact, so the
+    estimate vanishes; a kink gives C_ERROR[2] times the jump, relative to the scale."""
+    ctl = AdaptiveStepping(1e-3, 0.1, 1.0)
+    hist = [(t, np.array([2.0 * t, 3.0 * t])) for t in (0.0, 0.1, 0.2)]
+    assert ctl._error(hist, np.array([0.6, 0.9]), 0.3, n_u=1, n=2, order=2) == pytest.approx(0.0, abs=1e-12)
+    err = ctl._error(hist, np.array([0.6 + 0.01, 0.9]), 0.3, n_u=1, n=2, order=2)
+    assert err == pytest.approx(2.0 / 11.0 * 0.01 / 0.61 / 1e-3, rel=1e-9)
