@@ -1,32 +1,11 @@
 """A step solver for bodies in contact with a force-driven rigid indenter.
 
-The unknowns of a step are the model's free degrees of freedom, the indenter's
-downward travel ``w`` (driven by a force, so it is an unknown of the system)
-and one multiplier per active constraint:
-
-* sphere contact (weighted gap = 0) and flat sliding contact (opening = 0);
-* drainage of surface pressure nodes out of contact (p = 0);
-* pressure continuity across the meniscus--disc interface in contact.
-
-Each iteration solves the symmetric saddle-point system
-
-    [ A    -C^T ] [y]   [b + (G_k - G_0)^T lambda_k]
-    [ -C    0   ] [L] = [-d]
-
-with A the step matrix extended by the (stiffness-free) indenter row, C the
-rows of the current constraint set and G_0 the sphere gradients of the
-reference configuration (a chord iteration for the sphere's curvature).  The
-active set is updated from the multipliers' signs and the gaps until it no
-longer changes and the gaps are closed (a primal--dual active-set method).
-
-Factorisations are expensive and active sets change often while a contact zone
-grows, so the system of a new active set is solved by bordering a factorised
-*base* system: constraints added to or released from the base become k extra
-columns, costing k back-substitutions and a k x k dense solve instead of a new
-factorisation.  The base is refactorised when the step coefficient changes or
-more than ``settings.max_border`` constraints differ.  Unconverged steps raise
-:class:`~vlab.solver.StepFailure`, which the time integrator answers by halving
-the step.
+The unknowns of a step are the free degrees of freedom, the indenter travel ``w`` and one multiplier
+per active constraint.  A primal-dual active-set iteration, with a chord iteration for the sphere's
+curvature, finds the active set; each new set is solved by a bordered update of a factorised base
+system instead of a new factorisation.  Unconverged steps raise
+:class:`~vlab.core.errors.StepFailure`, which the time integrator answers by halving the step.
+Saddle-point system, active-set and cycle-hold rules, bordered update: docs/theory/contact.md.
 """
 
 from __future__ import annotations

@@ -1,24 +1,9 @@
 """Frictionless contact: a rigid sphere on biphasic surfaces, and sliding between two bodies.
 
-Contact is enforced with Lagrange multipliers on *weighted gaps* (a mortar
-formulation against a rigid analytical surface): every surface node i carries a
-piecewise-linear hat function psi_i along the chain of surface nodes, and
-
-    g_i = int psi_i g dA >= 0,   lambda_i >= 0,   lambda_i g_i = 0,
-
-with g the exact distance of the deformed surface to the sphere (or, between
-two bodies on a flat interface, the normal opening).  lambda_i is the nodal
-contact pressure (MPa); the contact traction is sum lambda_i psi_i along the
-normal, so the integrated contact pressure equals the force on the indenter
-exactly.  The active set is found by a primal--dual active-set (semi-smooth
-Newton) iteration; the geometric nonlinearity of the sphere is handled by a
-chord iteration with the constraint gradients of the reference configuration,
-so that a factorisation is reused for as long as the active set holds.
-
-The fluid boundary follows the contact state: a pressure node of a surface
-under the indenter is impervious while in contact and drained (p = 0) when not;
-across the meniscus--disc interface pressures are continuous (flow crosses)
-while the faces touch, and both faces drain where a gap opens.
+Contact is imposed with Lagrange multipliers on mortar-weighted gaps (hat functions on the surface
+nodes; the exact distance to the sphere, or the normal opening of a flat interface), and the fluid
+boundary follows the contact state (drainage switching, meniscus-disc pressure ties).
+Formulation: docs/theory/contact.md.
 """
 
 from __future__ import annotations

@@ -31,14 +31,9 @@ from vlab.physics.loads import PiecewiseLinear
 from vlab.physics.materials import Biphasic
 from vlab.physics.viscoelastic import ViscoelasticHistory
 
-# Pressure stabilisation (after Rodrigo, Gaspar, Hu & Zikatanov 2016, CMAME 298): the mass
-# balance gains  -div(beta grad dp/dt),  beta = alpha h h^T / H_A  per element (h h^T the
-# element's size tensor).  Taylor--Hood is inf-sup stable but not monotone when a step is much
-# shorter than an element's diffusion time h^2 / c: next to a drained edge the pressure then
-# overshoots the applied stress by up to 27 %.  The term is O(h^2), the order of the Q1 pressure
-# error, acts on dp/dt only (so never at equilibrium), and is a fixed part of the semi-discrete
-# model, so time-step studies converge.  alpha = 1/12 still overshoots by 10 %, 1/6 and above do
-# not; 0.2 keeps a margin (tests/test_stability.py).
+# Pressure stabilisation of Taylor--Hood: the mass balance gains -div(beta grad dp/dt),
+# beta = alpha h h^T / H_A per element, against pressure overshoot under short steps.
+# Why, and the choice of alpha: docs/theory/stabilisation.md (tests/test_stability.py).
 STABILIZATION_ALPHA = 0.2
 
 

@@ -1,17 +1,8 @@
 """History of viscoelastic solids: the exact exponential recursion of generalised Maxwell branches.
 
-Branch i of a region stores a "branch displacement" v_i whose strain is the
-branch's elastic strain, so its stress is D_i : eps(v_i) and its internal force
-K_i v_i.  For a displacement linear in time within a step of length dt the
-hereditary integral is updated exactly:
-
-    v_i(n+1) = e_i v_i(n) + g_i (u(n+1) - u(n)),   e_i = exp(-dt / tau_i),
-    g_i = tau_i / dt (1 - e_i)                      (-> 1 as dt -> 0).
-
-The step equations therefore see the stiffness K_inf + sum g_i K_i and the
-history force -sum K_i (e_i v_i(n) - g_i u(n)).  Only models with viscoelastic
-regions carry this state (n_u numbers per branch); a fully relaxed state, as
-after a consolidated preload, has v_i = 0.
+Branch i keeps a branch displacement v_i, updated per step as v_i <- e_i v_i + g_i du; the step
+equations see the stiffness K_inf + sum g_i K_i and a history force.  Only models with viscoelastic
+regions carry this state.  Derivation: docs/theory/viscoelastic.md.
 """
 
 from __future__ import annotations

@@ -1,53 +1,10 @@
 """The rig's instruments and acquisition: pressure gauges P1-P4, the LVDT and the ADC.
 
-Sources (001 §2.2, App. D, App. E): four Philips KPZ20G pressure gauges under the disc at
-r = 0, 7, 14, 21 mm, amplified by a Peekel MCA100 and read by an IDtech ADC488/8SA; calibrated
-0-10 kPa against a water manometer with dp/dV = 0.9824, 0.9833, 0.9831, 0.9825 kPa/V and residual
-standard deviations S = 0.0054, 0.0060, 0.0066, 0.0063 kPa (Table E1); in the experiments
-"interference from other apparatus and a zero drift" give the accuracy P = 0.98 V +- 0.06 kPa.
-The indenter displacement is read by an LVDT Schaevitz 050DC-D: u = 0.1219 mm/V * V +- 0.0074 mm.
-The sampling rate and the ADC resolution are not stated.
-
-Signal chain of one channel (engineering unit X = kPa or mm, calibration c in X/V)::
-
-    volts = (x_true + offset + rate * (t - t_0) + white + interference) / c   (transducer, amplifier)
-    code  = clip(round(volts / lsb), -2^(bits-1), 2^(bits-1) - 1);  stored volts = code * lsb  (ADC)
-    x     = stored volts * c                                          (conversion)
-
-The error terms are drawn per run (offset and drift rate, normal with the channel's standard
-deviations) and per sample (white noise; interference as band-limited noise, below), all in the
-channel's engineering unit.
-
-Error budget (the defaults).  We read each stated accuracy as the bound that the error of every
-reading of a 12 s test (100 Hz) stays within in 95 % of tests.  Read instead as 2 standard
-deviations of a single reading (sigma = 0.03 kPa) it would let the largest error of a 12 s record
-exceed 0.06 kPa in most tests; with our reading a single reading's total sigma is about 0.015 kPa
-(0.0018 mm), i.e. +-0.06 kPa is about 4 sigma.  Pressure, per gauge:
-
-* white noise = the gauge's calibration residual S (0.0054-0.0066 kPa): the scatter of single
-  readings against the manometer is the best evidence of the reading noise;
-* interference 0.009 kPa, band-limited with correlation time 0.1 s (corner 1.6 Hz);
-* zero offset 0.008 kPa and zero drift 0.0007 kPa/s (0.0084 kPa after 12 s), per run;
-* result (simulated, 20 000 runs of 12 s at 100 Hz, worst gauge S = 0.0066): 95th percentile of
-  max |error| 0.057 kPa, 97.5 % of runs within +-0.06 kPa.
-
-LVDT (no interference was reported on it): white noise 0.0013 mm, zero offset 0.001 mm, zero drift
-0.0001 mm/s; 95th percentile of max |error| over 12 s 0.0070 mm, 97 % of runs within +-0.0074 mm.
-At other rates or durations the largest error grows slowly with the number of samples.
-
-Interference is modelled as stationary Gaussian noise through a first-order low-pass
-(an Ornstein-Uhlenbeck process, sampled exactly: an AR(1) sequence), not as mains hum: its
-source and spectrum are not documented, and a 50 Hz sine sampled at 100 Hz would alias to a
-constant (or to the Nyquist alternation), depending on its phase.  The OU statistics do not depend
-on the sampling rate.
-
-ADC (assumptions, 001 does not state them): 16 bit, bipolar +-10 V, 100 Hz.  +-10 V spans the
-calibrated 0-10 kPa (0.98 kPa/V * 10 V = 9.8 kPa) and the LVDT's stroke (0.1219 mm/V * 10 V =
-1.22 mm, close to the 050DC-D's nominal +-0.050 in = 1.27 mm); one step is 0.3 mV, i.e.
-0.0003 kPa or 0.00004 mm, negligible against the budget.  100 Hz puts five samples on the 0.05 s
-end-of-stream spike of the balance-arm load (:mod:`vlab.rig.loading`) and resolves the ~1 s
-consolidation; the ADC488 family samples far faster, so the rate is a choice of the experimenter,
-not a limit of the converter.
+Each channel adds its error terms (per-run zero offset and drift, per-sample white noise and, on the
+gauges, band-limited interference) to the physical value, the ADC quantises the voltage, and the
+calibration converts it back.  Calibrations come from the documents (001 App. E, Table E1); the
+error terms and the ADC are vlab's assumptions.  Signal chain and error budget, with every number
+and its source: docs/theory/instruments.md.
 """
 
 from __future__ import annotations
