@@ -69,7 +69,7 @@ class PressureGauge(Instrument):
     """One pore-pressure channel (KPZ20G + MCA100), gauge pressure in kPa.
 
     ``kPa_per_V`` is the calibration dp/dV (Table E1); ``calibration_sd_kPa`` its residual S.
-    Error terms, all standard deviations in kPa (module docstring for the budget):
+    Error terms, all standard deviations in kPa (docs/theory/instruments.md for the budget):
     ``noise_sd_kPa`` white noise per sample; ``interference_kPa`` band-limited interference with
     correlation time ``interference_tau_s``; ``drift_kPa_per_s`` the per-run zero drift rate;
     ``offset_sd_kPa`` the per-run zero offset.
@@ -214,7 +214,7 @@ def default_instruments() -> Instruments:
 def sensor_sd(columns: Iterable[str], t_end_s: float = 12.0) -> dict[str, float]:
     """Standard deviation of one reading of each sensor, for weighting a fit.
 
-    From the instruments' error budget (module docstring, which reads the documents' accuracies
+    From the instruments' error budget (docs/theory/instruments.md, which reads the documents' accuracies
     P = 0.98 V +- 0.06 kPa and u +- 0.0074 mm, 001 App. E, as the bound the error of a whole
     12 s record stays within in 95 % of tests): white noise, interference, zero offset and zero
     drift.  The drift's share grows with time, so we take the root mean square over a record of
@@ -329,7 +329,7 @@ def acquire(physical: pd.DataFrame, gauges: Sequence[PressureGauge], lvdt: Lvdt,
     ``<name>_kPa`` per gauge and ``V_mm`` (stored volts * calibration); same index as ``physical``.
     ``attrs["clipped_samples"]`` counts, per voltage column, the samples clipped at the ADC range.
 
-    Random terms (module docstring) are drawn from ``rng`` channel by channel (gauges in order, then
+    Random terms (docs/theory/instruments.md) are drawn from ``rng`` channel by channel (gauges in order, then
     the LVDT), so a seeded generator reproduces the record.  With ``noise=False`` or ``rng=None``
     nothing random is generated and the record differs from ``physical`` only by quantisation
     (and clipping).
