@@ -21,9 +21,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from vlab.core.errors import OutputError
+from vlab.io.table import as_table
 
 PACKAGES = ("vlab", "numpy", "scipy", "pandas", "matplotlib", "lmfit", "meshio")
 
@@ -112,16 +112,13 @@ def write_json(path: Path, data: Any) -> None:
     write_text(path, text + "\n")
 
 
-def write_csv(path: Path, df: pd.DataFrame) -> None:
-    """CSV with 10 significant digits (beyond any solver or instrument accuracy); refuses NaN
-    or infinite values."""
-    num = df.select_dtypes(include=[np.number])
-    if num.size and not np.all(np.isfinite(num.to_numpy(dtype=float))):
-        bad = [c for c in num.columns if not np.all(np.isfinite(num[c].to_numpy(dtype=float)))]
-        raise ValueError(f"{path.name}: non-finite values in column(s) {bad}; nothing written")
-    df = df.copy()
-    df[num.columns] = num + 0.0  # no "-0" in the file
-    atomic_write(path, lambda p: df.to_csv(p, index=False, float_format="%.10g"))
+def write_csv(path: Path, data) -> None:
+    """A table (a :class:`~vlab.io.table.Table`, a mapping of columns or a DataFrame) as CSV with
+    10 significant digits (beyond any solver or instrument accuracy); refuses NaN or infinite
+    values."""
+    table = as_table(data)
+    table.check_finite(Path(path).name)
+    write_text(path, table.to_csv_text())
 
 
 def run_record(cfg: dict, source: str, stats: dict, info: dict, seed: int | None,

@@ -17,11 +17,12 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 if TYPE_CHECKING:
-    import pandas as pd
+    pass
 
 from vlab.core.errors import MeasurementError
 from vlab.core.ranges import NON_NEGATIVE, POSITIVE
 from vlab.core.registry import Registry
+from vlab.io.table import Table
 
 
 class Instrument:
@@ -249,11 +250,10 @@ def sample_times(t_end_s: float, rate_Hz: float, t_start_s: float = 0.0) -> np.n
     return t_start_s + np.arange(n) / rate_Hz
 
 
-def _validated(physical: pd.DataFrame, columns: list[str], adc: Adc) -> dict[str, np.ndarray]:
-    import pandas as pd
-
-    if not isinstance(physical, pd.DataFrame):
-        raise MeasurementError(f"acquire: physical must be a pandas DataFrame, got {type(physical).__name__}")
+def _validated(physical, columns: list[str], adc: Adc) -> dict[str, np.ndarray]:
+    if not (isinstance(physical, Table) or hasattr(physical, "columns") and hasattr(physical, "to_numpy")):
+        raise MeasurementError(f"acquire: physical must be a Table or a pandas DataFrame, "
+                               f"got {type(physical).__name__}")
     missing = [c for c in columns if c not in physical.columns]
     if missing:
         raise MeasurementError(f"acquire: missing column(s) {', '.join(missing)} "
@@ -263,7 +263,7 @@ def _validated(physical: pd.DataFrame, columns: list[str], adc: Adc) -> dict[str
     data = {}
     for c in columns:
         try:
-            x = physical[c].to_numpy(dtype=float)
+            x = np.asarray(physical[c], dtype=float)
         except (TypeError, ValueError):
             raise MeasurementError(f"acquire: column {c} is not numeric") from None
         bad = np.flatnonzero(~np.isfinite(x))
@@ -319,8 +319,8 @@ def _zero_and_noise(rng: np.random.Generator, elapsed_s: np.ndarray, offset_sd: 
     return offset + rate * elapsed_s + noise_sd * rng.standard_normal(elapsed_s.size)
 
 
-def acquire(physical: pd.DataFrame, gauges: Sequence[PressureGauge], lvdt: Lvdt, adc: Adc,
-            rng: np.random.Generator | None, noise: bool = True) -> pd.DataFrame:
+def acquire(physical, gauges: Sequence[PressureGauge], lvdt: Lvdt, adc: Adc,
+            rng: np.random.Generator | None, noise: bool = True):
     """What the acquisition stores for a physical (noise-free) record.
 
     ``physical`` has ``t_s`` (the ADC's sample times, 1/rate_Hz apart), ``V_mm`` (positive down) and
@@ -334,8 +334,6 @@ def acquire(physical: pd.DataFrame, gauges: Sequence[PressureGauge], lvdt: Lvdt,
     nothing random is generated and the record differs from ``physical`` only by quantisation
     (and clipping).
     """
-    import pandas as pd
-
     channels: list[Instrument] = [*gauges, lvdt]
     names = [g.name for g in gauges]
     if len(set(names)) != len(names):
@@ -356,6 +354,9 @@ def acquire(physical: pd.DataFrame, gauges: Sequence[PressureGauge], lvdt: Lvdt,
     for c, v in volts.items():
         volts[c], clipped[c] = adc.quantise(v)
     values = {inst.column: volts[inst.voltage_column] * inst.per_V for inst in channels}
-    out = pd.DataFrame({"t_s": t, **volts, **values}, index=physical.index)
-    out.attrs["clipped_samples"] = clipped
-    return out
+    out = Table({"t_s": t, **volts, **values}, attrs={"clipped_samples": clipped})
+    if isinstance(physical, Table):
+        return out
+    df = out.to_pandas()  # a DataFrame in, a DataFrame out (same index)
+    df.index = physical.index
+    return df

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from vlab.core.errors import ConfigError, ParameterError
 from vlab.io.config import Field
+from vlab.io.table import Table, as_table
 from vlab.physics.laws import PERMEABILITIES, SOLIDS, all_params
 from vlab.physics.loads import PiecewiseLinear
 from vlab.physics.materials import Biphasic, from_parameters
@@ -83,23 +82,52 @@ OUTPUT_SCHEMA = {
 }
 
 
-@dataclass
 class RunResult:
     """What a scene run produces: the physical ``traces``, the solver ``stats``, ``info`` for
     run.json, extra ``tables`` (``measured``, ``contact``, ...), ``fields`` (a
-    :class:`~vlab.fem.fields.FieldSeries` or None) and the solver's ``step_times``."""
+    :class:`~vlab.fem.fields.FieldSeries` or None) and the solver's ``step_times``.
 
-    traces: pd.DataFrame
-    stats: SolverStats
-    info: dict[str, Any] = field(default_factory=dict)
-    tables: dict[str, pd.DataFrame] = field(default_factory=dict)
-    fields: Any = None
-    step_times: np.ndarray | None = None
+    Tables are kept as light :class:`~vlab.io.table.Table` objects (:meth:`table`); ``traces``,
+    ``tables`` and ``contact`` give them as pandas DataFrames (converted when first asked for).
+    """
+
+    def __init__(self, traces: Any, stats: SolverStats, info: dict[str, Any] | None = None,
+                 tables: dict[str, Any] | None = None, fields: Any = None,
+                 step_times: np.ndarray | None = None):
+        self._raw: dict[str, Table] = {"traces": as_table(traces),
+                                       **{k: as_table(v) for k, v in (tables or {}).items()}}
+        self.stats = stats
+        self.info = dict(info or {})
+        self.fields = fields
+        self.step_times = step_times
+        self._frames: dict[str, Any] = {}
+
+    def table(self, name: str = "traces") -> Table:
+        """A table without pandas: ``traces`` or one of the extra tables."""
+        return self._raw[name]
 
     @property
-    def contact(self) -> pd.DataFrame | None:
+    def table_names(self) -> list[str]:
+        """The extra tables (besides ``traces``)."""
+        return [k for k in self._raw if k != "traces"]
+
+    def _frame(self, name: str):
+        if name not in self._frames:
+            self._frames[name] = self._raw[name].to_pandas()
+        return self._frames[name]
+
+    @property
+    def traces(self):
+        return self._frame("traces")
+
+    @property
+    def tables(self) -> dict:
+        return {k: self._frame(k) for k in self.table_names}
+
+    @property
+    def contact(self):
         """The rig's contact table, if the scene has one."""
-        return self.tables.get("contact")
+        return self._frame("contact") if "contact" in self._raw else None
 
     @property
     def preload(self) -> dict | None:

@@ -24,11 +24,11 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from vlab.contact.solver import ContactStepSolver
 from vlab.core.errors import ConfigError, GeometryError, MaterialLookupError
 from vlab.io.config import Field
+from vlab.io.table import Table
 from vlab.physics.laws import all_params
 from vlab.physics.materials import from_parameters, parameter_keys
 from vlab.rig import COMPARISON_TIMES, loading
@@ -256,11 +256,12 @@ def simulate(scene: RigScene, history: loading.ForceHistory | None = None,
                     x0=x0, field_times=ftimes, step_solver=step, stats=stats, strides=strides,
                     adaptive=adaptive)
     v = res.values
-    traces = pd.DataFrame({"t_s": res.t, "F_N": v["F_N"], **{c: v[c] for c in ins.trace_columns()}})
+    traces = Table({"t_s": res.t, "F_N": v["F_N"], **{c: v[c] for c in ins.trace_columns()}})
     if contact_table:
-        contact = pd.DataFrame({"t_s": res.t, **{k: v[k] for k in CONTACT_COLUMNS}}).dropna().reset_index(drop=True)
+        contact = Table({"t_s": res.t, **{k: v[k] for k in CONTACT_COLUMNS}})
+        contact = contact.rows_where(np.all([np.isfinite(c) for c in contact.values()], axis=0))
     else:
-        contact = pd.DataFrame()
+        contact = Table({})
     fields = None
     if ftimes is not None:
         from vlab.fem.fields import FieldSeries
@@ -285,14 +286,22 @@ class _StepHistory:
         return float(self.h(t))
 
 
-def _summary(traces: pd.DataFrame) -> dict:
-    t = traces["t_s"].to_numpy()
+def _stacked(tables: list[Table]) -> Table:
+    """The repeats' tables one below the other, with a ``repeat`` column (1, 2, ...)."""
+    cols = tables[0].columns
+    out = {c: np.concatenate([t[c] for t in tables]) for c in cols}
+    out["repeat"] = np.concatenate([np.full(t.n_rows, i + 1) for i, t in enumerate(tables)])
+    return Table(out)
+
+
+def _summary(traces: Table) -> dict:
+    t = traces["t_s"]
     out = {}
     for name, ti in COMPARISON_TIMES.items():
         if ti <= t[-1]:
             out[name] = {"t_s": ti, **{c: float(np.interp(ti, t, traces[c]))
                                        for c in traces.columns if c.endswith("_kPa")}}
-    out["V_end_mm"] = float(traces["V_mm"].iloc[-1])
+    out["V_end_mm"] = float(traces["V_mm"][-1])
     out["t_end_s"] = float(t[-1])
     return out
 
@@ -324,7 +333,7 @@ def equilibrium(scene: RigScene) -> RunResult:
     stats.wall_s = time.perf_counter() - t0
     final = {i.column: [0.0] if i.quantity == "pore_pressure" else [ws[1] - ws[0]]  # drained: no pore pressure
              for i in ins.INSTRUMENTS.values()}
-    traces = pd.DataFrame({"t_s": [scene.t_end_s], "F_N": [scene.history.final_N], **final})
+    traces = Table({"t_s": [scene.t_end_s], "F_N": [scene.history.final_N], **final})
     return RunResult(traces, stats, {"equilibrium_only": True, "preload_w_mm": ws[0], "final_w_mm": ws[1]})
 
 
@@ -348,34 +357,32 @@ def run(cfg: dict, source: str) -> RunResult:
         r = simulate(scene, hist, field_output=cfg["output"]["fields"] and k == 0)
         runs.append(r)
         noise_rng = np.random.default_rng([cfg["seed"], k]) if k else rng
-        measured.append(ins.acquire(r.traces, gauges, lvdt, adc, noise_rng if inst_cfg["noise"] else None,
+        measured.append(ins.acquire(r.table(), gauges, lvdt, adc, noise_rng if inst_cfg["noise"] else None,
                                     noise=inst_cfg["noise"]))
     first = runs[0]
     stats = first.stats
     for r in runs[1:]:
         stats.add(r.stats)
-    c = first.contact
+    c = first.table("contact")
     t2 = COMPARISON_TIMES["T2"]
     info = {
         "preload": first.preload,
         "load": scene.history.describe(),
-        "summary": _summary(first.traces),
+        "summary": _summary(first.table()),
         "n_dofs": stats.n_dofs,
         "meniscus_load_percent": {"at_T2": float(np.interp(t2, c["t_s"], c["meniscus_load_percent"])),
-                                  "at_end": float(c["meniscus_load_percent"].iloc[-1])},
+                                  "at_end": float(c["meniscus_load_percent"][-1])},
         "contact_radius_mm": {"preload": first.preload["contact_radius_mm"],
                               "at_T2": float(np.interp(t2, c["t_s"], c["contact_radius_mm"])),
-                              "at_end": float(c["contact_radius_mm"].iloc[-1])},
+                              "at_end": float(c["contact_radius_mm"][-1])},
         "force_balance_max_N": float(np.max(np.abs(c["F_applied_N"] - c["F_reaction_bottom_N"]))),
         "repeats": cfg["repeats"],
     }
     tables = {"measured": measured[0], "contact": c}
     if cfg["repeats"] > 1:
-        tables["traces_repeats"] = pd.concat([r.traces.assign(repeat=i + 1) for i, r in enumerate(runs)],
-                                             ignore_index=True)
-        tables["measured_repeats"] = pd.concat([m.assign(repeat=i + 1) for i, m in enumerate(measured)],
-                                               ignore_index=True)
-    return RunResult(first.traces, stats, info, tables, first.fields)
+        tables["traces_repeats"] = _stacked([r.table() for r in runs])
+        tables["measured_repeats"] = _stacked(measured)
+    return RunResult(first.table(), stats, info, tables, first.fields)
 
 
 register(SceneKind("indentation_rig", schema, run, "rig", "the indentation rig: a virtual experiment"))

@@ -18,12 +18,12 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import pandas as pd
 
 from vlab.core.errors import ConfigError
 from vlab.fem.assembly import DofMap
 from vlab.fem.mesh import Block, BoundaryLayer, Mesh, build_mesh
 from vlab.io.config import Field
+from vlab.io.table import Table
 from vlab.physics import analytic
 from vlab.physics.materials import Biphasic
 from vlab.physics.model import (
@@ -216,7 +216,7 @@ def run(cfg: dict, source: str) -> RunResult:
                     field_times=ftimes, stats=stats,
                     adaptive=adaptive_control(solver_cfg, tc, STEP_FIRST_REL, scene.t_end),
                     settings=SolverSettings.from_config(solver_cfg))
-    traces = pd.DataFrame({"t_s": res.t, **res.values})
+    traces = Table({"t_s": res.t, **res.values})
     info = {
         "characteristic_time_s": tc,
         "n_elements": model.mesh.n_cells,
@@ -242,7 +242,7 @@ def _equilibrium(scene: CompressionScene, refine: int) -> RunResult:
     stats.wall_s = time.perf_counter() - t0
     row = {"t_s": [scene.t_end], **{k: [float(f(x, scene.t_end))] for k, f in probes.items()}}
     info = {"equilibrium_only": True, "n_dofs": model.dofs.n_u, "steps": 0}
-    return RunResult(pd.DataFrame(row), stats, info)
+    return RunResult(Table(row), stats, info)
 
 
 # ------------------------------------------------------------------ analytical references
@@ -287,11 +287,11 @@ def analytic_scales(cfg: dict) -> dict[str, float]:
     return {"F_N": m["E_MPa"] * ld["target"] * np.pi * a**2, "ur_edge_mm": m["nu"] * ld["target"] * a}
 
 
-def analytic_errors(cfg: dict, traces: pd.DataFrame) -> dict[str, float]:
+def analytic_errors(cfg: dict, traces) -> dict[str, float]:
     """Max error over the whole history of each trace, relative to its equilibrium scale
     (:func:`analytic_scales`)."""
-    ref = analytic_reference(cfg, traces["t_s"].to_numpy())
-    return {k: float(np.max(np.abs(traces[k].to_numpy() - getattr(ref, k))) / s)
+    ref = analytic_reference(cfg, np.asarray(traces["t_s"], float))
+    return {k: float(np.max(np.abs(np.asarray(traces[k], float) - getattr(ref, k))) / s)
             for k, s in analytic_scales(cfg).items()}
 
 

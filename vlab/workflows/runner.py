@@ -49,9 +49,9 @@ def timed_run(path: Path | str, overrides: list[str], repeat: int = 1) -> tuple[
 def write_results(out_dir: Path, cfg: dict, source: str, result: RunResult, wall_s: float) -> None:
     """Write traces, extra tables, fields and run.json (each atomically; run.json last)."""
     out_dir = Path(out_dir)
-    write_csv(out_dir / "traces.csv", result.traces)
-    for name, df in result.tables.items():
-        write_csv(out_dir / f"{name}.csv", df)
+    write_csv(out_dir / "traces.csv", result.table())
+    for name in result.table_names:
+        write_csv(out_dir / f"{name}.csv", result.table(name))
     if result.fields is not None:
         atomic_write(out_dir / "fields.xdmf", result.fields.write_xdmf)
     stats = result.stats.as_dict()
