@@ -23,10 +23,8 @@ chi-square far above 1).
 from __future__ import annotations
 
 import math
-import multiprocessing as mp
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -43,6 +41,7 @@ from vlab.rig.instruments import sensor_sd
 from vlab.rig.library import library_value
 from vlab.rig.measurements import Measurement, check_scene
 from vlab.scenes import indentation as rig
+from vlab.workflows.pool import pmap
 from vlab.workflows.runner import resolve
 
 CHANNELS = TRACE_CHANNELS
@@ -347,7 +346,7 @@ class Calibration:
         t0 = time.perf_counter()
         workers = workers or min(os.cpu_count() or 1, MAX_WORKERS)
         guesses = spread_starts(self.varied, starts)
-        outs = _pmap(_task_fit, [(self.spec, g) for g in guesses], workers)
+        outs = pmap(_task_fit, [(self.spec, g) for g in guesses], workers)
         runs = [o[0] for o in outs]
         solves = sum(o[2] for o in outs)
         best, res = min(((o[0], o[1]) for o in outs), key=lambda o: o[0].chisqr)
@@ -358,7 +357,7 @@ class Calibration:
         values = self.values_of(res.params)  # the best start's own result carries the covariance
         intervals: dict = {}
         if ci and res.errorbars:
-            outs = _pmap(_task_ci, [(self.spec, res, v.name) for v in self.varied], workers)
+            outs = pmap(_task_ci, [(self.spec, res, v.name) for v in self.varied], workers)
             for v, (pts, n) in zip(self.varied, outs):
                 solves += n
                 intervals[v.path] = (pts if isinstance(pts, str)
@@ -394,7 +393,7 @@ class Calibration:
         va = center[a.path] * np.geomspace(1 / span, span, n)
         vb = center[b.path] * np.geomspace(1 / span, span, n)
         points = [{**center, a.path: float(x), b.path: float(y)} for x in va for y in vb]
-        outs = _pmap(_task_chi2, [(self.spec, pt) for pt in points], workers)
+        outs = pmap(_task_chi2, [(self.spec, pt) for pt in points], workers)
         grid = np.array([o[0] for o in outs]).reshape(n, n)
         return ({"x_path": a.path, "y_path": b.path, "x": va.tolist(), "y": vb.tolist(),
                  "chisqr": grid.tolist(), "optimum": [center[a.path], center[b.path]]},
@@ -446,15 +445,6 @@ MAX_WORKERS = 4
 
 def _vary_item(v: Varied) -> str:
     return f"{v.path}={v.initial!r}:{v.lower!r}:{v.upper!r}:{'log' if v.log else 'lin'}"
-
-
-def _pmap(fn, items: list, workers: int) -> list:
-    """fn over items, in this process (one worker) or in forked worker processes."""
-    if workers <= 1 or len(items) <= 1:
-        return [fn(it) for it in items]
-    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-    with ProcessPoolExecutor(max_workers=min(workers, len(items)), mp_context=ctx) as pool:
-        return list(pool.map(fn, items))
 
 
 def _task_fit(args) -> tuple[StartResult, lmfit.minimizer.MinimizerResult, int]:

@@ -51,13 +51,11 @@ import importlib.util
 import itertools
 import json
 import math
-import multiprocessing
 import os
 import sys
 import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures import as_completed as futures_completed
 from contextlib import closing, nullcontext
 from dataclasses import dataclass, field
@@ -79,12 +77,14 @@ from vlab.io.output import (
 )
 from vlab.rig.library import library_value
 from vlab.workflows import runner
+from vlab.workflows.pool import process_pool
 
 MODES = ("one_at_a_time", "factorial", "random")
 FORMATS = ("csv", "parquet")
 PART_VERSION = 1
 RUN_ID_LENGTH = 12  # hex digits of the sha256 of the sorted override list
 DASK_CONNECT_TIMEOUT_S = 20
+START_METHOD = "spawn"  # local workers start fresh, as on a Dask worker (nothing inherited from the parent)
 
 
 class _Scalars(Field):
@@ -520,9 +520,7 @@ class ProcessExecutor(_Executor):
     def map_unordered(self, fn: Callable, tasks: Sequence[dict]) -> Iterator[tuple[dict, dict]]:
         if not tasks:
             return
-        pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)),
-                                   mp_context=multiprocessing.get_context("spawn"))
-        try:
+        with process_pool(min(self.workers, len(tasks)), START_METHOD) as pool:
             futures = {pool.submit(fn, task): task for task in tasks}
             for fut in futures_completed(futures):
                 task = futures[fut]
@@ -531,8 +529,6 @@ class ProcessExecutor(_Executor):
                 except Exception as exc:  # a worker that died: BrokenProcessPool
                     res = _failed(task, exc)
                 yield task, res
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
 
 
 class DaskExecutor(_Executor):

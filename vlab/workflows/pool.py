@@ -1,0 +1,46 @@
+"""The one process pool of the workflows: calibration's independent fits and the sweep's runs.
+
+:func:`process_pool` is a ``ProcessPoolExecutor`` with a chosen start method (the method when
+the platform has it, else the platform's default) that cancels what has not started when its
+block ends early; :func:`pmap` maps a function over items in order, in this process for one
+worker or one item, else on a pool.  Calibration forks (its workers rebuild the problem from a
+picklable spec and inherit the imported modules); the sweep spawns, so that a run in a local
+pool sees a fresh interpreter as on a Dask worker.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
+
+DEFAULT_START = "fork"
+
+
+def mp_context(start_method: str = DEFAULT_START):
+    """The multiprocessing context of ``start_method`` where available, else the default one."""
+    if start_method in mp.get_all_start_methods():
+        return mp.get_context(start_method)
+    return mp.get_context()
+
+
+@contextmanager
+def process_pool(workers: int, start_method: str = DEFAULT_START) -> Iterator[ProcessPoolExecutor]:
+    """A pool of ``workers`` processes; on leaving the block, waits for the running tasks and
+    cancels those not started (an exception or an interruption inside the block)."""
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp_context(start_method))
+    try:
+        yield pool
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def pmap(fn: Callable, items: Iterable, workers: int, start_method: str = DEFAULT_START) -> list:
+    """``[fn(item) for item in items]``, in this process (one worker or one item) or on a pool of
+    at most ``workers`` processes; results in the order of ``items``."""
+    items = list(items)
+    if workers <= 1 or len(items) <= 1:
+        return [fn(it) for it in items]
+    with process_pool(min(workers, len(items)), start_method) as pool:
+        return list(pool.map(fn, items))
