@@ -76,5 +76,27 @@ class CalibrationError(ValueError):
     """A calibration that cannot be set up (unknown parameter, bad bounds, no data in window)."""
 
 
+class ScenePathError(KeyError, ValueError):
+    """A dotted path that names no value of a scene (:func:`vlab.rig.library.scene_value`).
+
+    ``problem`` is ``"unknown"`` (no such key: ``level`` is the dotted prefix where the path
+    left the scene, ``keys`` the keys there, or None where that prefix is a value) or
+    ``"table"`` (the path names a table: ``keys`` are its keys).  ``where`` and ``allowed`` say
+    the same in words, for callers that phrase their own message."""
+
+    def __init__(self, path: str, problem: str, level: str, keys: tuple[str, ...] | None):
+        self.path, self.problem, self.level, self.keys = path, problem, level, keys
+        self.where = f"in [{level}]" if level else "at the top level"
+        self.allowed = ", ".join(sorted(keys)) if keys is not None else "nothing (a value)"
+        if problem == "table":
+            message = f"{path!r} is a table of the scene, not a value; e.g. {path}.{(keys or ('?',))[0]}"
+        else:
+            message = f"unknown scene path {path!r}; allowed {self.where}: {self.allowed}"
+        super().__init__(message)
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
 # what the command line reports as bad input (exit status 2)
 INPUT_ERRORS = (ConfigError, OutputError, MeasurementFileError, LoadFileError)

@@ -11,7 +11,7 @@ import tomllib
 from functools import cache
 from pathlib import Path
 
-from vlab.core.errors import MaterialLookupError
+from vlab.core.errors import MaterialLookupError, ScenePathError
 
 LIBRARY = Path(__file__).with_name("materials.toml")
 
@@ -37,6 +37,23 @@ def library_value(cfg: dict, path: str):
         return material_parameters(section["material"]).get(leaf)
     except MaterialLookupError:
         return None
+
+
+def scene_value(cfg: dict, path: str):
+    """The value at dotted ``path`` of a resolved scene configuration; a key the scene leaves null
+    comes from the section's named library material (:func:`library_value`; None if that has
+    none either).  Raises :class:`~vlab.core.errors.ScenePathError` if ``path`` is not a key of
+    the scene (carrying the keys allowed where it left the scene) or names a table."""
+    parts = path.split(".")
+    node = cfg
+    for i, part in enumerate(parts):
+        if not isinstance(node, dict) or part not in node:
+            raise ScenePathError(path, "unknown", ".".join(parts[:i]),
+                                 tuple(node) if isinstance(node, dict) else None)
+        node = node[part]
+    if isinstance(node, dict):
+        raise ScenePathError(path, "table", path, tuple(node))
+    return library_value(cfg, path) if node is None else node
 
 
 def material_parameters(name: str, overrides: dict | None = None) -> dict:

@@ -33,12 +33,12 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import root
 
-from vlab.core.errors import CalibrationError, ConfigError
+from vlab.core.errors import CalibrationError, ConfigError, ScenePathError
 from vlab.io.config import get, override
 from vlab.io.output import write_csv, write_json, write_text
 from vlab.rig import COMPARISON_TIMES, TRACE_CHANNELS, V_TIME_S
 from vlab.rig.instruments import sensor_sd
-from vlab.rig.library import library_value
+from vlab.rig.library import scene_value
 from vlab.rig.measurements import Measurement, check_scene
 from vlab.scenes import indentation as rig
 from vlab.workflows.pool import pmap
@@ -81,11 +81,11 @@ def _scene_value(cfg: dict, path: str) -> float | None:
     """A parameter's value in a resolved rig configuration; material overrides left empty
     come from the named library material."""
     try:
-        v = get(cfg, path)
-    except (KeyError, TypeError):
-        raise CalibrationError(f"{path}: not a key of the scene") from None
-    if v is None:
-        v = library_value(cfg, path)
+        v = scene_value(cfg, path)
+    except ScenePathError as exc:
+        if exc.problem != "table":
+            raise CalibrationError(f"{path}: not a key of the scene") from None
+        v = get(cfg, path)  # a table: not a number (below)
     if v is not None and not isinstance(v, (int, float)):
         raise CalibrationError(f"{path}: {v!r} is not a number and cannot be calibrated")
     return None if v is None else float(v)

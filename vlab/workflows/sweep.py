@@ -65,8 +65,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from vlab.core.errors import ConfigError, OutputError
-from vlab.io.config import Field, override, read_toml, validate
+from vlab.core.errors import ConfigError, OutputError, ScenePathError
+from vlab.io.config import Field, get, override, read_toml, validate
 from vlab.io.output import (
     atomic_write,
     check_writable,
@@ -75,7 +75,7 @@ from vlab.io.output import (
     write_json,
     write_text,
 )
-from vlab.rig.library import library_value
+from vlab.rig.library import scene_value
 from vlab.workflows import runner
 from vlab.workflows.pool import process_pool
 
@@ -232,23 +232,17 @@ def _is_spec(value: dict) -> bool:
 
 
 def _scene_value(cfg: dict, path: str, source: str, key: str, base: Path) -> Any:
-    """The base scene's value at ``path``; a ConfigError naming the sweep key if there is none."""
-    parts = path.split(".")
+    """The base scene's value at ``path`` (null ones from the named library material); a
+    ConfigError naming the sweep key if ``path`` names no value of the scene."""
     if path == "kind":
         raise ConfigError(source, key, "the scene kind cannot be varied; make one sweep per kind")
-    node: Any = cfg
-    for i, part in enumerate(parts):
-        if not isinstance(node, dict) or part not in node:
-            where = ".".join(parts[:i])
-            here = f"in [{where}]" if where else "at the top level"
-            allowed = ", ".join(sorted(node)) if isinstance(node, dict) else "nothing (a value)"
-            raise ConfigError(source, key, f"unknown scene path {path!r} for {base.name}; "
-                                           f"allowed {here}: {allowed}")
-        node = node[part]
-    if isinstance(node, dict):
-        raise ConfigError(source, key, f"{path!r} is a table of the scene, not a value; "
-                                       f"e.g. {path}.{next(iter(node), '?')}")
-    return node
+    try:
+        return scene_value(cfg, path)
+    except ScenePathError as exc:
+        if exc.problem == "table":
+            raise ConfigError(source, key, str(exc)) from None
+        raise ConfigError(source, key, f"unknown scene path {path!r} for {base.name}; "
+                                       f"allowed {exc.where}: {exc.allowed}") from None
 
 
 def _normalise(value: Any, base_value: Any) -> Any:
@@ -265,12 +259,13 @@ def _grid_parameter(path: str, spec: dict, cfg: dict, sweep: dict, source: str, 
                           f"distributions need mode = 'random'; mode {sweep['mode']!r} takes "
                           "values = [...] or factors = [...]")
     spec = validate(spec, GRID_SCHEMA, source, key + ".")
-    base_value = _scene_value(cfg, path, source, key, base)
+    default = _scene_value(cfg, path, source, key, base)
+    base_value = get(cfg, path)  # the scene's own value: None where the library material gives it
     if (spec["values"] is None) == (spec["factors"] is None):
         raise ConfigError(source, key, "give either values = [...] or factors = [...] (not both)")
     reference = spec["reference"]
     if reference is None:
-        reference = base_value if base_value is not None else library_value(cfg, path)
+        reference = default
         if isinstance(reference, int) and not isinstance(reference, bool) and base_value is None:
             reference = float(reference)
     if spec["factors"] is not None:
