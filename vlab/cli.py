@@ -90,8 +90,9 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from vlab.core.errors import CalibrationError
     from vlab.io.output import check_writable
+    from vlab.rig import TRACE_CHANNELS as CHANNELS
     from vlab.rig.measurements import average_repeats, read_measurement
-    from vlab.workflows.calibration import CHANNELS, Calibration, Windows, write_calibration
+    from vlab.workflows.calibration import Calibration, Windows, write_calibration
 
     out = check_writable(args.out or Path("runs") / "calibration")
     files = [Path(f) for f in args.measured.split(",") if f]

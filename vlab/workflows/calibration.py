@@ -44,14 +44,9 @@ from vlab.scenes import indentation as rig
 from vlab.workflows.pool import pmap
 from vlab.workflows.runner import resolve
 
-CHANNELS = TRACE_CHANNELS
-T2_S = COMPARISON_TIMES["T2"]
-V_END_S = V_TIME_S
 EPSFCN = 1e-6  # finite-difference step ~ sqrt(EPSFCN) = 1e-3 relative: above the solver's tolerance
 LOG_SUFFIXES = ("k_mm4_Ns",)
 CI_SIGMAS = (1,)  # profile-likelihood intervals at 1 sigma (each level costs ~100 forward solves)
-
-
 
 
 @dataclass(frozen=True)
@@ -146,7 +141,7 @@ class ForwardModel:
         tr = rig.simulate(rig.scene_from_config(cfg, source), contact_table=False).traces
         self.n_solves += 1
         out = pd.DataFrame({"t_s": self.times, **{c: np.interp(self.times, tr["t_s"], tr[c])
-                                                   for c in CHANNELS}})
+                                                   for c in TRACE_CHANNELS}})
         self._cache[key] = out
         return out
 
@@ -163,9 +158,9 @@ class Windows:
     instead (in the synthetic study P1's offset comes out at 24 sensor sd), so they are off by
     default and their fitted values are reported as a diagnostic."""
 
-    channels: tuple[str, ...] = CHANNELS
+    channels: tuple[str, ...] = TRACE_CHANNELS
     t_min_s: float = 0.0
-    t_max_s: float = V_END_S
+    t_max_s: float = V_TIME_S
     offsets: bool = False
 
     def mask(self, t: np.ndarray) -> np.ndarray:
@@ -407,10 +402,10 @@ class Calibration:
                                    "permeability)")
         data = self.measured.data
         t_end = float(data["t_s"].iloc[-1])
-        t_v = min(V_END_S, t_end)
+        t_v = min(V_TIME_S, t_end)
         targets = {"V_mm": float(np.interp(t_v, data["t_s"], data["V_mm"])),
-                   "P1_kPa": float(np.interp(T2_S, data["t_s"], data["P1_kPa"]))}
-        fwd = ForwardModel(self.scene_path, self.base_overrides, np.array([T2_S, t_v]))
+                   "P1_kPa": float(np.interp(COMPARISON_TIMES["T2"], data["t_s"], data["P1_kPa"]))}
+        fwd = ForwardModel(self.scene_path, self.base_overrides, np.array([COMPARISON_TIMES["T2"], t_v]))
 
         def equations(z):
             vals = {v.path: v.from_param(zi) for v, zi in zip(self.varied, z)}
@@ -560,7 +555,7 @@ def write_calibration(out: Path, cal: Calibration, res: CalibrationResult) -> st
     text = report(res)
     write_json(out / "calibration.json", res.as_dict())
     write_text(out / "calibration_report.txt", text)
-    fitted = res.fitted.rename(columns={c: f"{c}_model" for c in CHANNELS}).drop(columns="t_s")
+    fitted = res.fitted.rename(columns={c: f"{c}_model" for c in TRACE_CHANNELS}).drop(columns="t_s")
     write_csv(out / "calibration_traces.csv",
-              pd.concat([cal.data[["t_s", *CHANNELS]].reset_index(drop=True), fitted], axis=1))
+              pd.concat([cal.data[["t_s", *TRACE_CHANNELS]].reset_index(drop=True), fitted], axis=1))
     return text

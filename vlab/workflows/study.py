@@ -27,11 +27,11 @@ import pandas as pd
 from vlab.core.errors import ConfigError
 from vlab.io.config import Field, override, read_toml, validate
 from vlab.io.output import check_writable, config_hash, versions, write_csv, write_json
-from vlab.rig import COMPARISON_TIMES, V_TIME_S
+from vlab.rig import COMPARISON_TIMES, TRACE_CHANNELS, V_TIME_S
 from vlab.rig.library import material_parameters
 from vlab.rig.measurements import average_repeats, check_scene, read_measurement
 from vlab.scenes import indentation as rig
-from vlab.workflows.calibration import CHANNELS, Calibration, Windows, write_calibration
+from vlab.workflows.calibration import Calibration, Windows, write_calibration
 from vlab.workflows.runner import resolve
 
 # the documents' qualitative facts (001 §2.5)
@@ -126,14 +126,14 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
         pred = rig.simulate(rig.scene_from_config(scfg, ssrc), contact_table=False).traces
         md = meas.data
         for label, t in [*COMPARISON_TIMES.items(), ("V_end", V_TIME_S)]:
-            channels = ["V_mm"] if label == "V_end" else [c for c in CHANNELS if c != "V_mm"]
+            channels = ["V_mm"] if label == "V_end" else [c for c in TRACE_CHANNELS if c != "V_mm"]
             for c in channels:
                 mv, pv = _at(md, c, t), _at(pred, c, t)
                 sd = _at(md, f"{c}_sd", t) if f"{c}_sd" in md else 0.0
                 rows.append({"configuration": name, "channel": c, "time": label, "t_s": t,
                              "measured": mv, "measured_sd": sd, "predicted": pv, "error": pv - mv,
                              "relative_error": (pv - mv) / mv if mv else math.nan})
-        for c in CHANNELS:
+        for c in TRACE_CHANNELS:
             trace_rows.append(pd.DataFrame({"configuration": name, "channel": c, "t_s": md["t_s"],
                                             "measured": md[c],
                                             "measured_sd": md.get(f"{c}_sd", pd.Series(0.0, index=md.index)),
@@ -173,7 +173,7 @@ def _convergence(scene: Path, overrides: list[str]) -> dict:
     def key_values(extra: list[str]) -> dict[str, float]:
         cfg, src = resolve(scene, overrides + ["instruments.noise=false"] + extra)
         tr = rig.simulate(rig.scene_from_config(cfg, src), contact_table=False).traces
-        out = {f"{c} at T2": _at(tr, c, COMPARISON_TIMES["T2"]) for c in CHANNELS if c != "V_mm"}
+        out = {f"{c} at T2": _at(tr, c, COMPARISON_TIMES["T2"]) for c in TRACE_CHANNELS if c != "V_mm"}
         out["V at 12 s"] = _at(tr, "V_mm", V_TIME_S)
         return out
 
