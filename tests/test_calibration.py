@@ -129,3 +129,28 @@ def test_cli_calibrate_and_bad_inputs(tmpdir_module, tmp_path, capsys):
     assert main(["calibrate", "--scene", str(MODEL_B), "--measured", str(good), "--vary", "disc.G_MPa",
                  "--out", str(bad_out), "--set", "load.t_end_s=5.0"]) == 2
     assert "disc.G_MPa" in capsys.readouterr().err
+
+
+def test_information_criteria_are_lmfits():
+    """Both methods take AIC/BIC from one function; on a toy fit it reproduces lmfit's own."""
+    import lmfit
+
+    from vlab.workflows.calibration import information_criteria
+
+    x = np.linspace(0.0, 3.0, 41)
+    y = 2.0 * np.exp(-1.3 * x) + 0.01 * np.sin(17 * x)  # not exactly the model: chi-square > 0
+
+    def residual(p):
+        return p["a"].value * np.exp(-p["b"].value * x) - y
+
+    params = lmfit.Parameters()
+    params.add("a", value=1.0)
+    params.add("b", value=1.0, min=0.0)
+    params.add("c", value=0.5, vary=False)  # fixed: not counted
+    res = lmfit.minimize(residual, params)
+    assert res.nvarys == 2 and res.chisqr > 0
+    assert information_criteria(res.chisqr, res.ndata, res.nvarys) == (res.aic, res.bic)
+    assert information_criteria(float(res.chisqr), len(x), 2) == (res.aic, res.bic)
+    # a perfect fit: lmfit's floor of chi-square keeps the logarithm finite
+    aic, bic = information_criteria(0.0, 10, 1)
+    assert np.isfinite(aic) and bic - aic == pytest.approx(np.log(10) - 2)

@@ -1,0 +1,249 @@
+"""The methods that solve a :class:`~.problem.Calibration`.
+
+* :func:`fit` -- method ``full``: lmfit's Levenberg--Marquardt from one or more spread
+  starting points (multi-start), optionally with profile-likelihood confidence intervals
+  (lmfit's ``conf_interval``) and a chi-square map over the two main parameters, which shows how
+  identifiable they are; the starts, the profiles and the map's points are independent forward
+  solves and run on a process pool (:func:`vlab.workflows.pool.pmap`, one problem rebuilt per
+  task from :attr:`Calibration.spec <.problem.Calibration.spec>`);
+* :func:`two_point` -- the documents' procedure (001 §3.2, 000 §4.2.2): one modulus and one
+  permeability adjusted until V(12 s) and P1(T2) equal the measured values exactly.
+
+Either gives a :class:`CalibrationResult`: values, standard errors, correlations, chi-square,
+reduced chi-square, AIC and BIC, the number of forward solves and the wall time.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field
+
+import lmfit
+import numpy as np
+import pandas as pd
+from scipy.optimize import root
+
+from vlab.core.errors import CalibrationError
+from vlab.rig import COMPARISON_TIMES, V_TIME_S
+from vlab.rig.measurements import Measurement
+from vlab.workflows.calibration.problem import EPSFCN, Calibration, ForwardModel, Varied
+from vlab.workflows.calibration.statistics import information_criteria
+from vlab.workflows.pool import pmap
+
+CI_SIGMAS = (1,)  # profile-likelihood intervals at 1 sigma (each level costs ~100 forward solves)
+MAX_WORKERS = 4
+
+
+@dataclass(frozen=True)
+class StartResult:
+    initial: dict[str, float]
+    values: dict[str, float]
+    chisqr: float
+    nfev: int
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """Everything a calibration found (values in the scene's units, not lmfit's log scale)."""
+
+    method: str
+    scene: str
+    measured: str
+    varied: tuple[Varied, ...]
+    values: dict[str, float]
+    stderr: dict[str, float | None]
+    correlation: dict[str, dict[str, float]]
+    chisqr: float
+    redchi: float
+    aic: float
+    bic: float
+    n_data: int
+    n_solves: int
+    wall_s: float
+    success: bool
+    message: str
+    starts: tuple[StartResult, ...] = ()
+    starts_agree: bool | None = None
+    ci: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
+    chi2_map: dict | None = None
+    targets: dict[str, float] = field(default_factory=dict)
+    fitted: pd.DataFrame | None = None
+    stderr_robust: dict[str, float] = field(default_factory=dict)
+    offsets: dict[str, float] = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return {
+            "method": self.method, "scene": self.scene, "measured": self.measured,
+            "varied": [{"path": v.path, "initial": v.initial, "lower": v.lower, "upper": v.upper,
+                        "log_scale": v.log} for v in self.varied],
+            "values": self.values, "stderr": self.stderr, "correlation": self.correlation,
+            "chisqr": self.chisqr, "redchi": self.redchi, "aic": self.aic, "bic": self.bic,
+            "n_data": self.n_data, "forward_solves": self.n_solves, "wall_s": self.wall_s,
+            "s_per_solve": self.wall_s / max(self.n_solves, 1), "success": self.success,
+            "message": self.message,
+            "multistart": {"starts": [s.__dict__ for s in self.starts], "all_agree": self.starts_agree},
+            "confidence_intervals": self.ci, "chi2_map": self.chi2_map, "targets": self.targets,
+            "stderr_robust": self.stderr_robust, "offsets": self.offsets,
+        }
+
+
+def fit(cal: Calibration, starts: int = 1, ci: bool = False, chi2_map: int = 0,
+        workers: int | None = None) -> CalibrationResult:
+    """Weighted least squares (method ``full``) from ``starts`` initial guesses.
+
+    Independent work -- the starts, the profile of each parameter, the chi-square
+    map -- runs on ``workers`` processes (default: up to the machine's cores)."""
+    t0 = time.perf_counter()
+    workers = workers or min(os.cpu_count() or 1, MAX_WORKERS)
+    guesses = spread_starts(cal.varied, starts)
+    outs = pmap(_task_fit, [(cal.spec, g) for g in guesses], workers)
+    runs = [o[0] for o in outs]
+    solves = sum(o[2] for o in outs)
+    best, res = min(((o[0], o[1]) for o in outs), key=lambda o: o[0].chisqr)
+    agree = None
+    if len(runs) > 1:
+        agree = all(all(abs(math.log(r.values[p] / best.values[p])) < 0.01 for p in r.values)
+                    for r in runs)
+    values = cal.values_of(res.params)  # the best start's own result carries the covariance
+    intervals: dict = {}
+    if ci and res.errorbars:
+        outs = pmap(_task_ci, [(cal.spec, res, v.name) for v in cal.varied], workers)
+        for v, (pts, n) in zip(cal.varied, outs):
+            solves += n
+            intervals[v.path] = (pts if isinstance(pts, str)
+                                 else [(s, v.from_param(val)) for s, val in pts])
+    stderr = {}
+    for v in cal.varied:
+        p = res.params[v.name]
+        if p.stderr is None:
+            stderr[v.path] = None
+        else:  # delta method for the log scale
+            stderr[v.path] = float(p.stderr * math.log(10) * values[v.path]) if v.log else float(p.stderr)
+    corr = {v.path: {w.path: (1.0 if v is w else float(res.params[v.name].correl.get(w.name, np.nan))
+                              if res.params[v.name].correl else float("nan"))
+                     for w in cal.varied} for v in cal.varied}
+    cmap = None
+    if chi2_map and len(cal.varied) >= 2:
+        cmap, n = cal.chi2_map(values, chi2_map, workers)
+        solves += n
+    fitted = cal.forward.traces(values)
+    robust = cal.robust_stderr(values)
+    aic, bic = information_criteria(res.chisqr, res.ndata, res.nvarys)
+    return CalibrationResult("full", str(cal.scene_path), _label(cal.measured), tuple(cal.varied),
+                             values, stderr, corr, float(res.chisqr), float(res.redchi),
+                             aic, bic, int(res.ndata),
+                             solves + cal.forward.n_solves, time.perf_counter() - t0,
+                             bool(res.success), str(res.message), tuple(runs), agree, intervals,
+                             cmap, {}, fitted, robust, cal.offsets(values))
+
+
+def chi2_map(cal: Calibration, center: dict[str, float], n: int, workers: int = 1,
+             span: float = 2.0) -> tuple[dict, int]:
+    """chi-square on an n x n grid over the first two parameters, factors 1/span..span of
+    the optimum; returns the map and the forward solves it took."""
+    a, b = cal.varied[0], cal.varied[1]
+    va = center[a.path] * np.geomspace(1 / span, span, n)
+    vb = center[b.path] * np.geomspace(1 / span, span, n)
+    points = [{**center, a.path: float(x), b.path: float(y)} for x in va for y in vb]
+    outs = pmap(_task_chi2, [(cal.spec, pt) for pt in points], workers)
+    grid = np.array([o[0] for o in outs]).reshape(n, n)
+    return ({"x_path": a.path, "y_path": b.path, "x": va.tolist(), "y": vb.tolist(),
+             "chisqr": grid.tolist(), "optimum": [center[a.path], center[b.path]]},
+            sum(o[1] for o in outs))
+
+
+def two_point(cal: Calibration, e_path: str | None = None, k_path: str | None = None) -> CalibrationResult:
+    """Match V(12 s) and P1(T2) exactly by adjusting one modulus and one permeability."""
+    t0 = time.perf_counter()
+    if len(cal.varied) != 2:
+        raise CalibrationError("two-point needs exactly two varied parameters (a modulus and a "
+                               "permeability)")
+    data = cal.measured.data
+    t_end = float(data["t_s"].iloc[-1])
+    t_v = min(V_TIME_S, t_end)
+    t_2 = COMPARISON_TIMES["T2"]
+    targets = {"V_mm": float(np.interp(t_v, data["t_s"], data["V_mm"])),
+               "P1_kPa": float(np.interp(t_2, data["t_s"], data["P1_kPa"]))}
+    fwd = ForwardModel(cal.scene_path, cal.base_overrides, np.array([t_2, t_v]))
+
+    def equations(z):
+        vals = {v.path: v.from_param(zi) for v, zi in zip(cal.varied, z)}
+        tr = fwd.traces(vals)
+        return [tr["V_mm"].iloc[1] / targets["V_mm"] - 1.0,
+                tr["P1_kPa"].iloc[0] / targets["P1_kPa"] - 1.0]
+
+    z0 = [v.to_param(v.initial) for v in cal.varied]
+    sol = root(equations, z0, method="hybr", options={"xtol": 1e-10, "eps": EPSFCN})
+    values = {v.path: float(v.from_param(zi)) for v, zi in zip(cal.varied, sol.x)}
+    fitted = cal.forward.traces(values)
+    chi = cal.chisqr(values)
+    n = int(sum(len(cal.data) for _ in cal.windows.channels))
+    k = len(cal.varied)
+    aic, bic = information_criteria(chi, n, k)
+    tr = fwd.traces(values)
+    achieved = {"V_mm": float(tr["V_mm"].iloc[1]), "P1_kPa": float(tr["P1_kPa"].iloc[0])}
+    return CalibrationResult("two-point", str(cal.scene_path), _label(cal.measured),
+                             tuple(cal.varied), values, {p: None for p in values},
+                             {}, chi, chi / max(n - k, 1), aic, bic, n,
+                             fwd.n_solves + cal.forward.n_solves, time.perf_counter() - t0,
+                             bool(sol.success), str(sol.message),
+                             targets={**{f"target_{c}": v for c, v in targets.items()},
+                                      **{f"model_{c}": v for c, v in achieved.items()}},
+                             fitted=fitted)
+
+
+def spread_starts(varied: list[Varied], n: int) -> list[dict[str, float]]:
+    """n initial guesses: the given one, then corners of a box of factor 2 around it (in the
+    parameters' own scale), clipped to the bounds."""
+    base = {v.path: v.initial for v in varied}
+    out = [base]
+    k = 1
+    while len(out) < n:
+        guess = {}
+        for i, v in enumerate(varied):
+            up = (k >> i) & 1
+            f = 2.0 if up else 0.5
+            guess[v.path] = float(np.clip(v.initial * f, v.lower, v.upper))
+        out.append(guess)
+        k += 1
+        if k > 2 ** len(varied) + n:
+            break
+    return out[:n]
+
+
+def _label(m: Measurement) -> str:
+    """The measured file, or the files behind an average of repeats."""
+    if m.path is not None:
+        return str(m.path)
+    return " + ".join(str(s) for s in getattr(m, "sources", ())) or "(averaged repeats)"
+
+
+# ----------------------------------------------------------------------------- worker tasks
+# Each rebuilds the problem from its spec (a forked or spawned worker shares no state).
+
+def _task_fit(args) -> tuple[StartResult, lmfit.minimizer.MinimizerResult, int]:
+    spec, start = args
+    cal = Calibration(*spec)
+    res = cal.minimizer(start).minimize(method="leastsq")
+    found = StartResult(start, cal.values_of(res.params), float(res.chisqr), int(res.nfev))
+    return found, res, cal.forward.n_solves
+
+
+def _task_ci(args) -> tuple[list | str, int]:
+    """lmfit's profile-likelihood interval of one parameter around the fit's optimum ``res``."""
+    spec, res, name = args
+    cal = Calibration(*spec)
+    mini = cal.minimizer({v.path: v.from_param(res.params[v.name].value) for v in cal.varied})
+    try:
+        raw = lmfit.conf_interval(mini, res, p_names=[name], sigmas=CI_SIGMAS)
+        return [(float(s), float(v)) for s, v in raw[name]], cal.forward.n_solves
+    except (lmfit.MinimizerException, ValueError) as exc:
+        return f"no interval: {exc}", cal.forward.n_solves
+
+
+def _task_chi2(args) -> tuple[float, int]:
+    spec, point = args
+    cal = Calibration(*spec)
+    return cal.chisqr(point), cal.forward.n_solves

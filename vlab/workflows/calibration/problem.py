@@ -1,0 +1,254 @@
+"""The calibration problem: the varied scene parameters, the forward model, the measured data in
+their windows, each channel's weight and the weighted residuals that lmfit minimises.
+
+:meth:`Calibration.fit` and :meth:`Calibration.two_point` solve it (:mod:`.methods`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import lmfit
+import numpy as np
+import pandas as pd
+
+from vlab.core.errors import CalibrationError, ConfigError, ScenePathError
+from vlab.io.config import get, override
+from vlab.rig import TRACE_CHANNELS, V_TIME_S
+from vlab.rig.instruments import sensor_sd
+from vlab.rig.library import scene_value
+from vlab.rig.measurements import Measurement, check_scene
+from vlab.scenes import indentation as rig
+from vlab.workflows.calibration import statistics
+from vlab.workflows.runner import resolve
+
+if TYPE_CHECKING:
+    from vlab.workflows.calibration.methods import CalibrationResult
+
+EPSFCN = 1e-6  # finite-difference step ~ sqrt(EPSFCN) = 1e-3 relative: above the solver's tolerance
+LOG_SUFFIXES = ("k_mm4_Ns",)
+
+
+@dataclass(frozen=True)
+class Varied:
+    """One calibrated parameter: a dotted scene path, its start value and bounds."""
+
+    path: str
+    initial: float
+    lower: float
+    upper: float
+    log: bool
+
+    @property
+    def name(self) -> str:
+        """The lmfit parameter name (log10_ prefix for log-scale parameters)."""
+        base = self.path.replace(".", "__")
+        return f"log10_{base}" if self.log else base
+
+    def to_param(self, value: float) -> float:
+        return math.log10(value) if self.log else value
+
+    def from_param(self, p: float) -> float:
+        return 10.0**p if self.log else p
+
+
+def _scene_value(cfg: dict, path: str) -> float | None:
+    """A parameter's value in a resolved rig configuration; material overrides left empty
+    come from the named library material."""
+    try:
+        v = scene_value(cfg, path)
+    except ScenePathError as exc:
+        if exc.problem != "table":
+            raise CalibrationError(f"{path}: not a key of the scene") from None
+        v = get(cfg, path)  # a table: not a number (below)
+    if v is not None and not isinstance(v, (int, float)):
+        raise CalibrationError(f"{path}: {v!r} is not a number and cannot be calibrated")
+    return None if v is None else float(v)
+
+
+def parse_vary(items: list[str], cfg: dict) -> list[Varied]:
+    """``PATH`` or ``PATH=initial:lower:upper`` (any part may be empty); ``:log``/``:lin`` appended
+    chooses the scale (default log for permeabilities).  Default bounds: initial / 10 .. x 10."""
+    out = []
+    for item in items:
+        path, _, spec = item.partition("=")
+        path = path.strip()
+        parts = [p.strip() for p in spec.split(":")] if spec else []
+        scale = None
+        if parts and parts[-1] in ("log", "lin"):
+            scale = parts.pop()
+        current = _scene_value(cfg, path)
+        try:
+            nums = [float(p) if p else None for p in parts] + [None] * (3 - len(parts))
+        except ValueError:
+            raise CalibrationError(f"--vary {item}: expected PATH=initial:lower:upper, numbers") from None
+        initial = nums[0] if nums[0] is not None else current
+        if initial is None:
+            raise CalibrationError(f"--vary {item}: {path} has no value in the scene; give an initial value")
+        log = path.endswith(LOG_SUFFIXES) if scale is None else scale == "log"
+        lower = nums[1] if nums[1] is not None else (initial / 10 if initial > 0 else initial - 1)
+        upper = nums[2] if nums[2] is not None else (initial * 10 if initial > 0 else initial + 1)
+        if not lower < upper or not lower <= initial <= upper:
+            raise CalibrationError(f"--vary {item}: need lower <= initial <= upper and lower < upper, "
+                                   f"got {lower:g} <= {initial:g} <= {upper:g}")
+        if log and lower <= 0:
+            raise CalibrationError(f"--vary {item}: a log-scale parameter needs positive bounds")
+        out.append(Varied(path, initial, lower, upper, log))
+    if not out:
+        raise CalibrationError("nothing to calibrate: give at least one --vary PATH")
+    return out
+
+
+def _vary_item(v: Varied) -> str:
+    """``v`` as a ``--vary`` item that :func:`parse_vary` reads back exactly."""
+    return f"{v.path}={v.initial!r}:{v.lower!r}:{v.upper!r}:{'log' if v.log else 'lin'}"
+
+
+class ForwardModel:
+    """The rig scene as a function of the varied parameters: noise-free traces at given times."""
+
+    def __init__(self, scene_path: Path | str, base_overrides: list[str], times: np.ndarray):
+        self.scene_path = Path(scene_path)
+        self.base = list(base_overrides) + ["instruments.noise=false", "repeats=1"]
+        self.times = np.asarray(times, float)
+        self.n_solves = 0
+        cfg, _ = resolve(self.scene_path, self.base)
+        if cfg["kind"] != "indentation_rig":
+            raise CalibrationError(f"{scene_path}: calibration needs an indentation_rig scene")
+        self._cache: dict[tuple, pd.DataFrame] = {}
+
+    def traces(self, values: dict[str, float]) -> pd.DataFrame:
+        key = tuple(sorted((p, float(v)) for p, v in values.items()))
+        if key in self._cache:
+            return self._cache[key]
+        over = self.base + [override(p, float(v)) for p, v in values.items()]
+        cfg, source = resolve(self.scene_path, over)
+        tr = rig.simulate(rig.scene_from_config(cfg, source), contact_table=False).traces
+        self.n_solves += 1
+        out = pd.DataFrame({"t_s": self.times, **{c: np.interp(self.times, tr["t_s"], tr[c])
+                                                   for c in TRACE_CHANNELS}})
+        self._cache[key] = out
+        return out
+
+
+@dataclass(frozen=True)
+class Windows:
+    """Which channels and time windows enter the fit, and whether each channel's zero offset is
+    a nuisance parameter (the sensors' stated accuracy includes zero drift, 001 App. E; a
+    constant offset per channel is then profiled out of the least squares exactly).
+
+    Fitting offsets makes the inference right when the model class is right (the truth then
+    lies within a few standard errors; without them the sensors' zero errors bias E and k by
+    10-15 standard errors).  When the model class is wrong the offsets absorb model error
+    instead (in the synthetic study P1's offset comes out at 24 sensor sd), so they are off by
+    default and their fitted values are reported as a diagnostic."""
+
+    channels: tuple[str, ...] = TRACE_CHANNELS
+    t_min_s: float = 0.0
+    t_max_s: float = V_TIME_S
+    offsets: bool = False
+
+    def mask(self, t: np.ndarray) -> np.ndarray:
+        return (t >= self.t_min_s) & (t <= self.t_max_s)
+
+
+class Calibration:
+    """A calibration problem: forward model, measured data, weights and varied parameters."""
+
+    def __init__(self, scene_path: Path | str, measured: Measurement, vary: list[str],
+                 windows: Windows = Windows(), base_overrides: list[str] | None = None):
+        self.scene_path = Path(scene_path)
+        self.measured = measured
+        base = list(base_overrides or [])
+        self.base_overrides = base
+        cfg, source = resolve(self.scene_path, base)
+        check_scene(measured, cfg, source)
+        data = measured.data
+        mask = windows.mask(data["t_s"].to_numpy())
+        if mask.sum() < 2:
+            raise CalibrationError(f"no measured samples in the window [{windows.t_min_s:g}, "
+                                   f"{windows.t_max_s:g}] s")
+        self.data = data[mask].reset_index(drop=True)
+        self.windows = windows
+        try:
+            self.varied = parse_vary(vary, cfg)
+        except CalibrationError as exc:
+            raise ConfigError(source, "--vary", str(exc)) from None
+        self.forward = ForwardModel(self.scene_path, base, self.data["t_s"].to_numpy())
+        sd = sensor_sd(list(windows.channels))
+        n_rep = int(measured.meta.get("n_repeats", 1))
+        # each channel weighted by its sensor's accuracy; the mean of n repeats by sqrt(n) less
+        self.sigma = {c: sd[c] / math.sqrt(n_rep) for c in windows.channels}
+
+    # ------------------------------------------------------------------ lmfit plumbing
+    def parameters(self, start: dict[str, float] | None = None) -> lmfit.Parameters:
+        ps = lmfit.Parameters()
+        for v in self.varied:
+            x0 = (start or {}).get(v.path, v.initial)
+            ps.add(v.name, value=v.to_param(x0), min=v.to_param(v.lower), max=v.to_param(v.upper))
+        return ps
+
+    def minimizer(self, start: dict[str, float] | None = None) -> lmfit.Minimizer:
+        """The least-squares problem from ``start``; the finite-difference step is the
+        Minimizer's own setting, so conf_interval's profile refits use it too."""
+        return lmfit.Minimizer(self.residual, self.parameters(start), epsfcn=EPSFCN)
+
+    def values_of(self, params: lmfit.Parameters) -> dict[str, float]:
+        return {v.path: float(v.from_param(params[v.name].value)) for v in self.varied}
+
+    def channel_residuals(self, values: dict[str, float]) -> dict[str, np.ndarray]:
+        """(model - measured) / sigma per channel, minus its mean when offsets are fitted."""
+        model = self.forward.traces(values)
+        out = {}
+        for c in self.windows.channels:
+            r = (model[c].to_numpy() - self.data[c].to_numpy()) / self.sigma[c]
+            out[c] = r - r.mean() if self.windows.offsets else r
+        return out
+
+    def residual(self, params: lmfit.Parameters) -> np.ndarray:
+        return np.concatenate(list(self.channel_residuals(self.values_of(params)).values()))
+
+    def chisqr(self, values: dict[str, float]) -> float:
+        return float(sum(np.sum(r**2) for r in self.channel_residuals(values).values()))
+
+    def offsets(self, values: dict[str, float]) -> dict[str, float]:
+        """The fitted zero offsets, measured - model, per channel (0 when not fitted)."""
+        model = self.forward.traces(values)
+        return {c: float(np.mean(self.data[c].to_numpy() - model[c].to_numpy())) if self.windows.offsets
+                else 0.0 for c in self.windows.channels}
+
+    def robust_stderr(self, values: dict[str, float]) -> dict[str, float]:
+        """Newey--West standard errors at ``values`` (:func:`.statistics.robust_stderr`)."""
+        return statistics.robust_stderr(self.varied, values, self.windows.channels, self.channel_residuals)
+
+    @property
+    def spec(self) -> tuple:
+        """What a worker process needs to rebuild this problem."""
+        return (self.scene_path, self.measured, [_vary_item(v) for v in self.varied], self.windows,
+                self.base_overrides)
+
+    # ------------------------------------------------------------------ methods (.methods)
+    def fit(self, starts: int = 1, ci: bool = False, chi2_map: int = 0,
+            workers: int | None = None) -> CalibrationResult:
+        """Weighted least squares (method ``full``) from ``starts`` initial guesses
+        (:func:`.methods.fit`)."""
+        from vlab.workflows.calibration.methods import fit
+
+        return fit(self, starts, ci, chi2_map, workers)
+
+    def chi2_map(self, center: dict[str, float], n: int, workers: int = 1,
+                 span: float = 2.0) -> tuple[dict, int]:
+        """chi-square on an n x n grid over the first two parameters (:func:`.methods.chi2_map`)."""
+        from vlab.workflows.calibration.methods import chi2_map
+
+        return chi2_map(self, center, n, workers, span)
+
+    def two_point(self, e_path: str | None = None, k_path: str | None = None) -> CalibrationResult:
+        """Match V(12 s) and P1(T2) exactly by adjusting one modulus and one permeability
+        (:func:`.methods.two_point`)."""
+        from vlab.workflows.calibration.methods import two_point
+
+        return two_point(self, e_path, k_path)
