@@ -17,6 +17,7 @@ from conftest import ROOT, VERIFICATION
 from vlab.cli import main
 from vlab.core.errors import ConfigError, OutputError
 from vlab.io.config import parse_override, toml_literal
+from vlab.report.sweep_plots import plot_sweep
 from vlab.workflows import runner
 from vlab.workflows.sweep import (
     DaskExecutor,
@@ -24,7 +25,6 @@ from vlab.workflows.sweep import (
     SerialExecutor,
     expand,
     load_sweep,
-    plot_sweep,
     read_table,
     run_id,
     run_sweep,
