@@ -11,8 +11,10 @@ the 10 % and 20 % characterisation values.  Outputs, all in the study folder:
 * ``predictions.csv``: per configuration, channel and comparison time T1-T5 (and V at
   12 s) the measured mean and scatter, the prediction and the error;
 * ``prediction_traces.csv``: measured and predicted traces of every configuration;
-* ``study.json``: the resolved study, derived materials, errors, the documents'
-  qualitative facts checked on measurement and prediction, timings, versions.
+* ``study.json``: the resolved study, derived materials, the resolved configuration of every
+  scene it ran (``scenes``: B, the calibration scene with its overrides, and each prediction
+  with its derived materials; each with its path as the study file gives it), errors, the
+  documents' qualitative facts checked on measurement and prediction, timings, versions.
 """
 
 from __future__ import annotations
@@ -95,6 +97,8 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
     measured_b, files_b = _measured(cal_cfg["measured"], base, source, "calibration.measured")
     cal = Calibration(base / cal_cfg["scene"], measured_b, cal_cfg["vary"].split(","),
                       Windows(offsets=cal_cfg["fit_offsets"]), _override_list(cal_cfg["overrides"]))
+    # every scene the study runs, resolved, with its path as the study file gives it
+    scenes = {"B": {"config": cal.config, "source": cal_cfg["scene"]}}
     if cal_cfg["method"] == "full":
         result = cal.fit(starts=cal_cfg["starts"], ci=cal_cfg["confidence_intervals"],
                          chi2_map=cal_cfg["chi2_map"])
@@ -122,6 +126,7 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
                             override("meniscus.E_MPa", float(men["E_MPa"])),
                             override("meniscus.k_mm4_Ns", float(men["k_mm4_Ns"])), "instruments.noise=false"]
         scfg, ssrc = resolve(base / p["scene"], over)
+        scenes[name] = {"config": scfg, "source": p["scene"]}
         check_scene(meas, scfg, ssrc)
         pred = rig.simulate(rig.scene_from_config(scfg, ssrc), contact_table=False).traces
         md = meas.data
@@ -158,7 +163,7 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
         "rule": {"reference_material": cal_cfg["reference_material"], "E_factor": f_e, "k_factor": f_k,
                  "statement": "the reference material's fit correction (E_fit/E_char, k_fit/k_char) "
                               "applied to each meniscus material's characterisation values"},
-        "derived_materials": derived, "summary": summary, "facts": facts,
+        "derived_materials": derived, "scenes": scenes, "summary": summary, "facts": facts,
         "errors": _error_summary(table),
         "timing_s": {"calibration": t_cal, "total": time.perf_counter() - t_start},
     }

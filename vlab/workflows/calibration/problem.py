@@ -165,6 +165,7 @@ class Calibration:
         base = list(base_overrides or [])
         self.base_overrides = base
         cfg, source = resolve(self.scene_path, base)
+        self.config = cfg  # the scene resolved with the base overrides (before any varied value)
         check_scene(measured, cfg, source)
         data = measured.data
         mask = windows.mask(data["t_s"].to_numpy())
