@@ -11,8 +11,10 @@ the 10 % and 20 % characterisation values.  Outputs, all in the study folder:
 * ``predictions.csv``: per configuration, channel and comparison time T1-T5 (and V at
   12 s) the measured mean and scatter, the prediction and the error;
 * ``prediction_traces.csv``: measured and predicted traces of every configuration;
-* ``study.json``: the resolved study, derived materials, errors, the documents'
-  qualitative facts checked on measurement and prediction, timings, versions.
+* ``study.json``: the resolved study, derived materials, the resolved configuration of every
+  scene it ran (``scenes``: B, the calibration scene with its overrides, and each prediction
+  with its derived materials; each with its path as the study file gives it), errors, the
+  documents' qualitative facts checked on measurement and prediction, timings, versions.
 """
 
 from __future__ import annotations
@@ -27,11 +29,11 @@ import pandas as pd
 from vlab.core.errors import ConfigError
 from vlab.io.config import Field, override, read_toml, validate
 from vlab.io.output import check_writable, config_hash, versions, write_csv, write_json
-from vlab.rig import COMPARISON_TIMES, V_TIME_S
+from vlab.rig import COMPARISON_TIMES, TRACE_CHANNELS, V_TIME_S
 from vlab.rig.library import material_parameters
 from vlab.rig.measurements import average_repeats, check_scene, read_measurement
 from vlab.scenes import indentation as rig
-from vlab.workflows.calibration import CHANNELS, Calibration, Windows, write_calibration
+from vlab.workflows.calibration import Calibration, Windows, write_calibration
 from vlab.workflows.runner import resolve
 
 # the documents' qualitative facts (001 §2.5)
@@ -95,6 +97,8 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
     measured_b, files_b = _measured(cal_cfg["measured"], base, source, "calibration.measured")
     cal = Calibration(base / cal_cfg["scene"], measured_b, cal_cfg["vary"].split(","),
                       Windows(offsets=cal_cfg["fit_offsets"]), _override_list(cal_cfg["overrides"]))
+    # every scene the study runs, resolved, with its path as the study file gives it
+    scenes = {"B": {"config": cal.config, "source": cal_cfg["scene"]}}
     if cal_cfg["method"] == "full":
         result = cal.fit(starts=cal_cfg["starts"], ci=cal_cfg["confidence_intervals"],
                          chi2_map=cal_cfg["chi2_map"])
@@ -122,18 +126,19 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
                             override("meniscus.E_MPa", float(men["E_MPa"])),
                             override("meniscus.k_mm4_Ns", float(men["k_mm4_Ns"])), "instruments.noise=false"]
         scfg, ssrc = resolve(base / p["scene"], over)
+        scenes[name] = {"config": scfg, "source": p["scene"]}
         check_scene(meas, scfg, ssrc)
         pred = rig.simulate(rig.scene_from_config(scfg, ssrc), contact_table=False).traces
         md = meas.data
         for label, t in [*COMPARISON_TIMES.items(), ("V_end", V_TIME_S)]:
-            channels = ["V_mm"] if label == "V_end" else [c for c in CHANNELS if c != "V_mm"]
+            channels = ["V_mm"] if label == "V_end" else [c for c in TRACE_CHANNELS if c != "V_mm"]
             for c in channels:
                 mv, pv = _at(md, c, t), _at(pred, c, t)
                 sd = _at(md, f"{c}_sd", t) if f"{c}_sd" in md else 0.0
                 rows.append({"configuration": name, "channel": c, "time": label, "t_s": t,
                              "measured": mv, "measured_sd": sd, "predicted": pv, "error": pv - mv,
                              "relative_error": (pv - mv) / mv if mv else math.nan})
-        for c in CHANNELS:
+        for c in TRACE_CHANNELS:
             trace_rows.append(pd.DataFrame({"configuration": name, "channel": c, "t_s": md["t_s"],
                                             "measured": md[c],
                                             "measured_sd": md.get(f"{c}_sd", pd.Series(0.0, index=md.index)),
@@ -158,7 +163,7 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
         "rule": {"reference_material": cal_cfg["reference_material"], "E_factor": f_e, "k_factor": f_k,
                  "statement": "the reference material's fit correction (E_fit/E_char, k_fit/k_char) "
                               "applied to each meniscus material's characterisation values"},
-        "derived_materials": derived, "summary": summary, "facts": facts,
+        "derived_materials": derived, "scenes": scenes, "summary": summary, "facts": facts,
         "errors": _error_summary(table),
         "timing_s": {"calibration": t_cal, "total": time.perf_counter() - t_start},
     }
@@ -173,7 +178,7 @@ def _convergence(scene: Path, overrides: list[str]) -> dict:
     def key_values(extra: list[str]) -> dict[str, float]:
         cfg, src = resolve(scene, overrides + ["instruments.noise=false"] + extra)
         tr = rig.simulate(rig.scene_from_config(cfg, src), contact_table=False).traces
-        out = {f"{c} at T2": _at(tr, c, COMPARISON_TIMES["T2"]) for c in CHANNELS if c != "V_mm"}
+        out = {f"{c} at T2": _at(tr, c, COMPARISON_TIMES["T2"]) for c in TRACE_CHANNELS if c != "V_mm"}
         out["V at 12 s"] = _at(tr, "V_mm", V_TIME_S)
         return out
 
