@@ -90,7 +90,7 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from vlab.core.errors import CalibrationError
     from vlab.io.output import check_writable
-    from vlab.rig import TRACE_CHANNELS as CHANNELS
+    from vlab.rig import TRACE_CHANNELS
     from vlab.rig.measurements import average_repeats, read_measurement
     from vlab.workflows.calibration import Calibration, Windows, write_calibration
 
@@ -99,9 +99,9 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     meas = average_repeats([read_measurement(f) for f in files])
     channels = (tuple(c.strip() for c in args.channels.split(",") if c.strip()) if args.channels
                 else Windows.channels)
-    bad = [c for c in channels if c not in CHANNELS]
+    bad = [c for c in channels if c not in TRACE_CHANNELS]
     if bad:
-        raise ConfigError("--channels", ",".join(bad), f"unknown channel; allowed: {', '.join(CHANNELS)}")
+        raise ConfigError("--channels", ",".join(bad), f"unknown channel; allowed: {', '.join(TRACE_CHANNELS)}")
     t0, t1 = Windows.t_min_s, Windows.t_max_s
     if args.window:
         try:

@@ -26,7 +26,7 @@ from vlab.workflows.calibration.problem import (
     Windows,
     parse_vary,
 )
-from vlab.workflows.calibration.report import report, write_calibration
+from vlab.workflows.calibration.text_report import report, write_calibration
 from vlab.workflows.calibration.statistics import information_criteria, newey_west_covariance, robust_stderr
 
 __all__ = [
