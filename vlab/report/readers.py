@@ -1,0 +1,119 @@
+"""Reading what a run or a study wrote into its folder, for the report pages.
+
+:func:`read_run` reads a run folder (``run.json``, ``traces.csv``, optional ``measured.csv`` and
+``contact.csv``) into a :class:`RunFolder`; :func:`read_study` a study folder (``study.json``,
+``calibration_traces.csv``, ``predictions.csv``, ``prediction_traces.csv``, optional
+``convergence.json`` and ``meniscus_study/results.csv``) into a :class:`StudyFolder`.  (The
+in-memory result of a scene run is :class:`vlab.scenes.common.RunResult`; these are what its
+folder holds.)  A folder that is not one of them, or a file that cannot be read, is a
+:class:`~vlab.core.errors.ConfigError` naming the folder.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+
+from vlab.core.errors import ConfigError
+
+CONFIG_ORDER = ("B", "A", "C", "D")  # the study's configurations in the documents' order
+
+
+@dataclass(frozen=True)
+class StudyFolder:
+    """What a study folder holds (tables may be missing: the pages say so)."""
+
+    folder: Path
+    record: dict
+    calibration_traces: pd.DataFrame | None
+    predictions: pd.DataFrame | None
+    prediction_traces: pd.DataFrame | None
+    convergence: dict | list | None
+    sweep: pd.DataFrame | None
+
+
+@dataclass(frozen=True)
+class RunFolder:
+    """What a run folder holds (``measured`` and ``contact`` may be missing)."""
+
+    folder: Path
+    record: dict
+    traces: pd.DataFrame
+    measured: pd.DataFrame | None
+    contact: pd.DataFrame | None
+
+
+def folder_error(folder: Path, message: str) -> ConfigError:
+    """The one-line error of a folder the report cannot use: ``<folder>: <message>``."""
+    return ConfigError(str(folder), "", message)
+
+
+def _json(path: Path, folder: Path):
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise folder_error(folder, f"{path.name} cannot be read as JSON ({exc})") from None
+
+
+def _csv(path: Path, folder: Path, required: bool = False) -> pd.DataFrame | None:
+    if not path.is_file():
+        if required:
+            raise folder_error(folder, f"{path.name} is missing")
+        return None
+    try:
+        return pd.read_csv(path)
+    except (OSError, ValueError) as exc:
+        raise folder_error(folder, f"{path.name} cannot be read as CSV ({exc})") from None
+
+
+def source_kind(folder: Path | str) -> str:
+    """``"study"`` (a ``study.json``) or ``"run"`` (a ``run.json``); anything else is a ConfigError
+    naming the folder."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise folder_error(folder, "not a folder; expected a run folder (run.json) or a study folder "
+                                   "(study.json)")
+    if (folder / "study.json").is_file():
+        return "study"
+    if (folder / "run.json").is_file():
+        return "run"
+    raise folder_error(folder, "neither a run folder (no run.json) nor a study folder (no study.json)")
+
+
+def read_study(folder: Path | str) -> StudyFolder:
+    folder = Path(folder)
+    rec = _json(folder / "study.json", folder)
+    if not isinstance(rec, dict) or "calibration" not in rec:
+        raise folder_error(folder, "study.json has no 'calibration' record: not a vlab study")
+    conv = _json(folder / "convergence.json", folder) if (folder / "convergence.json").is_file() else None
+    sweep = None
+    table = folder / "meniscus_study" / "results.csv"
+    if table.is_file():
+        from vlab.workflows.sweep import read_table
+
+        sweep = read_table(table)
+    return StudyFolder(folder, rec, _csv(folder / "calibration_traces.csv", folder),
+                       _csv(folder / "predictions.csv", folder),
+                       _csv(folder / "prediction_traces.csv", folder), conv, sweep)
+
+
+def read_run(folder: Path | str) -> RunFolder:
+    folder = Path(folder)
+    rec = _json(folder / "run.json", folder)
+    if not isinstance(rec, dict) or "config" not in rec:
+        raise folder_error(folder, "run.json has no 'config': not a vlab run record")
+    return RunFolder(folder, rec, _csv(folder / "traces.csv", folder, required=True),
+                     _csv(folder / "measured.csv", folder), _csv(folder / "contact.csv", folder))
+
+
+def ordered(names) -> list[str]:
+    """Configuration names in :data:`CONFIG_ORDER`, then any others sorted."""
+    names = list(names)
+    return [n for n in CONFIG_ORDER if n in names] + sorted(n for n in names if n not in CONFIG_ORDER)
+
+
+__all__ = ["CONFIG_ORDER", "RunFolder", "StudyFolder", "folder_error", "ordered", "read_run", "read_study",
+           "source_kind"]
