@@ -3,8 +3,11 @@
 :func:`build_report` reads what a run or a study wrote into its folder
 (:mod:`vlab.report.readers`) and lays it out as a multi-page vector PDF (matplotlib's PdfPages,
 Agg, no window) that a reviewer reads without running anything.  A study folder gets the study
-pages (:mod:`vlab.report.study_pages`); a run folder the page set of its scene kind: the rig's
-(:mod:`vlab.report.rig_pages`) or a verification run's (:mod:`vlab.report.verification_pages`).
+pages (:mod:`vlab.report.study_pages`).  A run folder gets the page set that its scene kind names
+(``vlab.scenes.KINDS[kind].report``), looked up in :data:`PAGE_SETS`: ``"rig"``
+(:mod:`vlab.report.rig_pages`) and ``"verification"`` (:mod:`vlab.report.verification_pages`) are
+registered here; a kind that is not registered, or whose page set is not, is a ConfigError naming
+the folder.  A new scene kind's pages are one ``PAGE_SETS.add(name, function)`` away.
 
 The PDF's metadata carry the Title, Author ``vlab``, Subject and Keywords with the
 configuration hash.  It is written atomically (:func:`vlab.io.output.atomic_write`).
@@ -18,12 +21,21 @@ from pathlib import Path
 
 import matplotlib
 
+from vlab.core.registry import Registry
 from vlab.io.output import atomic_write, check_writable
 from vlab.report import layout as rp
-from vlab.report.readers import RunFolder, read_run, read_study, source_kind
+from vlab.report.readers import RunFolder, folder_error, read_run, read_study, source_kind
 from vlab.report.rig_pages import rig_pages
 from vlab.report.study_pages import study_pages
 from vlab.report.verification_pages import verification_pages
+from vlab.scenes import KINDS
+
+PageSet = Callable[[RunFolder], tuple[list[Callable], dict]]
+"""A run folder -> (page builders, each returning one Figure; the PDF's metadata)."""
+
+PAGE_SETS: Registry[PageSet] = Registry("report page set")
+PAGE_SETS.add("rig", rig_pages)
+PAGE_SETS.add("verification", verification_pages)
 
 
 def build_report(source_dir: Path | str, out_pdf: Path | str) -> Path:
@@ -69,9 +81,16 @@ def _save(path: Path, builders: list[Callable], meta: dict) -> None:
 
 
 def run_pages(res: RunFolder) -> tuple[list[Callable], dict]:
-    if res.record["config"].get("kind", "?") == "indentation_rig":
-        return rig_pages(res)
-    return verification_pages(res)
+    """The pages of a run folder: the page set that its scene kind names."""
+    kind = res.record["config"].get("kind")
+    if not isinstance(kind, str) or kind not in KINDS:
+        raise folder_error(res.folder, f"run.json: scene kind {kind!r} is not a registered scene kind "
+                                       f"({', '.join(KINDS)}); no report for it")
+    name = KINDS[kind].report
+    if name not in PAGE_SETS:
+        raise folder_error(res.folder, f"run.json: scene kind {kind!r} names the report page set {name!r}, "
+                                       f"which is not registered ({', '.join(PAGE_SETS)}); no report for it")
+    return PAGE_SETS[name](res)
 
 
-__all__ = ["build_report", "default_output", "run_pages"]
+__all__ = ["PAGE_SETS", "PageSet", "build_report", "default_output", "run_pages"]

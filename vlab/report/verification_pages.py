@@ -20,7 +20,9 @@ from vlab.report.common_pages import (
 )
 from vlab.report.readers import RunFolder
 
-VERIFICATION_KINDS = ("confined_compression", "unconfined_compression")
+# the traces that vlab.scenes.verification's analytical solution gives, per scene kind
+REFERENCE_TRACES = {"confined_compression": ("u_top_mm", "p_bottom_MPa", "sigma_top_MPa"),
+                    "unconfined_compression": ("F_N", "u_top_mm", "ur_edge_mm")}
 
 
 def verification_pages(res: RunFolder) -> tuple[list[Callable], dict]:
@@ -34,7 +36,7 @@ def verification_pages(res: RunFolder) -> tuple[list[Callable], dict]:
 
 def _analytic_applies(cfg: dict) -> bool:
     m = cfg.get("material", {})
-    return (cfg.get("kind") in VERIFICATION_KINDS and m.get("solid", "elastic") == "elastic"
+    return (cfg.get("kind") in REFERENCE_TRACES and m.get("solid", "elastic") == "elastic"
             and m.get("permeability", "constant") == "constant")
 
 
@@ -44,9 +46,8 @@ def verification_reference(cfg: dict, t: np.ndarray) -> tuple[dict[str, np.ndarr
     from vlab.scenes.verification import analytic_reference, analytic_scales
 
     ref = analytic_reference(cfg, t)
-    cols = (("u_top_mm", "p_bottom_MPa", "sigma_top_MPa") if cfg["kind"] == "confined_compression"
-            else ("F_N", "u_top_mm", "ur_edge_mm"))
-    return {c: np.asarray(getattr(ref, c), float) for c in cols}, analytic_scales(cfg)
+    return ({c: np.asarray(getattr(ref, c), float) for c in REFERENCE_TRACES[cfg["kind"]]},
+            analytic_scales(cfg))
 
 
 def _verification_errors(res: RunFolder):
