@@ -12,6 +12,7 @@ import pandas as pd
 
 from vlab.report import layout as rp
 from vlab.report.readers import StudyFolder, ordered
+from vlab.rig import COMPARISON_TIMES, P_CHANNELS, TRACE_CHANNELS, V_TIME_S
 
 DOCUMENTS_FIT = {"disc.E_MPa": 0.4, "disc.k_mm4_Ns": 22.5}  # 001 §3.2
 
@@ -83,10 +84,10 @@ def _residual_axes(fig, ct: pd.DataFrame, top: float) -> None:
     """Model − measured of the calibration on B, with one reading's sensor sd shaded."""
     from vlab.rig.instruments import sensor_sd
 
-    sd = sensor_sd(list(rp.CHANNELS))
+    sd = sensor_sd(list(TRACE_CHANNELS))
     t = ct["t_s"].to_numpy(float)
     height = top - 0.1
-    for k, (cols, unit) in enumerate(((rp.P_CHANNELS, "kPa"), (("V_mm",), "mm"))):
+    for k, (cols, unit) in enumerate(((P_CHANNELS, "kPa"), (("V_mm",), "mm"))):
         ax = fig.add_axes((rp.MARGIN_L + 0.03 + k * 0.47, 0.1, 0.42, height))
         for c in cols:
             if c in ct and f"{c}_model" in ct:
@@ -156,11 +157,11 @@ def prediction_table_page(res: StudyFolder):
                       "cells: predicted − measured (relative to measured); nothing fitted to these "
                       "configurations")
     y = rp.CONTENT_TOP
-    times = [*rp.TIMES, "V_end"]
+    times = [*COMPARISON_TIMES, "V_end"]
     for name, g in sorted(pr.groupby("configuration"), key=lambda kv: ordered(pr["configuration"].unique())
                           .index(kv[0])):
         rows = []
-        for c in rp.CHANNELS:
+        for c in TRACE_CHANNELS:
             gc = g[g["channel"] == c]
             if gc.empty:
                 continue
@@ -175,7 +176,7 @@ def prediction_table_page(res: StudyFolder):
             cells.append(f"{rp.fmt(e.get('max_abs_error'), 3)} {unit} / "
                          + (f"{100 * rel:.3g} %" if isinstance(rel, (int, float)) else "—") if e else "—")
             rows.append([rp.channel_label(c), *cells])
-        head = ["channel", *[f"{k} ({rp.TIMES[k]:g} s)" for k in rp.TIMES], f"V({rp.V_TIME_S:g} s)",
+        head = ["channel", *[f"{k} ({t:g} s)" for k, t in COMPARISON_TIMES.items()], f"V({V_TIME_S:g} s)",
                 "max |error| (abs / rel)"]
         y = rp.draw_table(fig, (rp.MARGIN_L, y, rp.MARGIN_R - rp.MARGIN_L), head, rows,
                           title=f"Configuration {name}", col_widths=[8, 17, 17, 17, 17, 17, 17, 20]) - 0.03
@@ -196,11 +197,11 @@ def prediction_bars_page(res: StudyFolder):
         g = pr[pr["configuration"] == name]
         x0 = 0
         ticks, labels = [], []
-        for c in rp.CHANNELS:
+        for c in TRACE_CHANNELS:
             gc = g[g["channel"] == c]
             if gc.empty:
                 continue
-            keys = ["V_end"] if c == "V_mm" else list(rp.TIMES)
+            keys = ["V_end"] if c == "V_mm" else list(COMPARISON_TIMES)
             by = {r["time"]: r["relative_error"] for _, r in gc.iterrows()}
             xs = x0 + np.arange(len(keys))
             ax.bar(xs, [100 * by.get(t, np.nan) for t in keys], 0.8, color=rp.COLOURS[c], edgecolor="0.2",

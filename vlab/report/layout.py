@@ -21,7 +21,7 @@ from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from vlab.rig import COMPARISON_TIMES, P_CHANNELS, TRACE_CHANNELS, V_TIME_S  # noqa: F401 (re-exported)
+from vlab.rig import COMPARISON_TIMES, TRACE_CHANNELS, V_TIME_S
 from vlab.rig.instruments import INSTRUMENTS
 
 PAGE_SIZE_IN = (11.69, 8.27)  # A4 landscape
@@ -29,8 +29,6 @@ RC = {"pdf.fonttype": 42, "ps.fonttype": 42, "font.size": 8, "axes.titlesize": 9
       "legend.fontsize": 7, "xtick.labelsize": 7, "ytick.labelsize": 7, "svg.fonttype": "none"}
 MARGIN_L, MARGIN_R = 0.045, 0.975  # content area, figure fractions
 CONTENT_TOP, CONTENT_BOTTOM = 0.885, 0.07
-CHANNELS = TRACE_CHANNELS
-TIMES = COMPARISON_TIMES
 COLOURS = {i.column: i.colour for i in INSTRUMENTS.values()}
 HOLDS_BG, FAILS_BG, HEADER_BG = "#d8f0d8", "#f6d5d5", "#e4e4e4"
 
@@ -181,7 +179,7 @@ def kv_table(fig: Figure, rect: tuple[float, float, float], items: Sequence[tupl
 
 # ---------------------------------------------------------------------------------- figures
 
-def mark_times(ax, times: Mapping[str, float] = TIMES, labels: bool = True) -> None:
+def mark_times(ax, times: Mapping[str, float] = COMPARISON_TIMES, labels: bool = True) -> None:
     """Dotted vertical lines at T1-T5, labelled along the top of the axes (call it after the data
     are plotted and the x limits set)."""
     lo, hi = ax.get_xlim()
@@ -238,7 +236,7 @@ def trace_panels(fig: Figure, box: tuple[float, float, float, float], t_meas, me
     axes = []
     gs = fig.add_gridspec(2, 3, left=left, right=left + width, bottom=bottom, top=bottom + height,
                           wspace=0.28, hspace=0.42)
-    for k, c in enumerate(CHANNELS):
+    for k, c in enumerate(TRACE_CHANNELS):
         ax = fig.add_subplot(gs[k // 3, k % 3])
         col = COLOURS[c]
         if c in measured:
@@ -277,11 +275,11 @@ def five_time_bars(fig: Figure, box: tuple[float, float, float, float], values: 
     gs = fig.add_gridspec(2, 3, left=left, right=left + width, bottom=bottom, top=bottom + height,
                           wspace=0.28, hspace=0.42)
     axes = []
-    names = list(TIMES)
+    names = list(COMPARISON_TIMES)
     n = len(labels)
     w = 0.8 / n
     hatches = ["", "///", "..", "xx"]
-    for k, c in enumerate(CHANNELS):
+    for k, c in enumerate(TRACE_CHANNELS):
         ax = fig.add_subplot(gs[k // 3, k % 3])
         keys = ["V_end"] if c == "V_mm" else names
         x = np.arange(len(keys))
@@ -299,7 +297,7 @@ def five_time_bars(fig: Figure, box: tuple[float, float, float, float], values: 
             ax.set_xticks(x, [f"V at {V_TIME_S:g} s"])
             ax.set_xlim(-1.5, 1.5)
         else:
-            ax.set_xticks(x, [f"{k}\n{TIMES[k]:g} s" for k in keys])
+            ax.set_xticks(x, [f"{k}\n{COMPARISON_TIMES[k]:g} s" for k in keys])
         ax.axhline(0, color="0.4", lw=0.6)
         ax.set_ylabel(channel_label(c))
         ax.set_xlabel("comparison time" if c != "V_mm" else "")

@@ -22,6 +22,7 @@ from vlab.report.common_pages import (
     versions_table,
 )
 from vlab.report.readers import RunFolder
+from vlab.rig import COMPARISON_TIMES, P_CHANNELS, TRACE_CHANNELS, V_TIME_S
 
 
 def rig_pages(res: RunFolder) -> tuple[list[Callable], dict]:
@@ -33,8 +34,8 @@ def rig_pages(res: RunFolder) -> tuple[list[Callable], dict]:
                                "mesh built from the run's configuration (nothing solved)"))
     pages.append(_rig_load_page(res, subtitle))
     pages.append(lambda: _rig_traces_page(res, subtitle))
-    model = {c: rp.frame_values(res.traces, c, rp.TIMES) for c in rp.P_CHANNELS if c in res.traces}
-    model["V_mm"] = rp.frame_values(res.traces, "V_mm", {"V_end": rp.V_TIME_S})
+    model = {c: rp.frame_values(res.traces, c, COMPARISON_TIMES) for c in P_CHANNELS if c in res.traces}
+    model["V_mm"] = rp.frame_values(res.traces, "V_mm", {"V_end": V_TIME_S})
     pages.append(bars_page("Five-time values of the model", "P1–P4 at T1–T5 and V at 12 s (physical, "
                            "noise-free traces)", {"model": model}, ["model"], None))
     if res.contact is not None:
@@ -61,12 +62,12 @@ def _rig_summary(res: RunFolder, subtitle: str):
     y = rp.kv_table(fig, (rp.MARGIN_L, rp.CONTENT_TOP, 0.56), items, title="What was run", width_chars=82)
     summ = info.get("summary", {})
     rows = []
-    for k in rp.TIMES:
+    for k in COMPARISON_TIMES:
         if k in summ:
             rows.append([f"{k} ({rp.fmt(summ[k].get('t_s'))} s)",
-                         *[rp.fmt(summ[k].get(c), 4) for c in rp.P_CHANNELS]])
+                         *[rp.fmt(summ[k].get(c), 4) for c in P_CHANNELS]])
     y = rp.draw_table(fig, (rp.MARGIN_L, y - 0.03, 0.56),
-                      ["time", *[rp.channel_label(c) for c in rp.P_CHANNELS]], rows,
+                      ["time", *[rp.channel_label(c) for c in P_CHANNELS]], rows,
                       title="Pore pressures at T1–T5 (model, physical traces)")
     cr, ml = info.get("contact_radius_mm", {}), info.get("meniscus_load_percent", {})
     key = [("V at the end (mm)", summ.get("V_end_mm")), ("end of record (s)", summ.get("t_end_s")),
@@ -97,10 +98,10 @@ def _rig_traces_page(res: RunFolder, subtitle: str):
     t = tr["t_s"].to_numpy(float)
     meas = {}
     if ms is not None:
-        meas = {c: (ms[c].to_numpy(float), None) for c in rp.CHANNELS if c in ms}
+        meas = {c: (ms[c].to_numpy(float), None) for c in TRACE_CHANNELS if c in ms}
     rp.trace_panels(fig, (rp.MARGIN_L + 0.02, 0.13, rp.MARGIN_R - rp.MARGIN_L - 0.03, 0.71),
                     ms["t_s"].to_numpy(float) if ms is not None else t, meas, t,
-                    {c: tr[c].to_numpy(float) for c in rp.CHANNELS if c in tr},
+                    {c: tr[c].to_numpy(float) for c in TRACE_CHANNELS if c in tr},
                     measured_label="virtual acquisition (measured.csv, with noise)",
                     model_label="physical trace (traces.csv)")
     return fig

@@ -31,6 +31,7 @@ from vlab.report.common_pages import (
     versions_table,
 )
 from vlab.report.readers import StudyFolder, ordered
+from vlab.rig import COMPARISON_TIMES, TRACE_CHANNELS, V_TIME_S
 
 SWEEP_LABELS = {"G": {"meniscus.E_MPa": 0.4, "meniscus.k_mm4_Ns": 22.5},
                 "H": {"meniscus.E_MPa": 0.2, "meniscus.k_mm4_Ns": 45.0},
@@ -87,8 +88,8 @@ def _study_traces(res: StudyFolder) -> dict[str, dict]:
     ct = res.calibration_traces
     if ct is not None and "t_s" in ct:
         meas = {c: (ct[c].to_numpy(float), ct[f"{c}_sd"].to_numpy(float) if f"{c}_sd" in ct else None)
-                for c in rp.CHANNELS if c in ct}
-        model = {c: ct[f"{c}_model"].to_numpy(float) for c in rp.CHANNELS if f"{c}_model" in ct}
+                for c in TRACE_CHANNELS if c in ct}
+        model = {c: ct[f"{c}_model"].to_numpy(float) for c in TRACE_CHANNELS if f"{c}_model" in ct}
         out["B"] = {"t": ct["t_s"].to_numpy(float), "measured": meas, "model": model, "role": "calibration"}
     pt = res.prediction_traces
     if pt is not None and {"configuration", "channel", "t_s"} <= set(pt.columns):
@@ -106,17 +107,17 @@ def _study_traces(res: StudyFolder) -> dict[str, dict]:
 
 def _bar_values(res: StudyFolder, traces: dict[str, dict]) -> dict[str, dict]:
     """Per configuration: ({'measured': {ch: {time: v}}, 'model': ...}, sd {ch: {time: sd}})."""
-    times = {**rp.TIMES}
+    times = {**COMPARISON_TIMES}
     out = {}
     for name, tr in traces.items():
         if tr["role"] == "calibration":
             meas, model, sd = {}, {}, {}
             for c, (mean, s) in tr["measured"].items():
-                tt = times if c != "V_mm" else {"V_end": rp.V_TIME_S}
+                tt = times if c != "V_mm" else {"V_end": V_TIME_S}
                 meas[c] = rp.series_at(tr["t"], mean, tt)
                 sd[c] = rp.series_at(tr["t"], s, tt) if s is not None else {}
             for c, v in tr["model"].items():
-                model[c] = rp.series_at(tr["t"], v, times if c != "V_mm" else {"V_end": rp.V_TIME_S})
+                model[c] = rp.series_at(tr["t"], v, times if c != "V_mm" else {"V_end": V_TIME_S})
             out[name] = ({"measured": meas, "model": model}, {"measured": sd})
     pr = res.predictions
     if pr is not None and {"configuration", "channel", "time", "measured", "predicted"} <= set(pr.columns):
@@ -302,8 +303,8 @@ def _sweep_page(table: pd.DataFrame):
     labels = {k: v for k, v in SWEEP_LABELS.items()
               if all(p in table.columns and (table[p] == x).any() for p, x in v.items())}
     ts = sorted(table["t_s"].unique())
-    t_v = rp.V_TIME_S if rp.V_TIME_S in ts else ts[-1]
-    t_p = rp.TIMES["T2"] if rp.TIMES["T2"] in ts else ts[0]
+    t_v = V_TIME_S if V_TIME_S in ts else ts[-1]
+    t_p = COMPARISON_TIMES["T2"] if COMPARISON_TIMES["T2"] in ts else ts[0]
     fig = plot_sweep(table, "meniscus.E_MPa", ["P1_kPa", "V_mm"], t_s=[t_p, t_v], group="meniscus.k_mm4_Ns",
                      logx=True, labels=labels)
     fig.set_size_inches(*rp.PAGE_SIZE_IN)
