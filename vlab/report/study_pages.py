@@ -41,14 +41,30 @@ SWEEP_LABELS = {"G": {"meniscus.E_MPa": 0.4, "meniscus.k_mm4_Ns": 22.5},
 # ================================================================================== study pages
 
 def _study_base_dirs(rec: dict, folder: Path) -> list[Path]:
-    src = Path(rec.get("source", ""))
-    root = Path(__file__).resolve().parents[2]
-    return [src.parent, root / src.parent, folder, root / "rig_configs"]
+    """Where an older study's scene files are looked for: beside the study file (the study resolved
+    them from there), then in the study folder.  Nowhere else: not the working directory, not this
+    package's checkout."""
+    return ([Path(rec["source"]).parent] if rec.get("source") else []) + [folder]
+
+
+def _recorded_scene(entry, schema: dict) -> tuple[dict, str] | None:
+    """(config, source) of a scene the study recorded in ``study.json["scenes"]``, validated again
+    as a rig scene (the pages index it); None if the entry is not one."""
+    from vlab.io.config import validate
+
+    if not isinstance(entry, Mapping) or not isinstance(entry.get("config"), Mapping):
+        return None
+    source = str(entry.get("source") or "study.json")
+    try:
+        return validate(dict(entry["config"]), schema, source), source
+    except (ConfigError, KeyError, TypeError, ValueError):
+        return None
 
 
 def _study_scenes(res: StudyFolder) -> tuple[dict[str, tuple[dict, str]], str]:
-    """Resolved rig configurations of the study's configurations (B from the calibration),
-    looked up beside the study file; the rig's defaults where a scene file cannot be found."""
+    """Resolved rig configurations of the study's configurations (B from the calibration): those
+    the study recorded (``study.json["scenes"]``); for an older study, the scene files resolved
+    beside the study file or in the study folder; else the rig's defaults (and a note saying so)."""
     from vlab.io.config import override, validate
     from vlab.scenes import KINDS
     from vlab.workflows.runner import resolve
@@ -59,9 +75,16 @@ def _study_scenes(res: StudyFolder) -> tuple[dict[str, tuple[dict, str]], str]:
     wanted = {"B": (cal.get("scene"), [override(k, v) for k, v in cal.get("overrides", {}).items()], False)}
     for name, p in cfg.get("prediction", {}).items():
         wanted[name] = (p.get("scene"), [], True)
+    recorded = rec.get("scenes") if isinstance(rec.get("scenes"), Mapping) else {}
+    for name in recorded:
+        wanted.setdefault(str(name), (None, [], name != "B"))
+    schema = KINDS["indentation_rig"].schema()
     out, missing = {}, []
     for name, (scene, overrides, meniscus) in wanted.items():
-        found = None
+        found = _recorded_scene(recorded.get(name), schema)
+        if found is not None:
+            out[name] = found
+            continue
         for base in _study_base_dirs(rec, res.folder):
             if scene and (base / scene).is_file():
                 found = base / scene
@@ -74,11 +97,11 @@ def _study_scenes(res: StudyFolder) -> tuple[dict[str, tuple[dict, str]], str]:
                 pass
         missing.append(name)
         raw = {"kind": "indentation_rig", "meniscus": {"present": meniscus}}
-        out[name] = (validate(raw, KINDS["indentation_rig"].schema(), "rig defaults"), "rig defaults")
+        out[name] = (validate(raw, schema, "rig defaults"), "rig defaults")
     msg = ""
     if missing:
-        msg = (f"scene files of {', '.join(missing)} not found beside the study; drawn with the rig's "
-               "default geometry and load")
+        msg = (f"scenes of {', '.join(missing)} neither recorded in study.json nor found beside the study "
+               "file or in the study folder; drawn with the rig's default geometry and load")
     return out, msg
 
 
