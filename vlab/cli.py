@@ -180,6 +180,9 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def _add_bench(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmarks: run time against error, stress tests, skips, speed")
     p.add_argument("--out", type=Path, default=Path("runs/bench"))
+    p.add_argument("--configs", type=Path, default=Path("rig_configs"), metavar="DIR",
+                   help="the scene folder the benchmarks run (model_B/F/G.toml, study.toml, verification/; "
+                        "default: rig_configs in the working directory)")
     p.add_argument("--quick", action="store_true",
                    help="a smaller sweep (about 3 minutes instead of 10 on 2 cores)")
     p.add_argument("--parts", default="pareto,stress,skips,speed",
@@ -189,13 +192,15 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    from vlab.report.bench_pages import write_bench_report
     from vlab.workflows.bench import run_bench
 
     parts = tuple(x.strip() for x in args.parts.split(",") if x.strip())
     bad = [x for x in parts if x not in ("pareto", "stress", "skips", "speed")]
     if bad:
         raise ConfigError("--parts", ",".join(bad), "unknown part; allowed: pareto, stress, skips, speed")
-    rec = run_bench(args.out, args.quick, parts, args.repeat)
+    rec = run_bench(args.out, args.quick, parts, args.repeat, configs=args.configs)
+    write_bench_report(args.out, rec)
     print(f"benchmarks done in {rec['wall_s']:.0f} s -> {args.out}/bench_report.pdf, {args.out}/*.csv")
     return 0
 

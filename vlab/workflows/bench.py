@@ -1,15 +1,20 @@
 """Benchmarks: run time against error, stability stress tests, and the cost of what is skipped.
 
-``vlab bench [--quick] [--out DIR]`` writes, in DIR:
+``vlab bench [--quick] [--out DIR] [--configs rig_configs]`` runs the scene files of the configs
+folder (the verification scenes in its ``verification/`` subfolder, models B, F and G and the
+study) and writes, in DIR:
 
-* ``pareto.csv`` / ``pareto.pdf``: wall time against error for the verification scenes
+* ``pareto.csv``: wall time against error for the verification scenes
   (error against the analytical solutions) and for models F and G (error against a heavily
   refined reference run), over mesh levels x step counts x integrators and the
   accuracy-driven mode; the Pareto front and the default settings marked;
 * ``stress.csv``: the stability stress tests and their outcomes;
 * ``skips.csv``: each skip measured on and off in the same run;
 * ``speed.csv``: the speed and memory goals of the issue, measured in fresh processes;
-* ``bench.json`` (everything, with versions) and ``bench_report.pdf`` (the tables and figure).
+* ``bench.json`` (everything, with versions).
+
+The command then draws ``bench_report.pdf`` (the tables and figure) and ``pareto.pdf`` from the
+record with :mod:`vlab.report.bench_pages`: this module measures and draws nothing.
 
 A benchmark measures; tests check correctness.  Times are best of ``repeat`` runs on
 whatever machine runs it (see ``bench.json`` for the platform).
@@ -26,22 +31,17 @@ import sys
 import time
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+import pandas as pd
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
+from vlab.core.errors import ConfigError
+from vlab.io.output import check_writable, versions, write_csv, write_json
+from vlab.rig import P_CHANNELS
+from vlab.scenes.verification import analytic_errors
+from vlab.workflows.runner import execute, resolve, timed_run
 
-from vlab.io.output import atomic_write, check_writable, versions, write_csv, write_json  # noqa: E402
-from vlab.report import layout as rp  # noqa: E402
-from vlab.scenes.verification import analytic_errors  # noqa: E402
-from vlab.workflows.runner import execute, resolve, timed_run  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[2]
-CONFIGS = ROOT / "rig_configs"
-VERIFICATION = CONFIGS / "verification"
+CONFIGS = Path("rig_configs")  # the default scene folder, relative to the working directory
+PARTS = ("pareto", "stress", "skips", "speed")
 
 
 # ---------------------------------------------------------------- errors
@@ -55,7 +55,7 @@ def verification_error(cfg: dict, traces: pd.DataFrame) -> float:
 def rig_error(traces: pd.DataFrame, ref: pd.DataFrame) -> float:
     """Max error of P1-P4 (relative to the reference's P1 peak) and V (to its final value)."""
     p_scale = ref["P1_kPa"].abs().max()
-    e = [np.max(np.abs(traces[c] - ref[c])) / p_scale for c in rp.P_CHANNELS]
+    e = [np.max(np.abs(traces[c] - ref[c])) / p_scale for c in P_CHANNELS]
     e.append(np.max(np.abs(traces["V_mm"] - ref["V_mm"])) / abs(ref["V_mm"].iloc[-1]))
     return float(max(e))
 
@@ -86,30 +86,35 @@ def _progress(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def pareto(quick: bool = False, repeat: int = 1) -> pd.DataFrame:
+def _pareto_scenes(quick: bool) -> list[str]:
+    return (["confined_creep.toml", "unconfined_relaxation.toml"] if quick else
+            ["confined_creep.toml", "confined_ramp_creep.toml", "confined_relaxation.toml",
+             "unconfined_relaxation.toml"])
+
+
+def pareto(quick: bool = False, repeat: int = 1, configs: Path = CONFIGS) -> pd.DataFrame:
     rows = []
     integrators = ("backward_euler", "bdf2")
-    scenes = (["confined_creep.toml", "unconfined_relaxation.toml"] if quick else
-              ["confined_creep.toml", "confined_ramp_creep.toml", "confined_relaxation.toml",
-               "unconfined_relaxation.toml"])
+    verification = configs / "verification"
+    scenes = _pareto_scenes(quick)
     tols = (1e-3,) if quick else (1e-2, 1e-3, 1e-4)
     for scene in scenes:
-        default_ti = cfg_default_integrator(scene)
+        default_ti = cfg_default_integrator(scene, configs)
         for refine in (0, 1) if quick else (0, 1, 2):
             for ti in integrators:
                 steps = (16, 128) if ti == "backward_euler" else (2, 8)
                 for setting in _sweep_settings(steps, tols):
-                    rows.append(_point(VERIFICATION / scene, scene.removesuffix(".toml"), refine, ti, setting,
+                    rows.append(_point(verification / scene, scene.removesuffix(".toml"), refine, ti, setting,
                                        [], repeat, verification_error, refine == 0 and ti == default_ti))
     for model in ("model_F.toml", "model_G.toml"):
         quiet = ["instruments.noise=false"]
-        _, ref_out, _ = timed_run(CONFIGS / model, quiet + [f"solver.refine={1 if quick else 2}",
+        _, ref_out, _ = timed_run(configs / model, quiet + [f"solver.refine={1 if quick else 2}",
                                                          "solver.time_refine=2"])
         ref = ref_out.traces
         for refine in (0, 1):
             for ti in integrators:
                 for setting in _sweep_settings((4,) if quick else (2, 8), tols[:2]):
-                    rows.append(_point(CONFIGS / model, model.removesuffix(".toml"), refine, ti, setting,
+                    rows.append(_point(configs / model, model.removesuffix(".toml"), refine, ti, setting,
                                        quiet, repeat, lambda cfg, tr, ref=ref: rig_error(tr, ref),
                                        refine == 0 and ti == "bdf2"))
     return mark_pareto(pd.DataFrame(rows))
@@ -129,46 +134,9 @@ def mark_pareto(df: pd.DataFrame) -> pd.DataFrame:
     return df
 
 
-def cfg_default_integrator(scene: str) -> str:
-    cfg, _ = resolve(VERIFICATION / scene, [])
+def cfg_default_integrator(scene: str, configs: Path = CONFIGS) -> str:
+    cfg, _ = resolve(configs / "verification" / scene, [])
     return cfg["solver"]["time_integration"]
-
-
-def pareto_figure(df: pd.DataFrame) -> plt.Figure:
-    cases = list(dict.fromkeys(df["case"]))
-    n = len(cases)
-    cols = 3
-    fig, axes = plt.subplots((n + cols - 1) // cols, cols, figsize=(11.7, 8.3), squeeze=False)
-    markers = {"steps": "o", "tolerance": "^", "default": "s"}
-    colors = {"backward_euler": "tab:blue", "bdf2": "tab:orange"}
-    for ax, case in zip(axes.ravel(), cases):
-        g = df[df["case"] == case]
-        for (ti, mode), h in g.groupby(["integrator", "mode"]):
-            ax.scatter(
-                h["wall_s"],
-                h["error"],
-                marker=markers[mode],
-                color=colors[ti],
-                alpha=0.7,
-                label=f"{ti}, {mode}",
-            )
-        front = g[g["pareto"]].sort_values("wall_s")
-        ax.plot(front["wall_s"], front["error"], "k-", lw=1, label="Pareto front")
-        d = g[g["default"]]
-        ax.scatter(d["wall_s"], d["error"], s=160, facecolors="none", edgecolors="red", lw=2, label="default")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("wall time (s)")
-        ax.set_ylabel("max error (relative)")
-        ax.set_title(case)
-        ax.grid(True, which="both", alpha=0.3)
-    for ax in axes.ravel()[n:]:
-        ax.axis("off")
-    handles, labels = axes.ravel()[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower right", fontsize=7)
-    fig.suptitle("Run time against error (markers: mesh level / step count / tolerance variants)")
-    fig.tight_layout()
-    return fig
 
 
 # ---------------------------------------------------------------- stress tests
@@ -191,7 +159,7 @@ def _pressure_check(
     return bool(ok), msg
 
 
-def stress(quick: bool = False) -> pd.DataFrame:
+def stress(quick: bool = False, configs: Path = CONFIGS) -> pd.DataFrame:
     rows = []
 
     def case(name: str, path: Path, over: list[str], check):
@@ -216,7 +184,7 @@ def stress(quick: bool = False) -> pd.DataFrame:
             }
         )
 
-    creep = VERIFICATION / "confined_creep.toml"
+    creep = configs / "verification" / "confined_creep.toml"
     for rel in (1e-8, 1e-6, 1e-4, 1e-2):
         case(
             f"first step {rel:g} Tc",
@@ -224,7 +192,7 @@ def stress(quick: bool = False) -> pd.DataFrame:
             [f"solver.first_step_rel={rel}", 'solver.time_integration="bdf2"'],
             lambda cfg, out: _pressure_check(out.traces, ["p_bottom_MPa"], 0.01, cfg["load"]["target"]),
         )
-    unconf = VERIFICATION / "unconfined_relaxation.toml"
+    unconf = configs / "verification" / "unconfined_relaxation.toml"
     for k in (1e-4, 1e4) if quick else (1e-4, 1e-2, 1.0, 1e2, 1e4):
         case(
             f"permeability {k:g} (8 decades)",
@@ -245,8 +213,8 @@ def stress(quick: bool = False) -> pd.DataFrame:
                 f"F(0+) {out.traces['F_N'].iloc[0]:.4g} N",
             ),
         )
-    g = CONFIGS / "model_G.toml"
-    pcols = list(rp.P_CHANNELS)
+    g = configs / "model_G.toml"
+    pcols = list(P_CHANNELS)
     for factor in (1000.0,) if quick else (0.1, 10.0, 100.0, 1000.0):
         case(
             f"meniscus / disc stiffness {factor:g}",
@@ -254,7 +222,7 @@ def stress(quick: bool = False) -> pd.DataFrame:
             [f"meniscus.E_MPa={0.4 * factor}", "instruments.noise=false"],
             lambda cfg, out: _pressure_check(out.traces, pcols, 0.05, None),
         )
-    f = CONFIGS / "model_F.toml"
+    f = configs / "model_F.toml"
     for level in (15.0,) if quick else (5.0, 15.0):
         case(
             f"load {level:g} N (local strain)",
@@ -275,7 +243,7 @@ def stress(quick: bool = False) -> pd.DataFrame:
 # ---------------------------------------------------------------- skips
 
 
-def skips(repeat: int = 3) -> pd.DataFrame:
+def skips(repeat: int = 3, configs: Path = CONFIGS) -> pd.DataFrame:
     from vlab.rig import instruments as ins
 
     rows = []
@@ -296,7 +264,7 @@ def skips(repeat: int = 3) -> pd.DataFrame:
     def run(path, over):
         return lambda: timed_run(path, over)[2]
 
-    f, g = CONFIGS / "model_F.toml", CONFIGS / "model_G.toml"
+    f, g = configs / "model_F.toml", configs / "model_G.toml"
     quiet = ["instruments.noise=false"]
     measure(
         "no meniscus: no meniscus mesh or contact",
@@ -324,7 +292,7 @@ def skips(repeat: int = 3) -> pd.DataFrame:
         run(f, quiet + ["solver.max_border=0"]),
         "off = every new active set is factorised",
     )
-    creep = VERIFICATION / "unconfined_relaxation.toml"
+    creep = configs / "verification" / "unconfined_relaxation.toml"
     measure(
         "equilibrium only: one drained solve",
         run(creep, ["output.equilibrium_only=true"]),
@@ -374,17 +342,17 @@ print(json.dumps({"rc": rc, "wall_s": wall, "max_rss_MB": mb}))
 """
 
 
-def speed(out_dir: Path, quick: bool = False) -> pd.DataFrame:
+def speed(out_dir: Path, quick: bool = False, configs: Path = CONFIGS) -> pd.DataFrame:
     jobs = [
         (
             "virtual experiment (model B)",
-            ["run", str(CONFIGS / "model_B.toml"), "--out", str(out_dir / "B")],
+            ["run", str(configs / "model_B.toml"), "--out", str(out_dir / "B")],
             1.0,
             300,
         ),
         (
             "virtual experiment (model G)",
-            ["run", str(CONFIGS / "model_G.toml"), "--out", str(out_dir / "G")],
+            ["run", str(configs / "model_G.toml"), "--out", str(out_dir / "G")],
             3.0,
             300,
         ),
@@ -393,7 +361,7 @@ def speed(out_dir: Path, quick: bool = False) -> pd.DataFrame:
         jobs.append(
             (
                 "study (calibration, 3 predictions)",
-                ["study", str(CONFIGS / "study.toml"), "--out", str(out_dir / "study")],
+                ["study", str(configs / "study.toml"), "--out", str(out_dir / "study")],
                 180.0,
                 1024,
             )
@@ -430,36 +398,57 @@ def speed(out_dir: Path, quick: bool = False) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-# ---------------------------------------------------------------- report
+# ---------------------------------------------------------------- the whole benchmark
 
 
-def _table_page(pdf: PdfPages, title: str, df: pd.DataFrame) -> None:
-    """``df`` as ruled tables (the report's own table layout), as many pages as it takes."""
-    rows = [[rp.fmt(v, 3) for v in r] for r in df.itertuples(index=False)]
-    pages = range(0, max(len(rows), 1), MAX_TABLE_ROWS)
-    for i, start in enumerate(pages):
-        fig = rp.new_page(title if len(pages) == 1 else f"{title} ({i + 1}/{len(pages)})")
-        rp.draw_table(fig, (rp.MARGIN_L, rp.CONTENT_TOP, rp.MARGIN_R - rp.MARGIN_L), list(df.columns),
-                      rows[start:start + MAX_TABLE_ROWS])
-        pdf.savefig(fig)
+def needed_scene_files(parts: tuple[str, ...], quick: bool = False) -> list[str]:
+    """The files of the configs folder that ``parts`` run, relative to it."""
+    need = {
+        "pareto": [f"verification/{s}" for s in _pareto_scenes(quick)] + ["model_F.toml", "model_G.toml"],
+        "stress": ["verification/confined_creep.toml", "verification/unconfined_relaxation.toml",
+                   "model_G.toml", "model_F.toml"],
+        "skips": ["model_F.toml", "model_G.toml", "verification/unconfined_relaxation.toml"],
+        "speed": ["model_B.toml", "model_G.toml"] + ([] if quick else ["study.toml"]),
+    }
+    return list(dict.fromkeys(f for part in PARTS if part in parts for f in need[part]))
 
 
-MAX_TABLE_ROWS = 35  # what one page holds
+def check_configs(configs: Path | str, parts: tuple[str, ...], quick: bool = False) -> Path:
+    """``configs`` if it is a folder holding every scene file ``parts`` need, else a ConfigError
+    naming the folder and the missing files."""
+    configs = Path(configs)
+    files = needed_scene_files(parts, quick)
+    if not files:
+        return configs
+    if not configs.is_dir():
+        raise ConfigError(str(configs), "", "not a folder; the benchmarks run the scene files in it "
+                          "(give the scene folder with --configs DIR)")
+    missing = [f for f in files if not (configs / f).is_file()]
+    if missing:
+        raise ConfigError(str(configs), "", f"missing scene file(s) that the benchmark parts "
+                          f"{', '.join(p for p in PARTS if p in parts)} run: {', '.join(missing)}")
+    return configs
 
 
 def run_bench(
     out_dir: Path | str,
     quick: bool = False,
-    parts: tuple[str, ...] = ("pareto", "stress", "skips", "speed"),
+    parts: tuple[str, ...] = PARTS,
     repeat: int = 1,
+    configs: Path | str = CONFIGS,
 ) -> dict:
+    """Run the benchmark ``parts`` on the scene files in ``configs``; write each part's CSV and
+    ``bench.json`` into ``out_dir`` and return the record (``results``: each part's rows, also
+    those of earlier runs of parts not rerun).  Draws nothing: :mod:`vlab.report.bench_pages`
+    turns the record into ``bench_report.pdf`` and ``pareto.pdf``."""
+    configs = check_configs(configs, parts, quick)
     out = check_writable(Path(out_dir))
     t0 = time.perf_counter()
     runners = {
-        "pareto": lambda: pareto(quick, repeat),
-        "stress": lambda: stress(quick),
-        "skips": lambda: skips(repeat=max(repeat, 2)),
-        "speed": lambda: speed(out / "speed_runs", quick),
+        "pareto": lambda: pareto(quick, repeat, configs),
+        "stress": lambda: stress(quick, configs),
+        "skips": lambda: skips(repeat=max(repeat, 2), configs=configs),
+        "speed": lambda: speed(out / "speed_runs", quick, configs),
     }
     results: dict[str, pd.DataFrame] = {}
     failures: dict[str, str] = {}
@@ -473,52 +462,12 @@ def run_bench(
                 _progress(f"part {name} failed: {failures[name]}")
         elif (out / f"{name}.csv").exists():  # earlier results of parts not rerun go into the report
             results[name] = pd.read_csv(out / f"{name}.csv")
-
-    fig = pareto_figure(results["pareto"]) if "pareto" in results else None
-
-    def pdf_writer(path):
-        with plt.rc_context(rp.RC), PdfPages(path, metadata={"Title": "vlab benchmarks",
-                                                            "Author": "vlab"}) as pdf:
-            if fig is not None:
-                pdf.savefig(fig)
-                front = results["pareto"][results["pareto"]["pareto"] | results["pareto"]["default"]]
-                _table_page(
-                    pdf,
-                    "Pareto front and defaults",
-                    front[
-                        [
-                            "case",
-                            "refine",
-                            "integrator",
-                            "mode",
-                            "setting",
-                            "steps",
-                            "wall_s",
-                            "error",
-                            "default",
-                        ]
-                    ],
-                )
-            if "stress" in results:
-                _table_page(
-                    pdf,
-                    "Stability stress tests",
-                    results["stress"][["case", "outcome", "passes", "detail", "wall_s"]],
-                )
-            if "skips" in results:
-                _table_page(pdf, "Skipping what a scene does not need (on / off)", results["skips"])
-            if "speed" in results:
-                _table_page(pdf, "Speed and memory goals", results["speed"])
-
-    atomic_write(out / "bench_report.pdf", pdf_writer)
-    if fig is not None:
-        atomic_write(out / "pareto.pdf", lambda p: fig.savefig(p, format="pdf"))
-        plt.close(fig)
     rec = {
         "versions": versions(),
         "platform": platform.platform(),
         "cpus": os.cpu_count(),
         "quick": quick,
+        "configs": str(configs),
         "wall_s": time.perf_counter() - t0,
         "results": {k: v.to_dict(orient="records") for k, v in results.items()},
         "failures": failures,
