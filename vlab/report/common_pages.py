@@ -152,6 +152,9 @@ def run_common(res: RunFolder) -> list[tuple[str, object]]:
 
 
 def material_text(sec: dict) -> str:
+    """A material section's set values, ``key = value`` in a fixed order."""
+    # TODO: derive the parameter names from the material-law registry (being built) instead of
+    # listing them here.
     keys = [k for k in ("material", "solid", "E_MPa", "nu", "k_mm4_Ns", "E0_MPa", "E1_MPa", "tau1_s")
             if sec.get(k) is not None]
     return ", ".join(f"{k} = {rp.fmt(sec[k])}" for k in keys)
