@@ -320,7 +320,7 @@ def _convergence_page(conv, folder: Path):
 
 
 def _sweep_page(table: pd.DataFrame):
-    from vlab.workflows.sweep import plot_sweep
+    from vlab.report.sweep_plots import plot_sweep
 
     title = "Meniscus study: E and k around model G"
     labels = {k: v for k, v in SWEEP_LABELS.items()
