@@ -1,5 +1,7 @@
-"""Figures of sweep tables (matplotlib, Agg canvas): a trace value at a time against a varied
-path, one line per value of another."""
+"""The figure of a parameter sweep's results table (:mod:`vlab.workflows.sweep` runs the sweep and
+writes the table): one panel per trace column against a varied path, one line per value of a
+grouping path.  The study report draws the meniscus sweep with it.
+"""
 
 from __future__ import annotations
 
@@ -57,3 +59,6 @@ def plot_sweep(table: pd.DataFrame, path_x: str, path_y: str | Sequence[str], *,
     if title:
         fig.suptitle(title)
     return fig
+
+
+__all__ = ["plot_sweep"]
