@@ -152,12 +152,14 @@ def run_common(res: RunFolder) -> list[tuple[str, object]]:
 
 
 def material_text(sec: dict) -> str:
-    """A material section's set values, ``key = value`` in a fixed order."""
-    # TODO: derive the parameter names from the material-law registry (being built) instead of
-    # listing them here.
-    keys = [k for k in ("material", "solid", "E_MPa", "nu", "k_mm4_Ns", "E0_MPa", "E1_MPa", "tau1_s")
-            if sec.get(k) is not None]
-    return ", ".join(f"{k} = {rp.fmt(sec[k])}" for k in keys)
+    """A material section's set values, ``key = value unit``: the names, then every parameter a
+    registered law declares (in declaration order), with its unit."""
+    from vlab.physics.laws import all_params
+
+    params = all_params()
+    items = [(k, "") for k in ("material", "solid", "permeability") if sec.get(k) is not None]
+    items += [(k, p.unit) for k, p in params.items() if sec.get(k) is not None]
+    return ", ".join(f"{k} = {rp.fmt(sec[k])}{' ' + u if u else ''}" for k, u in items)
 
 
 def solver_page(res: RunFolder, subtitle: str):

@@ -45,14 +45,3 @@ __all__ = [
     "write_table",
 ]
 
-
-def __getattr__(name: str):
-    # Transitional, to be deleted: vlab/report/build.py (not part of this package's change) still
-    # imports plot_sweep from here.  The function lives in vlab.report.sweep_plots; this lazy
-    # forward is the workflows layer's only reference to vlab.report, and goes as soon as
-    # report/build.py imports it from there.
-    if name == "plot_sweep":
-        from vlab.report.sweep_plots import plot_sweep
-
-        return plot_sweep
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
