@@ -24,12 +24,18 @@ def main() -> None:
     args = ap.parse_args()
     meas = average_repeats([read_measurement(ROOT / "measurements" / f"B_1500mN_r{i}.csv") for i in (1, 2)])
     t0 = time.perf_counter()
-    cal = Calibration(ROOT / "rig_configs" / "model_B.toml", meas, ["disc.E_MPa", "disc.k_mm4_Ns"],
-                      base_overrides=['disc.material="PU15"'])
+    cal = Calibration(
+        ROOT / "rig_configs" / "model_B.toml",
+        meas,
+        ["disc.E_MPa", "disc.k_mm4_Ns"],
+        base_overrides=['disc.material="PU15"'],
+    )
     res = cal.fit(starts=1, workers=args.workers)
     wall = time.perf_counter() - t0
-    print(f"E = {res.values['disc.E_MPa']:.4g} MPa, k = {res.values['disc.k_mm4_Ns']:.4g} mm^4/Ns: "
-          f"{res.n_solves} forward solves, {wall:.1f} s, {wall / res.n_solves:.2f} s per solve")
+    print(
+        f"E = {res.values['disc.E_MPa']:.4g} MPa, k = {res.values['disc.k_mm4_Ns']:.4g} mm^4/Ns: "
+        f"{res.n_solves} forward solves, {wall:.1f} s, {wall / res.n_solves:.2f} s per solve"
+    )
 
 
 if __name__ == "__main__":

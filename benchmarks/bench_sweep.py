@@ -62,8 +62,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         path = tmp / "bench.toml"
-        path.write_text(SWEEP.format(base=(ROOT / "rig_configs" / "model_F.toml").as_posix(),
-                                     t_end=args.t_end))
+        path.write_text(
+            SWEEP.format(base=(ROOT / "rig_configs" / "model_F.toml").as_posix(), t_end=args.t_end)
+        )
         sweep = load_sweep(path)
         n = len(expand(sweep))
         t_bare = min(bare(sweep) for _ in range(args.repeat))
@@ -78,30 +79,50 @@ def main() -> None:
             wall, res = min(trials, key=lambda tr: tr[0])
             rows.append((label, workers, wall, res))
 
-        best("sweep, serial (--workers 1)", 1,
-             lambda out: run_sweep(sweep, out, executor=SerialExecutor(), progress=False))
-        best("sweep, process pool of 2", 2,
-             lambda out: run_sweep(sweep, out, executor=ProcessExecutor(2), progress=False))
+        best(
+            "sweep, serial (--workers 1)",
+            1,
+            lambda out: run_sweep(sweep, out, executor=SerialExecutor(), progress=False),
+        )
+        best(
+            "sweep, process pool of 2",
+            2,
+            lambda out: run_sweep(sweep, out, executor=ProcessExecutor(2), progress=False),
+        )
         if not args.no_dask:
             from dask.distributed import LocalCluster
 
-            with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None,
-                              silence_logs=logging.ERROR) as cluster:
-                best("sweep, Dask LocalCluster of 2", 2,
-                     lambda out: run_sweep(sweep, out, scheduler=cluster.scheduler_address, progress=False))
+            with LocalCluster(
+                n_workers=2,
+                processes=True,
+                threads_per_worker=1,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            ) as cluster:
+                best(
+                    "sweep, Dask LocalCluster of 2",
+                    2,
+                    lambda out: run_sweep(sweep, out, scheduler=cluster.scheduler_address, progress=False),
+                )
 
     print(f"{n} runs of model F to t = {args.t_end:g} s; bare solve {1000 * t_bare:.0f} ms per run\n")
-    print(f"{'how':32s} {'workers':>7s} {'wall s':>7s} {'runs/min':>9s} {'s/run':>7s} "
-          f"{'mean run s':>10s} {'overhead/run ms':>15s}")
+    print(
+        f"{'how':32s} {'workers':>7s} {'wall s':>7s} {'runs/min':>9s} {'s/run':>7s} "
+        f"{'mean run s':>10s} {'overhead/run ms':>15s}"
+    )
     for label, workers, wall, res in rows:
         mean_run = "" if res is None else f"{res.record['run_wall_s']['mean']:.3f}"
         overhead = "" if res is None else f"{1000 * (wall * workers / n - t_bare):.0f}"
         if res is not None:
             assert res.record["counts"]["succeeded"] == n, res.record["counts"]
-        print(f"{label:32s} {workers:7d} {wall:7.2f} {60 * n / wall:9.1f} {wall / n:7.3f} "
-              f"{mean_run:>10s} {overhead:>15s}")
-    print("\nmean run s: resolve + solve + interpolation as timed in the worker (slower than the bare "
-          "solve when the workers share the cores)")
+        print(
+            f"{label:32s} {workers:7d} {wall:7.2f} {60 * n / wall:9.1f} {wall / n:7.3f} "
+            f"{mean_run:>10s} {overhead:>15s}"
+        )
+    print(
+        "\nmean run s: resolve + solve + interpolation as timed in the worker (slower than the bare "
+        "solve when the workers share the cores)"
+    )
 
 
 if __name__ == "__main__":

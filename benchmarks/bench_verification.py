@@ -17,8 +17,12 @@ ROOT = Path(__file__).resolve().parents[1]
 from vlab.scenes.verification import analytic_errors as compute_errors  # noqa: E402
 from vlab.workflows.runner import timed_run  # noqa: E402
 
-SCENES = ["confined_creep.toml", "confined_ramp_creep.toml", "confined_relaxation.toml",
-          "unconfined_relaxation.toml"]
+SCENES = [
+    "confined_creep.toml",
+    "confined_ramp_creep.toml",
+    "confined_relaxation.toml",
+    "unconfined_relaxation.toml",
+]
 
 
 def main() -> None:
@@ -26,8 +30,10 @@ def main() -> None:
     ap.add_argument("--integrator", default=None, choices=["bdf2", "backward_euler"])
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
-    print(f"{'scene':28s} {'ref':>3s} {'dofs':>6s} {'steps':>6s} {'LUs':>4s} {'wall s':>8s} "
-          f"{'max err':>9s} {'outside LU/solve':>16s}")
+    print(
+        f"{'scene':28s} {'ref':>3s} {'dofs':>6s} {'steps':>6s} {'LUs':>4s} {'wall s':>8s} "
+        f"{'max err':>9s} {'outside LU/solve':>16s}"
+    )
     for scene in SCENES:
         for refine in (0, 1, 2):
             over = [f"solver.refine={refine}"]
@@ -37,8 +43,10 @@ def main() -> None:
             st = out.stats
             err = max(compute_errors(cfg, out.traces).values())
             outside = 1 - (st.factorization_s + st.solve_s) / st.wall_s
-            print(f"{scene:28s} {refine:3d} {out.info['n_dofs']:6d} {st.steps:6d} {st.factorizations:4d} "
-                  f"{wall:8.3f} {err:9.2e} {outside:16.1%}")
+            print(
+                f"{scene:28s} {refine:3d} {out.info['n_dofs']:6d} {st.steps:6d} {st.factorizations:4d} "
+                f"{wall:8.3f} {err:9.2e} {outside:16.1%}"
+            )
 
 
 if __name__ == "__main__":

@@ -13,12 +13,16 @@ from vlab.workflows.runner import resolve
 @pytest.mark.parametrize("integrator,order", [("backward_euler", 1), ("bdf2", 2)])
 def test_time_error_follows_the_tolerance(integrator, order):
     """Local error control per step: the global time error scales as tol^(p/(p+1))."""
-    ref = run_scene("unconfined_relaxation.toml", 'solver.time_integration="bdf2"',
-                    "solver.time_refine=4")[1].traces["F_N"].to_numpy()
+    ref = (
+        run_scene("unconfined_relaxation.toml", 'solver.time_integration="bdf2"', "solver.time_refine=4")[1]
+        .traces["F_N"]
+        .to_numpy()
+    )
     errs, steps = [], []
     for tol in (1e-3, 1e-5):
-        out = run_scene("unconfined_relaxation.toml", f'solver.time_integration="{integrator}"',
-                        f"solver.tolerance={tol}")[1]
+        out = run_scene(
+            "unconfined_relaxation.toml", f'solver.time_integration="{integrator}"', f"solver.tolerance={tol}"
+        )[1]
         errs.append(np.max(np.abs(out.traces["F_N"].to_numpy() - ref)) / np.abs(ref).max())
         steps.append(out.stats.steps)
     slope = np.log10(errs[0] / errs[1]) / 2.0

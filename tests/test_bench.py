@@ -11,21 +11,34 @@ from vlab.workflows.bench import mark_pareto, rig_error
 
 def test_pareto_front_is_exactly_the_non_dominated_points():
     rng = np.random.default_rng(7)
-    df = pd.DataFrame({"case": rng.choice(["a", "b"], 60), "wall_s": rng.uniform(0.1, 5.0, 60),
-                       "error": 10.0 ** rng.uniform(-5, -1, 60)})
+    df = pd.DataFrame(
+        {
+            "case": rng.choice(["a", "b"], 60),
+            "wall_s": rng.uniform(0.1, 5.0, 60),
+            "error": 10.0 ** rng.uniform(-5, -1, 60),
+        }
+    )
     marked = mark_pareto(df)
     for _, g in marked.groupby("case"):
         for _, r in g.iterrows():
-            dominated = ((g["wall_s"] <= r["wall_s"]) & (g["error"] <= r["error"])
-                         & ((g["wall_s"] < r["wall_s"]) | (g["error"] < r["error"]))).any()
+            dominated = (
+                (g["wall_s"] <= r["wall_s"])
+                & (g["error"] <= r["error"])
+                & ((g["wall_s"] < r["wall_s"]) | (g["error"] < r["error"]))
+            ).any()
             assert r["pareto"] == (not dominated)
     assert "pareto" not in df  # the input is left alone
 
 
 def test_rig_error_is_relative_to_p1_peak_and_final_v():
     t = np.linspace(0.0, 12.0, 50)
-    ref = pd.DataFrame({"t_s": t, "V_mm": 0.5 * (1 - np.exp(-t)),
-                        **{f"P{i}_kPa": (5.0 - i) * np.exp(-t) for i in range(1, 5)}})
+    ref = pd.DataFrame(
+        {
+            "t_s": t,
+            "V_mm": 0.5 * (1 - np.exp(-t)),
+            **{f"P{i}_kPa": (5.0 - i) * np.exp(-t) for i in range(1, 5)},
+        }
+    )
     assert rig_error(ref, ref) == 0.0
     off = ref.copy()
     off["P3_kPa"] += 0.04  # 1 % of the P1 peak (4 kPa)

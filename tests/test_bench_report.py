@@ -26,22 +26,47 @@ def _earlier_results(out: Path) -> None:
     """CSVs of earlier benchmark parts (invented numbers), as run_bench writes them."""
     out.mkdir(parents=True)
     rng = np.random.default_rng(2)
-    rows = [{"case": case, "refine": r, "integrator": ti, "mode": mode, "setting": s, "steps": 10 + i,
-             "factorizations": 3, "wall_s": float(rng.uniform(0.1, 3.0)),
-             "error": float(10 ** rng.uniform(-5, -2)),
-             "default": mode == "default" and r == 0 and ti == "bdf2"}
-            for case in ("confined_creep", "model_F") for r in (0, 1) for ti in ("backward_euler", "bdf2")
-            for i, (mode, s) in enumerate((("steps", 16), ("tolerance", 1e-3), ("default", None)))]
+    rows = [
+        {
+            "case": case,
+            "refine": r,
+            "integrator": ti,
+            "mode": mode,
+            "setting": s,
+            "steps": 10 + i,
+            "factorizations": 3,
+            "wall_s": float(rng.uniform(0.1, 3.0)),
+            "error": float(10 ** rng.uniform(-5, -2)),
+            "default": mode == "default" and r == 0 and ti == "bdf2",
+        }
+        for case in ("confined_creep", "model_F")
+        for r in (0, 1)
+        for ti in ("backward_euler", "bdf2")
+        for i, (mode, s) in enumerate((("steps", 16), ("tolerance", 1e-3), ("default", None)))
+    ]
     mark_pareto(pd.DataFrame(rows)).to_csv(out / "pareto.csv", index=False)
-    stress = pd.DataFrame([{"case": "nu = 0.0", "overrides": "material.nu=0.0", "outcome": "converged",
-                            "passes": True, "detail": "F(0+) 1.2 N", "wall_s": 0.4, "steps": 50}])
+    stress = pd.DataFrame(
+        [
+            {
+                "case": "nu = 0.0",
+                "overrides": "material.nu=0.0",
+                "outcome": "converged",
+                "passes": True,
+                "detail": "F(0+) 1.2 N",
+                "wall_s": 0.4,
+                "steps": 50,
+            }
+        ]
+    )
     stress.to_csv(out / "stress.csv", index=False)
 
 
 def test_the_benchmark_module_draws_nothing():
-    code = ("import sys, vlab.workflows.bench; "
-            "bad = [m for m in sys.modules if m.startswith(('matplotlib', 'vlab.report'))]; "
-            "sys.exit(f'imported {bad}' if bad else 0)")
+    code = (
+        "import sys, vlab.workflows.bench; "
+        "bad = [m for m in sys.modules if m.startswith(('matplotlib', 'vlab.report'))]; "
+        "sys.exit(f'imported {bad}' if bad else 0)"
+    )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
 

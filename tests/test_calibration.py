@@ -24,23 +24,39 @@ TRUTH = {"disc.E_MPa": 0.4, "disc.k_mm4_Ns": 22.5}
 @cache
 def synthetic_b(tmp: str, noise: bool) -> Path:
     """A B measurement made by the fitted model class itself (elastic E, constant k)."""
-    over = SHORT + [f"{k}={v!r}" for k, v in TRUTH.items()] + [f"instruments.noise={str(noise).lower()}",
-                                                               "seed=11"]
+    over = (
+        SHORT
+        + [f"{k}={v!r}" for k, v in TRUTH.items()]
+        + [f"instruments.noise={str(noise).lower()}", "seed=11"]
+    )
     cfg, src = resolve(MODEL_B, over)
     out = execute(cfg, src)
     m = out.tables["measured"] if noise else out.traces
     data = m[["t_s", "P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa", "V_mm"]]
-    meta = {"vlab_measurement": 1, "configuration": "B", "meniscus": "none", "level_N": 1.5, "repeat": 1,
-            "units": "engineering", "rate_Hz": 100.0, "synthetic": True,
-            "description": "made by the fitted model class for a recovery test"}
+    meta = {
+        "vlab_measurement": 1,
+        "configuration": "B",
+        "meniscus": "none",
+        "level_N": 1.5,
+        "repeat": 1,
+        "units": "engineering",
+        "rate_Hz": 100.0,
+        "synthetic": True,
+        "description": "made by the fitted model class for a recovery test",
+    }
     path = Path(tmp) / f"B_{'noisy' if noise else 'clean'}.csv"
     write_measurement(path, meta, data)
     return path
 
 
 def _calibration(path: Path, offsets: bool = False) -> Calibration:
-    return Calibration(MODEL_B, read_measurement(path), ["disc.E_MPa", "disc.k_mm4_Ns"],
-                       Windows(t_max_s=5.0, offsets=offsets), SHORT + ['disc.material="PU15"'])
+    return Calibration(
+        MODEL_B,
+        read_measurement(path),
+        ["disc.E_MPa", "disc.k_mm4_Ns"],
+        Windows(t_max_s=5.0, offsets=offsets),
+        SHORT + ['disc.material="PU15"'],
+    )
 
 
 @pytest.fixture(scope="module")
@@ -107,9 +123,21 @@ def test_vary_specification():
 def test_cli_calibrate_and_bad_inputs(tmpdir_module, tmp_path, capsys):
     good = synthetic_b(tmpdir_module, noise=False)
     out = tmp_path / "cal"
-    argv = ["calibrate", "--scene", str(MODEL_B), "--measured", str(good),
-            "--vary", "disc.E_MPa,disc.k_mm4_Ns", "--method", "two-point", "--out", str(out),
-            "--set", "load.t_end_s=5.0"]
+    argv = [
+        "calibrate",
+        "--scene",
+        str(MODEL_B),
+        "--measured",
+        str(good),
+        "--vary",
+        "disc.E_MPa,disc.k_mm4_Ns",
+        "--method",
+        "two-point",
+        "--out",
+        str(out),
+        "--set",
+        "load.t_end_s=5.0",
+    ]
     assert main(argv) == 0
     rec = json.loads((out / "calibration.json").read_text())
     assert rec["method"] == "two-point" and rec["forward_solves"] > 2
@@ -117,17 +145,61 @@ def test_cli_calibrate_and_bad_inputs(tmpdir_module, tmp_path, capsys):
     capsys.readouterr()
     # a scene that does not match the file's configuration (a meniscus where B has none)
     bad_out = tmp_path / "bad"
-    assert main(["calibrate", "--scene", str(ROOT / "rig_configs" / "model_A.toml"), "--measured", str(good),
-                 "--vary", "disc.E_MPa", "--out", str(bad_out)]) == 2
+    assert (
+        main(
+            [
+                "calibrate",
+                "--scene",
+                str(ROOT / "rig_configs" / "model_A.toml"),
+                "--measured",
+                str(good),
+                "--vary",
+                "disc.E_MPa",
+                "--out",
+                str(bad_out),
+            ]
+        )
+        == 2
+    )
     assert "meniscus.present" in capsys.readouterr().err
     # a missing channel, an unknown parameter
     broken = tmp_path / "broken.csv"
     broken.write_text(good.read_text().replace("P4_kPa", "P9_kPa"))
-    assert main(["calibrate", "--scene", str(MODEL_B), "--measured", str(broken), "--vary", "disc.E_MPa",
-                 "--out", str(bad_out)]) == 2
+    assert (
+        main(
+            [
+                "calibrate",
+                "--scene",
+                str(MODEL_B),
+                "--measured",
+                str(broken),
+                "--vary",
+                "disc.E_MPa",
+                "--out",
+                str(bad_out),
+            ]
+        )
+        == 2
+    )
     assert str(broken) in capsys.readouterr().err
-    assert main(["calibrate", "--scene", str(MODEL_B), "--measured", str(good), "--vary", "disc.G_MPa",
-                 "--out", str(bad_out), "--set", "load.t_end_s=5.0"]) == 2
+    assert (
+        main(
+            [
+                "calibrate",
+                "--scene",
+                str(MODEL_B),
+                "--measured",
+                str(good),
+                "--vary",
+                "disc.G_MPa",
+                "--out",
+                str(bad_out),
+                "--set",
+                "load.t_end_s=5.0",
+            ]
+        )
+        == 2
+    )
     assert "disc.G_MPa" in capsys.readouterr().err
 
 

@@ -48,8 +48,21 @@ def test_factorisations_match_distinct_step_sizes(tmp_out: Path):
 
 
 def test_field_output_readable_by_meshio(tmp_out: Path):
-    assert main(["run", str(CONFINED), "--out", str(tmp_out), "--set", "output.fields=true",
-                 "--set", "output.n_field_times=5"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(CONFINED),
+                "--out",
+                str(tmp_out),
+                "--set",
+                "output.fields=true",
+                "--set",
+                "output.n_field_times=5",
+            ]
+        )
+        == 0
+    )
     with meshio.xdmf.TimeSeriesReader(str(tmp_out / "fields.xdmf")) as reader:
         points, cells = reader.read_points_cells()
         assert cells[0].type == "quad9"
@@ -57,8 +70,15 @@ def test_field_output_readable_by_meshio(tmp_out: Path):
         for k in range(reader.num_steps):
             t, point_data, _ = reader.read_data(k)
             times.append(t)
-            for name in ("displacement_mm", "pressure_MPa", "fluid_flux_mm_s", "sigma_rr_MPa",
-                         "sigma_zz_MPa", "sigma_tt_MPa", "sigma_rz_MPa"):
+            for name in (
+                "displacement_mm",
+                "pressure_MPa",
+                "fluid_flux_mm_s",
+                "sigma_rr_MPa",
+                "sigma_zz_MPa",
+                "sigma_tt_MPa",
+                "sigma_rz_MPa",
+            ):
                 assert name in point_data and np.isfinite(point_data[name]).all()
     assert len(times) == 5 and np.all(np.diff(times) > 0)
 
@@ -72,22 +92,25 @@ def _write(tmp_path: Path, text: str) -> Path:
 BASE = CONFINED.read_text()
 
 
-@pytest.mark.parametrize("edit,key,fragment", [
-    (("kind = \"confined_compression\"", "kind = \"sphere\""), "kind", "unknown scene kind"),
-    (("[material]", "[material]\ncolour = 1"), "material.colour", "unknown key"),
-    (("E_MPa = 0.5\n", ""), "material.E_MPa", "missing required key"),
-    (("nu = 0.1", "nu = 0.5"), "material.nu", "(-1, 0.5)"),
-    (("nu = 0.1", "nu = -1.0"), "material.nu", "(-1, 0.5)"),
-    (("E_MPa = 0.5", "E_MPa = 0.0"), "material.E_MPa", "(0, inf)"),
-    (("k_mm4_Ns = 1e-3", "k_mm4_Ns = -1e-3"), "material.k_mm4_Ns", "(0, inf)"),
-    (("radius_mm = 3.0", "radius_mm = 0.0"), "specimen.radius_mm", "(0, inf)"),
-    (("height_mm = 1.0", "height_mm = -1.0"), "specimen.height_mm", "(0, inf)"),
-    (("hold_s = 4000.0", "hold_s = 0.0"), "load.hold_s", "(0, inf)"),
-    (("ramp_s = 0.0 ", "ramp_s = -1.0 "), "load.ramp_s", "[0, inf)"),
-    (("target = 0.02", "target = \"big\""), "load.target", "a number"),
-    (("refine = 0 ", "refine = 99 "), "solver.refine", "[0, 6]"),
-    (("[load]", "[load\n"), "", "malformed TOML"),
-])
+@pytest.mark.parametrize(
+    "edit,key,fragment",
+    [
+        (('kind = "confined_compression"', 'kind = "sphere"'), "kind", "unknown scene kind"),
+        (("[material]", "[material]\ncolour = 1"), "material.colour", "unknown key"),
+        (("E_MPa = 0.5\n", ""), "material.E_MPa", "missing required key"),
+        (("nu = 0.1", "nu = 0.5"), "material.nu", "(-1, 0.5)"),
+        (("nu = 0.1", "nu = -1.0"), "material.nu", "(-1, 0.5)"),
+        (("E_MPa = 0.5", "E_MPa = 0.0"), "material.E_MPa", "(0, inf)"),
+        (("k_mm4_Ns = 1e-3", "k_mm4_Ns = -1e-3"), "material.k_mm4_Ns", "(0, inf)"),
+        (("radius_mm = 3.0", "radius_mm = 0.0"), "specimen.radius_mm", "(0, inf)"),
+        (("height_mm = 1.0", "height_mm = -1.0"), "specimen.height_mm", "(0, inf)"),
+        (("hold_s = 4000.0", "hold_s = 0.0"), "load.hold_s", "(0, inf)"),
+        (("ramp_s = 0.0 ", "ramp_s = -1.0 "), "load.ramp_s", "[0, inf)"),
+        (("target = 0.02", 'target = "big"'), "load.target", "a number"),
+        (("refine = 0 ", "refine = 99 "), "solver.refine", "[0, 6]"),
+        (("[load]", "[load\n"), "", "malformed TOML"),
+    ],
+)
 def test_bad_input_is_one_clear_error(tmp_path, capsys, edit, key, fragment):
     old, new = edit
     assert old in BASE
@@ -138,8 +161,21 @@ def test_python_dash_m_entry_point(tmp_out: Path):
     import subprocess
     import sys
 
-    r = subprocess.run([sys.executable, "-m", "vlab", "run", str(CONFINED), "--out", str(tmp_out),
-                        "--set", "output.n_times=10"], capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "vlab",
+            "run",
+            str(CONFINED),
+            "--out",
+            str(tmp_out),
+            "--set",
+            "output.n_times=10",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr
     assert (tmp_out / "traces.csv").exists()
 
@@ -150,7 +186,18 @@ def test_time_steps_from_a_list(tmp_out: Path, capsys):
     assert main(["run", str(scene), "--out", str(tmp_out), "--set", f"solver.step_times_s={steps}"]) == 0
     rec = json.loads((tmp_out / "run.json").read_text())
     assert rec["solver"]["steps"] == 7
-    assert main(["run", str(scene), "--out", str(tmp_out / "bad"), "--set",
-                 "solver.step_times_s=[50.0, 10.0, 4200.0]"]) == 2
+    assert (
+        main(
+            [
+                "run",
+                str(scene),
+                "--out",
+                str(tmp_out / "bad"),
+                "--set",
+                "solver.step_times_s=[50.0, 10.0, 4200.0]",
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert "solver.step_times_s" in err and str(scene) in err

@@ -57,5 +57,6 @@ def test_imports_only_go_down():
 def test_every_package_says_what_it_holds_and_may_import():
     for init in PACKAGE.glob("*/__init__.py"):
         doc = ast.get_docstring(ast.parse(init.read_text(encoding="utf-8"))) or ""
-        assert len(doc) > 80 and "import" in doc, f"{init.parent.name}: a one-paragraph docstring saying " \
-                                                  "what it holds and what it may import"
+        assert len(doc) > 80 and "import" in doc, (
+            f"{init.parent.name}: a one-paragraph docstring saying what it holds and what it may import"
+        )

@@ -18,11 +18,10 @@ from vlab.rig.instruments import sensor_sd
 from vlab.rig.measurements import (
     CONFIGURATION_MENISCUS,
     Measurement,
-    average_repeats,
-    check_scene,
     read_measurement,
     write_measurement,
 )
+from vlab.rig.repeats import average_repeats, check_scene
 from vlab.workflows.runner import resolve
 
 MEASUREMENTS = ROOT / "measurements"
@@ -31,8 +30,17 @@ CAL = [0.5, 1.0, 2.0, 4.0]  # deliberately different per channel
 
 
 def _meta(**kw) -> dict:
-    meta = {"vlab_measurement": 1, "configuration": "B", "meniscus": "none", "level_N": 1.5, "repeat": 1,
-            "units": "volts", "rate_Hz": 100.0, "calibration_kPa_per_V": list(CAL), "lvdt_mm_per_V": 0.125}
+    meta = {
+        "vlab_measurement": 1,
+        "configuration": "B",
+        "meniscus": "none",
+        "level_N": 1.5,
+        "repeat": 1,
+        "units": "volts",
+        "rate_Hz": 100.0,
+        "calibration_kPa_per_V": list(CAL),
+        "lvdt_mm_per_V": 0.125,
+    }
     meta.update(kw)
     return meta
 
@@ -68,12 +76,20 @@ def _good_text(units: str = "volts") -> str:
     else:
         head = "t_s,V_mm,P1_kPa,P2_kPa,P3_kPa,P4_kPa"
         rows = ["0.0,0.1,0.2,0.3,0.4,0.5", "0.01,0.2,0.3,0.4,0.5,0.6", "0.02,0.3,0.4,0.5,0.6,0.7"]
-    header = ["# vlab_measurement: 1", "# configuration: B", "# meniscus: none", "# level_N: 1.5",
-              "# repeat: 1", f"# units: {units}", "# rate_Hz: 100"]
+    header = [
+        "# vlab_measurement: 1",
+        "# configuration: B",
+        "# meniscus: none",
+        "# level_N: 1.5",
+        "# repeat: 1",
+        f"# units: {units}",
+        "# rate_Hz: 100",
+    ]
     return "\n".join(header + [head] + rows) + "\n"
 
 
 # ----------------------------------------------------------------------------- round trips
+
 
 def test_volts_round_trip_is_exact_and_uses_each_channels_calibration(tmp_path: Path):
     volts = _volts()
@@ -89,8 +105,9 @@ def test_volts_round_trip_is_exact_and_uses_each_channels_calibration(tmp_path: 
 
 
 def test_volts_conversion_per_channel_with_unit_volts(tmp_path: Path):
-    df = pd.DataFrame({"t_s": [0.0, 0.01], **{c: [1.0, 2.0] for c in ("P1_V", "P2_V", "P3_V", "P4_V",
-                                                                        "V_V")}})
+    df = pd.DataFrame(
+        {"t_s": [0.0, 0.01], **{c: [1.0, 2.0] for c in ("P1_V", "P2_V", "P3_V", "P4_V", "V_V")}}
+    )
     m = read_measurement(write_measurement(tmp_path / "x.csv", _meta(), df))
     assert m.data.loc[1, ["P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa"]].tolist() == [1.0, 2.0, 4.0, 8.0]
     assert m.data.loc[1, "V_mm"] == 0.25
@@ -116,6 +133,7 @@ def test_engineering_round_trip_is_exact(tmp_path: Path):
 
 # ----------------------------------------------------------------------------- bad files
 
+
 def _replace(text: str, old: str, new: str) -> str:
     assert old in text
     return text.replace(old, new, 1)
@@ -123,8 +141,10 @@ def _replace(text: str, old: str, new: str) -> str:
 
 G = _good_text()
 BAD = {
-    "unknown_key": (_replace(G, "# rate_Hz: 100", "# rate_Hz: 100\n# operator: jan"),
-                    ["operator", "allowed: vlab_measurement, configuration"]),
+    "unknown_key": (
+        _replace(G, "# rate_Hz: 100", "# rate_Hz: 100\n# operator: jan"),
+        ["operator", "allowed: vlab_measurement, configuration"],
+    ),
     "missing_key": (_replace(G, "# level_N: 1.5\n", ""), ["level_N"]),
     "version": (_replace(G, "vlab_measurement: 1", "vlab_measurement: 2"), ["vlab_measurement", "version 2"]),
     "units": (_replace(G, "units: volts", "units: millivolts"), ["units", "volts, engineering"]),
@@ -133,12 +153,22 @@ BAD = {
     "mismatch": (_replace(G, "meniscus: none", "meniscus: PU15"), ["meniscus", "configuration B"]),
     "level": (_replace(G, "level_N: 1.5", "level_N: 0"), ["level_N", "> 0"]),
     "rate": (_replace(G, "rate_Hz: 100", "rate_Hz: -100"), ["rate_Hz", "> 0"]),
-    "calibration": (_replace(G, "# rate_Hz: 100", "# rate_Hz: 100\n# calibration_kPa_per_V: 0.98, 0.98"),
-                    ["calibration_kPa_per_V", "4"]),
-    "missing_channel": (G.replace(",P3_V", "").replace(",0.3,0.4,0.5,", ",0.3,0.5,")
-                        .replace(",0.4,0.5,0.6,", ",0.4,0.6,").replace(",0.5,0.6,0.7", ",0.5,0.7"), ["P3_V"]),
-    "unknown_column": ("\n".join([ln + ",1" if ln[0].isdigit() else ln for ln in G.splitlines()])
-                       .replace("V_V", "V_V,T_C") + "\n", ["T_C", "allowed: t_s, P1_V"]),
+    "calibration": (
+        _replace(G, "# rate_Hz: 100", "# rate_Hz: 100\n# calibration_kPa_per_V: 0.98, 0.98"),
+        ["calibration_kPa_per_V", "4"],
+    ),
+    "missing_channel": (
+        G.replace(",P3_V", "")
+        .replace(",0.3,0.4,0.5,", ",0.3,0.5,")
+        .replace(",0.4,0.5,0.6,", ",0.4,0.6,")
+        .replace(",0.5,0.6,0.7", ",0.5,0.7"),
+        ["P3_V"],
+    ),
+    "unknown_column": (
+        "\n".join([ln + ",1" if ln[0].isdigit() else ln for ln in G.splitlines()]).replace("V_V", "V_V,T_C")
+        + "\n",
+        ["T_C", "allowed: t_s, P1_V"],
+    ),
     "nan": (_replace(G, "0.01,0.2,0.3", "0.01,nan,0.3"), ["P1_V", "row 2"]),
     "inf": (_replace(G, "0.02,0.3,0.4,0.5,0.6,0.7", "0.02,0.3,0.4,0.5,0.6,inf"), ["V_V", "row 3"]),
     "text": (_replace(G, "0.01,0.2,0.3,0.4", "0.01,0.2,0.3,abc"), ["P3_V", "row 2", "abc"]),
@@ -183,6 +213,7 @@ def test_write_refuses_what_it_could_not_read_back(tmp_path: Path):
 
 # ----------------------------------------------------------------------------- repeats
 
+
 def _measurement(data: pd.DataFrame, repeat: int, **meta) -> Measurement:
     return Measurement(_meta(units="engineering", repeat=repeat, **meta), data, Path(f"r{repeat}.csv"))
 
@@ -199,8 +230,9 @@ def test_average_of_known_inputs():
     assert avg.sources == (Path("r1.csv"), Path("r2.csv"), Path("r3.csv"))
     # two values: sd = |a - b| / sqrt(2)
     two = average_repeats([_measurement(a, 1), _measurement(b, 2)])
-    np.testing.assert_allclose(two.data["P2_kPa_sd"], np.abs(a["P2_kPa"] - b["P2_kPa"]) / np.sqrt(2),
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        two.data["P2_kPa_sd"], np.abs(a["P2_kPa"] - b["P2_kPa"]) / np.sqrt(2), rtol=1e-12
+    )
 
 
 def test_average_single_file_has_zero_sd_and_writes_back(tmp_path: Path):
@@ -241,6 +273,7 @@ def test_average_interpolates_differing_time_bases():
 
 # ----------------------------------------------------------------------------- scene check
 
+
 def test_check_scene(tmp_path: Path):
     m = read_measurement(_write_text(tmp_path / "b.csv", _good_text()))
     cfg, src = resolve(RIG_CONFIGS / "model_B.toml")
@@ -260,6 +293,7 @@ def test_check_scene(tmp_path: Path):
 
 
 # ----------------------------------------------------------------------------- weights
+
 
 def test_sensor_sd_from_the_error_budget():
     sd = sensor_sd(["P1_kPa", "P4_kPa", "V_mm", "P2"])
@@ -311,6 +345,7 @@ def _nominal(scene: dict, level: float) -> dict:
 
 def test_shipped_physics_is_plausible():
     """The documents' qualitative facts hold for the means of the shipped 1.5 N sets."""
+
     def mean(conf):
         ms = [read_measurement(MEASUREMENTS / f"{conf}_1500mN_r{r}.csv") for r in (1, 2)]
         return average_repeats(ms).data
@@ -326,6 +361,7 @@ def test_shipped_physics_is_plausible():
 
 # ----------------------------------------------------------------------------- the generator
 
+
 def test_generator_is_reproducible_and_physical(tmp_path: Path):
     from vlab.workflows.synthetic import generate
 
@@ -338,9 +374,9 @@ def test_generator_is_reproducible_and_physical(tmp_path: Path):
     assert side["regenerate"].endswith("--configurations B --levels 1.5 --repeats 1 --t-end 2.0")
     d = m.data.set_index(m.data["t_s"].round(2))
     end = side["truth"]["scene"]["load"]["ramp_s"]
-    late = d.loc[end - 0.1:end]
+    late = d.loc[end - 0.1 : end]
     assert late["P1_kPa"].mean() > 1.0 and late["P1_kPa"].mean() > 5 * late["P4_kPa"].mean()
-    windows = [d.loc[t0:t0 + 0.1, "V_mm"].mean() for t0 in np.arange(0.0, end - 0.1, 0.2)]
+    windows = [d.loc[t0 : t0 + 0.1, "V_mm"].mean() for t0 in np.arange(0.0, end - 0.1, 0.2)]
     assert np.all(np.diff(windows) > 0)  # V rises through the ramp (means of 0.1 s, above the noise)
 
 

@@ -48,8 +48,7 @@ def test_arc_edges_lie_on_the_circle_and_volume_is_exact():
     c, rad = (0.0, 40.0), 30.0
     z0 = 40 - np.sqrt(rad**2 - 10**2)
     z1 = 40 - np.sqrt(rad**2 - 20**2)
-    blk = Block(((10, 10), (20, 10), (20, z1), (10, z0)), 6, 4, curves={"top": Arc(c)},
-                names={"top": "top"})
+    blk = Block(((10, 10), (20, 10), (20, z1), (10, z0)), 6, 4, curves={"top": Arc(c)}, names={"top": "top"})
     mesh = build_mesh([blk])
     top = mesh.boundary_nodes("top")
     d = np.hypot(mesh.points[top, 0] - c[0], mesh.points[top, 1] - c[1])
@@ -75,9 +74,15 @@ def test_inverted_block_is_a_clear_error():
 
 def test_axisymmetric_patch_test_on_curved_graded_mesh():
     """u_r = a r, u_z = b z (uniform stress) is reproduced exactly from boundary values."""
-    blk = Block(((1, 0), (4, 0.5), (4, 2), (1, 2)), 4, 3, 0.5, 2.0,
-                curves={"top": Arc((2.5, -3.0))},
-                names={"bottom": "b", "right": "r", "top": "t", "left": "l"})
+    blk = Block(
+        ((1, 0), (4, 0.5), (4, 2), (1, 2)),
+        4,
+        3,
+        0.5,
+        2.0,
+        curves={"top": Arc((2.5, -3.0))},
+        names={"bottom": "b", "right": "r", "top": "t", "left": "l"},
+    )
     mesh = build_mesh([blk])
     dofs = DofMap.for_mesh(mesh)
     d = np.broadcast_to(isotropic_d(0.5, 0.3), (mesh.n_cells, 4, 4))

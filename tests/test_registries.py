@@ -40,12 +40,16 @@ class ShearElastic(SolidLaw):
 def test_a_new_solid_law_is_one_class_and_one_registration():
     e, nu = 0.5, 0.1  # the shipped creep scene's material
     with SOLIDS.temporarily("shear_elastic", ShearElastic):
-        cfg, src = resolve(VERIFICATION / "confined_creep.toml",
-                           ['material.solid="shear_elastic"', f"material.mu_MPa={e / (2 * (1 + nu))!r}"])
+        cfg, src = resolve(
+            VERIFICATION / "confined_creep.toml",
+            ['material.solid="shear_elastic"', f"material.mu_MPa={e / (2 * (1 + nu))!r}"],
+        )
         toy = execute(cfg, src).traces
         with pytest.raises(ConfigError, match=r"material\.mu_MPa.*outside the allowed range"):
-            resolve(VERIFICATION / "confined_creep.toml", ['material.solid="shear_elastic"',
-                                                          "material.mu_MPa=-1.0"])
+            resolve(
+                VERIFICATION / "confined_creep.toml",
+                ['material.solid="shear_elastic"', "material.mu_MPa=-1.0"],
+            )
     ref = execute(*resolve(VERIFICATION / "confined_creep.toml", [])).traces
     for c in ("u_top_mm", "p_bottom_MPa"):
         assert np.max(np.abs(toy[c] - ref[c])) <= 1e-12 * np.max(np.abs(ref[c]))
@@ -65,9 +69,17 @@ def test_a_new_scene_kind_is_one_record(tmp_path):
         t = np.linspace(0.0, cfg["t_end_s"], 5)
         return RunResult(pd.DataFrame({"t_s": t, "x_mm": cfg["rate_mm_s"] * t}), SolverStats())
 
-    kind = SceneKind("toy_kind", lambda: {"kind": Field("str", choices=("toy_kind",)),
-                                          "t_end_s": Field("float", 1.0, lo=0.0, lo_open=True),
-                                          "rate_mm_s": Field("float", 2.0)}, run, "none", "a toy")
+    kind = SceneKind(
+        "toy_kind",
+        lambda: {
+            "kind": Field("str", choices=("toy_kind",)),
+            "t_end_s": Field("float", 1.0, lo=0.0, lo_open=True),
+            "rate_mm_s": Field("float", 2.0),
+        },
+        run,
+        "none",
+        "a toy",
+    )
     path = tmp_path / "toy.toml"
     path.write_text('kind = "toy_kind"\nt_end_s = 4.0\n')
     with KINDS.temporarily("toy_kind", kind):
@@ -86,8 +98,10 @@ def test_a_new_instrument_is_one_registry_entry(tmp_path):
     and it reads exactly what P1 (also at the axis) reads."""
     p5 = PressureGauge("P5", r_mm=0.0, kPa_per_V=0.98, calibration_sd_kPa=0.006, colour="C5")
     with INSTRUMENTS.temporarily("P5", p5):
-        cfg, src = resolve(ROOT / "rig_configs" / "model_B.toml",
-                           ["load.t_end_s=2.0", "instruments.channels_r_mm=[0.0, 7.0, 14.0, 21.0, 0.0]"])
+        cfg, src = resolve(
+            ROOT / "rig_configs" / "model_B.toml",
+            ["load.t_end_s=2.0", "instruments.channels_r_mm=[0.0, 7.0, 14.0, 21.0, 0.0]"],
+        )
         out = execute(cfg, src)
         tr, meas = out.traces, out.tables["measured"]
         assert list(tr.columns) == ["t_s", "F_N", "P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa", "V_mm", "P5_kPa"]
@@ -95,9 +109,16 @@ def test_a_new_instrument_is_one_registry_entry(tmp_path):
         assert "P5_V" in meas and "P5_kPa" in meas
         noise = meas["P5_kPa"] - tr["P5_kPa"]
         assert 0 < noise.std() < 0.05  # its own noise, of the size of its error budget
-        meta = {"vlab_measurement": 1, "configuration": "B", "meniscus": "none", "level_N": 1.5,
-                "repeat": 1, "units": "volts", "rate_Hz": 100.0,
-                "calibration_kPa_per_V": [0.9824, 0.9833, 0.9831, 0.9825, 0.98]}
+        meta = {
+            "vlab_measurement": 1,
+            "configuration": "B",
+            "meniscus": "none",
+            "level_N": 1.5,
+            "repeat": 1,
+            "units": "volts",
+            "rate_Hz": 100.0,
+            "calibration_kPa_per_V": [0.9824, 0.9833, 0.9831, 0.9825, 0.98],
+        }
         volts = meas[["t_s", "P1_V", "P2_V", "P3_V", "P4_V", "V_V", "P5_V"]]
         back = read_measurement(write_measurement(tmp_path / "m.csv", meta, volts))
         assert np.allclose(back.data["P5_kPa"], meas["P5_kPa"], rtol=0, atol=1e-12)

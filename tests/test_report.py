@@ -22,21 +22,46 @@ pytestmark = pytest.mark.filterwarnings("error:report page")
 ROOT = Path(__file__).resolve().parents[1]
 TIMES = {"T1": 0.8, "T2": 1.72, "T3": 2.5, "T4": 3.5, "T5": 5.0}
 CHANNELS = ("P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa", "V_mm")
-PEAKS = {"B": (2.6, 1.9, 1.0, 0.3, 0.36), "A": (1.1, 0.95, 0.65, 0.25, 0.10),
-         "C": (1.5, 1.2, 0.8, 0.3, 0.16), "D": (0.9, 0.8, 0.55, 0.2, 0.08)}
+PEAKS = {
+    "B": (2.6, 1.9, 1.0, 0.3, 0.36),
+    "A": (1.1, 0.95, 0.65, 0.25, 0.10),
+    "C": (1.5, 1.2, 0.8, 0.3, 0.16),
+    "D": (0.9, 0.8, 0.55, 0.2, 0.08),
+}
 FACTS = [
-    {"fact": "the meniscus lowers P1 at T2 about 2.5x (B/A)", "on": "measured", "value": 2.36,
-     "documents": 2.5, "holds": True},
-    {"fact": "the meniscus lowers V(12 s) about 3.5x (B/A)", "on": "measured", "value": 3.6,
-     "documents": 3.5, "holds": True},
-    {"fact": "the meniscus lowers P1 at T2 about 2.5x (B/A)", "on": "predicted", "value": 1.31,
-     "documents": 2.5, "holds": False},
-    {"fact": "C above A above D in V_end", "on": "predicted", "value": [0.16, 0.1, 0.08],
-     "documents": "C > A > D", "holds": True},
+    {
+        "fact": "the meniscus lowers P1 at T2 about 2.5x (B/A)",
+        "on": "measured",
+        "value": 2.36,
+        "documents": 2.5,
+        "holds": True,
+    },
+    {
+        "fact": "the meniscus lowers V(12 s) about 3.5x (B/A)",
+        "on": "measured",
+        "value": 3.6,
+        "documents": 3.5,
+        "holds": True,
+    },
+    {
+        "fact": "the meniscus lowers P1 at T2 about 2.5x (B/A)",
+        "on": "predicted",
+        "value": 1.31,
+        "documents": 2.5,
+        "holds": False,
+    },
+    {
+        "fact": "C above A above D in V_end",
+        "on": "predicted",
+        "value": [0.16, 0.1, 0.08],
+        "documents": "C > A > D",
+        "holds": True,
+    },
 ]
 
 
 # ------------------------------------------------------------------------------- fixtures
+
 
 def _shape(t: np.ndarray, peak: float, tau: float) -> np.ndarray:
     return np.where(t < 1.72, peak * t / 1.72, peak * np.exp(-(t - 1.72) / tau))
@@ -69,90 +94,203 @@ def write_fake_study(folder: Path, convergence: bool = True, sweep: bool = True)
     for name in "ACD":
         m, p = _traces(name, tp, False, rng), _traces(name, tp, True, rng)
         for c in CHANNELS:
-            trows.append(pd.DataFrame({"configuration": name, "channel": c, "t_s": tp, "measured": m[c],
-                                       "measured_sd": 0.03 * np.abs(m[c]) + 0.005, "predicted": p[c]}))
+            trows.append(
+                pd.DataFrame(
+                    {
+                        "configuration": name,
+                        "channel": c,
+                        "t_s": tp,
+                        "measured": m[c],
+                        "measured_sd": 0.03 * np.abs(m[c]) + 0.005,
+                        "predicted": p[c],
+                    }
+                )
+            )
             keys = {"V_end": 12.0} if c == "V_mm" else TIMES
             for label, ti in keys.items():
                 mv, pv = float(np.interp(ti, tp, m[c])), float(np.interp(ti, tp, p[c]))
-                rows.append({"configuration": name, "channel": c, "time": label, "t_s": ti, "measured": mv,
-                             "measured_sd": 0.02, "predicted": pv, "error": pv - mv,
-                             "relative_error": (pv - mv) / mv})
+                rows.append(
+                    {
+                        "configuration": name,
+                        "channel": c,
+                        "time": label,
+                        "t_s": ti,
+                        "measured": mv,
+                        "measured_sd": 0.02,
+                        "predicted": pv,
+                        "error": pv - mv,
+                        "relative_error": (pv - mv) / mv,
+                    }
+                )
     pred = pd.DataFrame(rows)
     pred.to_csv(folder / "predictions.csv", index=False)
     pd.concat(trows).to_csv(folder / "prediction_traces.csv", index=False)
     x, y = np.geomspace(0.2, 0.8, 5), np.geomspace(11.0, 44.0, 5)
-    chi = [[float(1e3 * (40 * np.log(a / 0.41) ** 2 + 8 * np.log(b / 21.7) ** 2 + 0.5)) for b in y]
-           for a in x]
+    chi = [
+        [float(1e3 * (40 * np.log(a / 0.41) ** 2 + 8 * np.log(b / 21.7) ** 2 + 0.5)) for b in y] for a in x
+    ]
     errors = {}
     for (name, c), g in pred.groupby(["configuration", "channel"]):
-        errors.setdefault(name, {})[c] = {"max_abs_error": float(g["error"].abs().max()),
-                                          "max_relative_error": float(g["relative_error"].abs().max())}
+        errors.setdefault(name, {})[c] = {
+            "max_abs_error": float(g["error"].abs().max()),
+            "max_relative_error": float(g["relative_error"].abs().max()),
+        }
     rec = {
-        "vlab_study": 1, "source": str(ROOT / "rig_configs" / "study.toml"),
-        "config": {"description": "fake study for the report tests",
-                   "calibration": {"scene": "model_B.toml", "overrides": {}, "measured": "B_*.csv",
-                                   "vary": "disc.E_MPa,disc.k_mm4_Ns", "method": "full", "starts": 3,
-                                   "confidence_intervals": True, "chi2_map": 5, "reference_material": "PU15"},
-                   "prediction": {n: {"scene": f"model_{n}.toml", "measured": f"{n}_*.csv",
-                                      "meniscus_material": m} for n, m in (("A", "PU15"), ("C", "PU10"),
-                                                                           ("D", "PU20"))}},
+        "vlab_study": 1,
+        "source": str(ROOT / "rig_configs" / "study.toml"),
+        "config": {
+            "description": "fake study for the report tests",
+            "calibration": {
+                "scene": "model_B.toml",
+                "overrides": {},
+                "measured": "B_*.csv",
+                "vary": "disc.E_MPa,disc.k_mm4_Ns",
+                "method": "full",
+                "starts": 3,
+                "confidence_intervals": True,
+                "chi2_map": 5,
+                "reference_material": "PU15",
+            },
+            "prediction": {
+                n: {"scene": f"model_{n}.toml", "measured": f"{n}_*.csv", "meniscus_material": m}
+                for n, m in (("A", "PU15"), ("C", "PU10"), ("D", "PU20"))
+            },
+        },
         "config_hash": "fakehash0123abcd",
-        "versions": {"python": "3.11.7", "vlab": "0.1.0", "numpy": "2.0", "scipy": "1.14", "pandas": "2.2",
-                     "matplotlib": "3.9", "lmfit": "1.3.2", "meshio": "5.3.5"},
+        "versions": {
+            "python": "3.11.7",
+            "vlab": "0.1.0",
+            "numpy": "2.0",
+            "scipy": "1.14",
+            "pandas": "2.2",
+            "matplotlib": "3.9",
+            "lmfit": "1.3.2",
+            "meshio": "5.3.5",
+        },
         "calibration": {
-            "method": "full", "scene": "rig_configs/model_B.toml", "measured": "B (2 repeats)",
-            "varied": [{"path": "disc.E_MPa", "initial": 0.25, "lower": 0.025, "upper": 2.5,
-                        "log_scale": False},
-                       {"path": "disc.k_mm4_Ns", "initial": 84.1, "lower": 8.41, "upper": 841.0,
-                        "log_scale": True}],
+            "method": "full",
+            "scene": "rig_configs/model_B.toml",
+            "measured": "B (2 repeats)",
+            "varied": [
+                {"path": "disc.E_MPa", "initial": 0.25, "lower": 0.025, "upper": 2.5, "log_scale": False},
+                {"path": "disc.k_mm4_Ns", "initial": 84.1, "lower": 8.41, "upper": 841.0, "log_scale": True},
+            ],
             "values": {"disc.E_MPa": 0.41, "disc.k_mm4_Ns": 21.7},
             "stderr": {"disc.E_MPa": 0.0012, "disc.k_mm4_Ns": 0.08},
-            "correlation": {"disc.E_MPa": {"disc.E_MPa": 1.0, "disc.k_mm4_Ns": -0.62},
-                            "disc.k_mm4_Ns": {"disc.E_MPa": -0.62, "disc.k_mm4_Ns": 1.0}},
-            "chisqr": 5321.4, "redchi": 0.887, "aic": -712.3, "bic": -698.1, "n_data": 6005,
-            "forward_solves": 41, "wall_s": 33.2, "s_per_solve": 0.81, "success": True,
+            "correlation": {
+                "disc.E_MPa": {"disc.E_MPa": 1.0, "disc.k_mm4_Ns": -0.62},
+                "disc.k_mm4_Ns": {"disc.E_MPa": -0.62, "disc.k_mm4_Ns": 1.0},
+            },
+            "chisqr": 5321.4,
+            "redchi": 0.887,
+            "aic": -712.3,
+            "bic": -698.1,
+            "n_data": 6005,
+            "forward_solves": 41,
+            "wall_s": 33.2,
+            "s_per_solve": 0.81,
+            "success": True,
             "message": "Fit succeeded.",
-            "multistart": {"starts": [
-                {"initial": {"disc.E_MPa": 0.25, "disc.k_mm4_Ns": 84.1},
-                 "values": {"disc.E_MPa": 0.41, "disc.k_mm4_Ns": 21.7}, "chisqr": 5321.4, "nfev": 15},
-                {"initial": {"disc.E_MPa": 0.5, "disc.k_mm4_Ns": 42.05},
-                 "values": {"disc.E_MPa": 0.41, "disc.k_mm4_Ns": 21.7}, "chisqr": 5321.4, "nfev": 12}],
-                "all_agree": True},
+            "multistart": {
+                "starts": [
+                    {
+                        "initial": {"disc.E_MPa": 0.25, "disc.k_mm4_Ns": 84.1},
+                        "values": {"disc.E_MPa": 0.41, "disc.k_mm4_Ns": 21.7},
+                        "chisqr": 5321.4,
+                        "nfev": 15,
+                    },
+                    {
+                        "initial": {"disc.E_MPa": 0.5, "disc.k_mm4_Ns": 42.05},
+                        "values": {"disc.E_MPa": 0.41, "disc.k_mm4_Ns": 21.7},
+                        "chisqr": 5321.4,
+                        "nfev": 12,
+                    },
+                ],
+                "all_agree": True,
+            },
             "confidence_intervals": {
-                "disc.E_MPa": [[0.9545, 0.4076], [0.6827, 0.4088], [0.0, 0.41], [0.6827, 0.4112],
-                               [0.9545, 0.4124]],
-                "disc.k_mm4_Ns": [[0.9545, 21.54], [0.6827, 21.62], [0.0, 21.7], [0.6827, 21.78],
-                                  [0.9545, None]]},
-            "chi2_map": {"x_path": "disc.E_MPa", "y_path": "disc.k_mm4_Ns", "x": x.tolist(), "y": y.tolist(),
-                         "chisqr": chi},
+                "disc.E_MPa": [
+                    [0.9545, 0.4076],
+                    [0.6827, 0.4088],
+                    [0.0, 0.41],
+                    [0.6827, 0.4112],
+                    [0.9545, 0.4124],
+                ],
+                "disc.k_mm4_Ns": [
+                    [0.9545, 21.54],
+                    [0.6827, 21.62],
+                    [0.0, 21.7],
+                    [0.6827, 21.78],
+                    [0.9545, None],
+                ],
+            },
+            "chi2_map": {
+                "x_path": "disc.E_MPa",
+                "y_path": "disc.k_mm4_Ns",
+                "x": x.tolist(),
+                "y": y.tolist(),
+                "chisqr": chi,
+            },
             "targets": {},
-            "measured_files": ["measurements/B_1500mN_r1.csv", "measurements/B_1500mN_r2.csv"]},
-        "rule": {"reference_material": "PU15", "E_factor": 1.64, "k_factor": 0.258,
-                 "statement": "the reference material's fit correction (E_fit/E_char, k_fit/k_char) "
-                              "applied to each meniscus material's characterisation values"},
-        "derived_materials": {n: {"meniscus_material": m, "E_MPa": e, "k_mm4_Ns": k, "nu": 0.38}
-                              for n, m, e, k in (("A", "PU15", 0.41, 21.7), ("C", "PU10", 0.131, 131.6),
-                                                 ("D", "PU20", 0.541, 8.57))},
-        "summary": {n: {"measured": {"P1_T2": PEAKS[n][0], "V_end": PEAKS[n][4]},
-                        "predicted": {"P1_T2": 1.08 * PEAKS[n][0], "V_end": 0.97 * PEAKS[n][4]}}
-                    for n in "BACD"},
-        "facts": FACTS, "errors": errors, "timing_s": {"calibration": 33.9, "total": 41.2},
+            "measured_files": ["measurements/B_1500mN_r1.csv", "measurements/B_1500mN_r2.csv"],
+        },
+        "rule": {
+            "reference_material": "PU15",
+            "E_factor": 1.64,
+            "k_factor": 0.258,
+            "statement": "the reference material's fit correction (E_fit/E_char, k_fit/k_char) "
+            "applied to each meniscus material's characterisation values",
+        },
+        "derived_materials": {
+            n: {"meniscus_material": m, "E_MPa": e, "k_mm4_Ns": k, "nu": 0.38}
+            for n, m, e, k in (
+                ("A", "PU15", 0.41, 21.7),
+                ("C", "PU10", 0.131, 131.6),
+                ("D", "PU20", 0.541, 8.57),
+            )
+        },
+        "summary": {
+            n: {
+                "measured": {"P1_T2": PEAKS[n][0], "V_end": PEAKS[n][4]},
+                "predicted": {"P1_T2": 1.08 * PEAKS[n][0], "V_end": 0.97 * PEAKS[n][4]},
+            }
+            for n in "BACD"
+        },
+        "facts": FACTS,
+        "errors": errors,
+        "timing_s": {"calibration": 33.9, "total": 41.2},
     }
     (folder / "study.json").write_text(json.dumps(rec, indent=1))
     (folder / "calibration_report.txt").write_text("[[Calibration]] method full\n")
     if convergence:
-        (folder / "convergence.json").write_text(json.dumps({
-            "mesh": {"P1_T2": 0.0041, "V_end": 0.0012}, "time": {"P1_T2": 0.0023, "V_end": 0.0004},
-            "settings": {"refine": [0, 1], "note": "refine 1 against refine 0"}}))
+        (folder / "convergence.json").write_text(
+            json.dumps(
+                {
+                    "mesh": {"P1_T2": 0.0041, "V_end": 0.0012},
+                    "time": {"P1_T2": 0.0023, "V_end": 0.0004},
+                    "settings": {"refine": [0, 1], "note": "refine 1 against refine 0"},
+                }
+            )
+        )
     if sweep:
         srows = []
         for e in (0.2, 0.4, 0.8):
             for k in (12.25, 22.5, 45.0):
                 for ti in (0.8, 1.72, 2.5, 3.5, 5.0, 12.0):
-                    srows.append({"run_id": f"r{e}{k}", "meniscus.E_MPa": e, "meniscus.k_mm4_Ns": k,
-                                  "t_s": ti, "F_N": 1.5, "V_mm": 0.05 / e * (1 + 0.1 * np.log(k / 22.5)),
-                                  "P1_kPa": 1.2 / e ** 0.3 * np.exp(-ti / 3) * (1 - 0.1 * np.log(k / 22.5)),
-                                  "P2_kPa": 0.9, "P3_kPa": 0.5, "P4_kPa": 0.1})
+                    srows.append(
+                        {
+                            "run_id": f"r{e}{k}",
+                            "meniscus.E_MPa": e,
+                            "meniscus.k_mm4_Ns": k,
+                            "t_s": ti,
+                            "F_N": 1.5,
+                            "V_mm": 0.05 / e * (1 + 0.1 * np.log(k / 22.5)),
+                            "P1_kPa": 1.2 / e**0.3 * np.exp(-ti / 3) * (1 - 0.1 * np.log(k / 22.5)),
+                            "P2_kPa": 0.9,
+                            "P3_kPa": 0.5,
+                            "P4_kPa": 0.1,
+                        }
+                    )
         (folder / "meniscus_study").mkdir(exist_ok=True)
         pd.DataFrame(srows).to_csv(folder / "meniscus_study" / "results.csv", index=False)
     return rec
@@ -175,6 +313,7 @@ def study_pdf(tmp_path_factory) -> tuple[Path, dict]:
 
 
 # ------------------------------------------------------------------------------- helpers
+
 
 def _pages(pdf: Path) -> list[str]:
     with pymupdf.open(pdf) as doc:
@@ -209,23 +348,61 @@ def _check_page(text: str, number: int, total: int, title: str, *labels: str) ->
 
 # ------------------------------------------------------------------------------- single run
 
+
 def test_single_run_report(run_f: Path, tmp_path: Path):
     pdf = build_report(run_f, tmp_path / "F.pdf")
     assert pdf == tmp_path / "F.pdf"
     rec = json.loads((run_f / "run.json").read_text())
     texts = _pages(pdf)
     expected = [
-        ("Summary: virtual experiment", "What was run", "Versions", rec["config_hash"], "numpy", "P1 (kPa)",
-         "T2 (1.72 s)", "V at the end (mm)", "contact radius"),
-        ("Geometry and mesh of the rig", "r (mm)", "z (mm)", "disc elements", "indenter sphere R = 30 mm",
-         "P1", "P4", "r = 21"),
+        (
+            "Summary: virtual experiment",
+            "What was run",
+            "Versions",
+            rec["config_hash"],
+            "numpy",
+            "P1 (kPa)",
+            "T2 (1.72 s)",
+            "V at the end (mm)",
+            "contact radius",
+        ),
+        (
+            "Geometry and mesh of the rig",
+            "r (mm)",
+            "z (mm)",
+            "disc elements",
+            "indenter sphere R = 30 mm",
+            "P1",
+            "P4",
+            "r = 21",
+        ),
         ("Load history", "main-load increment F (N)", "t (s)", "T1", "T5", "preload"),
-        ("Traces: pore pressures P1–P4 and indenter travel V", "P1 (kPa)", "P4 (kPa)", "V (mm)", "t (s)",
-         "physical trace", "virtual acquisition"),
-        ("Five-time values of the model", "P1 (kPa)", "P3 (kPa)", "T2", "1.72 s", "V (mm)", "V at 12 s",
-         "model"),
-        ("Contact: radius, meniscus load share and force balance", "contact radius on the disc (mm)",
-         "meniscus load share (%)", "force (N)", "reaction under the disc"),
+        (
+            "Traces: pore pressures P1–P4 and indenter travel V",
+            "P1 (kPa)",
+            "P4 (kPa)",
+            "V (mm)",
+            "t (s)",
+            "physical trace",
+            "virtual acquisition",
+        ),
+        (
+            "Five-time values of the model",
+            "P1 (kPa)",
+            "P3 (kPa)",
+            "T2",
+            "1.72 s",
+            "V (mm)",
+            "V at 12 s",
+            "model",
+        ),
+        (
+            "Contact: radius, meniscus load share and force balance",
+            "contact radius on the disc (mm)",
+            "meniscus load share (%)",
+            "force (N)",
+            "reaction under the disc",
+        ),
         ("Solver statistics", "factorizations", "newton_iterations", "wall time (s)"),
     ]
     assert len(texts) == len(expected)
@@ -250,10 +427,27 @@ def test_verification_run_report(tmp_path: Path):
     pdf = build_report(out, tmp_path / "creep.pdf")
     texts = _pages(pdf)
     assert len(texts) == 4
-    _check_page(texts[0], 1, 4, "Summary: verification run", "confined_compression",
-                "max |FE − analytical| / scale", "u_top_mm", "p_bottom_MPa")
-    _check_page(texts[1], 2, 4, "Traces and the analytical solution", "analytical", "finite elements",
-                "t (s)", "top displacement u_top (mm)", "bottom pressure p (MPa)")
+    _check_page(
+        texts[0],
+        1,
+        4,
+        "Summary: verification run",
+        "confined_compression",
+        "max |FE − analytical| / scale",
+        "u_top_mm",
+        "p_bottom_MPa",
+    )
+    _check_page(
+        texts[1],
+        2,
+        4,
+        "Traces and the analytical solution",
+        "analytical",
+        "finite elements",
+        "t (s)",
+        "top displacement u_top (mm)",
+        "bottom pressure p (MPa)",
+    )
     _check_page(texts[2], 3, 4, "Error against the analytical solution", "% of its scale")
     _check_page(texts[3], 4, 4, "Solver statistics", "steps")
     _check_rendered(pdf)
@@ -262,13 +456,38 @@ def test_verification_run_report(tmp_path: Path):
 # ------------------------------------------------------------------------------- study
 
 STUDY_PAGES = [
-    ("Summary: validation study", "What was run", "Versions", "fakehash0123abcd", "disc.E_MPa",
-     "disc.k_mm4_Ns", "std error", "reduced chi-square", "Facts: holds / fails",
-     "the meniscus lowers P1 at T2", "C > A > D"),
-    ("Geometry and mesh of the rig", "r (mm)", "z (mm)", "disc elements", "meniscus elements",
-     "indenter sphere", "P1", "P4"),
-    ("Load history", "main-load increment F (N)", "total force on the indenter (N)", "t (s)", "T2", "B:",
-     "A:"),
+    (
+        "Summary: validation study",
+        "What was run",
+        "Versions",
+        "fakehash0123abcd",
+        "disc.E_MPa",
+        "disc.k_mm4_Ns",
+        "std error",
+        "reduced chi-square",
+        "Facts: holds / fails",
+        "the meniscus lowers P1 at T2",
+        "C > A > D",
+    ),
+    (
+        "Geometry and mesh of the rig",
+        "r (mm)",
+        "z (mm)",
+        "disc elements",
+        "meniscus elements",
+        "indenter sphere",
+        "P1",
+        "P4",
+    ),
+    (
+        "Load history",
+        "main-load increment F (N)",
+        "total force on the indenter (N)",
+        "t (s)",
+        "T2",
+        "B:",
+        "A:",
+    ),
     ("Traces: B (calibration)", "P1 (kPa)", "P4 (kPa)", "V (mm)", "t (s)", "measured", "model (calibrated)"),
     ("Traces: A (prediction)", "P1 (kPa)", "V (mm)", "± 1 sd", "model (prediction)"),
     ("Traces: C (prediction)", "P2 (kPa)", "V (mm)"),
@@ -277,13 +496,44 @@ STUDY_PAGES = [
     ("Five-time comparison: A (prediction)", "P4 (kPa)", "T2", "measured", "model"),
     ("Five-time comparison: C (prediction)", "P2 (kPa)"),
     ("Five-time comparison: D (prediction)", "P3 (kPa)"),
-    ("Calibration: parameters and fit statistics", "disc.E_MPa", "disc.k_mm4_Ns", "std error", "lower bound",
-     "upper bound", "start", "Correlation matrix", "-0.62", "chi-square χ²", "reduced chi-square", "AIC",
-     "BIC", "forward solves", "wall time (s)", "Profile-likelihood confidence intervals"),
-    ("Calibration: multi-start and χ² map", "Multi-start", "optimum reached", "disc.E_MPa (MPa)",
-     "disc.k_mm4_Ns (mm^4/(N s))", "optimum", "chi-square χ²"),
-    ("Prediction errors: A, C and D at T1–T5 and V(12 s)", "Configuration A", "Configuration C",
-     "Configuration D", "T2 (1.72 s)", "V(12 s)", "kPa", "mm", "max |error|"),
+    (
+        "Calibration: parameters and fit statistics",
+        "disc.E_MPa",
+        "disc.k_mm4_Ns",
+        "std error",
+        "lower bound",
+        "upper bound",
+        "start",
+        "Correlation matrix",
+        "-0.62",
+        "chi-square χ²",
+        "reduced chi-square",
+        "AIC",
+        "BIC",
+        "forward solves",
+        "wall time (s)",
+        "Profile-likelihood confidence intervals",
+    ),
+    (
+        "Calibration: multi-start and χ² map",
+        "Multi-start",
+        "optimum reached",
+        "disc.E_MPa (MPa)",
+        "disc.k_mm4_Ns (mm^4/(N s))",
+        "optimum",
+        "chi-square χ²",
+    ),
+    (
+        "Prediction errors: A, C and D at T1–T5 and V(12 s)",
+        "Configuration A",
+        "Configuration C",
+        "Configuration D",
+        "T2 (1.72 s)",
+        "V(12 s)",
+        "kPa",
+        "mm",
+        "max |error|",
+    ),
     ("Prediction errors: relative errors", "relative error (%)", "A: prediction", "D: prediction", "V 12 s"),
     ("Convergence evidence", "quantity", "relative difference", "mesh / P1_T2", "time / V_end"),
     ("Meniscus study: E and k around model G", "meniscus E (MPa)", "P1 (kPa) at T2", "V (mm) at 12 s"),
@@ -358,6 +608,7 @@ def test_a_page_that_cannot_be_drawn_spoils_no_other(tmp_path: Path):
 
 
 # ------------------------------------------------------------------------------- CLI and errors
+
 
 def test_default_output_name():
     assert default_output("runs/study") == Path("reports") / "study.pdf"

@@ -19,15 +19,19 @@ from vlab.scenes import KINDS, SceneKind
 
 pymupdf = pytest.importorskip("pymupdf")
 
-TOY = SceneKind("toy_kind", lambda: {}, lambda cfg, source: None, "toy_pages",
-                "a toy kind for the report tests")
+TOY = SceneKind(
+    "toy_kind", lambda: {}, lambda cfg, source: None, "toy_pages", "a toy kind for the report tests"
+)
 
 
 def _toy_run(folder: Path, kind: str = "toy_kind") -> Path:
     """A minimal run folder: run.json and traces.csv."""
     folder.mkdir(parents=True)
-    rec = {"config": {"kind": kind, "description": "a toy run"}, "config_hash": "toyhash42",
-           "source": "toy.toml"}
+    rec = {
+        "config": {"kind": kind, "description": "a toy run"},
+        "config_hash": "toyhash42",
+        "source": "toy.toml",
+    }
     (folder / "run.json").write_text(json.dumps(rec))
     traces = pd.DataFrame({"t_s": [0.0, 1.0, 2.0], "x_mm": [0.0, 0.5, 0.75]})
     traces.to_csv(folder / "traces.csv", index=False)

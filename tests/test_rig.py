@@ -35,8 +35,11 @@ def run_at_steps(name: str, *overrides: str) -> RunResult:
 @cache
 def summary(name: str, *overrides: str) -> dict:
     tr = rig.simulate(scene(name, "instruments.noise=false", *overrides)).traces
-    return {"T2": {c: float(np.interp(1.72, tr["t_s"], tr[c])) for c in tr.columns},
-            "V_end": float(tr["V_mm"].iloc[-1]), "traces": tr}
+    return {
+        "T2": {c: float(np.interp(1.72, tr["t_s"], tr[c])) for c in tr.columns},
+        "V_end": float(tr["V_mm"].iloc[-1]),
+        "traces": tr,
+    }
 
 
 @pytest.mark.parametrize("name", ["model_F.toml", "model_G.toml", "model_J.toml", "model_K.toml"])
@@ -58,8 +61,9 @@ def test_equilibrium_indentation_is_the_drained_solve(name):
     w_transient = r.preload["w_mm"] + r.traces["V_mm"].iloc[-1]
     drained = model_for(sc, 0, transient=False)
     model = drained.model
-    solver = ContactStepSolver(model, SolverStats(), drained.interfaces,
-                               lambda t: sc.preload_N + sc.history.final_N, drained=True)
+    solver = ContactStepSolver(
+        model, SolverStats(), drained.interfaces, lambda t: sc.preload_N + sc.history.final_N, drained=True
+    )
     solver.solve(0.0, np.zeros(model.dofs.n), 0.0)
     assert w_transient == pytest.approx(solver.w, rel=1e-6)
     p = r.traces[[f"P{i}_kPa" for i in range(1, 5)]].iloc[-1].abs().max()
@@ -154,8 +158,18 @@ def test_a_stopped_solver_is_one_message_and_writes_nothing(tmp_path, capsys, mo
 
     monkeypatch.setattr(cs, "HELD_TENSION_TOL", 0.0)
     out = tmp_path / "out"
-    rc = main(["run", str(CONFIGS / "model_G.toml"), "--out", str(out), "--set", "meniscus.E_MPa=0.04",
-               "--set", "load.t_end_s=2.0"])
+    rc = main(
+        [
+            "run",
+            str(CONFIGS / "model_G.toml"),
+            "--out",
+            str(out),
+            "--set",
+            "meniscus.E_MPa=0.04",
+            "--set",
+            "load.t_end_s=2.0",
+        ]
+    )
     err = capsys.readouterr().err
     assert rc == 1
     assert "solver stopped" in err and "cut-backs" in err and "Traceback" not in err
@@ -205,8 +219,19 @@ def test_traces_start_at_the_preloaded_equilibrium(tmp_path):
     assert tr.iloc[0].abs().max() == 0.0  # t = 0: no main load, no travel, no pressure yet
     assert np.allclose(np.diff(tr["t_s"]), 0.01)  # 100 Hz
     m = pd.read_csv(out / "measured.csv")
-    assert list(m.columns) == ["t_s", "P1_V", "P2_V", "P3_V", "P4_V", "V_V",
-                               "P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa", "V_mm"]
+    assert list(m.columns) == [
+        "t_s",
+        "P1_V",
+        "P2_V",
+        "P3_V",
+        "P4_V",
+        "V_V",
+        "P1_kPa",
+        "P2_kPa",
+        "P3_kPa",
+        "P4_kPa",
+        "V_mm",
+    ]
     rec = json.loads((out / "run.json").read_text())
     assert rec["info"]["preload"]["F_N"] == 0.25
     assert rec["info"]["load"]["kind"] == "balance_arm"
@@ -235,8 +260,23 @@ def test_load_model_switch_and_repeats(tmp_path):
     # the balance arm peaks before 1.72 s (the end-of-stream spike), the ramp exactly at 1.72 s
     assert arm["F_N"].max() > 1.5 * 1.02 and ramp["F_N"].max() == pytest.approx(1.5)
     out = tmp_path / "rep"
-    assert main(["run", str(CONFIGS / "model_B.toml"), "--out", str(out), "--set", "repeats=3",
-                 "--set", "load.t_end_s=2.0", "--set", "solver.refine=0"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(CONFIGS / "model_B.toml"),
+                "--out",
+                str(out),
+                "--set",
+                "repeats=3",
+                "--set",
+                "load.t_end_s=2.0",
+                "--set",
+                "solver.refine=0",
+            ]
+        )
+        == 0
+    )
     reps = pd.read_csv(out / "traces_repeats.csv")
     assert sorted(reps["repeat"].unique()) == [1, 2, 3]
     finals = reps.groupby("repeat")["F_N"].last()
@@ -251,16 +291,19 @@ def test_csv_force_history(tmp_path):
     assert s_csv["T2"]["P1_kPa"] == pytest.approx(s_ramp["T2"]["P1_kPa"], rel=1e-3)
 
 
-@pytest.mark.parametrize("setting,key", [
-    ("geometry.indenter_center_z_mm=39.0", "geometry.indenter_center_z_mm"),
-    ("meniscus.outer_height_mm=7.0", "meniscus.outer_height_mm"),
-    ("meniscus.inner_height_mm=2.5", "meniscus.inner_height_mm"),
-    ("load.level_N=-1.0", "load.level_N"),
-    ("load.preload_N=-0.5", "load.preload_N"),
-    ("instruments.channels_r_mm=[0.0, 7.0, 14.0, 30.0]", "instruments.channels_r_mm[3]"),
-    ("disc.material=\"PU99\"", "disc.material"),
-    ("load.model=\"csv\"", "load.csv_file"),
-])
+@pytest.mark.parametrize(
+    "setting,key",
+    [
+        ("geometry.indenter_center_z_mm=39.0", "geometry.indenter_center_z_mm"),
+        ("meniscus.outer_height_mm=7.0", "meniscus.outer_height_mm"),
+        ("meniscus.inner_height_mm=2.5", "meniscus.inner_height_mm"),
+        ("load.level_N=-1.0", "load.level_N"),
+        ("load.preload_N=-0.5", "load.preload_N"),
+        ("instruments.channels_r_mm=[0.0, 7.0, 14.0, 30.0]", "instruments.channels_r_mm[3]"),
+        ('disc.material="PU99"', "disc.material"),
+        ('load.model="csv"', "load.csv_file"),
+    ],
+)
 def test_bad_rig_input(tmp_path, capsys, setting, key):
     out = tmp_path / "o"
     argv = ["run", str(CONFIGS / "model_G.toml"), "--out", str(out), "--set", setting]
@@ -274,8 +317,21 @@ def test_malformed_force_csv(tmp_path, capsys):
     bad = tmp_path / "bad.csv"
     bad.write_text("t_s,F_N\n0,0\n1,0.5\n0.5,1.0\n")
     out = tmp_path / "o"
-    assert main(["run", str(CONFIGS / "model_F.toml"), "--out", str(out), "--set", "load.model=csv",
-                 "--set", f"load.csv_file={bad}"]) == 2
+    assert (
+        main(
+            [
+                "run",
+                str(CONFIGS / "model_F.toml"),
+                "--out",
+                str(out),
+                "--set",
+                "load.model=csv",
+                "--set",
+                f"load.csv_file={bad}",
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert str(bad) in err and "t_s" in err
     assert not out.exists() or not any(out.iterdir())

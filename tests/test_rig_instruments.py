@@ -31,8 +31,10 @@ def physical_record(t_end_s: float = 12.0, rate_Hz: float = 100.0, flat: bool = 
     t = sample_times(t_end_s, rate_Hz)
     if flat:
         return pd.DataFrame({"t_s": t, "V_mm": 0.0 * t, **{c: 0.0 * t for c in P_COLUMNS}})
-    p = {c: (4.0 - i) * (1 - np.exp(-t / 0.5)) * np.exp(-t / 3.0) - 0.2 * (i == 3)
-         for i, c in enumerate(P_COLUMNS)}
+    p = {
+        c: (4.0 - i) * (1 - np.exp(-t / 0.5)) * np.exp(-t / 3.0) - 0.2 * (i == 3)
+        for i, c in enumerate(P_COLUMNS)
+    }
     return pd.DataFrame({"t_s": t, "V_mm": 0.3 * (1 - np.exp(-t / 2.0)), **p})
 
 
@@ -65,6 +67,7 @@ def test_ar1_filter_is_the_recursion(phi):
 
 # ----------------------------------------------------------------------------- the documents' instruments
 
+
 def test_default_instruments_carry_the_calibrations_of_appendix_e():
     assert [g.name for g in GAUGES] == ["P1", "P2", "P3", "P4"]
     assert [g.r_mm for g in GAUGES] == [0.0, 7.0, 14.0, 21.0]
@@ -91,6 +94,7 @@ def test_sample_times():
 
 # ----------------------------------------------------------------------------- noise-free acquisition
 
+
 def test_noise_free_differs_only_by_quantisation():
     phys = physical_record()
     rng = np.random.default_rng(5)
@@ -101,8 +105,9 @@ def test_noise_free_differs_only_by_quantisation():
     for g in GAUGES:
         err = np.abs(out[g.column] - phys[g.column]).max()
         assert err <= 0.5 * ADC.lsb_V * g.kPa_per_V * (1 + 1e-9)
-        np.testing.assert_allclose(out[g.voltage_column], phys[g.column] / g.kPa_per_V, rtol=0,
-                                   atol=0.5 * ADC.lsb_V * (1 + 1e-9))
+        np.testing.assert_allclose(
+            out[g.voltage_column], phys[g.column] / g.kPa_per_V, rtol=0, atol=0.5 * ADC.lsb_V * (1 + 1e-9)
+        )
     assert np.abs(out["V_mm"] - phys["V_mm"]).max() <= 0.5 * ADC.lsb_V * LVDT.mm_per_V * (1 + 1e-9)
     np.testing.assert_array_equal(out["t_s"], phys["t_s"])
     pd.testing.assert_frame_equal(acquire(phys, GAUGES, LVDT, ADC, None), out)
@@ -115,8 +120,10 @@ def test_voltages_are_whole_adc_codes():
 
 
 def test_each_channel_uses_its_own_calibration():
-    gauges = [PressureGauge(f"P{i + 1}", r_mm=7.0 * i, kPa_per_V=c, calibration_sd_kPa=0.0)
-              for i, c in enumerate((0.8, 1.0, 2.0, 4.0))]
+    gauges = [
+        PressureGauge(f"P{i + 1}", r_mm=7.0 * i, kPa_per_V=c, calibration_sd_kPa=0.0)
+        for i, c in enumerate((0.8, 1.0, 2.0, 4.0))
+    ]
     t = sample_times(0.1, 100.0)
     phys = pd.DataFrame({"t_s": t, "V_mm": 0.25 + 0 * t, **{c: 5.0 + 0 * t for c in P_COLUMNS}})
     out = acquire(phys, gauges, Lvdt(mm_per_V=0.05), ADC, None)
@@ -129,8 +136,16 @@ def test_each_channel_uses_its_own_calibration():
 
 def test_clipping_at_the_adc_range():
     t = sample_times(0.05, 100.0)
-    phys = pd.DataFrame({"t_s": t, "V_mm": 2.0 + 0 * t, "P1_kPa": 20.0 + 0 * t, "P2_kPa": -20.0 + 0 * t,
-                         "P3_kPa": 5.0 + 0 * t, "P4_kPa": 0 * t})
+    phys = pd.DataFrame(
+        {
+            "t_s": t,
+            "V_mm": 2.0 + 0 * t,
+            "P1_kPa": 20.0 + 0 * t,
+            "P2_kPa": -20.0 + 0 * t,
+            "P3_kPa": 5.0 + 0 * t,
+            "P4_kPa": 0 * t,
+        }
+    )
     out = acquire(phys, GAUGES, LVDT, ADC, np.random.default_rng(0))
     top = ADC.range_V - ADC.lsb_V  # the highest code of a bipolar converter
     np.testing.assert_array_equal(out["P1_V"], top)
@@ -138,8 +153,13 @@ def test_clipping_at_the_adc_range():
     np.testing.assert_array_equal(out["V_V"], top)
     np.testing.assert_allclose(out["P1_kPa"], top * 0.9824)
     np.testing.assert_allclose(out["V_mm"], top * 0.1219)
-    assert out.attrs["clipped_samples"] == {"P1_V": t.size, "P2_V": t.size, "P3_V": 0, "P4_V": 0,
-                                            "V_V": t.size}
+    assert out.attrs["clipped_samples"] == {
+        "P1_V": t.size,
+        "P2_V": t.size,
+        "P3_V": 0,
+        "P4_V": 0,
+        "V_V": t.size,
+    }
     assert np.isfinite(out.to_numpy()).all()
 
 
@@ -153,6 +173,7 @@ def test_coarse_adc_quantises_coarsely():
 
 
 # ----------------------------------------------------------------------------- noise
+
 
 def test_seeds_reproduce_and_differ():
     phys = physical_record()
@@ -197,13 +218,22 @@ def test_total_error_spread_matches_the_budget():
     + (drift t)^2 (plus quantisation)."""
     gauge = GAUGES[2]
     phys = physical_record(12.0, flat=True)
-    runs = np.array([acquire(phys, [gauge], QUIET_LVDT, ADC, np.random.default_rng(1000 + i))["P3_kPa"]
-                     for i in range(400)])
+    runs = np.array(
+        [
+            acquire(phys, [gauge], QUIET_LVDT, ADC, np.random.default_rng(1000 + i))["P3_kPa"]
+            for i in range(400)
+        ]
+    )
     q2 = (ADC.lsb_V * gauge.kPa_per_V) ** 2 / 12
     for i in (0, 600, 1200):
         t = phys["t_s"].iloc[i]
-        expected = math.sqrt(gauge.noise_sd_kPa**2 + gauge.interference_kPa**2 + gauge.offset_sd_kPa**2
-                             + (gauge.drift_kPa_per_s * t) ** 2 + q2)
+        expected = math.sqrt(
+            gauge.noise_sd_kPa**2
+            + gauge.interference_kPa**2
+            + gauge.offset_sd_kPa**2
+            + (gauge.drift_kPa_per_s * t) ** 2
+            + q2
+        )
         assert np.std(runs[:, i]) == pytest.approx(expected, rel=0.12)
         assert gauge.error_sd_kPa(t) == pytest.approx(math.sqrt(expected**2 - q2), rel=1e-12)
     # the drift: the spread of (last - first) grows with the drift rate over 12 s
@@ -245,6 +275,7 @@ def test_noise_rides_on_the_physical_signal():
 
 # ----------------------------------------------------------------------------- bad input
 
+
 def test_missing_column():
     phys = physical_record(1.0).drop(columns="P3_kPa")
     with pytest.raises(MeasurementError, match="P3_kPa"):
@@ -281,12 +312,17 @@ def test_other_bad_inputs():
         acquire(phys, GAUGES, LVDT, ADC, None)
 
 
-@pytest.mark.parametrize("make, name", [(lambda: replace(GAUGES[0], noise_sd_kPa=-0.1), "noise_sd_kPa"),
-                                        (lambda: replace(GAUGES[0], kPa_per_V=0.0), "kPa_per_V"),
-                                        (lambda: replace(GAUGES[0], interference_tau_s=0.0), "tau"),
-                                        (lambda: Lvdt(drift_mm_per_s=math.nan), "drift_mm_per_s"),
-                                        (lambda: Adc(bits=0), "bits"),
-                                        (lambda: Adc(rate_Hz=-1.0), "rate_Hz")])
+@pytest.mark.parametrize(
+    "make, name",
+    [
+        (lambda: replace(GAUGES[0], noise_sd_kPa=-0.1), "noise_sd_kPa"),
+        (lambda: replace(GAUGES[0], kPa_per_V=0.0), "kPa_per_V"),
+        (lambda: replace(GAUGES[0], interference_tau_s=0.0), "tau"),
+        (lambda: Lvdt(drift_mm_per_s=math.nan), "drift_mm_per_s"),
+        (lambda: Adc(bits=0), "bits"),
+        (lambda: Adc(rate_Hz=-1.0), "rate_Hz"),
+    ],
+)
 def test_instrument_validation(make, name):
     with pytest.raises(ValueError, match=name):
         make()

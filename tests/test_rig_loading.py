@@ -27,6 +27,7 @@ def expected_flow_kg_s(arm: BalanceArm) -> float:
 
 # ----------------------------------------------------------------------------- ramp
 
+
 def test_ramp_is_linear_then_held():
     h = ramp(2.0, 0.5)
     t = np.array([-1.0, 0.0, 0.125, 0.25, 0.5, 0.75, 100.0])
@@ -38,15 +39,21 @@ def test_ramp_is_linear_then_held():
     assert h.describe()["kind"] == "ramp"
 
 
-@pytest.mark.parametrize("kwargs, name", [({"level_N": 0.0, "ramp_s": 1.0}, "level_N"),
-                                          ({"level_N": 1.0, "ramp_s": -1.0}, "ramp_s"),
-                                          ({"level_N": 1.0, "ramp_s": math.nan}, "ramp_s")])
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"level_N": 0.0, "ramp_s": 1.0}, "level_N"),
+        ({"level_N": 1.0, "ramp_s": -1.0}, "ramp_s"),
+        ({"level_N": 1.0, "ramp_s": math.nan}, "ramp_s"),
+    ],
+)
 def test_ramp_rejects_bad_parameters(kwargs, name):
     with pytest.raises(ValueError, match=name):
         ramp(**kwargs)
 
 
 # ----------------------------------------------------------------------------- balance arm
+
 
 def test_defaults_are_the_documents_middle_level():
     arm = BalanceArm()
@@ -143,7 +150,7 @@ def test_extra_force_is_the_landing_momentum_flux():
     extra = arm.history()(t) - still.history()(t)
     assert np.trapezoid(extra, t) == pytest.approx(arm.level_N * v / G, rel=1e-6)
     dfdt = np.gradient(still.history()(t), t)
-    inner = (np.abs(t - np.array(arm.history().breakpoints)[:, None]).min(axis=0) > 1e-3)
+    inner = np.abs(t - np.array(arm.history().breakpoints)[:, None]).min(axis=0) > 1e-3
     np.testing.assert_allclose(extra[inner], v / G * dfdt[inner], rtol=0, atol=1e-6 * arm.level_N)
 
 
@@ -162,19 +169,27 @@ def test_counterweight_imbalance_is_reported_apart_from_the_increment():
     assert arm.history().describe()["preload_offset_N"] == 0.1
 
 
-@pytest.mark.parametrize("kwargs, name", [({"level_N": -1.0}, "level_N"), ({"stream_s": 0.0}, "stream_s"),
-                                          ({"lever_ratio": 0.0}, "lever_ratio"),
-                                          ({"fall_height_mm": -1.0}, "fall_height_mm"),
-                                          ({"open_s": 0.0}, "open_s"), ({"close_s": -0.1}, "close_s"),
-                                          ({"open_s": 1.0, "close_s": 0.72}, "open_s \\+ close_s"),
-                                          ({"counterweight_imbalance_N": math.inf}, "counterweight"),
-                                          ({"g_m_s2": 0.0}, "g_m_s2")])
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"level_N": -1.0}, "level_N"),
+        ({"stream_s": 0.0}, "stream_s"),
+        ({"lever_ratio": 0.0}, "lever_ratio"),
+        ({"fall_height_mm": -1.0}, "fall_height_mm"),
+        ({"open_s": 0.0}, "open_s"),
+        ({"close_s": -0.1}, "close_s"),
+        ({"open_s": 1.0, "close_s": 0.72}, "open_s \\+ close_s"),
+        ({"counterweight_imbalance_N": math.inf}, "counterweight"),
+        ({"g_m_s2": 0.0}, "g_m_s2"),
+    ],
+)
 def test_balance_arm_validation(kwargs, name):
     with pytest.raises(ValueError, match=name):
         BalanceArm(**kwargs)
 
 
 # ----------------------------------------------------------------------------- repeats
+
 
 def test_scattered_repeats_are_reproducible():
     arm = BalanceArm()
@@ -209,6 +224,7 @@ def test_scattered_rejects_bad_cv(kwargs):
 
 # ----------------------------------------------------------------------------- CSV records
 
+
 def test_csv_round_trip(tmp_path):
     arm_history = BalanceArm().history()
     t = np.arange(0, 301) * 0.01
@@ -226,15 +242,17 @@ def test_csv_round_trip(tmp_path):
 
 def test_csv_with_comments_extra_columns_and_spaces(tmp_path):
     path = tmp_path / "measured.csv"
-    path.write_text("# force transducer, halfway along the arm\n"
-                    "# units: s, N\n"
-                    "t_s, F_N, note\n"
-                    "0.0, 0.0, start\n"
-                    "\n"
-                    "1.0, 2.0, x\n"
-                    "# a comment inside\n"
-                    "2.0, 1.0, y\n"
-                    "3.0, -1e-12, tiny negative read as zero\n")
+    path.write_text(
+        "# force transducer, halfway along the arm\n"
+        "# units: s, N\n"
+        "t_s, F_N, note\n"
+        "0.0, 0.0, start\n"
+        "\n"
+        "1.0, 2.0, x\n"
+        "# a comment inside\n"
+        "2.0, 1.0, y\n"
+        "3.0, -1e-12, tiny negative read as zero\n"
+    )
     h = from_csv(path)
     np.testing.assert_allclose(h(np.array([0.5, 1.0, 1.5, 2.5, 4.0])), [1.0, 2.0, 1.5, 0.5, 0.0])
     assert h.breakpoints == (0.0, 1.0, 3.0)

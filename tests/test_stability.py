@@ -18,8 +18,13 @@ from vlab.solve.step_solvers import StepSolver
 from vlab.workflows.runner import resolve
 
 
-def _all_states(first_step_rel: float, integrator: str = "backward_euler", alpha: float | None = None,
-                scene: str = "confined_creep.toml", *overrides: str):
+def _all_states(
+    first_step_rel: float,
+    integrator: str = "backward_euler",
+    alpha: float | None = None,
+    scene: str = "confined_creep.toml",
+    *overrides: str,
+):
     cfg, source = resolve(VERIFICATION / scene, [f"solver.first_step_rel={first_step_rel}", *overrides])
     sc = scene_from_config(cfg, source)
     model, _ = build_model(sc, cfg["solver"]["refine"])
@@ -37,9 +42,11 @@ def test_step_load_pressure_is_monotone(first_step_rel, integrator):
     """A step load with tiny first steps: p never exceeds the applied stress, never goes negative."""
     cfg, sc, model, sched, res = _all_states(first_step_rel, integrator)
     sigma = cfg["load"]["target"]
-    p = np.array([x[model.dofs.n_u:] for _, x in res.fields])
-    print(f"first step {first_step_rel:g} Tc: max p/sigma - 1 = {p.max() / sigma - 1:.2e}, "
-          f"min p/sigma = {p.min() / sigma:.2e}")
+    p = np.array([x[model.dofs.n_u :] for _, x in res.fields])
+    print(
+        f"first step {first_step_rel:g} Tc: max p/sigma - 1 = {p.max() / sigma - 1:.2e}, "
+        f"min p/sigma = {p.min() / sigma:.2e}"
+    )
     assert p.max() <= sigma * (1 + 1e-9)
     assert p.min() >= -0.01 * sigma
 
@@ -48,7 +55,7 @@ def test_unstabilised_taylor_hood_overshoots():
     """The check above can fail: plain Taylor--Hood overshoots next to the drained top."""
     cfg, sc, model, sched, res = _all_states(1e-8, alpha=0.0)
     sigma = cfg["load"]["target"]
-    p_max = max(x[model.dofs.n_u:].max() for _, x in res.fields)
+    p_max = max(x[model.dofs.n_u :].max() for _, x in res.fields)
     assert p_max > 1.05 * sigma
 
 
@@ -101,8 +108,9 @@ def test_failed_steps_are_cut_back_and_recorded():
     assert sched.dts.max() > Fragile.limit
     t_out = np.array([100.0, 1000.0, sc.t_end])
     stats = SolverStats()
-    res = integrate(model, sched, INTEGRATORS["bdf2"], probes, t_out, step_solver=Fragile(model, stats),
-                    stats=stats)
+    res = integrate(
+        model, sched, INTEGRATORS["bdf2"], probes, t_out, step_solver=Fragile(model, stats), stats=stats
+    )
     ref = integrate(model, sched, INTEGRATORS["bdf2"], probes, t_out)
     assert stats.cutbacks > 0 and any("cut back" in n for n in stats.notes)
     assert stats.steps > sched.n_steps
@@ -113,10 +121,24 @@ def test_solver_stats_of_repeats_add_up():
     """Repeats report their summed effort; the worst held contact tension; one mesh size."""
     from vlab.solve.stats import SolverStats
 
-    a = SolverStats(steps=3, rejected_steps=1, contact_cycles_held=1, held_tension_rel=2e-7, wall_s=0.5,
-                    n_dofs=10, notes=["a"])
-    b = SolverStats(steps=4, rejected_steps=2, contact_cycles_held=0, held_tension_rel=1e-7, wall_s=0.25,
-                    n_dofs=10, notes=["b"])
+    a = SolverStats(
+        steps=3,
+        rejected_steps=1,
+        contact_cycles_held=1,
+        held_tension_rel=2e-7,
+        wall_s=0.5,
+        n_dofs=10,
+        notes=["a"],
+    )
+    b = SolverStats(
+        steps=4,
+        rejected_steps=2,
+        contact_cycles_held=0,
+        held_tension_rel=1e-7,
+        wall_s=0.25,
+        n_dofs=10,
+        notes=["b"],
+    )
     a.add(b)
     assert (a.steps, a.rejected_steps, a.contact_cycles_held, a.n_dofs) == (7, 3, 1, 10)
     assert a.held_tension_rel == 2e-7 and a.wall_s == 0.75 and a.notes == ["a", "b"]
@@ -126,18 +148,28 @@ def test_outputs_inside_cut_back_adaptive_steps_follow_the_substeps():
     """With error control, steps grow until the step solver refuses them and they are cut back
     into many substeps; output times inside such a step are interpolated between its substeps
     (they were extrapolated from its last two, 17 % off), and agree with an unhindered run."""
-    cfg, source = resolve(VERIFICATION / "confined_ramp_creep.toml",
-                          ['solver.time_integration="bdf2"', "solver.tolerance=1e-3"])
+    cfg, source = resolve(
+        VERIFICATION / "confined_ramp_creep.toml", ['solver.time_integration="bdf2"', "solver.tolerance=1e-3"]
+    )
     sc = scene_from_config(cfg, source)
     model, probes = build_model(sc, 0)
-    sched = make_schedule([load_history(sc.ramp_s, sc.hold_s)], sc.t_end, sc.characteristic_time_s,
-                          cfg["solver"], 1e-5)
+    sched = make_schedule(
+        [load_history(sc.ramp_s, sc.hold_s)], sc.t_end, sc.characteristic_time_s, cfg["solver"], 1e-5
+    )
     t_out = np.array([1.0, 5.0, 10.0, 20.0, 50.0, 80.0, 100.0, 150.0, 200.0, 1000.0])
 
     def run(step_solver=None, stats=None):
         control = adaptive_control(cfg["solver"], sc.characteristic_time_s, 1e-5, sc.t_end)
-        return integrate(model, sched, INTEGRATORS["bdf2"], probes, t_out, step_solver=step_solver,
-                         stats=stats, adaptive=control)
+        return integrate(
+            model,
+            sched,
+            INTEGRATORS["bdf2"],
+            probes,
+            t_out,
+            step_solver=step_solver,
+            stats=stats,
+            adaptive=control,
+        )
 
     stats = SolverStats()
     fragile = Fragile(model, stats)

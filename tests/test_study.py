@@ -59,5 +59,8 @@ def test_study_json_records_every_scene_it_ran(study):
         assert cfg["disc"]["E_MPa"] == fit["disc.E_MPa"] and cfg["disc"]["k_mm4_Ns"] == fit["disc.k_mm4_Ns"]
         assert cfg["meniscus"]["E_MPa"] == rec["derived_materials"][name]["E_MPa"]
     assert {s["config"]["meniscus"].get("material") for n, s in scenes.items() if n != "B"} == {
-        "PU15", "PU10", "PU20"}
+        "PU15",
+        "PU10",
+        "PU20",
+    }
     assert str(out.parent) not in json.dumps(scenes)  # no absolute paths

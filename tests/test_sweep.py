@@ -74,14 +74,22 @@ def test_serial_process_pool_and_dask_give_the_same_table(tmp_path: Path):
     sweep = write(tmp_path, SMALL)
     assert main(["sweep", str(sweep), "--out", str(tmp_path / "serial"), "--workers", "1"]) == 0
     pool = run_sweep(sweep, tmp_path / "pool", executor=ProcessExecutor(2), progress=False)
-    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None,
-                      silence_logs=logging.ERROR) as cluster:
+    with LocalCluster(
+        n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None, silence_logs=logging.ERROR
+    ) as cluster:
         dask = run_sweep(sweep, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False)
 
     serial = read_table(tmp_path / "serial" / "results.csv")
     assert len(serial) == 4 * len(TIMES)  # 2 x 2 runs, one row per output time
-    assert list(serial.columns) == ["run_id", "material.E_MPa", "material.k_mm4_Ns", "t_s",
-                                    "u_top_mm", "p_bottom_MPa", "sigma_top_MPa"]
+    assert list(serial.columns) == [
+        "run_id",
+        "material.E_MPa",
+        "material.k_mm4_Ns",
+        "t_s",
+        "u_top_mm",
+        "p_bottom_MPa",
+        "sigma_top_MPa",
+    ]
     assert sorted(serial["material.k_mm4_Ns"].unique()) == [1e-3, 2e-3]  # factors of the base 1e-3
     # sorted by run, then time; the values are the interpolated traces of each run
     assert serial["run_id"].is_monotonic_increasing
@@ -95,9 +103,14 @@ def test_serial_process_pool_and_dask_give_the_same_table(tmp_path: Path):
 
     # one row checked against a bare solve of the same experiment
     row = serial.iloc[0]
-    cfg, src = runner.resolve(CREEP, ["output.n_times=50",
-                                      f"material.E_MPa={toml_literal(row['material.E_MPa'])}",
-                                      f"material.k_mm4_Ns={toml_literal(row['material.k_mm4_Ns'])}"])
+    cfg, src = runner.resolve(
+        CREEP,
+        [
+            "output.n_times=50",
+            f"material.E_MPa={toml_literal(row['material.E_MPa'])}",
+            f"material.k_mm4_Ns={toml_literal(row['material.k_mm4_Ns'])}",
+        ],
+    )
     tr = runner.execute(cfg, src).traces
     assert row["t_s"] == TIMES[0]
     assert row["u_top_mm"] == np.interp(TIMES[0], tr["t_s"], tr["u_top_mm"])
@@ -149,7 +162,9 @@ def test_resume_after_interruption_loses_nothing_and_repeats_nothing(tmp_path: P
 
 
 def test_a_failing_run_is_recorded_and_the_others_complete(tmp_path: Path, count_runs, monkeypatch):
-    sweep = write(tmp_path, f"""
+    sweep = write(
+        tmp_path,
+        f"""
 base = "{CREEP.as_posix()}"
 mode = "one_at_a_time"
 [fixed]
@@ -158,7 +173,8 @@ mode = "one_at_a_time"
 "material.nu" = [0.1, 0.3, 0.6]
 [output]
 times_s = [200.0, 4200.0]
-""")
+""",
+    )
     out = tmp_path / "out"
     assert main(["sweep", str(sweep), "--out", str(out), "--workers", "1"]) == 1  # some runs failed
     table = read_table(out / "results.csv")
@@ -197,10 +213,16 @@ BAD = [
     ('"material.E_MPa" = { valeus = [1.0] }', 'parameters."material.E_MPa".valeus', "unknown key"),
     ('"material.E_MPa" = { values = [1.0], factors = [2.0] }', 'parameters."material.E_MPa"', "either"),
     ('"material.E_MPa" = { values = [1.0, 1.0] }', 'parameters."material.E_MPa"', "duplicate"),
-    ('"material.E_MPa" = { distribution = "normal", mean = 1.0, sd = 0.1 }',
-     'parameters."material.E_MPa".distribution', "mode = 'random'"),
-    ('"solver.time_integration" = { factors = [2.0] }', 'parameters."solver.time_integration".factors',
-     "real-valued reference"),
+    (
+        '"material.E_MPa" = { distribution = "normal", mean = 1.0, sd = 0.1 }',
+        'parameters."material.E_MPa".distribution',
+        "mode = 'random'",
+    ),
+    (
+        '"solver.time_integration" = { factors = [2.0] }',
+        'parameters."solver.time_integration".factors',
+        "real-valued reference",
+    ),
 ]
 
 
@@ -214,41 +236,68 @@ def test_bad_parameters_name_the_key(tmp_path: Path, line: str, key: str, what: 
 
 
 BAD_RANDOM = [
-    ('"material.E_MPa" = { distribution = "gamma", mean = 1.0 }', 'parameters."material.E_MPa".distribution',
-     "'gamma' is not allowed"),
-    ('"material.E_MPa" = { distribution = "lognormal", median = -0.4, cv = 0.1 }',
-     'parameters."material.E_MPa".median', "outside the allowed range"),
-    ('"material.E_MPa" = { distribution = "lognormal", median = 0.4 }', 'parameters."material.E_MPa".cv',
-     "missing required key"),
-    ('"material.E_MPa" = { distribution = "normal", mean = 0.4, cv = 0.1 }',
-     'parameters."material.E_MPa".cv', "unknown key"),
-    ('"material.E_MPa" = { distribution = "uniform", low = 0.5, high = 0.4 }',
-     'parameters."material.E_MPa".high', "above low"),
+    (
+        '"material.E_MPa" = { distribution = "gamma", mean = 1.0 }',
+        'parameters."material.E_MPa".distribution',
+        "'gamma' is not allowed",
+    ),
+    (
+        '"material.E_MPa" = { distribution = "lognormal", median = -0.4, cv = 0.1 }',
+        'parameters."material.E_MPa".median',
+        "outside the allowed range",
+    ),
+    (
+        '"material.E_MPa" = { distribution = "lognormal", median = 0.4 }',
+        'parameters."material.E_MPa".cv',
+        "missing required key",
+    ),
+    (
+        '"material.E_MPa" = { distribution = "normal", mean = 0.4, cv = 0.1 }',
+        'parameters."material.E_MPa".cv',
+        "unknown key",
+    ),
+    (
+        '"material.E_MPa" = { distribution = "uniform", low = 0.5, high = 0.4 }',
+        'parameters."material.E_MPa".high',
+        "above low",
+    ),
     ('"material.E_MPa" = { values = [0.4] }', 'parameters."material.E_MPa"', "needs distribution"),
 ]
 
 
 @pytest.mark.parametrize("line,key,what", BAD_RANDOM)
 def test_bad_distributions_name_the_key(tmp_path: Path, line: str, key: str, what: str):
-    sweep = write(tmp_path, f'base = "{CREEP.as_posix()}"\nmode = "random"\n[random]\nn = 3\n'
-                            f'[parameters]\n{line}\n')
+    sweep = write(
+        tmp_path, f'base = "{CREEP.as_posix()}"\nmode = "random"\n[random]\nn = 3\n[parameters]\n{line}\n'
+    )
     with pytest.raises(ConfigError) as err:
         load_sweep(sweep)
     assert err.value.key == key and what in err.value.message, str(err.value)
 
 
-@pytest.mark.parametrize("text,key", [
-    ('mode = "latin_hypercube"\n[parameters]\n"material.nu" = [0.1]', "mode"),
-    ('mode = "factorial"\ncolour = "red"\n[parameters]\n"material.nu" = [0.1]', "colour"),
-    ('mode = "factorial"\n[parameters]', "parameters"),
-    ('mode = "random"\n[parameters]\n"material.nu" = { distribution = "uniform", low = 0.1, high = 0.2 }',
-     "random.n"),
-    ('mode = "factorial"\n[random]\nn = 3\n[parameters]\n"material.nu" = [0.1]', "random"),
-    ('mode = "factorial"\n[fixed]\n"material.nu" = 0.7\n[parameters]\n"material.E_MPa" = [0.4]',
-     'fixed."material.nu"'),
-    ('mode = "factorial"\n[parameters]\n"material.nu" = [0.1]\n[output]\ntimes_s = []', "output.times_s"),
-    ('mode = "factorial"\n[parameters]\n"material.nu" = [0.1]\n[output]\nformat = "xlsx"', "output.format"),
-])
+@pytest.mark.parametrize(
+    "text,key",
+    [
+        ('mode = "latin_hypercube"\n[parameters]\n"material.nu" = [0.1]', "mode"),
+        ('mode = "factorial"\ncolour = "red"\n[parameters]\n"material.nu" = [0.1]', "colour"),
+        ('mode = "factorial"\n[parameters]', "parameters"),
+        (
+            'mode = "random"\n[parameters]\n'
+            '"material.nu" = { distribution = "uniform", low = 0.1, high = 0.2 }',
+            "random.n",
+        ),
+        ('mode = "factorial"\n[random]\nn = 3\n[parameters]\n"material.nu" = [0.1]', "random"),
+        (
+            'mode = "factorial"\n[fixed]\n"material.nu" = 0.7\n[parameters]\n"material.E_MPa" = [0.4]',
+            'fixed."material.nu"',
+        ),
+        ('mode = "factorial"\n[parameters]\n"material.nu" = [0.1]\n[output]\ntimes_s = []', "output.times_s"),
+        (
+            'mode = "factorial"\n[parameters]\n"material.nu" = [0.1]\n[output]\nformat = "xlsx"',
+            "output.format",
+        ),
+    ],
+)
 def test_bad_sweep_files_exit_2_via_the_cli(tmp_path: Path, capsys, text: str, key: str):
     sweep = write(tmp_path, f'base = "{CREEP.as_posix()}"\n{text}\n')
     out = tmp_path / "out"
@@ -269,8 +318,10 @@ def test_unknown_base_and_bad_workers_exit_2(tmp_path: Path, capsys):
 
 def test_random_samples_are_seeded_and_follow_their_distributions(tmp_path: Path):
     def sweep_file(seed: int, n: int, extra: str = "") -> Path:
-        return write(tmp_path, f"""
-base = "{(ROOT / 'rig_configs' / 'model_F.toml').as_posix()}"
+        return write(
+            tmp_path,
+            f"""
+base = "{(ROOT / "rig_configs" / "model_F.toml").as_posix()}"
 mode = "random"
 [random]
 n = {n}
@@ -280,7 +331,9 @@ seed = {seed}
 "load.level_N" = {{ distribution = "uniform", low = 1.0, high = 2.0 }}
 "seed" = {{ distribution = "integers", low = 0, high = 9 }}
 {extra}
-""", f"random_{seed}_{n}.toml")
+""",
+            f"random_{seed}_{n}.toml",
+        )
 
     n = 4000
     a = expand(load_sweep(sweep_file(7, n)))
@@ -309,7 +362,9 @@ seed = {seed}
 
 
 def test_random_sweep_runs_with_the_sampled_values(tmp_path: Path):
-    sweep = write(tmp_path, f"""
+    sweep = write(
+        tmp_path,
+        f"""
 base = "{CREEP.as_posix()}"
 mode = "random"
 [random]
@@ -319,7 +374,8 @@ seed = 3
 "output.n_times" = 50
 [parameters]
 "material.E_MPa" = {{ distribution = "lognormal", median = 0.5, cv = 0.2 }}
-""")
+""",
+    )
     runs = expand(load_sweep(sweep))
     res = run_sweep(sweep, tmp_path / "out", workers=1, progress=False)
     table = read_table(tmp_path / "out" / "results.csv")
@@ -329,14 +385,17 @@ seed = 3
 
 
 def test_one_at_a_time_varies_one_parameter_around_the_reference(tmp_path: Path):
-    sweep = write(tmp_path, f"""
-base = "{(ROOT / 'rig_configs' / 'model_G.toml').as_posix()}"
+    sweep = write(
+        tmp_path,
+        f"""
+base = "{(ROOT / "rig_configs" / "model_G.toml").as_posix()}"
 mode = "one_at_a_time"
 [parameters]
 "meniscus.E_MPa" = {{ factors = [0.5, 1.0, 2.0] }}
 "meniscus.k_mm4_Ns" = {{ factors = [0.5, 1.0, 2.0] }}
 "load.level_N" = [0.75, 1.5, 2.25]
-""")
+""",
+    )
     runs = expand(load_sweep(sweep))
     centre = {"meniscus.E_MPa": 0.4, "meniscus.k_mm4_Ns": 22.5, "load.level_N": 1.5}
     assert len(runs) == 7  # 3 x 3 points, the centre once
@@ -361,16 +420,32 @@ def test_shipped_meniscus_study_expands_to_models_g_h_i(tmp_path: Path):
     assert {(0.4, 22.5), (0.2, 45.0), (0.8, 12.25)} <= points  # models G, H, I (001 Table 4)
     for model, point in (("H", (0.2, 45.0)), ("I", (0.8, 12.25))):  # the same scene as the shipped file
         cfg_model, _ = runner.resolve(ROOT / "rig_configs" / f"model_{model}.toml")
-        cfg_run, _ = runner.resolve(sweep.base, [f"meniscus.E_MPa={point[0]!r}",
-                                                 f"meniscus.k_mm4_Ns={point[1]!r}"])
+        cfg_run, _ = runner.resolve(
+            sweep.base, [f"meniscus.E_MPa={point[0]!r}", f"meniscus.k_mm4_Ns={point[1]!r}"]
+        )
         assert cfg_run["meniscus"] == cfg_model["meniscus"] and cfg_run["disc"] == cfg_model["disc"]
 
     # the report's figure: P1 at T2 and V(12 s) against meniscus E, one line per k
-    rows = [{"run_id": r.run_id, **r.values, "t_s": t, "P1_kPa": 1 / r.values["meniscus.E_MPa"],
-             "V_mm": 0.05 / r.values["meniscus.E_MPa"]} for r in runs for t in sweep.times_s]
-    fig = plot_sweep(pd.DataFrame(rows), "meniscus.E_MPa", ["P1_kPa", "V_mm"], t_s=[1.72, 12.0],
-                     group="meniscus.k_mm4_Ns", logx=True,
-                     labels={"H": {"meniscus.E_MPa": 0.2, "meniscus.k_mm4_Ns": 45.0}})
+    rows = [
+        {
+            "run_id": r.run_id,
+            **r.values,
+            "t_s": t,
+            "P1_kPa": 1 / r.values["meniscus.E_MPa"],
+            "V_mm": 0.05 / r.values["meniscus.E_MPa"],
+        }
+        for r in runs
+        for t in sweep.times_s
+    ]
+    fig = plot_sweep(
+        pd.DataFrame(rows),
+        "meniscus.E_MPa",
+        ["P1_kPa", "V_mm"],
+        t_s=[1.72, 12.0],
+        group="meniscus.k_mm4_Ns",
+        logx=True,
+        labels={"H": {"meniscus.E_MPa": 0.2, "meniscus.k_mm4_Ns": 45.0}},
+    )
     assert len(fig.axes) == 2 and all(len(ax.lines) == 3 for ax in fig.axes)
     assert fig.axes[0].get_ylabel() == "P1_kPa at t = 1.72 s"
     assert [t.get_text() for t in fig.axes[0].texts] == ["H"]
@@ -391,4 +466,7 @@ def test_parquet_output_or_a_clear_error_without_pyarrow(tmp_path: Path):
 
 def test_executors_are_pluggable():
     assert SerialExecutor().describe()["kind"] == "serial"
-    assert DaskExecutor("tcp://example:8786").describe() == {"kind": "dask", "scheduler": "tcp://example:8786"}
+    assert DaskExecutor("tcp://example:8786").describe() == {
+        "kind": "dask",
+        "scheduler": "tcp://example:8786",
+    }

@@ -18,8 +18,12 @@ from vlab.solve.integrators import INTEGRATORS
 from vlab.solve.schedules import make_schedule
 from vlab.workflows.runner import resolve
 
-SCENES = ["confined_creep.toml", "confined_ramp_creep.toml", "confined_relaxation.toml",
-          "unconfined_relaxation.toml"]
+SCENES = [
+    "confined_creep.toml",
+    "confined_ramp_creep.toml",
+    "confined_relaxation.toml",
+    "unconfined_relaxation.toml",
+]
 
 
 @pytest.mark.parametrize("integrator", ["backward_euler", "bdf2"])
@@ -39,8 +43,14 @@ def _solve_at(scene: str, t_eval: float, *overrides: str):
     model, probes = build_model(sc, cfg["solver"]["refine"])
     hist = load_history(sc.ramp_s, sc.hold_s)
     sched = make_schedule([hist], sc.t_end, sc.characteristic_time_s, cfg["solver"], STEP_FIRST_REL)
-    res = integrate(model, sched, INTEGRATORS[cfg["solver"]["time_integration"]], probes,
-                    np.array([t_eval]), field_times=np.array([t_eval]))
+    res = integrate(
+        model,
+        sched,
+        INTEGRATORS[cfg["solver"]["time_integration"]],
+        probes,
+        np.array([t_eval]),
+        field_times=np.array([t_eval]),
+    )
     return cfg, sc, model, res
 
 
@@ -51,8 +61,15 @@ def _confined_profile_errors(cfg, sc, model, x, t):
     z_g = b.x[..., 1].ravel()
     sigma = cfg["load"]["target"]
     zf = np.linspace(0.0, sc.height_mm, 20001)
-    ref = analytic.confined_creep(np.array([t]), height_mm=sc.height_mm, HA_MPa=ha, k_mm4_Ns=k,
-                                  stress_MPa=sigma, ramp_s=sc.ramp_s, z_mm=zf)
+    ref = analytic.confined_creep(
+        np.array([t]),
+        height_mm=sc.height_mm,
+        HA_MPa=ha,
+        k_mm4_Ns=k,
+        stress_MPa=sigma,
+        ramp_s=sc.ramp_s,
+        z_mm=zf,
+    )
     p_f = ref.p_MPa[0]
     s_t = sigma * min(t / sc.ramp_s, 1.0) if sc.ramp_s else sigma
     # u_z(z) = int_0^z (p - sigma(t)) / H_A dz'  (bottom fixed)
@@ -79,8 +96,13 @@ def test_mesh_convergence_orders():
     """
     errs = []
     for r in (0, 1, 2):
-        cfg, sc, model, res = _solve_at("confined_ramp_creep.toml", 200.0, f"solver.refine={r}",
-                                        'solver.time_integration="bdf2"', "solver.time_refine=3")
+        cfg, sc, model, res = _solve_at(
+            "confined_ramp_creep.toml",
+            200.0,
+            f"solver.refine={r}",
+            'solver.time_integration="bdf2"',
+            "solver.time_refine=3",
+        )
         errs.append(_confined_profile_errors(cfg, sc, model, res.fields[0][1], 200.0))
     errs = np.array(errs)
     orders = np.log2(errs[:-1] / errs[1:])
@@ -95,8 +117,10 @@ def test_time_step_convergence_order(scene, integrator, order):
     """Halving every step reduces the time error by 2^order (reference: 64x finer steps)."""
     key = "u_top_mm" if scene.startswith("confined") else "F_N"
     base = [f'solver.time_integration="{integrator}"', "solver.steps_per_level=2"]
-    runs = {tr: run_scene(scene, *base, f"solver.time_refine={tr}")[1].traces[key].to_numpy()
-            for tr in (1, 2, 3, 7)}
+    runs = {
+        tr: run_scene(scene, *base, f"solver.time_refine={tr}")[1].traces[key].to_numpy()
+        for tr in (1, 2, 3, 7)
+    }
     ref = runs[7]
     e = np.array([np.max(np.abs(runs[tr] - ref)) for tr in (1, 2, 3)])
     observed = np.log2(e[:-1] / e[1:])

@@ -28,10 +28,13 @@ def test_scene_value_reads_the_scene_then_the_library(cfg):
     assert scene_value(cfg, "kind") == "indentation_rig"
 
 
-@pytest.mark.parametrize("path,level,where", [
-    ("disc.G_MPa", "disc", "in [disc]"),
-    ("disk.E_MPa", "", "at the top level"),
-])
+@pytest.mark.parametrize(
+    "path,level,where",
+    [
+        ("disc.G_MPa", "disc", "in [disc]"),
+        ("disk.E_MPa", "", "at the top level"),
+    ],
+)
 def test_scene_value_unknown_path_names_the_allowed_keys(cfg, path, level, where):
     with pytest.raises(ScenePathError) as err:
         scene_value(cfg, path)

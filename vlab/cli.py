@@ -19,10 +19,15 @@ EXIT_SOLVER = 1  # the input was valid but the solver stopped (a step failed aft
 def _add_run(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run a scene file (a virtual experiment or a verification case)")
     p.add_argument("scene", type=Path, help="scene TOML file")
-    p.add_argument("--out", type=Path, default=None,
-                   help="output folder (default: runs/<scene name>)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scene key by its dotted path, e.g. --set material.E_MPa=0.4")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: runs/<scene name>)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scene key by its dotted path, e.g. --set material.E_MPa=0.4",
+    )
     p.set_defaults(func=_cmd_run)
 
 
@@ -32,20 +37,34 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = args.out or Path("runs") / args.scene.stem
     result = run_scene(args.scene, out, args.overrides)
     s = result.stats
-    print(f"{args.scene}: {s.steps} steps, {s.factorizations} factorisations, "
-          f"{s.wall_s:.3f} s solver wall time -> {out}/traces.csv, {out}/run.json")
+    print(
+        f"{args.scene}: {s.steps} steps, {s.factorizations} factorisations, "
+        f"{s.wall_s:.3f} s solver wall time -> {out}/traces.csv, {out}/run.json"
+    )
     return 0
 
 
 def _add_sweep(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sweep", help="run a parameter study or ensemble of virtual experiments")
     p.add_argument("sweep", type=Path, help="sweep TOML file (base scene, parameters, output times)")
-    p.add_argument("--out", type=Path, default=None,
-                   help="output folder (default: runs/<sweep name>); rerunning into it resumes")
-    p.add_argument("--workers", type=int, default=None,
-                   help="local worker processes (default: the CPUs; 1 runs serially in-process)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="run on a Dask distributed cluster, e.g. tcp://host:8786")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (default: runs/<sweep name>); rerunning into it resumes",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="local worker processes (default: the CPUs; 1 runs serially in-process)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run on a Dask distributed cluster, e.g. tcp://host:8786",
+    )
     p.add_argument("--no-retry", action="store_true", help="do not rerun the runs that failed before")
     p.set_defaults(func=_cmd_sweep)
 
@@ -54,35 +73,57 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from vlab.workflows.sweep import run_sweep
 
     out = args.out or Path("runs") / args.sweep.stem
-    res = run_sweep(args.sweep, out, workers=args.workers, scheduler=args.scheduler,
-                    retry_failed=not args.no_retry)
+    res = run_sweep(
+        args.sweep, out, workers=args.workers, scheduler=args.scheduler, retry_failed=not args.no_retry
+    )
     c = res.record["counts"]
     rate = res.record["throughput_runs_per_min"]
     rate_s = f", {rate:.1f} runs/min" if rate else ""
-    print(f"{args.sweep}: {c['planned']} runs: {c['already_done']} done before, {c['succeeded']} succeeded, "
-          f"{c['failed']} failed ({res.record['wall_s']:.1f} s{rate_s}) -> {res.table_path}, "
-          f"{out}/failures.csv, {out}/sweep.json")
+    print(
+        f"{args.sweep}: {c['planned']} runs: {c['already_done']} done before, {c['succeeded']} succeeded, "
+        f"{c['failed']} failed ({res.record['wall_s']:.1f} s{rate_s}) -> {res.table_path}, "
+        f"{out}/failures.csv, {out}/sweep.json"
+    )
     return 1 if c["failures"] else 0
 
 
 def _add_calibrate(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("calibrate", help="calibrate scene parameters against measured traces (lmfit)")
     p.add_argument("--scene", type=Path, required=True, help="rig scene TOML file")
-    p.add_argument("--measured", required=True,
-                   help="measured file(s), comma-separated; repeats of one level are averaged")
-    p.add_argument("--vary", required=True, metavar="PATH[,PATH...]",
-                   help="dotted scene paths, each optionally PATH=initial:lower:upper[:log|:lin]")
+    p.add_argument(
+        "--measured",
+        required=True,
+        help="measured file(s), comma-separated; repeats of one level are averaged",
+    )
+    p.add_argument(
+        "--vary",
+        required=True,
+        metavar="PATH[,PATH...]",
+        help="dotted scene paths, each optionally PATH=initial:lower:upper[:log|:lin]",
+    )
     p.add_argument("--method", choices=("full", "two-point"), default="full")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="scene overrides applied before calibrating")
-    p.add_argument("--channels", default=None,
-                   help="channels in the fit (full method; default P1_kPa,P2_kPa,P3_kPa,P4_kPa,V_mm)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="scene overrides applied before calibrating",
+    )
+    p.add_argument(
+        "--channels",
+        default=None,
+        help="channels in the fit (full method; default P1_kPa,P2_kPa,P3_kPa,P4_kPa,V_mm)",
+    )
     p.add_argument("--window", default=None, metavar="T0:T1", help="time window of the fit, s")
     p.add_argument("--starts", type=int, default=1, help="multi-start: number of initial guesses")
     p.add_argument("--ci", action="store_true", help="profile-likelihood confidence intervals")
     p.add_argument("--map", type=int, default=0, metavar="N", help="chi-square map on an N x N grid")
-    p.add_argument("--offsets", action="store_true",
-                   help="fit each channel's zero offset as a nuisance parameter (sensor zero drift)")
+    p.add_argument(
+        "--offsets",
+        action="store_true",
+        help="fit each channel's zero offset as a nuisance parameter (sensor zero drift)",
+    )
     p.add_argument("--out", type=Path, default=None, help="output folder (default: runs/calibration)")
     p.set_defaults(func=_cmd_calibrate)
 
@@ -91,17 +132,21 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from vlab.core.errors import CalibrationError
     from vlab.io.output import check_writable
     from vlab.rig import TRACE_CHANNELS
-    from vlab.rig.measurements import average_repeats, read_measurement
+    from vlab.rig.measurements import read_measurement
+    from vlab.rig.repeats import average_repeats
     from vlab.workflows.calibration import Calibration, Windows, write_calibration
 
     out = check_writable(args.out or Path("runs") / "calibration")
     files = [Path(f) for f in args.measured.split(",") if f]
     meas = average_repeats([read_measurement(f) for f in files])
-    channels = (tuple(c.strip() for c in args.channels.split(",") if c.strip()) if args.channels
-                else Windows.channels)
+    channels = (
+        tuple(c.strip() for c in args.channels.split(",") if c.strip()) if args.channels else Windows.channels
+    )
     bad = [c for c in channels if c not in TRACE_CHANNELS]
     if bad:
-        raise ConfigError("--channels", ",".join(bad), f"unknown channel; allowed: {', '.join(TRACE_CHANNELS)}")
+        raise ConfigError(
+            "--channels", ",".join(bad), f"unknown channel; allowed: {', '.join(TRACE_CHANNELS)}"
+        )
     t0, t1 = Windows.t_min_s, Windows.t_max_s
     if args.window:
         try:
@@ -109,8 +154,9 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         except ValueError:
             raise ConfigError("--window", args.window, "expected T0:T1 in seconds") from None
     try:
-        cal = Calibration(args.scene, meas, args.vary.split(","), Windows(channels, t0, t1, args.offsets),
-                          args.overrides)
+        cal = Calibration(
+            args.scene, meas, args.vary.split(","), Windows(channels, t0, t1, args.offsets), args.overrides
+        )
         res = cal.two_point() if args.method == "two-point" else cal.fit(args.starts, args.ci, args.map)
     except CalibrationError as exc:
         raise ConfigError(str(args.scene), "--vary", str(exc)) from None
@@ -131,33 +177,52 @@ def _cmd_study(args: argparse.Namespace) -> int:
 
     rec = run_study(args.study, args.out)
     cal = rec["calibration"]
-    print(f"{args.study}: calibrated {', '.join(f'{k} = {v:.4g}' for k, v in cal['values'].items())} "
-          f"({cal['forward_solves']} solves, {rec['timing_s']['calibration']:.1f} s); "
-          f"study {rec['timing_s']['total']:.1f} s -> {args.out}/study.json")
+    print(
+        f"{args.study}: calibrated {', '.join(f'{k} = {v:.4g}' for k, v in cal['values'].items())} "
+        f"({cal['forward_solves']} solves, {rec['timing_s']['calibration']:.1f} s); "
+        f"study {rec['timing_s']['total']:.1f} s -> {args.out}/study.json"
+    )
     for f in rec["facts"]:
         print(f"  {'holds' if f['holds'] else 'FAILS'}: {f['fact']} ({f['on']}: {f['value']})")
     return 0
 
 
 def _add_synthesize(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("synthesize", help="generate the synthetic measurements (virtual rig on an invented "
-                                          "truth; files say they are synthetic)")
-    p.add_argument("--out", type=Path, default=Path("measurements"),
-                   help="output folder (default: measurements)")
+    p = sub.add_parser(
+        "synthesize",
+        help="generate the synthetic measurements (virtual rig on an invented "
+        "truth; files say they are synthetic)",
+    )
+    p.add_argument(
+        "--out", type=Path, default=Path("measurements"), help="output folder (default: measurements)"
+    )
     p.add_argument("--configurations", default="ABCD", help="experiments, letters from ABCD (default: ABCD)")
-    p.add_argument("--levels", type=float, nargs="+", default=[0.75, 1.5, 2.25], metavar="N",
-                   help="main-load levels in N (default: 0.75 1.5 2.25)")
+    p.add_argument(
+        "--levels",
+        type=float,
+        nargs="+",
+        default=[0.75, 1.5, 2.25],
+        metavar="N",
+        help="main-load levels in N (default: 0.75 1.5 2.25)",
+    )
     p.add_argument("--repeats", type=int, default=2, help="repeats per level (default: 2)")
-    p.add_argument("--t-end", dest="t_end_s", type=float, default=12.0,
-                   help="record length in s (default: 12)")
+    p.add_argument(
+        "--t-end", dest="t_end_s", type=float, default=12.0, help="record length in s (default: 12)"
+    )
     p.set_defaults(func=_cmd_synthesize)
 
 
 def _cmd_synthesize(args: argparse.Namespace) -> int:
     from vlab.workflows.synthetic import generate
 
-    paths = generate(args.out, args.configurations, args.levels, args.repeats, args.t_end_s,
-                     progress=lambda path: print(f"{path} (+ {path.with_suffix('.json').name})"))
+    paths = generate(
+        args.out,
+        args.configurations,
+        args.levels,
+        args.repeats,
+        args.t_end_s,
+        progress=lambda path: print(f"{path} (+ {path.with_suffix('.json').name})"),
+    )
     print(f"{len(paths)} synthetic measurement files with JSON sidecars -> {args.out}")
     return 0
 
@@ -165,8 +230,7 @@ def _cmd_synthesize(args: argparse.Namespace) -> int:
 def _add_report(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("report", help="a multi-page PDF report of a run or study folder (nothing is solved)")
     p.add_argument("folder", type=Path, help="a run folder (run.json) or a study folder (study.json)")
-    p.add_argument("--out", type=Path, default=None,
-                   help="output PDF (default: reports/<folder name>.pdf)")
+    p.add_argument("--out", type=Path, default=None, help="output PDF (default: reports/<folder name>.pdf)")
     p.set_defaults(func=_cmd_report)
 
 
@@ -181,13 +245,22 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def _add_bench(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmarks: run time against error, stress tests, skips, speed")
     p.add_argument("--out", type=Path, default=Path("runs/bench"))
-    p.add_argument("--configs", type=Path, default=Path("rig_configs"), metavar="DIR",
-                   help="the scene folder the benchmarks run (model_B/F/G.toml, study.toml, verification/; "
-                        "default: rig_configs in the working directory)")
-    p.add_argument("--quick", action="store_true",
-                   help="a smaller sweep (about 3 minutes instead of 10 on 2 cores)")
-    p.add_argument("--parts", default="pareto,stress,skips,speed",
-                   help="comma-separated subset of pareto, stress, skips, speed")
+    p.add_argument(
+        "--configs",
+        type=Path,
+        default=Path("rig_configs"),
+        metavar="DIR",
+        help="the scene folder the benchmarks run (model_B/F/G.toml, study.toml, verification/; "
+        "default: rig_configs in the working directory)",
+    )
+    p.add_argument(
+        "--quick", action="store_true", help="a smaller sweep (about 3 minutes instead of 10 on 2 cores)"
+    )
+    p.add_argument(
+        "--parts",
+        default="pareto,stress,skips,speed",
+        help="comma-separated subset of pareto, stress, skips, speed",
+    )
     p.add_argument("--repeat", type=int, default=1, help="best of N timings")
     p.set_defaults(func=_cmd_bench)
 
@@ -207,8 +280,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="vlab",
-                                     description="vlab: a virtual biphasic indentation laboratory")
+    parser = argparse.ArgumentParser(
+        prog="vlab", description="vlab: a virtual biphasic indentation laboratory"
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     _add_run(sub)
     _add_sweep(sub)

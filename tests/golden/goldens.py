@@ -1,7 +1,7 @@
 """Golden traces: the regression guard of refactors that must not change the physics.
 
-The traces (and, for the rig, ``contact.csv`` and ``measured.csv``) of models B, G, J and K and of every shipped
-verification scene are stored in ``tests/golden/*.npz`` (one compressed file per scene, one
+The traces (and, for the rig, ``contact.csv`` and ``measured.csv``) of models B, G, J and K and
+of every shipped verification scene are stored in ``tests/golden/*.npz`` (one compressed file per scene, one
 float64 array per column).  ``tests/test_golden.py`` recomputes them and compares to 1e-12 of
 each column's largest magnitude.
 
@@ -28,15 +28,25 @@ SCENES: dict[str, tuple[Path, list[str]]] = {
     **{name: (ROOT / "rig_configs" / f"{name}.toml", []) for name in RIG},
     **{name: (_V / f"{name}.toml", []) for name in VERIFICATION},
     "model_F_adaptive": (ROOT / "rig_configs" / "model_F.toml", ["solver.tolerance=1e-2"]),
-    "confined_creep_adaptive": (_V / "confined_creep.toml",
-                                ["solver.tolerance=1e-3", 'solver.time_integration="bdf2"']),
-    "confined_creep_newton": (_V / "confined_creep.toml",
-                              ['material.permeability="exponential"', "material.M=5.0",
-                               'solver.time_integration="bdf2"']),
-    "unconfined_maxwell_adaptive": (_V / "unconfined_relaxation.toml",
-                                    ['material.solid="maxwell"', "material.E0_MPa=0.3",
-                                     "material.E1_MPa=0.2", "material.tau1_s=50.0",
-                                     'solver.time_integration="bdf2"', "solver.tolerance=1e-3"]),
+    "confined_creep_adaptive": (
+        _V / "confined_creep.toml",
+        ["solver.tolerance=1e-3", 'solver.time_integration="bdf2"'],
+    ),
+    "confined_creep_newton": (
+        _V / "confined_creep.toml",
+        ['material.permeability="exponential"', "material.M=5.0", 'solver.time_integration="bdf2"'],
+    ),
+    "unconfined_maxwell_adaptive": (
+        _V / "unconfined_relaxation.toml",
+        [
+            'material.solid="maxwell"',
+            "material.E0_MPa=0.3",
+            "material.E1_MPa=0.2",
+            "material.tau1_s=50.0",
+            'solver.time_integration="bdf2"',
+            "solver.tolerance=1e-3",
+        ],
+    ),
 }
 REL_TOL = 1e-12
 

@@ -51,9 +51,16 @@ class _Base:
 class ContactStepSolver:
     """Steps (transient) or equilibria (drained) of a model in contact with a rigid indenter."""
 
-    def __init__(self, model: BiphasicModel, stats: SolverStats, interfaces: InterfaceSet,
-                 indenter_force: Callable[[float], float], drained: bool = False,
-                 state: ContactState | None = None, settings: SolverSettings | None = None):
+    def __init__(
+        self,
+        model: BiphasicModel,
+        stats: SolverStats,
+        interfaces: InterfaceSet,
+        indenter_force: Callable[[float], float],
+        drained: bool = False,
+        state: ContactState | None = None,
+        settings: SolverSettings | None = None,
+    ):
         self.model = model
         self.settings = settings or SolverSettings()
         self.stats = stats
@@ -167,9 +174,15 @@ class ContactStepSolver:
             return a_ext.tocsc()
         return sp.block_array([[a_ext, -C.T], [-C, None]], format="csc")
 
-    def _solve_set(self, c: float, dt: float | None, fluid: bool, ids: list[ConstraintId],
-                   y_rhs: np.ndarray, d: dict[ConstraintId, float]
-                   ) -> tuple[np.ndarray, dict[ConstraintId, float]]:
+    def _solve_set(
+        self,
+        c: float,
+        dt: float | None,
+        fluid: bool,
+        ids: list[ConstraintId],
+        y_rhs: np.ndarray,
+        d: dict[ConstraintId, float],
+    ) -> tuple[np.ndarray, dict[ConstraintId, float]]:
         """Solve the saddle system for the constraint set ``ids`` with offsets d (C y = d)."""
         bkey = (("drained",) if self.drained else self._linear.key(c, dt), fluid)
         base = self._bases.get(bkey)
@@ -205,8 +218,9 @@ class ContactStepSolver:
                     col = np.zeros(n0)
                     col[self.n_y + base.index[cid]] = 1.0
                     cols.append(col)
-                upd = BorderedUpdate.prepare(lambda rhs: self.cache.solve(factor_key, build, rhs),
-                                             np.column_stack(cols))
+                upd = BorderedUpdate.prepare(
+                    lambda rhs: self.cache.solve(factor_key, build, rhs), np.column_stack(cols)
+                )
                 if upd is None:  # the bordered system is degenerate: factorise this set directly
                     del self._bases[bkey]
                     return self._solve_set(c, dt, fluid, ids, y_rhs, d)
@@ -220,12 +234,15 @@ class ContactStepSolver:
         return z[: self.n_y], mult
 
     # ------------------------------------------------------------------ the step
-    def solve(self, c: float, b_full: np.ndarray, t: float, dt: float | None = None,
-              undrained: bool = False) -> np.ndarray:
+    def solve(
+        self, c: float, b_full: np.ndarray, t: float, dt: float | None = None, undrained: bool = False
+    ) -> np.ndarray:
         """Solve the step ending at t; returns [model state, w, contact pressures]."""
         if undrained:
-            raise SolverError("a load jump on a contact problem is not supported; use a ramp "
-                              "(the rig's loads are continuous)")
+            raise SolverError(
+                "a load jump on a contact problem is not supported; use a ramp "
+                "(the rig's loads are continuous)"
+            )
         t_start = time.perf_counter()
         m = self.model
         nu = m.dofs.n_u
@@ -301,18 +318,21 @@ class ContactStepSolver:
                 break
         else:
             self.stats.contact_s += time.perf_counter() - t_start
-            raise StepFailure(f"contact did not converge in {MAX_ITERATIONS} iterations "
-                              f"at t = {t:.6g} s")
+            raise StepFailure(f"contact did not converge in {MAX_ITERATIONS} iterations at t = {t:.6g} s")
         if not np.all(np.isfinite(x_k)):
             raise StepFailure(f"non-finite solution at t = {t:.6g} s")
         if any(h.any() for h in held.values()):
-            tension = max(float(np.max(-state.lam[name][h], initial=0.0))
-                          for name, h in held.items() if h.any()) / force_scale
+            tension = (
+                max(float(np.max(-state.lam[name][h], initial=0.0)) for name, h in held.items() if h.any())
+                / force_scale
+            )
             if tension > HELD_TENSION_TOL:
                 self.stats.contact_s += time.perf_counter() - t_start
-                raise StepFailure(f"contact active set cycles at t = {t:.6g} s: holding the cycling "
-                                  f"nodes closed leaves a tension of {tension:.1e} of the load "
-                                  f"(allowed {HELD_TENSION_TOL:g})")
+                raise StepFailure(
+                    f"contact active set cycles at t = {t:.6g} s: holding the cycling "
+                    f"nodes closed leaves a tension of {tension:.1e} of the load "
+                    f"(allowed {HELD_TENSION_TOL:g})"
+                )
             self.stats.contact_cycles_held += 1
             self.stats.held_tension_rel = max(self.stats.held_tension_rel, tension)
         self.state, self.w, self._x_last = state, w, x_k

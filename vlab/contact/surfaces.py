@@ -65,8 +65,15 @@ class SurfaceQuadrature:
                 hv.append(hval)
                 xx.append(x)
                 da.append(TWO_PI * x[:, 0] * np.linalg.norm(t, axis=1) * wq)
-        return cls(nodes, np.concatenate(en), np.concatenate(nn), np.concatenate(hp),
-                   np.concatenate(hv), np.concatenate(xx), np.concatenate(da))
+        return cls(
+            nodes,
+            np.concatenate(en),
+            np.concatenate(nn),
+            np.concatenate(hp),
+            np.concatenate(hv),
+            np.concatenate(xx),
+            np.concatenate(da),
+        )
 
     @property
     def n(self) -> int:
@@ -168,8 +175,10 @@ class SphereContact:
             rows.append(q.q_hat_pos[:, a])
             cols.append(np.full(q.q_dA.size, 2 * self.n_nodes_mesh))  # the indenter's w
             vals.append(hw[:, a] * nrm[:, 1])
-        m = sp.coo_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                         shape=(self.n, 2 * self.n_nodes_mesh + 1))
+        m = sp.coo_array(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(self.n, 2 * self.n_nodes_mesh + 1),
+        )
         m.sum_duplicates()
         return m.tocsr()
 
@@ -194,8 +203,10 @@ class FlatContact:
             d = np.linalg.norm(pts[lower] - pts[nd], axis=1)
             j = int(np.argmin(d))
             if d[j] > 1e-9 * max(1.0, np.abs(pts).max()):
-                raise ValueError(f"contact {name}: node at r={pts[nd, 0]:g}, z={pts[nd, 1]:g} has no "
-                                 "partner on the lower surface; the interface meshes must match")
+                raise ValueError(
+                    f"contact {name}: node at r={pts[nd, 0]:g}, z={pts[nd, 1]:g} has no "
+                    "partner on the lower surface; the interface meshes must match"
+                )
             partner[int(nd)] = int(lower[j])
         self.partner = np.array([partner[int(v)] for v in self.quad.nodes])
         # gap_i = sum_j W_ij (u_z(upper_j) - u_z(lower_j)), W the lumped-consistent hat integrals
@@ -210,8 +221,10 @@ class FlatContact:
             rows += [hw_coo.row, hw_coo.row]
             cols += [2 * nk[hw_coo.col] + 1, 2 * lk[hw_coo.col] + 1]
             vals += [val, -val]
-        g = sp.coo_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                         shape=(self.n, 2 * n_mesh + 1))
+        g = sp.coo_array(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(self.n, 2 * n_mesh + 1),
+        )
         g.sum_duplicates()
         self.G0 = g.tocsr()
 
@@ -224,7 +237,6 @@ class FlatContact:
         return self.G0 @ full
 
 
-
 @dataclass
 class ContactState:
     """Multipliers and active flags of every contact surface."""
@@ -233,8 +245,9 @@ class ContactState:
     active: dict[str, np.ndarray]
 
     def copy(self) -> ContactState:
-        return ContactState({k: v.copy() for k, v in self.lam.items()},
-                            {k: v.copy() for k, v in self.active.items()})
+        return ContactState(
+            {k: v.copy() for k, v in self.lam.items()}, {k: v.copy() for k, v in self.active.items()}
+        )
 
     def signature(self) -> bytes:
         return b"".join(np.packbits(self.active[k]).tobytes() for k in sorted(self.active))

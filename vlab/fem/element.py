@@ -66,9 +66,7 @@ def q4(xi: np.ndarray, eta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     sx = Q9_NODES[:4, 0]
     sy = Q9_NODES[:4, 1]
     n = 0.25 * (1 + np.outer(xi, sx)) * (1 + np.outer(eta, sy))
-    dn = np.stack(
-        [0.25 * sx * (1 + np.outer(eta, sy)), 0.25 * sy * (1 + np.outer(xi, sx))], axis=-1
-    )
+    dn = np.stack([0.25 * sx * (1 + np.outer(eta, sy)), 0.25 * sy * (1 + np.outer(xi, sx))], axis=-1)
     return n, dn
 
 

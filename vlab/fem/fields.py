@@ -66,8 +66,16 @@ class NodalEvaluator:
         x = mesh.points[mesh.cells]
         jac = np.einsum("eka,gkb->egab", x, dn)
         det = jac[..., 0, 0] * jac[..., 1, 1] - jac[..., 0, 1] * jac[..., 1, 0]
-        inv = np.stack([np.stack([jac[..., 1, 1], -jac[..., 0, 1]], -1),
-                        np.stack([-jac[..., 1, 0], jac[..., 0, 0]], -1)], -2) / det[..., None, None]
+        inv = (
+            np.stack(
+                [
+                    np.stack([jac[..., 1, 1], -jac[..., 0, 1]], -1),
+                    np.stack([-jac[..., 1, 0], jac[..., 0, 0]], -1),
+                ],
+                -2,
+            )
+            / det[..., None, None]
+        )
         dndx = np.einsum("gkb,egba->egka", dn, inv)
         r = np.einsum("gk,ek->eg", n, x[..., 0])
         self.B = strain_operator(n[None], dndx, r)  # (e, 9, 4, 18)

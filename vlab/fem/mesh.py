@@ -26,8 +26,6 @@ Point = tuple[float, float]
 EDGE_NAMES = ("bottom", "right", "top", "left")
 
 
-
-
 @dataclass(frozen=True)
 class Line:
     """Straight edge between its two end points."""
@@ -141,8 +139,18 @@ class Block:
     def refined(self, level: int) -> Block:
         """The same block with 2**level times as many elements per direction."""
         f = 2**level
-        return Block(self.corners, self.nx * f, self.ny * f, self.grade_x, self.grade_y,
-                     self.curves, self.names, self.body, self.region, self.refine_factor * f)
+        return Block(
+            self.corners,
+            self.nx * f,
+            self.ny * f,
+            self.grade_x,
+            self.grade_y,
+            self.curves,
+            self.names,
+            self.body,
+            self.region,
+            self.refine_factor * f,
+        )
 
     def points(self) -> np.ndarray:
         """Node coordinates on the (2 nx + 1) x (2 ny + 1) logical grid, shape (i, j, 2)."""
@@ -155,9 +163,13 @@ class Block:
         cl = self.curves.get("left", line)(p[0], p[3], t)
         cr = self.curves.get("right", line)(p[1], p[2], t)
         S, T = s[:, None, None], t[None, :, None]
-        x = ((1 - T) * cb[:, None, :] + T * ct[:, None, :]
-             + (1 - S) * cl[None, :, :] + S * cr[None, :, :]
-             - ((1 - S) * (1 - T) * p[0] + S * (1 - T) * p[1] + S * T * p[2] + (1 - S) * T * p[3]))
+        x = (
+            (1 - T) * cb[:, None, :]
+            + T * ct[:, None, :]
+            + (1 - S) * cl[None, :, :]
+            + S * cr[None, :, :]
+            - ((1 - S) * (1 - T) * p[0] + S * (1 - T) * p[1] + S * T * p[2] + (1 - S) * T * p[3])
+        )
         return x
 
 
@@ -242,14 +254,14 @@ def build_mesh(blocks: Sequence[Block], tol: float = 1e-9) -> Mesh:
         for edge, name in blk.names.items():
             if edge not in EDGE_NAMES:
                 raise MeshError(f"unknown block edge {edge!r}; use one of {EDGE_NAMES}")
-            line = {"bottom": gid[:, 0], "right": gid[-1, :], "top": gid[::-1, -1],
-                    "left": gid[0, ::-1]}[edge]
+            line = {"bottom": gid[:, 0], "right": gid[-1, :], "top": gid[::-1, -1], "left": gid[0, ::-1]}[
+                edge
+            ]
             e = np.stack([line[0:-1:2], line[1::2], line[2::2]], axis=-1)
             bnd.setdefault(name, []).append(e)
             ce = _edge_cells(edge, blk.nx, blk.ny) + cell_offset
             local = {"bottom": 0, "right": 1, "top": 2, "left": 3}[edge]
-            bnd_cells.setdefault(name, []).append(
-                np.stack([ce, np.full(ce.size, local)], axis=-1))
+            bnd_cells.setdefault(name, []).append(np.stack([ce, np.full(ce.size, local)], axis=-1))
         offset += ni * nj
         cell_offset += cells.shape[0]
     pts = np.concatenate(pts_all)
@@ -271,8 +283,9 @@ def build_mesh(blocks: Sequence[Block], tol: float = 1e-9) -> Mesh:
     cells = new_index[cells]
     boundaries = {k: new_index[np.concatenate(v)] for k, v in bnd.items()}
     boundary_cells = {k: np.concatenate(v) for k, v in bnd_cells.items()}
-    mesh = Mesh(points, cells, boundaries, boundary_cells, np.concatenate(cb), np.concatenate(cr),
-                bodies, regions)
+    mesh = Mesh(
+        points, cells, boundaries, boundary_cells, np.concatenate(cb), np.concatenate(cr), bodies, regions
+    )
     _check_jacobians(mesh)
     return mesh
 
@@ -283,8 +296,9 @@ def _edge_cells(edge: str, nx: int, ny: int) -> np.ndarray:
     Cells are numbered i * ny + j (i along s, j along t), as built in :func:`build_mesh`.
     """
     i, j = np.arange(nx), np.arange(ny)
-    return {"bottom": i * ny, "right": (nx - 1) * ny + j, "top": (i * ny + ny - 1)[::-1],
-            "left": j[::-1]}[edge]
+    return {"bottom": i * ny, "right": (nx - 1) * ny + j, "top": (i * ny + ny - 1)[::-1], "left": j[::-1]}[
+        edge
+    ]
 
 
 def chain_edges(edges: np.ndarray) -> np.ndarray:
@@ -327,5 +341,15 @@ def _check_jacobians(mesh: Mesh) -> None:
         )
 
 
-__all__ = ["Arc", "Block", "BoundaryLayer", "Line", "Mesh", "MeshError", "Q9_EDGES", "build_mesh",
-           "chain_edges", "graded"]
+__all__ = [
+    "Arc",
+    "Block",
+    "BoundaryLayer",
+    "Line",
+    "Mesh",
+    "MeshError",
+    "Q9_EDGES",
+    "build_mesh",
+    "chain_edges",
+    "graded",
+]

@@ -26,8 +26,6 @@ from vlab.core.ranges import Range
 REQUIRED = object()
 
 
-
-
 @dataclass(frozen=True)
 class Field:
     """One configuration key: its type, default, allowed range or choices and meaning."""
@@ -50,9 +48,14 @@ class Field:
         if self.choices is not None:
             return "one of " + ", ".join(repr(c) for c in self.choices)
         if not self.range.bounded:
-            return {"float": "a number", "int": "an integer", "bool": "true or false",
-                    "str": "a string", "floats": "a list of numbers",
-                    "table": "a table"}.get(self.type, self.type)
+            return {
+                "float": "a number",
+                "int": "an integer",
+                "bool": "true or false",
+                "str": "a string",
+                "floats": "a list of numbers",
+                "table": "a table",
+            }.get(self.type, self.type)
         kind = "an integer" if self.type == "int" else "a number"
         return f"{kind} in {self.range.interval()}"
 
@@ -79,7 +82,8 @@ class Field:
                 raise ConfigError(source, key, f"expected {self.allowed()}, got {value!r}")
         elif t == "floats":
             if not isinstance(value, list) or not all(
-                    isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
+            ):
                 raise ConfigError(source, key, f"expected a list of numbers, got {value!r}")
             value = [float(v) for v in value]
             for i, v in enumerate(value):
@@ -142,8 +146,11 @@ def read_toml(path: Path, _chain: tuple[Path, ...] = ()) -> dict:
     path = Path(path)
     src = str(path)
     if path.resolve() in _chain:
-        raise ConfigError(src, "extends", "circular extends chain: "
-                          + " -> ".join(str(p) for p in _chain + (path.resolve(),)))
+        raise ConfigError(
+            src,
+            "extends",
+            "circular extends chain: " + " -> ".join(str(p) for p in _chain + (path.resolve(),)),
+        )
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:

@@ -28,8 +28,6 @@ from vlab.io.table import as_table
 PACKAGES = ("vlab", "numpy", "scipy", "pandas", "matplotlib", "lmfit", "meshio")
 
 
-
-
 def versions() -> dict[str, str]:
     out = {"python": platform.python_version()}
     for p in PACKAGES:
@@ -121,8 +119,9 @@ def write_csv(path: Path, data) -> None:
     write_text(path, table.to_csv_text())
 
 
-def run_record(cfg: dict, source: str, stats: dict, info: dict, seed: int | None,
-               extra: dict | None = None) -> dict:
+def run_record(
+    cfg: dict, source: str, stats: dict, info: dict, seed: int | None, extra: dict | None = None
+) -> dict:
     rec = {
         "vlab_run": 1,
         "source": source,

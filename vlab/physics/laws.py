@@ -48,15 +48,19 @@ class Param:
         """``value`` if admissible, else a :class:`ParameterError` naming the key."""
         if self.kind == "choice":
             if value not in self.choices:
-                raise ParameterError(self.name, f"{self.name} = {value!r} is not allowed; use one of "
-                                     f"{', '.join(map(str, self.choices))}")
+                raise ParameterError(
+                    self.name,
+                    f"{self.name} = {value!r} is not allowed; use one of {', '.join(map(str, self.choices))}",
+                )
             return value
         if self.kind == "floats":
             values = list(value)
             for i, v in enumerate(values):
                 if v not in self.range:
-                    raise ParameterError(self.name, f"{self.name}[{i}] = {v!r} is outside the allowed "
-                                         f"range {self.range.interval()}")
+                    raise ParameterError(
+                        self.name,
+                        f"{self.name}[{i}] = {v!r} is outside the allowed range {self.range.interval()}",
+                    )
             return tuple(float(v) for v in values)
         if value is None and not self.required:
             return None
@@ -89,10 +93,17 @@ class Law:
     def from_parameters(cls, values: dict) -> Law:
         missing = [p.name for p in cls.PARAMS if p.required and values.get(p.name) is None]
         if missing:
-            raise ParameterError(missing[0], f"missing required key: the {cls.law_name} law needs "
-                                 f"{', '.join(p.name for p in cls.PARAMS if p.required)}")
-        return cls(**{p.name: values.get(p.name) if values.get(p.name) is not None else p.default
-                      for p in cls.PARAMS})
+            raise ParameterError(
+                missing[0],
+                f"missing required key: the {cls.law_name} law needs "
+                f"{', '.join(p.name for p in cls.PARAMS if p.required)}",
+            )
+        return cls(
+            **{
+                p.name: values.get(p.name) if values.get(p.name) is not None else p.default
+                for p in cls.PARAMS
+            }
+        )
 
 
 class LawRegistry(Registry[type[Law]]):
@@ -115,8 +126,7 @@ def all_params() -> dict[str, Param]:
         for law in registry.values():
             for p in law.PARAMS:
                 if out.setdefault(p.name, p) != p:
-                    raise TypeError(f"parameter {p.name!r} is declared twice, differently "
-                                    f"({law.__name__})")
+                    raise TypeError(f"parameter {p.name!r} is declared twice, differently ({law.__name__})")
     return out
 
 

@@ -29,10 +29,26 @@ from vlab.physics.solids import (
     isotropic_d,
 )
 
-__all__ = ["Biphasic", "ConstantPermeability", "ExponentialPermeability", "HolmesMowPermeability",
-           "LinearElastic", "Maxwell", "PERMEABILITIES", "PermeabilityLaw", "PorosityPermeability", "Prony",
-           "SOLIDS", "SolidLaw", "TransverselyIsotropic", "ViscoelasticSolid", "from_parameters",
-           "isotropic_d", "law_names", "parameter_keys"]
+__all__ = [
+    "Biphasic",
+    "ConstantPermeability",
+    "ExponentialPermeability",
+    "HolmesMowPermeability",
+    "LinearElastic",
+    "Maxwell",
+    "PERMEABILITIES",
+    "PermeabilityLaw",
+    "PorosityPermeability",
+    "Prony",
+    "SOLIDS",
+    "SolidLaw",
+    "TransverselyIsotropic",
+    "ViscoelasticSolid",
+    "from_parameters",
+    "isotropic_d",
+    "law_names",
+    "parameter_keys",
+]
 
 
 @dataclass(frozen=True)
@@ -50,7 +66,9 @@ class Biphasic:
     def characteristic_time_s(self, length_mm: float) -> float:
         """L^2 / (H_A k) over a drainage length L, or the solid's longest relaxation time if that
         is longer: the time scale a run's steps are sized by."""
-        return max([length_mm**2 / self.consolidation_coefficient_mm2_s] + list(self.solid.relaxation_times_s()))
+        return max(
+            [length_mm**2 / self.consolidation_coefficient_mm2_s] + list(self.solid.relaxation_times_s())
+        )
 
     @classmethod
     def isotropic(cls, E_MPa: float, nu: float, k_mm4_Ns: float) -> Biphasic:
@@ -65,8 +83,12 @@ def law_names(params: dict) -> tuple[str, str]:
 def parameter_keys(params: dict) -> tuple[str, ...]:
     """The keys the solid and permeability laws named in ``params`` read."""
     solid, perm = law_names(params)
-    return tuple(p.name for reg, name in ((SOLIDS, solid), (PERMEABILITIES, perm)) if name in reg
-                 for p in reg[name].PARAMS)
+    return tuple(
+        p.name
+        for reg, name in ((SOLIDS, solid), (PERMEABILITIES, perm))
+        if name in reg
+        for p in reg[name].PARAMS
+    )
 
 
 def from_parameters(params: dict) -> Biphasic:
@@ -91,5 +113,8 @@ def check_keys(params: dict, allowed_extra: tuple[str, ...] = ()) -> None:
     for key in params:
         if key not in known:
             solid, perm = law_names(params)
-            raise ParameterError(key, f"{key} is not a parameter of the {solid} solid with {perm} "
-                                 f"permeability; they read {', '.join(parameter_keys(params))}")
+            raise ParameterError(
+                key,
+                f"{key} is not a parameter of the {solid} solid with {perm} "
+                f"permeability; they read {', '.join(parameter_keys(params))}",
+            )

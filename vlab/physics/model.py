@@ -65,8 +65,14 @@ class BoundaryConditions:
 class BiphasicModel:
     """Operators K, Q, H of a meshed body set and its constraint sets."""
 
-    def __init__(self, mesh: Mesh, materials: dict[str, Biphasic], bcs: BoundaryConditions,
-                 transient: bool = True, stabilization: float = STABILIZATION_ALPHA):
+    def __init__(
+        self,
+        mesh: Mesh,
+        materials: dict[str, Biphasic],
+        bcs: BoundaryConditions,
+        transient: bool = True,
+        stabilization: float = STABILIZATION_ALPHA,
+    ):
         t0 = time.perf_counter()
         missing = [r for r in mesh.regions if r not in materials]
         if missing:
@@ -127,7 +133,7 @@ class BiphasicModel:
         for dofs in self.bcs.drained_p:
             fixed[dofs] = True
         if not self.transient:
-            fixed[self.dofs.n_u:] = True
+            fixed[self.dofs.n_u :] = True
         self.constrained = fixed
         self.free = np.nonzero(~fixed)[0]
         self.fixed = np.nonzero(fixed)[0]
@@ -167,11 +173,12 @@ class BiphasicModel:
             k[sel], dk[sel] = law.k(e_g[sel])
         h_local = np.einsum("egia,egja,eg->eij", b.dMdx, b.dMdx, k * b.dV, optimize=True)
         grad_p = np.einsum("egka,ek->ega", b.dMdx, x[self.dofs.n_u + self._cp])
-        t_local = np.einsum("egia,ega,egk,eg->eik", b.dMdx, grad_p, self._div_b, dk * b.dV,
-                            optimize=True)
+        t_local = np.einsum("egia,ega,egk,eg->eik", b.dMdx, grad_p, self._div_b, dk * b.dV, optimize=True)
         npr, nu = self.dofs.n_p, self.dofs.n_u
-        return (assemble(h_local, self._cp, self._cp, (npr, npr)),
-                assemble(t_local, self._cp, self._cu, (npr, nu)))
+        return (
+            assemble(h_local, self._cp, self._cp, (npr, npr)),
+            assemble(t_local, self._cp, self._cu, (npr, nu)),
+        )
 
     def step_terms(self) -> list[tuple[sp.csr_array, object]]:
         """The step matrix as sum coef(c, dt) M: A0, c A1 and, per viscous branch, g_i(dt) K_i.
@@ -206,7 +213,7 @@ class BiphasicModel:
         rows = self._reaction_rows[key]
         r = rows[0] @ x[: self.dofs.n] - self.force(t)[dofs]
         if self.viscoelastic is not None and x.size >= self.dofs.n + self.viscoelastic.size:
-            r += rows[1] @ x[-self.viscoelastic.size:]  # (a drained state has relaxed branches)
+            r += rows[1] @ x[-self.viscoelastic.size :]  # (a drained state has relaxed branches)
         return r
 
     def solid_volume_change(self, x: np.ndarray) -> float:

@@ -60,8 +60,12 @@ class HolmesMowPermeability(PermeabilityLaw):
     """Holmes & Mow (1990): k = k0 ((J - phi0) / (1 - phi0))^kappa exp(M (J^2 - 1) / 2),
     J = 1 + e, phi0 the solid volume fraction of the reference state."""
 
-    PARAMS = (K0, STRAIN_M, Param("kappa", "", "Holmes-Mow exponent", Range(0.0, None)),
-              Param("solid_fraction", "", "Holmes-Mow: solid volume fraction phi0", FRACTION))
+    PARAMS = (
+        K0,
+        STRAIN_M,
+        Param("kappa", "", "Holmes-Mow exponent", Range(0.0, None)),
+        Param("solid_fraction", "", "Holmes-Mow: solid volume fraction phi0", FRACTION),
+    )
     k_mm4_Ns: float
     M: float
     kappa: float
@@ -72,8 +76,10 @@ class HolmesMowPermeability(PermeabilityLaw):
         phi = self.solid_fraction
         base = (j - phi) / (1 - phi)
         if np.any(base <= 0):
-            raise MaterialError(f"compaction beyond the solid volume fraction {phi:g} (J = {j.min():.4g}): "
-                                "the Holmes-Mow permeability vanishes")
+            raise MaterialError(
+                f"compaction beyond the solid volume fraction {phi:g} (J = {j.min():.4g}): "
+                "the Holmes-Mow permeability vanishes"
+            )
         k = self.k_mm4_Ns * base**self.kappa * np.exp(0.5 * self.M * (j * j - 1))
         dk = k * (self.kappa / (j - phi) + self.M * j)
         return k, dk

@@ -120,9 +120,12 @@ class Maxwell(ViscoelasticSolid):
     """The documents' 3-parameter (standard linear) solid: E0 = E_inf and one branch E1 with
     lambda1 = eta1 / E1 = tau1 (001 §2.3)."""
 
-    PARAMS = (Param("E0_MPa", "MPa", "maxwell: equilibrium modulus", modulus=True),
-              Param("E1_MPa", "MPa", "maxwell: branch modulus", modulus=True),
-              Param("tau1_s", "s", "maxwell: relaxation time eta1/E1"), NU)
+    PARAMS = (
+        Param("E0_MPa", "MPa", "maxwell: equilibrium modulus", modulus=True),
+        Param("E1_MPa", "MPa", "maxwell: branch modulus", modulus=True),
+        Param("tau1_s", "s", "maxwell: relaxation time eta1/E1"),
+        NU,
+    )
     E0_MPa: float
     E1_MPa: float
     tau1_s: float
@@ -142,9 +145,12 @@ class Maxwell(ViscoelasticSolid):
 class Prony(ViscoelasticSolid):
     """A generalised Maxwell solid with any number of branches (E_i, tau_i)."""
 
-    PARAMS = (Param("E_inf_MPa", "MPa", "prony: equilibrium modulus", modulus=True),
-              Param("branch_E_MPa", "MPa", "prony: branch moduli", kind="floats", modulus=True),
-              Param("branch_tau_s", "s", "prony: branch relaxation times", kind="floats"), NU)
+    PARAMS = (
+        Param("E_inf_MPa", "MPa", "prony: equilibrium modulus", modulus=True),
+        Param("branch_E_MPa", "MPa", "prony: branch moduli", kind="floats", modulus=True),
+        Param("branch_tau_s", "s", "prony: branch relaxation times", kind="floats"),
+        NU,
+    )
     E_inf_MPa: float
     branch_E_MPa: tuple[float, ...]
     branch_tau_s: tuple[float, ...]
@@ -152,8 +158,11 @@ class Prony(ViscoelasticSolid):
 
     def validate(self) -> None:
         if len(self.branch_E_MPa) != len(self.branch_tau_s) or not self.branch_E_MPa:
-            raise ParameterError("branch_tau_s", f"branch_E_MPa and branch_tau_s need the same, non-zero "
-                                 f"length (got {len(self.branch_E_MPa)} and {len(self.branch_tau_s)})")
+            raise ParameterError(
+                "branch_tau_s",
+                f"branch_E_MPa and branch_tau_s need the same, non-zero "
+                f"length (got {len(self.branch_E_MPa)} and {len(self.branch_tau_s)})",
+            )
 
     @property
     def chain(self) -> tuple[tuple[float, float], ...]:
@@ -176,14 +185,28 @@ class TransverselyIsotropic(SolidLaw):
     definite iff E_L, E_T, G_L > 0, |nu_T| < 1 and 1 - nu_T - 2 nu_L^2 E_T / E_L > 0.
     """
 
-    PARAMS = (Param("E_L_MPa", "MPa", "transversely isotropic: modulus along the fibres", modulus=True),
-              Param("E_T_MPa", "MPa", "transversely isotropic: modulus across the fibres", modulus=True),
-              Param("nu_L", "", "transverse / longitudinal strain, fibre load", ANY),
-              Param("nu_T", "", "ratio of the two transverse strains", Range(-1.0, 1.0, True, True)),
-              Param("fibre_axis", "", "fibre axis", kind="choice", choices=tuple(AXES), required=False,
-                    default="theta"),
-              Param("G_L_MPa", "MPa", "longitudinal shear modulus (fibres in the r-z plane)", modulus=True,
-                    required=False))
+    PARAMS = (
+        Param("E_L_MPa", "MPa", "transversely isotropic: modulus along the fibres", modulus=True),
+        Param("E_T_MPa", "MPa", "transversely isotropic: modulus across the fibres", modulus=True),
+        Param("nu_L", "", "transverse / longitudinal strain, fibre load", ANY),
+        Param("nu_T", "", "ratio of the two transverse strains", Range(-1.0, 1.0, True, True)),
+        Param(
+            "fibre_axis",
+            "",
+            "fibre axis",
+            kind="choice",
+            choices=tuple(AXES),
+            required=False,
+            default="theta",
+        ),
+        Param(
+            "G_L_MPa",
+            "MPa",
+            "longitudinal shear modulus (fibres in the r-z plane)",
+            modulus=True,
+            required=False,
+        ),
+    )
     E_L_MPa: float
     E_T_MPa: float
     nu_L: float
@@ -195,12 +218,16 @@ class TransverselyIsotropic(SolidLaw):
         limit = 1.0 - self.nu_T - 2.0 * self.nu_L**2 * self.E_T_MPa / self.E_L_MPa
         if not limit > 0:
             bound = np.sqrt(max(1.0 - self.nu_T, 0.0) * self.E_L_MPa / (2 * self.E_T_MPa))
-            raise ParameterError("nu_L", f"nu_L = {self.nu_L!r} with nu_T = {self.nu_T!r} makes the "
-                                 "compliance indefinite: need 1 - nu_T - 2 nu_L^2 E_T/E_L > 0, i.e. "
-                                 f"|nu_L| < {bound:.4g}")
+            raise ParameterError(
+                "nu_L",
+                f"nu_L = {self.nu_L!r} with nu_T = {self.nu_T!r} makes the "
+                "compliance indefinite: need 1 - nu_T - 2 nu_L^2 E_T/E_L > 0, i.e. "
+                f"|nu_L| < {bound:.4g}",
+            )
         if self.fibre_axis != "theta" and self.G_L_MPa is None:
-            raise ParameterError("G_L_MPa", f"G_L_MPa is required for a fibre axis {self.fibre_axis!r} "
-                                 "in the r-z plane")
+            raise ParameterError(
+                "G_L_MPa", f"G_L_MPa is required for a fibre axis {self.fibre_axis!r} in the r-z plane"
+            )
 
     def d_matrix(self) -> np.ndarray:
         el, et, nl, nt = self.E_L_MPa, self.E_T_MPa, self.nu_L, self.nu_T

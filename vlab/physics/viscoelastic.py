@@ -37,7 +37,7 @@ class ViscoelasticHistory:
         return e, g
 
     def split(self, v: np.ndarray) -> list[np.ndarray]:
-        return [v[i * self.n_u:(i + 1) * self.n_u] for i in range(self.n_branches)]
+        return [v[i * self.n_u : (i + 1) * self.n_u] for i in range(self.n_branches)]
 
     def force(self, dt: float | None, u_n: np.ndarray, v_n: np.ndarray) -> np.ndarray:
         """History force on the u-dofs: -sum K_i (e_i v_i - g_i u_n)."""

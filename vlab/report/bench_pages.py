@@ -40,8 +40,14 @@ def pareto_figure(df: pd.DataFrame) -> Figure:
     for ax, case in zip(axes.ravel(), cases):
         g = df[df["case"] == case]
         for (ti, mode), h in g.groupby(["integrator", "mode"]):
-            ax.scatter(h["wall_s"], h["error"], marker=markers[mode], color=colors[ti], alpha=0.7,
-                       label=f"{ti}, {mode}")
+            ax.scatter(
+                h["wall_s"],
+                h["error"],
+                marker=markers[mode],
+                color=colors[ti],
+                alpha=0.7,
+                label=f"{ti}, {mode}",
+            )
         front = g[g["pareto"]].sort_values("wall_s")
         ax.plot(front["wall_s"], front["error"], "k-", lw=1, label="Pareto front")
         d = g[g["default"]]
@@ -67,8 +73,12 @@ def _table_page(pdf: PdfPages, title: str, df: pd.DataFrame) -> None:
     pages = range(0, max(len(rows), 1), MAX_TABLE_ROWS)
     for i, start in enumerate(pages):
         fig = rp.new_page(title if len(pages) == 1 else f"{title} ({i + 1}/{len(pages)})")
-        rp.draw_table(fig, (rp.MARGIN_L, rp.CONTENT_TOP, rp.MARGIN_R - rp.MARGIN_L), list(df.columns),
-                      rows[start:start + MAX_TABLE_ROWS])
+        rp.draw_table(
+            fig,
+            (rp.MARGIN_L, rp.CONTENT_TOP, rp.MARGIN_R - rp.MARGIN_L),
+            list(df.columns),
+            rows[start : start + MAX_TABLE_ROWS],
+        )
         pdf.savefig(fig)
 
 
@@ -86,8 +96,10 @@ def write_bench_report(out_dir: Path | str, record: Mapping) -> list[Path]:
     fig = pareto_figure(results["pareto"]) if "pareto" in results else None
 
     def pdf_writer(path):
-        with matplotlib.rc_context(rp.RC), PdfPages(path, metadata={"Title": "vlab benchmarks",
-                                                                    "Author": "vlab"}) as pdf:
+        with (
+            matplotlib.rc_context(rp.RC),
+            PdfPages(path, metadata={"Title": "vlab benchmarks", "Author": "vlab"}) as pdf,
+        ):
             if fig is not None:
                 pdf.savefig(fig)
                 front = results["pareto"][results["pareto"]["pareto"] | results["pareto"]["default"]]

@@ -71,8 +71,9 @@ def _save(path: Path, builders: list[Callable], meta: dict) -> None:
             try:
                 fig = build()
             except (KeyError, IndexError, TypeError, ValueError) as exc:  # one bad page spoils no other
-                warnings.warn(f"report page {i} could not be drawn: {type(exc).__name__}: {exc}",
-                              stacklevel=2)
+                warnings.warn(
+                    f"report page {i} could not be drawn: {type(exc).__name__}: {exc}", stacklevel=2
+                )
                 fig = rp.new_page(f"Page {i}: could not be drawn", "the results lack what this page needs")
                 rp.note(fig, rp.MARGIN_L, rp.CONTENT_TOP, f"{type(exc).__name__}: {exc}", fontsize=10)
             rp.add_footer(fig, footer, i, len(builders))
@@ -84,12 +85,18 @@ def run_pages(res: RunFolder) -> tuple[list[Callable], dict]:
     """The pages of a run folder: the page set that its scene kind names."""
     kind = res.record["config"].get("kind")
     if not isinstance(kind, str) or kind not in KINDS:
-        raise folder_error(res.folder, f"run.json: scene kind {kind!r} is not a registered scene kind "
-                                       f"({', '.join(KINDS)}); no report for it")
+        raise folder_error(
+            res.folder,
+            f"run.json: scene kind {kind!r} is not a registered scene kind "
+            f"({', '.join(KINDS)}); no report for it",
+        )
     name = KINDS[kind].report
     if name not in PAGE_SETS:
-        raise folder_error(res.folder, f"run.json: scene kind {kind!r} names the report page set {name!r}, "
-                                       f"which is not registered ({', '.join(PAGE_SETS)}); no report for it")
+        raise folder_error(
+            res.folder,
+            f"run.json: scene kind {kind!r} names the report page set {name!r}, "
+            f"which is not registered ({', '.join(PAGE_SETS)}); no report for it",
+        )
     return PAGE_SETS[name](res)
 
 

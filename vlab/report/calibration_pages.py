@@ -19,21 +19,36 @@ DOCUMENTS_FIT = {"disc.E_MPa": 0.4, "disc.k_mm4_Ns": 22.5}  # 001 §3.2
 
 def calibration_page(res: StudyFolder):
     cal = res.record.get("calibration", {})
-    fig = rp.new_page("Calibration: parameters and fit statistics",
-                      f"method {cal.get('method', '—')}: weighted least squares on the measured traces of B "
-                      "(lmfit); permeabilities on a log scale")
+    fig = rp.new_page(
+        "Calibration: parameters and fit statistics",
+        f"method {cal.get('method', '—')}: weighted least squares on the measured traces of B "
+        "(lmfit); permeabilities on a log scale",
+    )
     varied = {v["path"]: v for v in cal.get("varied", [])}
     rows = []
     for p, val in cal.get("values", {}).items():
         v = varied.get(p, {})
         se = cal.get("stderr", {}).get(p)
-        rows.append([p, rp.fmt(val, 5), rp.fmt(se, 3), f"{100 * se / abs(val):.2g} %" if se and val else "—",
-                     rp.fmt(v.get("lower")), rp.fmt(v.get("upper")), rp.fmt(v.get("initial")),
-                     "log" if v.get("log_scale") else "linear"])
+        rows.append(
+            [
+                p,
+                rp.fmt(val, 5),
+                rp.fmt(se, 3),
+                f"{100 * se / abs(val):.2g} %" if se and val else "—",
+                rp.fmt(v.get("lower")),
+                rp.fmt(v.get("upper")),
+                rp.fmt(v.get("initial")),
+                "log" if v.get("log_scale") else "linear",
+            ]
+        )
     left_w = 0.55
-    y = rp.draw_table(fig, (rp.MARGIN_L, rp.CONTENT_TOP, left_w),
-                      ["parameter", "value", "std error", "relative", "lower bound", "upper bound", "start",
-                       "scale"], rows, title="Parameters")
+    y = rp.draw_table(
+        fig,
+        (rp.MARGIN_L, rp.CONTENT_TOP, left_w),
+        ["parameter", "value", "std error", "relative", "lower bound", "upper bound", "start", "scale"],
+        rows,
+        title="Parameters",
+    )
     corr = cal.get("correlation") or {}
     names = list(corr)
     if names:
@@ -46,34 +61,69 @@ def calibration_page(res: StudyFolder):
                 if c is not None and i != j and math.isfinite(c) and abs(c) > 0.9:
                     colours[(i, j + 1)] = rp.FAILS_BG
             crow.append(r)
-        y = rp.draw_table(fig, (rp.MARGIN_L, y - 0.03, left_w), ["correlation", *names], crow,
-                          title="Correlation matrix (|C| > 0.9 shaded)", colours=colours)
+        y = rp.draw_table(
+            fig,
+            (rp.MARGIN_L, y - 0.03, left_w),
+            ["correlation", *names],
+            crow,
+            title="Correlation matrix (|C| > 0.9 shaded)",
+            colours=colours,
+        )
     ci = cal.get("confidence_intervals") or {}
     if ci and "error" not in ci:
         crows, levels = [], []
         for p, pts in ci.items():  # lmfit's order: lower limits (widest first), best, upper limits
             half = len(pts) // 2
-            levels = levels or [float(s) for s, _ in pts[half + 1:]]
-            crows.append([p, *[rp.fmt(v, 5) for _, v in pts[:half]], rp.fmt(pts[half][1], 5) if pts else "—",
-                          *[rp.fmt(v, 5) for _, v in pts[half + 1:]]])
-        head = ["parameter", *[f"lower {rp.fmt(100 * s, 3)} %" for s in reversed(levels)], "best",
-                *[f"upper {rp.fmt(100 * s, 3)} %" for s in levels]]
+            levels = levels or [float(s) for s, _ in pts[half + 1 :]]
+            crows.append(
+                [
+                    p,
+                    *[rp.fmt(v, 5) for _, v in pts[:half]],
+                    rp.fmt(pts[half][1], 5) if pts else "—",
+                    *[rp.fmt(v, 5) for _, v in pts[half + 1 :]],
+                ]
+            )
+        head = [
+            "parameter",
+            *[f"lower {rp.fmt(100 * s, 3)} %" for s in reversed(levels)],
+            "best",
+            *[f"upper {rp.fmt(100 * s, 3)} %" for s in levels],
+        ]
         if levels and all(len(r) == len(head) for r in crows):
-            y = rp.draw_table(fig, (rp.MARGIN_L, y - 0.03, left_w), head, crows,
-                              title="Profile-likelihood confidence intervals (lmfit conf_interval)")
+            y = rp.draw_table(
+                fig,
+                (rp.MARGIN_L, y - 0.03, left_w),
+                head,
+                crows,
+                title="Profile-likelihood confidence intervals (lmfit conf_interval)",
+            )
     elif "error" in ci:
         y = rp.note(fig, rp.MARGIN_L, y - 0.03, f"Profile-likelihood confidence intervals: {ci['error']}")
     else:
         y = rp.note(fig, rp.MARGIN_L, y - 0.03, "No profile-likelihood confidence intervals in this study.")
-    stats = [("method", cal.get("method")), ("chi-square χ²", cal.get("chisqr")),
-             ("reduced chi-square χ²/ν", cal.get("redchi")), ("AIC", cal.get("aic")), ("BIC", cal.get("bic")),
-             ("data points", cal.get("n_data")), ("forward solves", cal.get("forward_solves")),
-             ("wall time (s)", cal.get("wall_s")), ("s per solve", cal.get("s_per_solve")),
-             ("converged", cal.get("success")), ("message", cal.get("message"))]
+    stats = [
+        ("method", cal.get("method")),
+        ("chi-square χ²", cal.get("chisqr")),
+        ("reduced chi-square χ²/ν", cal.get("redchi")),
+        ("AIC", cal.get("aic")),
+        ("BIC", cal.get("bic")),
+        ("data points", cal.get("n_data")),
+        ("forward solves", cal.get("forward_solves")),
+        ("wall time (s)", cal.get("wall_s")),
+        ("s per solve", cal.get("s_per_solve")),
+        ("converged", cal.get("success")),
+        ("message", cal.get("message")),
+    ]
     for k, v in (cal.get("targets") or {}).items():
         stats.append((k, v))
-    rp.kv_table(fig, (0.64, rp.CONTENT_TOP, 0.335), stats, title="Fit statistics",
-                header=("statistic", "value"), width_chars=30)
+    rp.kv_table(
+        fig,
+        (0.64, rp.CONTENT_TOP, 0.335),
+        stats,
+        title="Fit statistics",
+        header=("statistic", "value"),
+        width_chars=30,
+    )
     ct = res.calibration_traces
     if ct is not None and "t_s" in ct and y > 0.35:
         _residual_axes(fig, ct, min(y - 0.08, 0.42))
@@ -91,8 +141,13 @@ def _residual_axes(fig, ct: pd.DataFrame, top: float) -> None:
         ax = fig.add_axes((rp.MARGIN_L + 0.03 + k * 0.47, 0.1, 0.42, height))
         for c in cols:
             if c in ct and f"{c}_model" in ct:
-                ax.plot(t, ct[f"{c}_model"] - ct[c], lw=0.6, color=rp.COLOURS[c],
-                        label=rp.channel_label(c).split(" ")[0])
+                ax.plot(
+                    t,
+                    ct[f"{c}_model"] - ct[c],
+                    lw=0.6,
+                    color=rp.COLOURS[c],
+                    label=rp.channel_label(c).split(" ")[0],
+                )
         s = sd[cols[0]]
         ax.axhspan(-s, s, color="0.8", zorder=0, label=f"± sensor sd ({s:.2g} {unit})")
         ax.axhline(0, color="k", lw=0.5)
@@ -108,34 +163,55 @@ def _residual_axes(fig, ct: pd.DataFrame, top: float) -> None:
 def calibration_map_page(res: StudyFolder):
     cal = res.record.get("calibration", {})
     ms = cal.get("multistart") or {}
-    fig = rp.new_page("Calibration: multi-start and χ² map",
-                      "each start a full least-squares fit; the χ² map evaluates the misfit on a grid over "
-                      "the two main parameters")
+    fig = rp.new_page(
+        "Calibration: multi-start and χ² map",
+        "each start a full least-squares fit; the χ² map evaluates the misfit on a grid over "
+        "the two main parameters",
+    )
     rows = []
     for i, s in enumerate(ms.get("starts", []), 1):
-        rows.append([i, "\n".join(f"{k} = {rp.fmt(v)}" for k, v in s.get("initial", {}).items()),
-                     "\n".join(f"{k} = {rp.fmt(v, 5)}" for k, v in s.get("values", {}).items()),
-                     rp.fmt(s.get("chisqr"), 6), rp.fmt(s.get("nfev"))])
+        rows.append(
+            [
+                i,
+                "\n".join(f"{k} = {rp.fmt(v)}" for k, v in s.get("initial", {}).items()),
+                "\n".join(f"{k} = {rp.fmt(v, 5)}" for k, v in s.get("values", {}).items()),
+                rp.fmt(s.get("chisqr"), 6),
+                rp.fmt(s.get("nfev")),
+            ]
+        )
     agree = ms.get("all_agree")
-    title = (f"Multi-start: {len(rows)} start(s); all reach the same optimum: "
-             f"{rp.fmt(agree) if agree is not None else '—'}")
-    y = rp.draw_table(fig, (rp.MARGIN_L, rp.CONTENT_TOP, 0.45),
-                      ["start", "initial values", "optimum reached", "chi-square χ²", "solves"], rows,
-                      title=title)
+    title = (
+        f"Multi-start: {len(rows)} start(s); all reach the same optimum: "
+        f"{rp.fmt(agree) if agree is not None else '—'}"
+    )
+    y = rp.draw_table(
+        fig,
+        (rp.MARGIN_L, rp.CONTENT_TOP, 0.45),
+        ["start", "initial values", "optimum reached", "chi-square χ²", "solves"],
+        rows,
+        title=title,
+    )
     cmap = cal.get("chi2_map")
     if cmap and cmap.get("chisqr") and len(cmap["x"]) <= 7 and len(cmap["y"]) <= 12:
         grid = cmap["chisqr"]  # grid[i][j] at x[i], y[j]: one row per y here, one column per x
-        body = [[rp.fmt(yv, 4), *[rp.fmt(grid[i][j], 4) for i in range(len(cmap["x"]))]]
-                for j, yv in enumerate(cmap["y"])]
-        rp.draw_table(fig, (rp.MARGIN_L, y - 0.04, 0.45),
-                      [f"{cmap['y_path']} \\ {cmap['x_path']}", *[rp.fmt(xv, 4) for xv in cmap["x"]]], body,
-                      title="χ² on the map's grid")
+        body = [
+            [rp.fmt(yv, 4), *[rp.fmt(grid[i][j], 4) for i in range(len(cmap["x"]))]]
+            for j, yv in enumerate(cmap["y"])
+        ]
+        rp.draw_table(
+            fig,
+            (rp.MARGIN_L, y - 0.04, 0.45),
+            [f"{cmap['y_path']} \\ {cmap['x_path']}", *[rp.fmt(xv, 4) for xv in cmap["x"]]],
+            body,
+            title="χ² on the map's grid",
+        )
     if cmap and cmap.get("chisqr"):
         ax = fig.add_axes((0.575, 0.12, 0.33, 0.72))
         ref = {}
         if all(p in (cmap["x_path"], cmap["y_path"]) for p in DOCUMENTS_FIT):
-            ref = {"documents' fit (001 §3.2)": (DOCUMENTS_FIT[cmap["x_path"]],
-                                                  DOCUMENTS_FIT[cmap["y_path"]])}
+            ref = {
+                "documents' fit (001 §3.2)": (DOCUMENTS_FIT[cmap["x_path"]], DOCUMENTS_FIT[cmap["y_path"]])
+            }
         cs = rp.chi2_contour(ax, cmap, cal.get("values", {}), ref)
         cb = fig.colorbar(cs, ax=ax, fraction=0.05, pad=0.03)
         cb.set_label("chi-square χ²")
@@ -153,13 +229,15 @@ def calibration_map_page(res: StudyFolder):
 def prediction_table_page(res: StudyFolder):
     pr = res.predictions
     errs = res.record.get("errors", {})
-    fig = rp.new_page("Prediction errors: A, C and D at T1–T5 and V(12 s)",
-                      "cells: predicted − measured (relative to measured); nothing fitted to these "
-                      "configurations")
+    fig = rp.new_page(
+        "Prediction errors: A, C and D at T1–T5 and V(12 s)",
+        "cells: predicted − measured (relative to measured); nothing fitted to these configurations",
+    )
     y = rp.CONTENT_TOP
     times = [*COMPARISON_TIMES, "V_end"]
-    for name, g in sorted(pr.groupby("configuration"), key=lambda kv: ordered(pr["configuration"].unique())
-                          .index(kv[0])):
+    for name, g in sorted(
+        pr.groupby("configuration"), key=lambda kv: ordered(pr["configuration"].unique()).index(kv[0])
+    ):
         rows = []
         for c in TRACE_CHANNELS:
             gc = g[g["channel"] == c]
@@ -173,25 +251,45 @@ def prediction_table_page(res: StudyFolder):
                 cells.append("" if r is None else f"{r['error']:+.3g} {unit} ({rp.pct(r['relative_error'])})")
             e = errs.get(name, {}).get(c, {})
             rel = e.get("max_relative_error")
-            cells.append(f"{rp.fmt(e.get('max_abs_error'), 3)} {unit} / "
-                         + (f"{100 * rel:.3g} %" if isinstance(rel, (int, float)) else "—") if e else "—")
+            cells.append(
+                f"{rp.fmt(e.get('max_abs_error'), 3)} {unit} / "
+                + (f"{100 * rel:.3g} %" if isinstance(rel, (int, float)) else "—")
+                if e
+                else "—"
+            )
             rows.append([rp.channel_label(c), *cells])
-        head = ["channel", *[f"{k} ({t:g} s)" for k, t in COMPARISON_TIMES.items()], f"V({V_TIME_S:g} s)",
-                "max |error| (abs / rel)"]
-        y = rp.draw_table(fig, (rp.MARGIN_L, y, rp.MARGIN_R - rp.MARGIN_L), head, rows,
-                          title=f"Configuration {name}", col_widths=[8, 17, 17, 17, 17, 17, 17, 20]) - 0.03
+        head = [
+            "channel",
+            *[f"{k} ({t:g} s)" for k, t in COMPARISON_TIMES.items()],
+            f"V({V_TIME_S:g} s)",
+            "max |error| (abs / rel)",
+        ]
+        y = (
+            rp.draw_table(
+                fig,
+                (rp.MARGIN_L, y, rp.MARGIN_R - rp.MARGIN_L),
+                head,
+                rows,
+                title=f"Configuration {name}",
+                col_widths=[8, 17, 17, 17, 17, 17, 17, 20],
+            )
+            - 0.03
+        )
     return fig
 
 
 def prediction_bars_page(res: StudyFolder):
     pr = res.predictions
-    fig = rp.new_page("Prediction errors: relative errors",
-                      "(predicted − measured) / measured for P1–P4 at T1–T5 and V at 12 s; shaded: ±15 %, "
-                      "the documents' agreement of G with A for P1–P3 (001 §3.3)")
+    fig = rp.new_page(
+        "Prediction errors: relative errors",
+        "(predicted − measured) / measured for P1–P4 at T1–T5 and V at 12 s; shaded: ±15 %, "
+        "the documents' agreement of G with A for P1–P3 (001 §3.3)",
+    )
     names = ordered(pr["configuration"].unique())
     n = max(len(names), 1)
-    gs = fig.add_gridspec(1, n, left=rp.MARGIN_L + 0.03, right=rp.MARGIN_R, bottom=0.16, top=0.84,
-                          wspace=0.25)
+    gs = fig.add_gridspec(
+        1, n, left=rp.MARGIN_L + 0.03, right=rp.MARGIN_R, bottom=0.16, top=0.84, wspace=0.25
+    )
     for k, name in enumerate(names):
         ax = fig.add_subplot(gs[0, k])
         g = pr[pr["configuration"] == name]
@@ -204,8 +302,15 @@ def prediction_bars_page(res: StudyFolder):
             keys = ["V_end"] if c == "V_mm" else list(COMPARISON_TIMES)
             by = {r["time"]: r["relative_error"] for _, r in gc.iterrows()}
             xs = x0 + np.arange(len(keys))
-            ax.bar(xs, [100 * by.get(t, np.nan) for t in keys], 0.8, color=rp.COLOURS[c], edgecolor="0.2",
-                   lw=0.4, label=rp.channel_label(c).split(" ")[0])
+            ax.bar(
+                xs,
+                [100 * by.get(t, np.nan) for t in keys],
+                0.8,
+                color=rp.COLOURS[c],
+                edgecolor="0.2",
+                lw=0.4,
+                label=rp.channel_label(c).split(" ")[0],
+            )
             ticks += list(xs)
             labels += ["V 12 s" if t == "V_end" else t for t in keys]
             x0 += len(keys) + 1

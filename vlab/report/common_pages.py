@@ -18,9 +18,14 @@ from vlab.report.readers import RunFolder
 
 def metadata(title: str, subject: str, cfg_hash: str, extra: str = "") -> dict:
     """PDF metadata (keys starting with ``_`` are the report's own, not written to the PDF)."""
-    return {"Title": title, "Author": "vlab", "Subject": subject,
-            "Keywords": f"vlab; config_hash {cfg_hash}; {extra}".strip("; "),
-            "Creator": "vlab.report.build (matplotlib PdfPages)", "_hash": cfg_hash}
+    return {
+        "Title": title,
+        "Author": "vlab",
+        "Subject": subject,
+        "Keywords": f"vlab; config_hash {cfg_hash}; {extra}".strip("; "),
+        "Creator": "vlab.report.build (matplotlib PdfPages)",
+        "_hash": cfg_hash,
+    }
 
 
 def mtime(path: Path) -> str:
@@ -63,30 +68,50 @@ def geometry_page(scenes: list[tuple[str, dict, str]], subtitle: str) -> Callabl
             scene, mesh = _scene_geometry(cfg, source)
             inst = cfg["instruments"]
             ax = fig.add_axes((rp.MARGIN_L + i * width + 0.03, 0.36, width - 0.05, 0.52))
-            counts = rp.draw_mesh(ax, mesh, scene.geometry, inst["channels_r_mm"],
-                                  inst["channel_diameter_mm"], label)
+            counts = rp.draw_mesh(
+                ax, mesh, scene.geometry, scene.channels_r_mm, inst["channel_diameter_mm"], label
+            )
             for body, c in counts.items():
                 rows.append([label, body, c["elements"], c["nodes"], cfg["solver"]["refine"]])
-        rp.draw_table(fig, (rp.MARGIN_L, 0.27, 0.45),
-                      ["configuration", "body", "elements (Q2/Q1, 9-node)", "nodes", "refine level"], rows,
-                      title="Mesh")
+        rp.draw_table(
+            fig,
+            (rp.MARGIN_L, 0.27, 0.45),
+            ["configuration", "body", "elements (Q2/Q1, 9-node)", "nodes", "refine level"],
+            rows,
+            title="Mesh",
+        )
         g = scenes[0][1]["geometry"]
         inst = scenes[0][1]["instruments"]
-        facts = [("disc", f"r 0–{g['disc_radius_mm']:g} mm, z 0–{g['disc_height_mm']:g} mm, bottom fixed and "
-                          "impervious, p = 0 on free surfaces"),
-                 ("indenter", f"rigid impervious sphere R = {g['indenter_radius_mm']:g} mm, centre z = "
-                              f"{g['indenter_center_z_mm']:g} mm; frictionless contact"),
-                 ("gauges P1–P4", f"at r = {', '.join(f'{r:g}' for r in inst['channels_r_mm'])} mm under the "
-                                  f"disc, openings {inst['channel_diameter_mm']:g} mm"),
-                 ("meniscus", "wedge r 10–20 mm on the disc, top on the indenter sphere (where present)")]
+        radii = _scene_geometry(scenes[0][1], scenes[0][2])[0].channels_r_mm
+        facts = [
+            (
+                "disc",
+                f"r 0–{g['disc_radius_mm']:g} mm, z 0–{g['disc_height_mm']:g} mm, bottom fixed and "
+                "impervious, p = 0 on free surfaces",
+            ),
+            (
+                "indenter",
+                f"rigid impervious sphere R = {g['indenter_radius_mm']:g} mm, centre z = "
+                f"{g['indenter_center_z_mm']:g} mm; frictionless contact",
+            ),
+            (
+                "gauges P1–P4",
+                f"at r = {', '.join(f'{r:g}' for r in radii)} mm under the "
+                f"disc, openings {inst['channel_diameter_mm']:g} mm",
+            ),
+            ("meniscus", "wedge r 10–20 mm on the disc, top on the indenter sphere (where present)"),
+        ]
         rp.kv_table(fig, (0.53, 0.27, 0.445), facts, title="Rig (001 Fig. 4, App. F)", width_chars=62)
         return fig
 
     return build
 
 
-def load_page(histories: list[tuple[str, np.ndarray, np.ndarray, float]], subtitle: str,
-              table: list[tuple[str, object]] | None = None) -> Callable:
+def load_page(
+    histories: list[tuple[str, np.ndarray, np.ndarray, float]],
+    subtitle: str,
+    table: list[tuple[str, object]] | None = None,
+) -> Callable:
     """Force on the indenter against time: the main-load increment (with a zoom on the end of
     the stream) and the total with the preload; ``table`` lists the load record beside them."""
 
@@ -132,12 +157,12 @@ def history_from_config(cfg: dict, source: str, t: np.ndarray):
     return scene.history(t), scene.preload_N
 
 
-def bars_page(title: str, subtitle: str, values: Mapping, labels: list[str],
-               sds: Mapping | None) -> Callable:
+def bars_page(title: str, subtitle: str, values: Mapping, labels: list[str], sds: Mapping | None) -> Callable:
     def build():
         fig = rp.new_page(title, subtitle)
-        rp.five_time_bars(fig, (rp.MARGIN_L + 0.02, 0.13, rp.MARGIN_R - rp.MARGIN_L - 0.03, 0.71), values,
-                          labels, sds)
+        rp.five_time_bars(
+            fig, (rp.MARGIN_L + 0.02, 0.13, rp.MARGIN_R - rp.MARGIN_L - 0.03, 0.71), values, labels, sds
+        )
         return fig
 
     return build
@@ -145,10 +170,16 @@ def bars_page(title: str, subtitle: str, values: Mapping, labels: list[str],
 
 def run_common(res: RunFolder) -> list[tuple[str, object]]:
     rec = res.record
-    return [("scene file", rec.get("source")), ("command", " ".join(map(str, rec.get("command", [])))),
-            ("kind", rec["config"].get("kind")), ("description", rec["config"].get("description")),
-            ("configuration hash", rec.get("config_hash")), ("seed", rec.get("seed")),
-            ("run written", mtime(res.folder / "run.json")), ("report built", now())]
+    return [
+        ("scene file", rec.get("source")),
+        ("command", " ".join(map(str, rec.get("command", [])))),
+        ("kind", rec["config"].get("kind")),
+        ("description", rec["config"].get("description")),
+        ("configuration hash", rec.get("config_hash")),
+        ("seed", rec.get("seed")),
+        ("run written", mtime(res.folder / "run.json")),
+        ("report built", now()),
+    ]
 
 
 def material_text(sec: dict) -> str:
@@ -165,23 +196,65 @@ def material_text(sec: dict) -> str:
 def solver_page(res: RunFolder, subtitle: str):
     s = res.record.get("solver", {})
     fig = rp.new_page("Solver statistics", subtitle)
-    counts = [(k, s.get(k)) for k in ("n_dofs", "steps", "newton_iterations", "factorizations", "solves",
-                                      "cutbacks", "rejected_steps") if k in s]
+    counts = [
+        (k, s.get(k))
+        for k in (
+            "n_dofs",
+            "steps",
+            "newton_iterations",
+            "factorizations",
+            "solves",
+            "cutbacks",
+            "rejected_steps",
+        )
+        if k in s
+    ]
     info = res.record.get("info", {})
-    counts += [(k, v) for k, v in info.items() if k in ("n_elements", "characteristic_time_s",
-                                                        "distinct_step_sizes")]
-    y = rp.kv_table(fig, (rp.MARGIN_L, rp.CONTENT_TOP, 0.40), counts, title="Counts",
-                    header=("statistic", "value"), width_chars=20)
-    times = [(k, s.get(k)) for k in ("assembly_s", "factorization_s", "solve_s", "contact_s", "other_s",
-                                     "wall_s", "total_wall_s") if k in s]
-    y = rp.kv_table(fig, (rp.MARGIN_L, y - 0.03, 0.40), times, title="Wall time (s)",
-                    header=("part", "seconds"), width_chars=20)
+    counts += [
+        (k, v) for k, v in info.items() if k in ("n_elements", "characteristic_time_s", "distinct_step_sizes")
+    ]
+    y = rp.kv_table(
+        fig,
+        (rp.MARGIN_L, rp.CONTENT_TOP, 0.40),
+        counts,
+        title="Counts",
+        header=("statistic", "value"),
+        width_chars=20,
+    )
+    times = [
+        (k, s.get(k))
+        for k in (
+            "assembly_s",
+            "factorization_s",
+            "solve_s",
+            "contact_s",
+            "other_s",
+            "wall_s",
+            "total_wall_s",
+        )
+        if k in s
+    ]
+    y = rp.kv_table(
+        fig,
+        (rp.MARGIN_L, y - 0.03, 0.40),
+        times,
+        title="Wall time (s)",
+        header=("part", "seconds"),
+        width_chars=20,
+    )
     notes = s.get("notes") or []
-    rp.note(fig, rp.MARGIN_L, y - 0.03, "Notes: " + ("; ".join(map(str, notes)) if notes else
-                                                     "none (no cut-backs or warnings recorded)"), width=80)
+    rp.note(
+        fig,
+        rp.MARGIN_L,
+        y - 0.03,
+        "Notes: " + ("; ".join(map(str, notes)) if notes else "none (no cut-backs or warnings recorded)"),
+        width=80,
+    )
     ax = fig.add_axes((0.55, 0.15, 0.4, 0.65))
-    parts = [(k.replace("_s", ""), s.get(k, 0.0) or 0.0) for k in ("assembly_s", "factorization_s", "solve_s",
-                                                                     "contact_s", "other_s")]
+    parts = [
+        (k.replace("_s", ""), s.get(k, 0.0) or 0.0)
+        for k in ("assembly_s", "factorization_s", "solve_s", "contact_s", "other_s")
+    ]
     ax.barh([p for p, _ in parts], [v for _, v in parts], color=["C0", "C1", "C2", "C3", "C7"])
     ax.set_xlabel("wall time (s)")
     ax.set_title(f"Where the solver's {rp.fmt(s.get('wall_s'), 3)} s went")
@@ -193,8 +266,10 @@ def solver_page(res: RunFolder, subtitle: str):
 def run_subtitle(res: RunFolder) -> str:
     """The subtitle of every page of a run report: kind, folder, scene file, description."""
     cfg = res.record["config"]
-    return (f"{cfg.get('kind', '?')} run {res.folder.name} of {res.record.get('source', '?')}: "
-            f"{cfg.get('description', '')}")
+    return (
+        f"{cfg.get('kind', '?')} run {res.folder.name} of {res.record.get('source', '?')}: "
+        f"{cfg.get('description', '')}"
+    )
 
 
 def run_name(res: RunFolder) -> str:
@@ -205,5 +280,9 @@ def run_name(res: RunFolder) -> str:
 def run_metadata(res: RunFolder) -> dict:
     cfg = res.record["config"]
     kind = cfg.get("kind", "?")
-    return metadata(f"vlab run report: {res.folder.name}", f"{kind}: {cfg.get('description', '')}",
-                    str(res.record.get("config_hash", "unknown")), f"run; {kind}; {run_name(res)}")
+    return metadata(
+        f"vlab run report: {res.folder.name}",
+        f"{kind}: {cfg.get('description', '')}",
+        str(res.record.get("config_hash", "unknown")),
+        f"run; {kind}; {run_name(res)}",
+    )

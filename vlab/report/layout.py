@@ -25,8 +25,17 @@ from vlab.rig import COMPARISON_TIMES, TRACE_CHANNELS, V_TIME_S
 from vlab.rig.instruments import INSTRUMENTS
 
 PAGE_SIZE_IN = (11.69, 8.27)  # A4 landscape
-RC = {"pdf.fonttype": 42, "ps.fonttype": 42, "font.size": 8, "axes.titlesize": 9, "axes.labelsize": 8,
-      "legend.fontsize": 7, "xtick.labelsize": 7, "ytick.labelsize": 7, "svg.fonttype": "none"}
+RC = {
+    "pdf.fonttype": 42,
+    "ps.fonttype": 42,
+    "font.size": 8,
+    "axes.titlesize": 9,
+    "axes.labelsize": 8,
+    "legend.fontsize": 7,
+    "xtick.labelsize": 7,
+    "ytick.labelsize": 7,
+    "svg.fonttype": "none",
+}
 MARGIN_L, MARGIN_R = 0.045, 0.975  # content area, figure fractions
 CONTENT_TOP, CONTENT_BOTTOM = 0.885, 0.07
 COLOURS = {i.column: i.colour for i in INSTRUMENTS.values()}
@@ -68,6 +77,7 @@ def wrap(text: str, width: int) -> str:
 
 # ---------------------------------------------------------------------------------- pages
 
+
 def new_page(title: str, subtitle: str = "") -> Figure:
     """An empty report page with its title (the page number is added when the report is saved)."""
     fig = Figure(figsize=PAGE_SIZE_IN)
@@ -100,6 +110,7 @@ def note(fig: Figure, x: float, y: float, text: str, width: int = 120, **kw) -> 
 
 # ---------------------------------------------------------------------------------- tables
 
+
 @dataclass(frozen=True)
 class TableStyle:
     fontsize: float = 7.5
@@ -116,10 +127,17 @@ def _lines(cell: str) -> list[str]:
     return str(cell).split("\n")
 
 
-def draw_table(fig: Figure, rect: tuple[float, float, float], header: Sequence[str],
-               rows: Sequence[Sequence], *, title: str = "", col_widths: Sequence[float] | None = None,
-               colours: Mapping[tuple[int, int], str] | None = None,
-               style: TableStyle = TableStyle()) -> float:
+def draw_table(
+    fig: Figure,
+    rect: tuple[float, float, float],
+    header: Sequence[str],
+    rows: Sequence[Sequence],
+    *,
+    title: str = "",
+    col_widths: Sequence[float] | None = None,
+    colours: Mapping[tuple[int, int], str] | None = None,
+    style: TableStyle = TableStyle(),
+) -> float:
     """A ruled table with a shaded header at ``rect = (left, top, width)`` (figure fractions).
 
     Column widths follow ``col_widths`` (relative) or the longest text of each column; the font
@@ -136,15 +154,18 @@ def draw_table(fig: Figure, rect: tuple[float, float, float], header: Sequence[s
     if not rows:
         rows = [["(none)"] + [""] * (len(header) - 1)]
     ncol = len(header)
-    chars = [max(len(line) for cell in [header[j], *(r[j] for r in rows)] for line in _lines(cell))
-             for j in range(ncol)]
+    chars = [
+        max(len(line) for cell in [header[j], *(r[j] for r in rows)] for line in _lines(cell))
+        for j in range(ncol)
+    ]
     if col_widths is None:
         col_widths = [c + 2 for c in chars]
     total = float(sum(col_widths))
     widths = [w / total for w in col_widths]
     width_in = width * PAGE_SIZE_IN[0]
-    scale = min(1.0, *[(widths[j] * width_in - 2 * CELL_PAD_IN) / max(chars[j] * CHAR_IN, 1e-9)
-                       for j in range(ncol)])
+    scale = min(
+        1.0, *[(widths[j] * width_in - 2 * CELL_PAD_IN) / max(chars[j] * CHAR_IN, 1e-9) for j in range(ncol)]
+    )
     fs = max(style.min_fontsize, style.fontsize * scale)
     line_in = style.line_in * fs / style.fontsize
     lines = [1] + [max(len(_lines(c)) for c in r) for r in rows]
@@ -152,8 +173,9 @@ def draw_table(fig: Figure, rect: tuple[float, float, float], header: Sequence[s
     height = sum(heights_in) / PAGE_SIZE_IN[1]
     ax = fig.add_axes((left, top - height, width, height))
     ax.axis("off")
-    tab = ax.table(cellText=rows, colLabels=header, colWidths=widths, cellLoc="left", loc="upper left",
-                   bbox=(0, 0, 1, 1))
+    tab = ax.table(
+        cellText=rows, colLabels=header, colWidths=widths, cellLoc="left", loc="upper left", bbox=(0, 0, 1, 1)
+    )
     tab.auto_set_font_size(False)
     tab.set_fontsize(fs)
     for (i, j), cell in tab.get_celld().items():
@@ -169,15 +191,23 @@ def draw_table(fig: Figure, rect: tuple[float, float, float], header: Sequence[s
     return top - height
 
 
-def kv_table(fig: Figure, rect: tuple[float, float, float], items: Sequence[tuple[str, object]], *,
-             title: str = "", header: tuple[str, str] = ("item", "value"), width_chars: int = 70,
-             style: TableStyle = TableStyle()) -> float:
+def kv_table(
+    fig: Figure,
+    rect: tuple[float, float, float],
+    items: Sequence[tuple[str, object]],
+    *,
+    title: str = "",
+    header: tuple[str, str] = ("item", "value"),
+    width_chars: int = 70,
+    style: TableStyle = TableStyle(),
+) -> float:
     rows = [[k, wrap(fmt(v), width_chars)] for k, v in items]
     key_w = max([len(k) for k, _ in items] + [len(header[0])]) + 2
     return draw_table(fig, rect, header, rows, title=title, col_widths=[key_w, width_chars + 2], style=style)
 
 
 # ---------------------------------------------------------------------------------- figures
+
 
 def mark_times(ax, times: Mapping[str, float] = COMPARISON_TIMES, labels: bool = True) -> None:
     """Dotted vertical lines at T1-T5, labelled along the top of the axes (call it after the data
@@ -186,8 +216,16 @@ def mark_times(ax, times: Mapping[str, float] = COMPARISON_TIMES, labels: bool =
     for name, t in times.items():
         ax.axvline(t, color="0.55", lw=0.6, ls=":", zorder=0)
         if labels and lo <= t <= hi:
-            ax.text(t, 1.0, name, transform=ax.get_xaxis_transform(), ha="center", va="bottom",
-                    fontsize=6.5, color="0.3")
+            ax.text(
+                t,
+                1.0,
+                name,
+                transform=ax.get_xaxis_transform(),
+                ha="center",
+                va="bottom",
+                fontsize=6.5,
+                color="0.3",
+            )
 
 
 def draw_mesh(ax, mesh, geometry, channels_r_mm: Sequence[float], channel_d_mm: float, title: str) -> dict:
@@ -201,8 +239,15 @@ def draw_mesh(ax, mesh, geometry, channels_r_mm: Sequence[float], channel_d_mm: 
         # corners and edge midpoints in order: curved edges are drawn through their midpoints
         order = [0, 4, 1, 5, 2, 6, 3, 7]
         polys = mesh.points[cells[:, order]]
-        ax.add_collection(PolyCollection(polys, facecolors=body_colour.get(body, "0.9"), edgecolors="0.25",
-                                         linewidths=0.3, label=f"{body} elements ({len(cells)})"))
+        ax.add_collection(
+            PolyCollection(
+                polys,
+                facecolors=body_colour.get(body, "0.9"),
+                edgecolors="0.25",
+                linewidths=0.3,
+                label=f"{body} elements ({len(cells)})",
+            )
+        )
         counts[body] = {"elements": int(len(cells)), "nodes": int(np.unique(cells).size)}
     g = geometry
     reach = np.arcsin(min(0.98, (g.disc_radius_mm + 2) / g.indenter_radius_mm))
@@ -213,10 +258,25 @@ def draw_mesh(ax, mesh, geometry, channels_r_mm: Sequence[float], channel_d_mm: 
     ax.fill_between(xs, zs, zs.max() + 1.5, color="0.85", alpha=0.6, lw=0)
     ax.plot([0], [g.indenter_center_z_mm - g.indenter_radius_mm], marker="v", color="k", ms=4, ls="none")
     for i, r in enumerate(channels_r_mm):
-        ax.add_patch(Rectangle((r - channel_d_mm / 2, -0.9), channel_d_mm, 0.9, color="C3",
-                               label="pressure gauges P1–P4" if i == 0 else None))
-        ax.annotate(f"P{i + 1}\nr = {r:g}", (r, -0.9), xytext=(0, -4), textcoords="offset points",
-                    ha="center", va="top", fontsize=7, color="C3")
+        ax.add_patch(
+            Rectangle(
+                (r - channel_d_mm / 2, -0.9),
+                channel_d_mm,
+                0.9,
+                color="C3",
+                label="pressure gauges P1–P4" if i == 0 else None,
+            )
+        )
+        ax.annotate(
+            f"P{i + 1}\nr = {r:g}",
+            (r, -0.9),
+            xytext=(0, -4),
+            textcoords="offset points",
+            ha="center",
+            va="top",
+            fontsize=7,
+            color="C3",
+        )
     ax.axhline(0.0, color="0.3", lw=1.0)
     ax.set_xlim(-1.0, g.disc_radius_mm + 2.0)
     ax.set_ylim(-4.5, min(g.disc_height_mm + 10.0, g.indenter_center_z_mm))
@@ -228,14 +288,24 @@ def draw_mesh(ax, mesh, geometry, channels_r_mm: Sequence[float], channel_d_mm: 
     return counts
 
 
-def trace_panels(fig: Figure, box: tuple[float, float, float, float], t_meas, measured: Mapping[str, tuple],
-                 t_model, model: Mapping[str, np.ndarray], *, measured_label: str = "measured",
-                 model_label: str = "model", band_label: str = "± 1 sd") -> list:
+def trace_panels(
+    fig: Figure,
+    box: tuple[float, float, float, float],
+    t_meas,
+    measured: Mapping[str, tuple],
+    t_model,
+    model: Mapping[str, np.ndarray],
+    *,
+    measured_label: str = "measured",
+    model_label: str = "model",
+    band_label: str = "± 1 sd",
+) -> list:
     """P1-P4 and V against time in a 2 x 3 grid; ``measured[c] = (mean, sd or None)``."""
     left, bottom, width, height = box
     axes = []
-    gs = fig.add_gridspec(2, 3, left=left, right=left + width, bottom=bottom, top=bottom + height,
-                          wspace=0.28, hspace=0.42)
+    gs = fig.add_gridspec(
+        2, 3, left=left, right=left + width, bottom=bottom, top=bottom + height, wspace=0.28, hspace=0.42
+    )
     for k, c in enumerate(TRACE_CHANNELS):
         ax = fig.add_subplot(gs[k // 3, k % 3])
         col = COLOURS[c]
@@ -250,8 +320,9 @@ def trace_panels(fig: Figure, box: tuple[float, float, float, float], t_meas, me
         ax.axhline(0, color="0.7", lw=0.5)
         ax.set_xlabel("t (s)")
         ax.set_ylabel(channel_label(c))
-        ax.set_title(channel_label(c).split(" ")[0] + (" (LVDT)" if c == "V_mm" else " (pore pressure)"),
-                     pad=12)
+        ax.set_title(
+            channel_label(c).split(" ")[0] + (" (LVDT)" if c == "V_mm" else " (pore pressure)"), pad=12
+        )
         axes.append(ax)
     leg = fig.add_subplot(gs[1, 2])
     leg.axis("off")
@@ -261,19 +332,32 @@ def trace_panels(fig: Figure, box: tuple[float, float, float, float], t_meas, me
             if lab not in labels:
                 handles.append(hnd)
                 labels.append(lab)
-    leg.legend(handles, labels, loc="center", fontsize=8, frameon=True,
-               title="legend (model lines in each channel's colour)", title_fontsize=8)
+    leg.legend(
+        handles,
+        labels,
+        loc="center",
+        fontsize=8,
+        frameon=True,
+        title="legend (model lines in each channel's colour)",
+        title_fontsize=8,
+    )
     return axes
 
 
-def five_time_bars(fig: Figure, box: tuple[float, float, float, float], values: Mapping[str, Mapping],
-                   labels: Sequence[str], sds: Mapping[str, Mapping] | None = None) -> list:
+def five_time_bars(
+    fig: Figure,
+    box: tuple[float, float, float, float],
+    values: Mapping[str, Mapping],
+    labels: Sequence[str],
+    sds: Mapping[str, Mapping] | None = None,
+) -> list:
     """The documents' comparison: per channel P1-P4 one panel with bars at T1-T5 for each series
     (``values[series][channel][time]``), plus one panel of V at 12 s.  ``sds`` (same shape) adds
     error bars."""
     left, bottom, width, height = box
-    gs = fig.add_gridspec(2, 3, left=left, right=left + width, bottom=bottom, top=bottom + height,
-                          wspace=0.28, hspace=0.42)
+    gs = fig.add_gridspec(
+        2, 3, left=left, right=left + width, bottom=bottom, top=bottom + height, wspace=0.28, hspace=0.42
+    )
     axes = []
     names = list(COMPARISON_TIMES)
     n = len(labels)
@@ -290,9 +374,19 @@ def five_time_bars(fig: Figure, box: tuple[float, float, float, float], values: 
                 err = [sds[s].get(c, {}).get(key, 0.0) for key in keys]
                 if not np.any(np.nan_to_num(np.asarray(err, float)) > 0):
                     err = None  # no scatter known: no error bars
-            ax.bar(x + (i - (n - 1) / 2) * w, vals, w, yerr=err, capsize=2, label=s,
-                   color=COLOURS[c] if i == n - 1 else "0.7", hatch=hatches[i % 4], edgecolor="0.2", lw=0.5,
-                   error_kw={"lw": 0.7})
+            ax.bar(
+                x + (i - (n - 1) / 2) * w,
+                vals,
+                w,
+                yerr=err,
+                capsize=2,
+                label=s,
+                color=COLOURS[c] if i == n - 1 else "0.7",
+                hatch=hatches[i % 4],
+                edgecolor="0.2",
+                lw=0.5,
+                error_kw={"lw": 0.7},
+            )
         if c == "V_mm":
             ax.set_xticks(x, [f"V at {V_TIME_S:g} s"])
             ax.set_xlim(-1.5, 1.5)
@@ -301,15 +395,19 @@ def five_time_bars(fig: Figure, box: tuple[float, float, float, float], values: 
         ax.axhline(0, color="0.4", lw=0.6)
         ax.set_ylabel(channel_label(c))
         ax.set_xlabel("comparison time" if c != "V_mm" else "")
-        ax.set_title(f"{channel_label(c).split(' ')[0]} at T1–T5" if c != "V_mm"
-                     else f"V at the end of the record ({V_TIME_S:g} s)")
+        ax.set_title(
+            f"{channel_label(c).split(' ')[0]} at T1–T5"
+            if c != "V_mm"
+            else f"V at the end of the record ({V_TIME_S:g} s)"
+        )
         ax.legend()
         axes.append(ax)
     return axes
 
 
-def chi2_contour(ax, cmap: Mapping, optimum: Mapping[str, float],
-                 reference: Mapping[str, tuple] | None = None):
+def chi2_contour(
+    ax, cmap: Mapping, optimum: Mapping[str, float], reference: Mapping[str, tuple] | None = None
+):
     """Contours of chi-square over the map's two parameters (log axes for geometric grids), the
     grid points and the optimum."""
     x = np.asarray(cmap["x"], float)
@@ -329,8 +427,17 @@ def chi2_contour(ax, cmap: Mapping, optimum: Mapping[str, float],
     ax.plot(xx.ravel(), yy.ravel(), ".", color="w", ms=2.5, label="grid points (forward solves)")
     xp, yp = cmap["x_path"], cmap["y_path"]
     if xp in optimum and yp in optimum:
-        ax.plot(optimum[xp], optimum[yp], marker="*", color="r", ms=13, mec="k", mew=0.6, ls="none",
-                label=f"optimum ({optimum[xp]:.4g}, {optimum[yp]:.4g})")
+        ax.plot(
+            optimum[xp],
+            optimum[yp],
+            marker="*",
+            color="r",
+            ms=13,
+            mec="k",
+            mew=0.6,
+            ls="none",
+            label=f"optimum ({optimum[xp]:.4g}, {optimum[yp]:.4g})",
+        )
     for name, (px, py) in (reference or {}).items():
         if x.min() <= px <= x.max() and y.min() <= py <= y.max():
             ax.plot(px, py, marker="D", color="orange", ms=6, mec="k", mew=0.5, ls="none", label=name)

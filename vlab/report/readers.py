@@ -74,8 +74,9 @@ def source_kind(folder: Path | str) -> str:
     naming the folder."""
     folder = Path(folder)
     if not folder.is_dir():
-        raise folder_error(folder, "not a folder; expected a run folder (run.json) or a study folder "
-                                   "(study.json)")
+        raise folder_error(
+            folder, "not a folder; expected a run folder (run.json) or a study folder (study.json)"
+        )
     if (folder / "study.json").is_file():
         return "study"
     if (folder / "run.json").is_file():
@@ -95,9 +96,15 @@ def read_study(folder: Path | str) -> StudyFolder:
         from vlab.workflows.sweep import read_table
 
         sweep = read_table(table)
-    return StudyFolder(folder, rec, _csv(folder / "calibration_traces.csv", folder),
-                       _csv(folder / "predictions.csv", folder),
-                       _csv(folder / "prediction_traces.csv", folder), conv, sweep)
+    return StudyFolder(
+        folder,
+        rec,
+        _csv(folder / "calibration_traces.csv", folder),
+        _csv(folder / "predictions.csv", folder),
+        _csv(folder / "prediction_traces.csv", folder),
+        conv,
+        sweep,
+    )
 
 
 def read_run(folder: Path | str) -> RunFolder:
@@ -105,8 +112,13 @@ def read_run(folder: Path | str) -> RunFolder:
     rec = _json(folder / "run.json", folder)
     if not isinstance(rec, dict) or "config" not in rec:
         raise folder_error(folder, "run.json has no 'config': not a vlab run record")
-    return RunFolder(folder, rec, _csv(folder / "traces.csv", folder, required=True),
-                     _csv(folder / "measured.csv", folder), _csv(folder / "contact.csv", folder))
+    return RunFolder(
+        folder,
+        rec,
+        _csv(folder / "traces.csv", folder, required=True),
+        _csv(folder / "measured.csv", folder),
+        _csv(folder / "contact.csv", folder),
+    )
 
 
 def ordered(names) -> list[str]:
@@ -115,5 +127,13 @@ def ordered(names) -> list[str]:
     return [n for n in CONFIG_ORDER if n in names] + sorted(n for n in names if n not in CONFIG_ORDER)
 
 
-__all__ = ["CONFIG_ORDER", "RunFolder", "StudyFolder", "folder_error", "ordered", "read_run", "read_study",
-           "source_kind"]
+__all__ = [
+    "CONFIG_ORDER",
+    "RunFolder",
+    "StudyFolder",
+    "folder_error",
+    "ordered",
+    "read_run",
+    "read_study",
+    "source_kind",
+]

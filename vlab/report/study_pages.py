@@ -33,12 +33,15 @@ from vlab.report.common_pages import (
 from vlab.report.readers import StudyFolder, ordered
 from vlab.rig import COMPARISON_TIMES, TRACE_CHANNELS, V_TIME_S
 
-SWEEP_LABELS = {"G": {"meniscus.E_MPa": 0.4, "meniscus.k_mm4_Ns": 22.5},
-                "H": {"meniscus.E_MPa": 0.2, "meniscus.k_mm4_Ns": 45.0},
-                "I": {"meniscus.E_MPa": 0.8, "meniscus.k_mm4_Ns": 12.25}}  # 001 Table 4
+SWEEP_LABELS = {
+    "G": {"meniscus.E_MPa": 0.4, "meniscus.k_mm4_Ns": 22.5},
+    "H": {"meniscus.E_MPa": 0.2, "meniscus.k_mm4_Ns": 45.0},
+    "I": {"meniscus.E_MPa": 0.8, "meniscus.k_mm4_Ns": 12.25},
+}  # 001 Table 4
 
 
 # ================================================================================== study pages
+
 
 def _study_base_dirs(rec: dict, folder: Path) -> list[Path]:
     """Where an older study's scene files are looked for: beside the study file (the study resolved
@@ -100,8 +103,10 @@ def _study_scenes(res: StudyFolder) -> tuple[dict[str, tuple[dict, str]], str]:
         out[name] = (validate(raw, schema, "rig defaults"), "rig defaults")
     msg = ""
     if missing:
-        msg = (f"scenes of {', '.join(missing)} neither recorded in study.json nor found beside the study "
-               "file or in the study folder; drawn with the rig's default geometry and load")
+        msg = (
+            f"scenes of {', '.join(missing)} neither recorded in study.json nor found beside the study "
+            "file or in the study folder; drawn with the rig's default geometry and load"
+        )
     return out, msg
 
 
@@ -110,8 +115,11 @@ def _study_traces(res: StudyFolder) -> dict[str, dict]:
     out = {}
     ct = res.calibration_traces
     if ct is not None and "t_s" in ct:
-        meas = {c: (ct[c].to_numpy(float), ct[f"{c}_sd"].to_numpy(float) if f"{c}_sd" in ct else None)
-                for c in TRACE_CHANNELS if c in ct}
+        meas = {
+            c: (ct[c].to_numpy(float), ct[f"{c}_sd"].to_numpy(float) if f"{c}_sd" in ct else None)
+            for c in TRACE_CHANNELS
+            if c in ct
+        }
         model = {c: ct[f"{c}_model"].to_numpy(float) for c in TRACE_CHANNELS if f"{c}_model" in ct}
         out["B"] = {"t": ct["t_s"].to_numpy(float), "measured": meas, "model": model, "role": "calibration"}
     pt = res.prediction_traces
@@ -185,20 +193,37 @@ def study_pages(res: StudyFolder) -> tuple[list[Callable], dict]:
             load_rows.append((name, f"{ld['model']}: not drawn ({exc})"))
             continue
         hist.append((f"{name}: {ld['model'].replace('_', ' ')}", t, f, pre))
-        load_rows.append((name, f"{ld['model'].replace('_', ' ')}: +{rp.fmt(ld['level_N'])} N over "
-                                f"{rp.fmt(ld['ramp_s'])} s, peak {rp.fmt(float(np.max(f)))} N at "
-                                f"{rp.fmt(float(t[np.argmax(f)]), 3)} s; preload {rp.fmt(pre)} N"))
-    pages.append(load_page(hist, (scene_note + "; " if scene_note else "") + "model load histories of the "
-                           "configurations, as used in calibration and predictions", load_rows))
+        load_rows.append(
+            (
+                name,
+                f"{ld['model'].replace('_', ' ')}: +{rp.fmt(ld['level_N'])} N over "
+                f"{rp.fmt(ld['ramp_s'])} s, peak {rp.fmt(float(np.max(f)))} N at "
+                f"{rp.fmt(float(t[np.argmax(f)]), 3)} s; preload {rp.fmt(pre)} N",
+            )
+        )
+    pages.append(
+        load_page(
+            hist,
+            (scene_note + "; " if scene_note else "") + "model load histories of the "
+            "configurations, as used in calibration and predictions",
+            load_rows,
+        )
+    )
     for name, tr in traces.items():
         pages.append(_study_trace_page(name, tr, res))
     for name, (vals, sds) in bars.items():
         role = roles.get(name, "calibration" if name == "B" else "prediction")
         known = any(v > 0 for ch in sds.get("measured", {}).values() for v in ch.values())
         what = "mean ± sd of the repeats" if known else "mean of the repeats; scatter not in the folder"
-        pages.append(bars_page(f"Five-time comparison: {_role_title(name, role)}",
-                               f"P1–P4 at T1–T5 and V at 12 s, measured ({what}) and model", vals,
-                               ["measured", "model"], sds))
+        pages.append(
+            bars_page(
+                f"Five-time comparison: {_role_title(name, role)}",
+                f"P1–P4 at T1–T5 and V at 12 s, measured ({what}) and model",
+                vals,
+                ["measured", "model"],
+                sds,
+            )
+        )
     pages.append(lambda: calibration_page(res))
     pages.append(lambda: calibration_map_page(res))
     if res.predictions is not None:
@@ -207,9 +232,12 @@ def study_pages(res: StudyFolder) -> tuple[list[Callable], dict]:
     pages.append(lambda: _convergence_page(res.convergence, res.folder))
     if res.sweep is not None:
         pages.append(lambda: _sweep_page(res.sweep))
-    meta = metadata(f"vlab study report: {res.folder.name}",
-                    "calibration of the 15 % PU on experiment B and predictions of A, C and D", h,
-                    f"study; calibration; {', '.join(traces)}")
+    meta = metadata(
+        f"vlab study report: {res.folder.name}",
+        "calibration of the 15 % PU on experiment B and predictions of A, C and D",
+        h,
+        f"study; calibration; {', '.join(traces)}",
+    )
     return pages, meta
 
 
@@ -219,22 +247,38 @@ def _study_summary(res: StudyFolder, subtitle: str):
     cal = rec.get("calibration", {})
     fig = rp.new_page("Summary: validation study", subtitle)
     files = cal.get("measured_files", [])
-    what = [("study file", rec.get("source", "—")),
-            ("calibration", f"{cal.get('method', '—')} fit of {', '.join(cal.get('values', {}))} on "
-                            f"{cfg.get('calibration', {}).get('scene', 'B')}"),
-            ("measured (B)", f"{len(files)} file(s): " + ", ".join(Path(f).name for f in files)),
-            ("rule", rec.get("rule", {}).get("statement", "—")),
-            ("rule factors", f"E x {rp.fmt(rec.get('rule', {}).get('E_factor'))}, "
-                             f"k x {rp.fmt(rec.get('rule', {}).get('k_factor'))} "
-                             f"(reference {rec.get('rule', {}).get('reference_material', '—')})")]
+    what = [
+        ("study file", rec.get("source", "—")),
+        (
+            "calibration",
+            f"{cal.get('method', '—')} fit of {', '.join(cal.get('values', {}))} on "
+            f"{cfg.get('calibration', {}).get('scene', 'B')}",
+        ),
+        ("measured (B)", f"{len(files)} file(s): " + ", ".join(Path(f).name for f in files)),
+        ("rule", rec.get("rule", {}).get("statement", "—")),
+        (
+            "rule factors",
+            f"E x {rp.fmt(rec.get('rule', {}).get('E_factor'))}, "
+            f"k x {rp.fmt(rec.get('rule', {}).get('k_factor'))} "
+            f"(reference {rec.get('rule', {}).get('reference_material', '—')})",
+        ),
+    ]
     for name, d in rec.get("derived_materials", {}).items():
-        what.append((f"prediction {name}", f"meniscus {d.get('meniscus_material', '?')}: E = "
-                                           f"{rp.fmt(d.get('E_MPa'))} MPa, k = {rp.fmt(d.get('k_mm4_Ns'))} "
-                                           "mm^4/(N s)"))
+        what.append(
+            (
+                f"prediction {name}",
+                f"meniscus {d.get('meniscus_material', '?')}: E = "
+                f"{rp.fmt(d.get('E_MPa'))} MPa, k = {rp.fmt(d.get('k_mm4_Ns'))} "
+                "mm^4/(N s)",
+            )
+        )
     timing = rec.get("timing_s", {})
-    what += [("configuration hash", rec.get("config_hash", "—")),
-             ("study written", mtime(res.folder / "study.json")), ("report built", now()),
-             ("wall time", ", ".join(f"{k} {rp.fmt(v, 3)} s" for k, v in timing.items()) or "—")]
+    what += [
+        ("configuration hash", rec.get("config_hash", "—")),
+        ("study written", mtime(res.folder / "study.json")),
+        ("report built", now()),
+        ("wall time", ", ".join(f"{k} {rp.fmt(v, 3)} s" for k, v in timing.items()) or "—"),
+    ]
     y = rp.kv_table(fig, (rp.MARGIN_L, rp.CONTENT_TOP, 0.56), what, title="What was run", width_chars=82)
     # calibrated values
     rows = []
@@ -243,8 +287,13 @@ def _study_summary(res: StudyFolder, subtitle: str):
         rel = f"{100 * se / abs(v):.2g} %" if se and v else "—"
         rows.append([p, rp.fmt(v, 5), rp.fmt(se, 3), rel])
     rows.append(["reduced chi-square", rp.fmt(cal.get("redchi"), 4), "", ""])
-    y = rp.draw_table(fig, (rp.MARGIN_L, y - 0.03, 0.56), ["calibrated parameter", "value", "std error",
-                                                           "relative"], rows, title="Calibrated values")
+    y = rp.draw_table(
+        fig,
+        (rp.MARGIN_L, y - 0.03, 0.56),
+        ["calibrated parameter", "value", "std error", "relative"],
+        rows,
+        title="Calibrated values",
+    )
     versions_table(fig, (0.64, rp.CONTENT_TOP, 0.335), rec.get("versions", {}))
     _facts_table(fig, (rp.MARGIN_L, y - 0.03, rp.MARGIN_R - rp.MARGIN_L), rec.get("facts", []))
     return fig
@@ -254,24 +303,49 @@ def _facts_table(fig, rect, facts: list[dict]) -> float:
     rows, colours = [], {}
     for i, f in enumerate(facts):
         holds = bool(f.get("holds"))
-        rows.append([rp.wrap(f.get("fact", ""), 60), f.get("on", ""), rp.fmt(f.get("value"), 3),
-                     rp.fmt(f.get("documents"), 3), "holds" if holds else "fails"])
+        rows.append(
+            [
+                rp.wrap(f.get("fact", ""), 60),
+                f.get("on", ""),
+                rp.fmt(f.get("value"), 3),
+                rp.fmt(f.get("documents"), 3),
+                "holds" if holds else "fails",
+            ]
+        )
         colours[(i, 4)] = rp.HOLDS_BG if holds else rp.FAILS_BG
-    return rp.draw_table(fig, rect, ["the documents' fact (001 §2.5)", "checked on", "value", "documents",
-                                     "outcome"], rows, title="Facts: holds / fails", colours=colours,
-                         col_widths=[64, 12, 22, 12, 9])
+    return rp.draw_table(
+        fig,
+        rect,
+        ["the documents' fact (001 §2.5)", "checked on", "value", "documents", "outcome"],
+        rows,
+        title="Facts: holds / fails",
+        colours=colours,
+        col_widths=[64, 12, 22, 12, 9],
+    )
 
 
 def _study_trace_page(name: str, tr: dict, res: StudyFolder) -> Callable:
     def build():
         role = tr["role"]
-        sub = ("B: the femur–tibia test, fitted by the calibration" if role == "calibration"
-               else f"{name}: predicted with the derived meniscus material, not fitted")
-        fig = rp.new_page(f"Traces: {_role_title(name, role)}", sub + "; measured mean of the repeats "
-                          "(± 1 sd band where the repeats' scatter is known) and model side by side")
-        rp.trace_panels(fig, (rp.MARGIN_L + 0.02, 0.13, rp.MARGIN_R - rp.MARGIN_L - 0.03, 0.71), tr["t"],
-                        tr["measured"], tr["t"], tr["model"], model_label="model (calibrated)"
-                        if role == "calibration" else "model (prediction)")
+        sub = (
+            "B: the femur–tibia test, fitted by the calibration"
+            if role == "calibration"
+            else f"{name}: predicted with the derived meniscus material, not fitted"
+        )
+        fig = rp.new_page(
+            f"Traces: {_role_title(name, role)}",
+            sub + "; measured mean of the repeats "
+            "(± 1 sd band where the repeats' scatter is known) and model side by side",
+        )
+        rp.trace_panels(
+            fig,
+            (rp.MARGIN_L + 0.02, 0.13, rp.MARGIN_R - rp.MARGIN_L - 0.03, 0.71),
+            tr["t"],
+            tr["measured"],
+            tr["t"],
+            tr["model"],
+            model_label="model (calibrated)" if role == "calibration" else "model (prediction)",
+        )
         return fig
 
     return build
@@ -294,12 +368,20 @@ def _flatten(obj, prefix: str = "") -> list[tuple[str, object]]:
 
 
 def _convergence_page(conv, folder: Path):
-    fig = rp.new_page("Convergence evidence", "mesh and time-step convergence of the study's quantities "
-                      "(convergence.json in the study folder)")
+    fig = rp.new_page(
+        "Convergence evidence",
+        "mesh and time-step convergence of the study's quantities (convergence.json in the study folder)",
+    )
     if conv is None:
-        rp.note(fig, rp.MARGIN_L, rp.CONTENT_TOP, f"No convergence evidence: {folder.name}/convergence.json "
-                "is absent. The solver's verification (errors against analytical solutions, observed orders) "
-                "is in the test suite (tests/test_verification.py, tests/test_rig.py).", fontsize=10)
+        rp.note(
+            fig,
+            rp.MARGIN_L,
+            rp.CONTENT_TOP,
+            f"No convergence evidence: {folder.name}/convergence.json "
+            "is absent. The solver's verification (errors against analytical solutions, observed orders) "
+            "is in the test suite (tests/test_verification.py, tests/test_rig.py).",
+            fontsize=10,
+        )
         return fig
     rows, notes = [], []
     for key, v in _flatten(conv):
@@ -310,9 +392,14 @@ def _convergence_page(conv, folder: Path):
                 notes.append((key, v))
             continue
         rows.append([rp.wrap(key, 70), rp.fmt(v, 4), f"{100 * v:.3g} %" if abs(v) < 10 else ""])
-    y = rp.draw_table(fig, (rp.MARGIN_L, rp.CONTENT_TOP, 0.62), ["quantity", "relative difference",
-                                                                  "(percent)"], rows,
-                      title="Quantity -> relative difference", col_widths=[70, 22, 12])
+    y = rp.draw_table(
+        fig,
+        (rp.MARGIN_L, rp.CONTENT_TOP, 0.62),
+        ["quantity", "relative difference", "(percent)"],
+        rows,
+        title="Quantity -> relative difference",
+        col_widths=[70, 22, 12],
+    )
     if notes:
         rp.kv_table(fig, (0.69, rp.CONTENT_TOP, 0.285), notes, title="Settings and notes", width_chars=30)
     del y
@@ -323,13 +410,23 @@ def _sweep_page(table: pd.DataFrame):
     from vlab.report.sweep_plots import plot_sweep
 
     title = "Meniscus study: E and k around model G"
-    labels = {k: v for k, v in SWEEP_LABELS.items()
-              if all(p in table.columns and (table[p] == x).any() for p, x in v.items())}
+    labels = {
+        k: v
+        for k, v in SWEEP_LABELS.items()
+        if all(p in table.columns and (table[p] == x).any() for p, x in v.items())
+    }
     ts = sorted(table["t_s"].unique())
     t_v = V_TIME_S if V_TIME_S in ts else ts[-1]
     t_p = COMPARISON_TIMES["T2"] if COMPARISON_TIMES["T2"] in ts else ts[0]
-    fig = plot_sweep(table, "meniscus.E_MPa", ["P1_kPa", "V_mm"], t_s=[t_p, t_v], group="meniscus.k_mm4_Ns",
-                     logx=True, labels=labels)
+    fig = plot_sweep(
+        table,
+        "meniscus.E_MPa",
+        ["P1_kPa", "V_mm"],
+        t_s=[t_p, t_v],
+        group="meniscus.k_mm4_Ns",
+        logx=True,
+        labels=labels,
+    )
     fig.set_size_inches(*rp.PAGE_SIZE_IN)
     fig.get_layout_engine().set(rect=(0.03, 0.07, 0.94, 0.78))
     for ax, what, unit in zip(fig.axes, ("P1 (kPa) at T2", f"V (mm) at {t_v:g} s"), ("kPa", "mm")):
@@ -337,6 +434,13 @@ def _sweep_page(table: pd.DataFrame):
         ax.set_xlabel("meniscus E (MPa), meniscus.E_MPa")
         ax.set_ylabel(f"{what.split(' ')[0]} ({unit}) at t = {t_p if unit == 'kPa' else t_v:g} s")
     fig.text(rp.MARGIN_L, 0.965, title, fontsize=15, weight="bold", va="top")
-    fig.text(rp.MARGIN_L, 0.925, "vlab sweep rig_configs/sweeps/meniscus_study.toml: one line per meniscus k "
-             "(mm^4/(N s)); G, H, I of 001 Table 4 labelled", fontsize=8.5, va="top", color="0.25")
+    fig.text(
+        rp.MARGIN_L,
+        0.925,
+        "vlab sweep rig_configs/sweeps/meniscus_study.toml: one line per meniscus k "
+        "(mm^4/(N s)); G, H, I of 001 Table 4 labelled",
+        fontsize=8.5,
+        va="top",
+        color="0.25",
+    )
     return fig

@@ -11,9 +11,17 @@ from typing import Any
 import pandas as pd
 
 
-def plot_sweep(table: pd.DataFrame, path_x: str, path_y: str | Sequence[str], *,
-               t_s: float | Sequence[float], group: str | None = None, logx: bool = False,
-               labels: Mapping[str, Mapping[str, Any]] | None = None, title: str | None = None):
+def plot_sweep(
+    table: pd.DataFrame,
+    path_x: str,
+    path_y: str | Sequence[str],
+    *,
+    t_s: float | Sequence[float],
+    group: str | None = None,
+    logx: bool = False,
+    labels: Mapping[str, Mapping[str, Any]] | None = None,
+    title: str | None = None,
+):
     """One panel per ``path_y`` (a trace column at time ``t_s``) against ``path_x`` (a varied
     path), one line per value of ``group``; ``labels`` names points, e.g. ``{"H": {"meniscus.E_MPa":
     0.2, "meniscus.k_mm4_Ns": 45.0}}``.  Returns a matplotlib Figure (Agg canvas, no window)."""
@@ -37,8 +45,14 @@ def plot_sweep(table: pd.DataFrame, path_x: str, path_y: str | Sequence[str], *,
         groups = [(None, at)] if group is None else list(at.groupby(group, sort=True))
         for i, (g, sub) in enumerate(groups):  # markers and dashes tell overlapping lines apart
             sub = sub.sort_values(path_x)
-            ax.plot(sub[path_x], sub[y], marker="os^vD"[i % 5], linestyle=("-", "--", ":", "-.")[i % 4],
-                    markerfacecolor="none", label=None if group is None else f"{group} = {g:g}")
+            ax.plot(
+                sub[path_x],
+                sub[y],
+                marker="os^vD"[i % 5],
+                linestyle=("-", "--", ":", "-.")[i % 4],
+                markerfacecolor="none",
+                label=None if group is None else f"{group} = {g:g}",
+            )
         for name, point in (labels or {}).items():
             hit = at
             for k, v in point.items():

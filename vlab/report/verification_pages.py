@@ -21,8 +21,10 @@ from vlab.report.common_pages import (
 from vlab.report.readers import RunFolder
 
 # the traces that vlab.scenes.verification's analytical solution gives, per scene kind
-REFERENCE_TRACES = {"confined_compression": ("u_top_mm", "p_bottom_MPa", "sigma_top_MPa"),
-                    "unconfined_compression": ("F_N", "u_top_mm", "ur_edge_mm")}
+REFERENCE_TRACES = {
+    "confined_compression": ("u_top_mm", "p_bottom_MPa", "sigma_top_MPa"),
+    "unconfined_compression": ("F_N", "u_top_mm", "ur_edge_mm"),
+}
 
 
 def verification_pages(res: RunFolder) -> tuple[list[Callable], dict]:
@@ -36,8 +38,11 @@ def verification_pages(res: RunFolder) -> tuple[list[Callable], dict]:
 
 def _analytic_applies(cfg: dict) -> bool:
     m = cfg.get("material", {})
-    return (cfg.get("kind") in REFERENCE_TRACES and m.get("solid", "elastic") == "elastic"
-            and m.get("permeability", "constant") == "constant")
+    return (
+        cfg.get("kind") in REFERENCE_TRACES
+        and m.get("solid", "elastic") == "elastic"
+        and m.get("permeability", "constant") == "constant"
+    )
 
 
 def verification_reference(cfg: dict, t: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, float]]:
@@ -46,8 +51,10 @@ def verification_reference(cfg: dict, t: np.ndarray) -> tuple[dict[str, np.ndarr
     from vlab.scenes.verification import analytic_reference, analytic_scales
 
     ref = analytic_reference(cfg, t)
-    return ({c: np.asarray(getattr(ref, c), float) for c in REFERENCE_TRACES[cfg["kind"]]},
-            analytic_scales(cfg))
+    return (
+        {c: np.asarray(getattr(ref, c), float) for c in REFERENCE_TRACES[cfg["kind"]]},
+        analytic_scales(cfg),
+    )
 
 
 def _verification_errors(res: RunFolder):
@@ -56,8 +63,11 @@ def _verification_errors(res: RunFolder):
         return None, None, {}
     t = res.traces["t_s"].to_numpy(float)
     ref, scales = verification_reference(cfg, t)
-    errors = {c: float(np.max(np.abs(res.traces[c].to_numpy(float) - ref[c])) / s)
-              for c, s in scales.items() if c in res.traces}
+    errors = {
+        c: float(np.max(np.abs(res.traces[c].to_numpy(float) - ref[c])) / s)
+        for c, s in scales.items()
+        if c in res.traces
+    }
     return ref, scales, errors
 
 
@@ -68,27 +78,45 @@ def _verification_summary(res: RunFolder, subtitle: str):
     items = run_common(res) + [
         ("specimen", f"radius {rp.fmt(sp.get('radius_mm'))} mm, height {rp.fmt(sp.get('height_mm'))} mm"),
         ("material", material_text(cfg.get("material", {}))),
-        ("load", f"{ld.get('control')} control, target {rp.fmt(ld.get('target'))}, ramp "
-                 f"{rp.fmt(ld.get('ramp_s'))} s, hold {rp.fmt(ld.get('hold_s'))} s"),
-        ("solver", f"refine {sol.get('refine')}, {sol.get('time_integration')}")]
+        (
+            "load",
+            f"{ld.get('control')} control, target {rp.fmt(ld.get('target'))}, ramp "
+            f"{rp.fmt(ld.get('ramp_s'))} s, hold {rp.fmt(ld.get('hold_s'))} s",
+        ),
+        ("solver", f"refine {sol.get('refine')}, {sol.get('time_integration')}"),
+    ]
     y = rp.kv_table(fig, (rp.MARGIN_L, rp.CONTENT_TOP, 0.56), items, title="What was run", width_chars=82)
     _, scales, errors = _verification_errors(res)
     if errors:
         rows = [[c, rp.fmt(scales[c], 4), f"{100 * e:.3g} %"] for c, e in errors.items()]
-        rp.draw_table(fig, (rp.MARGIN_L, y - 0.03, 0.56), ["trace", "scale (equilibrium value)",
-                                                           "max |FE − analytical| / scale"], rows,
-                      title="Error against the analytical solution, over the whole history")
+        rp.draw_table(
+            fig,
+            (rp.MARGIN_L, y - 0.03, 0.56),
+            ["trace", "scale (equilibrium value)", "max |FE − analytical| / scale"],
+            rows,
+            title="Error against the analytical solution, over the whole history",
+        )
     else:
-        rp.note(fig, rp.MARGIN_L, y - 0.03, "No analytical solution applies to this material (the references "
-                "are for an elastic solid with constant permeability).")
-    versions_table(fig, (0.64, rp.CONTENT_TOP, 0.335), res.record.get("versions", {}),
-                    res.record.get("platform", ""))
+        rp.note(
+            fig,
+            rp.MARGIN_L,
+            y - 0.03,
+            "No analytical solution applies to this material (the references "
+            "are for an elastic solid with constant permeability).",
+        )
+    versions_table(
+        fig, (0.64, rp.CONTENT_TOP, 0.335), res.record.get("versions", {}), res.record.get("platform", "")
+    )
     return fig
 
 
-_VERIFICATION_NAMES = {"u_top_mm": "top displacement u_top (mm)", "p_bottom_MPa": "bottom pressure p (MPa)",
-                       "sigma_top_MPa": "top stress σ_top (MPa)", "F_N": "axial force F (N)",
-                       "ur_edge_mm": "rim displacement u_r (mm)"}
+_VERIFICATION_NAMES = {
+    "u_top_mm": "top displacement u_top (mm)",
+    "p_bottom_MPa": "bottom pressure p (MPa)",
+    "sigma_top_MPa": "top stress σ_top (MPa)",
+    "F_N": "axial force F (N)",
+    "ur_edge_mm": "rim displacement u_r (mm)",
+}
 
 
 def _verification_traces_page(res: RunFolder, subtitle: str, errors: bool):
@@ -96,13 +124,13 @@ def _verification_traces_page(res: RunFolder, subtitle: str, errors: bool):
     ref, scales, errs = _verification_errors(res)
     tr = res.traces
     cols = [c for c in tr.columns if c != "t_s"]
-    title = ("Error against the analytical solution" if errors
-             else "Traces and the analytical solution")
+    title = "Error against the analytical solution" if errors else "Traces and the analytical solution"
     fig = rp.new_page(title, subtitle + f" — reference: vlab.physics.analytic ({cfg.get('kind')})")
     t = tr["t_s"].to_numpy(float)
     pos = t > 0
-    gs = fig.add_gridspec(1, len(cols), left=rp.MARGIN_L + 0.02, right=rp.MARGIN_R, bottom=0.13, top=0.84,
-                          wspace=0.32)
+    gs = fig.add_gridspec(
+        1, len(cols), left=rp.MARGIN_L + 0.02, right=rp.MARGIN_R, bottom=0.13, top=0.84, wspace=0.32
+    )
     for k, c in enumerate(cols):
         ax = fig.add_subplot(gs[0, k])
         label = _VERIFICATION_NAMES.get(c, c)
@@ -114,12 +142,22 @@ def _verification_traces_page(res: RunFolder, subtitle: str, errors: bool):
         else:
             if ref is not None and c in ref and c in scales:
                 e = 100 * (tr[c].to_numpy(float) - ref[c]) / scales[c]
-                ax.plot(t[pos], e[pos], color="C3", lw=0.9,
-                        label=f"(FE − analytical) / scale; max {100 * errs[c]:.2g} %")
+                ax.plot(
+                    t[pos],
+                    e[pos],
+                    color="C3",
+                    lw=0.9,
+                    label=f"(FE − analytical) / scale; max {100 * errs[c]:.2g} %",
+                )
                 ax.axhline(0, color="k", lw=0.5)
             elif ref is not None and c in ref:
-                ax.plot(t[pos], (tr[c].to_numpy(float) - ref[c])[pos], color="C3", lw=0.9,
-                        label="FE − analytical (prescribed; no scale)")
+                ax.plot(
+                    t[pos],
+                    (tr[c].to_numpy(float) - ref[c])[pos],
+                    color="C3",
+                    lw=0.9,
+                    label="FE − analytical (prescribed; no scale)",
+                )
             else:
                 ax.text(0.5, 0.5, "no analytical reference", transform=ax.transAxes, ha="center")
             unit = c.rsplit("_", 1)[-1]

@@ -37,8 +37,6 @@ N_MENISCUS_HEIGHT = 4
 N_LAYER = 3  # elements through each surface layer of a layered disc
 
 
-
-
 @dataclass(frozen=True)
 class Meniscus:
     """The wedge-shaped ring: flat bottom on the disc, top on the indenter sphere.
@@ -75,54 +73,84 @@ class RigGeometry:
     def validate(self) -> None:
         """Raise GeometryError for geometry the rig cannot have."""
         h, rd, rs = self.disc_height_mm, self.disc_radius_mm, self.indenter_radius_mm
-        for key, v in (("geometry.disc_radius_mm", rd), ("geometry.disc_height_mm", h),
-                       ("geometry.indenter_radius_mm", rs)):
+        for key, v in (
+            ("geometry.disc_radius_mm", rd),
+            ("geometry.disc_height_mm", h),
+            ("geometry.indenter_radius_mm", rs),
+        ):
             if not v > 0:
                 raise GeometryError(key, f"{v!r} is outside the allowed range (0, inf)")
         tip = self.indenter_center_z_mm - rs
         if tip < h - GEOMETRY_TOL_MM:
-            raise GeometryError("geometry.indenter_center_z_mm",
-                                f"the indenter overlaps the disc: its lowest point z = {tip:g} mm is "
-                                f"below the disc top z = {h:g} mm; allowed: indenter_center_z_mm = "
-                                f"disc_height_mm + indenter_radius_mm = {h + rs:g}")
+            raise GeometryError(
+                "geometry.indenter_center_z_mm",
+                f"the indenter overlaps the disc: its lowest point z = {tip:g} mm is "
+                f"below the disc top z = {h:g} mm; allowed: indenter_center_z_mm = "
+                f"disc_height_mm + indenter_radius_mm = {h + rs:g}",
+            )
         if tip > h + GEOMETRY_TOL_MM:
-            raise GeometryError("geometry.indenter_center_z_mm",
-                                f"the indenter does not touch the disc (gap {tip - h:g} mm); allowed: "
-                                f"indenter_center_z_mm = disc_height_mm + indenter_radius_mm = {h + rs:g}")
-        for key, v in (("disc.top_layer_mm", self.top_layer_mm),
-                       ("disc.bottom_layer_mm", self.bottom_layer_mm)):
+            raise GeometryError(
+                "geometry.indenter_center_z_mm",
+                f"the indenter does not touch the disc (gap {tip - h:g} mm); allowed: "
+                f"indenter_center_z_mm = disc_height_mm + indenter_radius_mm = {h + rs:g}",
+            )
+        for key, v in (
+            ("disc.top_layer_mm", self.top_layer_mm),
+            ("disc.bottom_layer_mm", self.bottom_layer_mm),
+        ):
             if v < 0:
                 raise GeometryError(key, f"{v!r} is outside the allowed range [0, disc_height_mm)")
         if self.top_layer_mm + self.bottom_layer_mm >= h - GEOMETRY_TOL_MM:
-            raise GeometryError("disc.top_layer_mm", f"the surface layers ({self.top_layer_mm:g} + "
-                                f"{self.bottom_layer_mm:g} mm) leave no core in a {h:g} mm disc")
+            raise GeometryError(
+                "disc.top_layer_mm",
+                f"the surface layers ({self.top_layer_mm:g} + "
+                f"{self.bottom_layer_mm:g} mm) leave no core in a {h:g} mm disc",
+            )
         m = self.meniscus
         if m is None:
             return
         if not 0 < m.r_inner_mm < m.r_outer_mm:
-            raise GeometryError("meniscus.r_inner_mm", f"meniscus radii must satisfy 0 < r_inner < "
-                                f"r_outer, got {m.r_inner_mm:g} and {m.r_outer_mm:g}")
+            raise GeometryError(
+                "meniscus.r_inner_mm",
+                f"meniscus radii must satisfy 0 < r_inner < "
+                f"r_outer, got {m.r_inner_mm:g} and {m.r_outer_mm:g}",
+            )
         if m.r_outer_mm > rd - GEOMETRY_TOL_MM:
-            raise GeometryError("meniscus.r_outer_mm", f"{m.r_outer_mm:g} is outside the allowed "
-                                f"range (r_inner, disc_radius_mm = {rd:g})")
+            raise GeometryError(
+                "meniscus.r_outer_mm",
+                f"{m.r_outer_mm:g} is outside the allowed range (r_inner, disc_radius_mm = {rd:g})",
+            )
         if m.r_outer_mm >= rs:
-            raise GeometryError("meniscus.r_outer_mm", f"{m.r_outer_mm:g} mm reaches beyond the "
-                                f"indenter sphere (radius {rs:g} mm)")
+            raise GeometryError(
+                "meniscus.r_outer_mm",
+                f"{m.r_outer_mm:g} mm reaches beyond the indenter sphere (radius {rs:g} mm)",
+            )
         if m.r_inner_mm <= CONTACT_ZONE_MM:
-            raise GeometryError("meniscus.r_inner_mm", f"{m.r_inner_mm:g} is outside the allowed "
-                                f"range ({CONTACT_ZONE_MM:g}, r_outer): the meniscus would overlap the "
-                                "disc's contact zone")
-        for key, r, given in (("meniscus.inner_height_mm", m.r_inner_mm, m.inner_height_mm),
-                              ("meniscus.outer_height_mm", m.r_outer_mm, m.outer_height_mm)):
+            raise GeometryError(
+                "meniscus.r_inner_mm",
+                f"{m.r_inner_mm:g} is outside the allowed "
+                f"range ({CONTACT_ZONE_MM:g}, r_outer): the meniscus would overlap the "
+                "disc's contact zone",
+            )
+        for key, r, given in (
+            ("meniscus.inner_height_mm", m.r_inner_mm, m.inner_height_mm),
+            ("meniscus.outer_height_mm", m.r_outer_mm, m.outer_height_mm),
+        ):
             if given is None:
                 continue
             fit = float(self.sphere_z(r)) - h
             if given > fit + GEOMETRY_TOL_MM:
-                raise GeometryError(key, f"{given:g} mm: the meniscus overlaps the indenter at r = "
-                                    f"{r:g} mm; allowed: {fit:.6g} (the sphere's height there)")
+                raise GeometryError(
+                    key,
+                    f"{given:g} mm: the meniscus overlaps the indenter at r = "
+                    f"{r:g} mm; allowed: {fit:.6g} (the sphere's height there)",
+                )
             if given < fit - GEOMETRY_TOL_MM:
-                raise GeometryError(key, f"{given:g} mm: the meniscus does not touch the indenter at "
-                                    f"r = {r:g} mm; allowed: {fit:.6g} (the sphere's height there)")
+                raise GeometryError(
+                    key,
+                    f"{given:g} mm: the meniscus does not touch the indenter at "
+                    f"r = {r:g} mm; allowed: {fit:.6g} (the sphere's height there)",
+                )
 
 
 def rig_mesh(geo: RigGeometry, refine: int = 0) -> Mesh:
@@ -146,22 +174,50 @@ def rig_mesh(geo: RigGeometry, refine: int = 0) -> Mesh:
         if m is None:
             names["top"] = "disc_top"
         else:
-            names["top"] = {0: "disc_top_inner", 1: "disc_top_inner", 2: "disc_top_meniscus",
-                            3: "disc_top_outer"}[i]
+            names["top"] = {
+                0: "disc_top_inner",
+                1: "disc_top_inner",
+                2: "disc_top_meniscus",
+                3: "disc_top_outer",
+            }[i]
         for z0, z1, ny, grading, region, on_bottom, on_top in _thickness_blocks(geo):
-            nm = {k: v for k, v in names.items()
-                  if (k == "bottom" and on_bottom) or (k == "top" and on_top) or k in ("left", "right")}
-            blocks.append(Block(((a, z0), (b, z0), (b, z1), (a, z1)), n, ny, 1.0, grading,
-                                names=nm, body="disc", region=region))
+            nm = {
+                k: v
+                for k, v in names.items()
+                if (k == "bottom" and on_bottom) or (k == "top" and on_top) or k in ("left", "right")
+            }
+            blocks.append(
+                Block(
+                    ((a, z0), (b, z0), (b, z1), (a, z1)),
+                    n,
+                    ny,
+                    1.0,
+                    grading,
+                    names=nm,
+                    body="disc",
+                    region=region,
+                )
+            )
     if m is not None:
         zi = float(geo.sphere_z(m.r_inner_mm))
         zo = float(geo.sphere_z(m.r_outer_mm))
         center = (0.0, geo.indenter_center_z_mm)
-        blocks.append(Block(((m.r_inner_mm, h), (m.r_outer_mm, h), (m.r_outer_mm, zo), (m.r_inner_mm, zi)),
-                            N_UNDER_MENISCUS, N_MENISCUS_HEIGHT, curves={"top": Arc(center)},
-                            names={"bottom": "meniscus_bottom", "right": "meniscus_outer",
-                                   "top": "meniscus_top", "left": "meniscus_inner"},
-                            body="meniscus", region="meniscus"))
+        blocks.append(
+            Block(
+                ((m.r_inner_mm, h), (m.r_outer_mm, h), (m.r_outer_mm, zo), (m.r_inner_mm, zi)),
+                N_UNDER_MENISCUS,
+                N_MENISCUS_HEIGHT,
+                curves={"top": Arc(center)},
+                names={
+                    "bottom": "meniscus_bottom",
+                    "right": "meniscus_outer",
+                    "top": "meniscus_top",
+                    "left": "meniscus_inner",
+                },
+                body="meniscus",
+                region="meniscus",
+            )
+        )
     return build_mesh([b.refined(refine) for b in blocks])
 
 
@@ -174,16 +230,25 @@ def _thickness_blocks(geo: RigGeometry) -> list[tuple]:
     core_lo, core_hi = b, h - t
     if b > 0:
         out.append((0.0, b, N_LAYER, 1.0, "disc_bottom_layer", True, False))
-    out.append((core_lo, core_hi, N_THICKNESS, 1.0 if t > 0 else THICKNESS_GRADING, "disc",
-                b <= 0, t <= 0))
+    out.append((core_lo, core_hi, N_THICKNESS, 1.0 if t > 0 else THICKNESS_GRADING, "disc", b <= 0, t <= 0))
     if t > 0:
-        out.append((core_hi, h, N_LAYER, BoundaryLayer(first=min(0.3, 0.5 * t) / t, growth=1.3, at="end"),
-                    "disc_top_layer", False, True))
+        out.append(
+            (
+                core_hi,
+                h,
+                N_LAYER,
+                BoundaryLayer(first=min(0.3, 0.5 * t) / t, growth=1.3, at="end"),
+                "disc_top_layer",
+                False,
+                True,
+            )
+        )
     return out
 
 
-def channel_weights(mesh: Mesh, bottom: str, r_center_mm: float, diameter_mm: float,
-                    n_samples: int = 64) -> tuple[np.ndarray, np.ndarray]:
+def channel_weights(
+    mesh: Mesh, bottom: str, r_center_mm: float, diameter_mm: float, n_samples: int = 64
+) -> tuple[np.ndarray, np.ndarray]:
     """Nodes and weights that average the pressure over a circular channel opening.
 
     The opening is a disc of the given diameter in the bottom plane, centred at

@@ -59,7 +59,9 @@ class Instrument:
         quantisation)."""
         raise NotImplementedError
 
-    def draw_errors(self, rng: np.random.Generator, elapsed_s: np.ndarray, dt_s: float) -> tuple[np.ndarray, ...]:
+    def draw_errors(
+        self, rng: np.random.Generator, elapsed_s: np.ndarray, dt_s: float
+    ) -> tuple[np.ndarray, ...]:
         """One record's error terms at the sample times (engineering unit), drawn from ``rng`` in
         order; the acquisition adds them to the true value one after the other."""
         raise NotImplementedError
@@ -96,8 +98,13 @@ class PressureGauge(Instrument):
         NON_NEGATIVE.check("PressureGauge.r_mm", self.r_mm)
         POSITIVE.check("PressureGauge.kPa_per_V", self.kPa_per_V)
         POSITIVE.check("PressureGauge.interference_tau_s", self.interference_tau_s)
-        for name in ("calibration_sd_kPa", "noise_sd_kPa", "interference_kPa", "drift_kPa_per_s",
-                     "offset_sd_kPa"):
+        for name in (
+            "calibration_sd_kPa",
+            "noise_sd_kPa",
+            "interference_kPa",
+            "drift_kPa_per_s",
+            "offset_sd_kPa",
+        ):
             NON_NEGATIVE.check(f"PressureGauge.{name}", getattr(self, name))
 
     @property
@@ -106,12 +113,18 @@ class PressureGauge(Instrument):
 
     def error_sd(self, elapsed_s: float | np.ndarray) -> float | np.ndarray:
         """sqrt(noise^2 + interference^2 + offset^2 + (drift t)^2)."""
-        return np.sqrt(self.noise_sd_kPa**2 + self.interference_kPa**2 + self.offset_sd_kPa**2
-                       + (self.drift_kPa_per_s * np.asarray(elapsed_s)) ** 2)
+        return np.sqrt(
+            self.noise_sd_kPa**2
+            + self.interference_kPa**2
+            + self.offset_sd_kPa**2
+            + (self.drift_kPa_per_s * np.asarray(elapsed_s)) ** 2
+        )
 
     error_sd_kPa = error_sd
 
-    def draw_errors(self, rng: np.random.Generator, elapsed_s: np.ndarray, dt_s: float) -> tuple[np.ndarray, ...]:
+    def draw_errors(
+        self, rng: np.random.Generator, elapsed_s: np.ndarray, dt_s: float
+    ) -> tuple[np.ndarray, ...]:
         """Zero offset and drift with white noise, then the band-limited interference."""
         zero = _zero_and_noise(rng, elapsed_s, self.offset_sd_kPa, self.drift_kPa_per_s, self.noise_sd_kPa)
         return zero, _interference(rng, elapsed_s.size, self.interference_kPa, self.interference_tau_s, dt_s)
@@ -146,12 +159,15 @@ class Lvdt(Instrument):
         return self.mm_per_V
 
     def error_sd(self, elapsed_s: float | np.ndarray) -> float | np.ndarray:
-        return np.sqrt(self.noise_sd_mm**2 + self.offset_sd_mm**2
-                       + (self.drift_mm_per_s * np.asarray(elapsed_s)) ** 2)
+        return np.sqrt(
+            self.noise_sd_mm**2 + self.offset_sd_mm**2 + (self.drift_mm_per_s * np.asarray(elapsed_s)) ** 2
+        )
 
     error_sd_mm = error_sd
 
-    def draw_errors(self, rng: np.random.Generator, elapsed_s: np.ndarray, dt_s: float) -> tuple[np.ndarray, ...]:
+    def draw_errors(
+        self, rng: np.random.Generator, elapsed_s: np.ndarray, dt_s: float
+    ) -> tuple[np.ndarray, ...]:
         return (_zero_and_noise(rng, elapsed_s, self.offset_sd_mm, self.drift_mm_per_s, self.noise_sd_mm),)
 
 
@@ -187,10 +203,16 @@ class Adc:
 # Table E1); each gauge's white noise is its calibration residual S.  Everything that lists
 # channels (traces, the acquisition, measurement files, fit weights, plot colours) loops over this.
 INSTRUMENTS: Registry[Instrument] = Registry("instrument")
-for _name, _r, _c, _s, _colour in (("P1", 0.0, 0.9824, 0.0054, "C0"), ("P2", 7.0, 0.9833, 0.0060, "C1"),
-                                   ("P3", 14.0, 0.9831, 0.0066, "C2"), ("P4", 21.0, 0.9825, 0.0063, "C3")):
-    INSTRUMENTS.add(_name, PressureGauge(_name, r_mm=_r, kPa_per_V=_c, calibration_sd_kPa=_s,
-                                         noise_sd_kPa=_s, colour=_colour))
+for _name, _r, _c, _s, _colour in (
+    ("P1", 0.0, 0.9824, 0.0054, "C0"),
+    ("P2", 7.0, 0.9833, 0.0060, "C1"),
+    ("P3", 14.0, 0.9831, 0.0066, "C2"),
+    ("P4", 21.0, 0.9825, 0.0063, "C3"),
+):
+    INSTRUMENTS.add(
+        _name,
+        PressureGauge(_name, r_mm=_r, kPa_per_V=_c, calibration_sd_kPa=_s, noise_sd_kPa=_s, colour=_colour),
+    )
 INSTRUMENTS.add("V", Lvdt())
 
 
@@ -208,8 +230,10 @@ class Instruments(NamedTuple):
 def default_instruments() -> Instruments:
     """The registered gauges P1-P4 and the LVDT."""
     items = list(INSTRUMENTS.values())
-    return Instruments(gauges=tuple(i for i in items if i.quantity == "pore_pressure"),
-                       lvdt=next(i for i in items if i.quantity == "indenter_travel"))
+    return Instruments(
+        gauges=tuple(i for i in items if i.quantity == "pore_pressure"),
+        lvdt=next(i for i in items if i.quantity == "indenter_travel"),
+    )
 
 
 def sensor_sd(columns: Iterable[str], t_end_s: float = 12.0) -> dict[str, float]:
@@ -234,8 +258,10 @@ def sensor_sd(columns: Iterable[str], t_end_s: float = 12.0) -> dict[str, float]
     out = {}
     for c in columns:
         if c not in lookup:
-            raise ValueError(f"sensor_sd: unknown sensor column {c!r}; allowed: "
-                             + ", ".join(i.column for i in INSTRUMENTS.values()))
+            raise ValueError(
+                f"sensor_sd: unknown sensor column {c!r}; allowed: "
+                + ", ".join(i.column for i in INSTRUMENTS.values())
+            )
         out[c] = float(lookup[c].error_sd(t_rep))
     return out
 
@@ -252,12 +278,15 @@ def sample_times(t_end_s: float, rate_Hz: float, t_start_s: float = 0.0) -> np.n
 
 def _validated(physical, columns: list[str], adc: Adc) -> dict[str, np.ndarray]:
     if not (isinstance(physical, Table) or hasattr(physical, "columns") and hasattr(physical, "to_numpy")):
-        raise MeasurementError(f"acquire: physical must be a Table or a pandas DataFrame, "
-                               f"got {type(physical).__name__}")
+        raise MeasurementError(
+            f"acquire: physical must be a Table or a pandas DataFrame, got {type(physical).__name__}"
+        )
     missing = [c for c in columns if c not in physical.columns]
     if missing:
-        raise MeasurementError(f"acquire: missing column(s) {', '.join(missing)} "
-                               f"(found: {', '.join(map(str, physical.columns))})")
+        raise MeasurementError(
+            f"acquire: missing column(s) {', '.join(missing)} "
+            f"(found: {', '.join(map(str, physical.columns))})"
+        )
     if len(physical) == 0:
         raise MeasurementError("acquire: the physical record has no rows")
     data = {}
@@ -274,9 +303,11 @@ def _validated(physical, columns: list[str], adc: Adc) -> dict[str, np.ndarray]:
     bad = np.flatnonzero(np.abs(dt * adc.rate_Hz - 1.0) > 1e-6)
     if bad.size:
         i = bad[0] + 1
-        raise MeasurementError(f"acquire: t_s, row {i}: samples must be 1/rate_Hz = {1 / adc.rate_Hz!r} s "
-                               f"apart (the ADC's sample times, see sample_times), got a step of "
-                               f"{dt[i - 1]!r} s")
+        raise MeasurementError(
+            f"acquire: t_s, row {i}: samples must be 1/rate_Hz = {1 / adc.rate_Hz!r} s "
+            f"apart (the ADC's sample times, see sample_times), got a step of "
+            f"{dt[i - 1]!r} s"
+        )
     return data
 
 
@@ -307,20 +338,27 @@ def ar1_filter(e: np.ndarray, phi: float) -> np.ndarray:
     for s in range(0, e.size, m):
         k = np.arange(min(m, e.size - s))
         grow = np.exp(-k * math.log(phi))  # phi^-k
-        x[s:s + k.size] = (phi * prev + np.cumsum(e[s:s + k.size] * grow)) / grow
+        x[s : s + k.size] = (phi * prev + np.cumsum(e[s : s + k.size] * grow)) / grow
         prev = x[s + k.size - 1]
     return x
 
 
-def _zero_and_noise(rng: np.random.Generator, elapsed_s: np.ndarray, offset_sd: float, drift_sd: float,
-                    noise_sd: float) -> np.ndarray:
+def _zero_and_noise(
+    rng: np.random.Generator, elapsed_s: np.ndarray, offset_sd: float, drift_sd: float, noise_sd: float
+) -> np.ndarray:
     """Per-run zero offset and linear drift plus white noise; drawn in that order."""
     offset, rate = rng.standard_normal(2) * (offset_sd, drift_sd)
     return offset + rate * elapsed_s + noise_sd * rng.standard_normal(elapsed_s.size)
 
 
-def acquire(physical, gauges: Sequence[PressureGauge], lvdt: Lvdt, adc: Adc,
-            rng: np.random.Generator | None, noise: bool = True):
+def acquire(
+    physical,
+    gauges: Sequence[PressureGauge],
+    lvdt: Lvdt,
+    adc: Adc,
+    rng: np.random.Generator | None,
+    noise: bool = True,
+):
     """What the acquisition stores for a physical (noise-free) record.
 
     ``physical`` has ``t_s`` (the ADC's sample times, 1/rate_Hz apart), ``V_mm`` (positive down) and

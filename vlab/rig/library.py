@@ -17,8 +17,6 @@ from vlab.physics.materials import check_keys, from_parameters
 LIBRARY = Path(__file__).with_name("materials.toml")
 
 
-
-
 @cache
 def library(path: Path = LIBRARY) -> dict[str, dict]:
     """The library's entries, each checked against the laws it names: every key must be a
@@ -58,8 +56,9 @@ def scene_value(cfg: dict, path: str):
     node = cfg
     for i, part in enumerate(parts):
         if not isinstance(node, dict) or part not in node:
-            raise ScenePathError(path, "unknown", ".".join(parts[:i]),
-                                 tuple(node) if isinstance(node, dict) else None)
+            raise ScenePathError(
+                path, "unknown", ".".join(parts[:i]), tuple(node) if isinstance(node, dict) else None
+            )
         node = node[part]
     if isinstance(node, dict):
         raise ScenePathError(path, "table", path, tuple(node))

@@ -41,6 +41,7 @@ NEGATIVE_FORCE_TOL_N = 1e-9  # a measured increment down to -this is read as 0
 
 # ----------------------------------------------------------------------------- the history object
 
+
 @dataclass(frozen=True)
 class ForceHistory:
     """A main-load increment dF(t) in N (see the module docstring for the conventions).
@@ -61,8 +62,10 @@ class ForceHistory:
     def __post_init__(self) -> None:
         b = np.asarray(self.breakpoints, float)
         if b.size == 0 or not np.all(np.isfinite(b)) or np.any(np.diff(b) <= 0) or b[0] < 0:
-            raise ValueError(f"ForceHistory.breakpoints must be finite, >= 0 and strictly increasing, "
-                             f"got {self.breakpoints}")
+            raise ValueError(
+                f"ForceHistory.breakpoints must be finite, >= 0 and strictly increasing, "
+                f"got {self.breakpoints}"
+            )
 
     def __call__(self, t_s: float | np.ndarray) -> float | np.ndarray:
         """dF(t) in N; vectorised (a scalar in gives a float out)."""
@@ -75,12 +78,18 @@ class ForceHistory:
 
     def describe(self) -> dict[str, float | int | str | list[float]]:
         """A flat, JSON-friendly record of the history for a run record."""
-        return {"kind": self.kind, **dict(self.parameters), "final_N": self.final_N,
-                "peak_N": self.peak_N, "t_peak_s": self.t_peak_s,
-                "breakpoints_s": list(self.breakpoints)}
+        return {
+            "kind": self.kind,
+            **dict(self.parameters),
+            "final_N": self.final_N,
+            "peak_N": self.peak_N,
+            "t_peak_s": self.t_peak_s,
+            "breakpoints_s": list(self.breakpoints),
+        }
 
 
 # ----------------------------------------------------------------------------- a) linear ramp
+
 
 def _ramp_profile(level_N: float, ramp_s: float, t: np.ndarray) -> np.ndarray:
     return level_N * t / ramp_s
@@ -90,12 +99,19 @@ def ramp(level_N: float, ramp_s: float) -> ForceHistory:
     """Linear ramp from 0 to ``level_N`` over ``ramp_s``, then held (the DIANA load, 001 App. F)."""
     level = POSITIVE.check("ramp.level_N", level_N)
     duration = POSITIVE.check("ramp.ramp_s", ramp_s)
-    return ForceHistory(kind="ramp", breakpoints=(0.0, duration), final_N=level, peak_N=level,
-                        t_peak_s=duration, parameters=(("level_N", level), ("ramp_s", duration)),
-                        profile=partial(_ramp_profile, level, duration))
+    return ForceHistory(
+        kind="ramp",
+        breakpoints=(0.0, duration),
+        final_N=level,
+        peak_N=level,
+        t_peak_s=duration,
+        parameters=(("level_N", level), ("ramp_s", duration)),
+        profile=partial(_ramp_profile, level, duration),
+    )
 
 
 # ----------------------------------------------------------------------------- b) the balance arm
+
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
     """S(x) = 3x^2 - 2x^3 on [0, 1], 0 below, 1 above (C1 ramp with S' = 0 at both ends)."""
@@ -172,8 +188,10 @@ class BalanceArm:
         NON_NEGATIVE.check("BalanceArm.fall_height_mm", self.fall_height_mm)
         FINITE.check("BalanceArm.counterweight_imbalance_N", self.counterweight_imbalance_N)
         if self.open_s + self.close_s >= self.stream_s:
-            raise ValueError(f"BalanceArm.open_s + close_s must be < stream_s = {self.stream_s} s, "
-                             f"got {self.open_s} + {self.close_s} s")
+            raise ValueError(
+                f"BalanceArm.open_s + close_s must be < stream_s = {self.stream_s} s, "
+                f"got {self.open_s} + {self.close_s} s"
+            )
 
     # derived quantities (SI inside: kg, m, s)
     @property
@@ -214,19 +232,23 @@ class BalanceArm:
     def landing_flow_kg_s(self, t_s: np.ndarray) -> np.ndarray:
         """w(t), the mass flow landing on the tray."""
         t = np.asarray(t_s, dtype=float)
-        return self.flow_kg_s * (_smoothstep(t / self.open_s)
-                                 - _smoothstep((t - self.t_close_s) / self.close_s))
+        return self.flow_kg_s * (
+            _smoothstep(t / self.open_s) - _smoothstep((t - self.t_close_s) / self.close_s)
+        )
 
     def sand_on_tray_kg(self, t_s: np.ndarray) -> np.ndarray:
         """m(t), the sand mass resting on the tray (integral of w)."""
         t = np.asarray(t_s, dtype=float)
-        return self.flow_kg_s * (self.open_s * _smoothstep_integral(t / self.open_s)
-                                 - self.close_s * _smoothstep_integral((t - self.t_close_s) / self.close_s))
+        return self.flow_kg_s * (
+            self.open_s * _smoothstep_integral(t / self.open_s)
+            - self.close_s * _smoothstep_integral((t - self.t_close_s) / self.close_s)
+        )
 
     def force_N(self, t_s: np.ndarray) -> np.ndarray:
         """dF(t) = lever_ratio [g m(t) + v w(t)] (no clamping; use :meth:`history` for the hold)."""
-        return self.lever_ratio * (self.g_m_s2 * self.sand_on_tray_kg(t_s)
-                                   + self.landing_speed_m_s * self.landing_flow_kg_s(t_s))
+        return self.lever_ratio * (
+            self.g_m_s2 * self.sand_on_tray_kg(t_s) + self.landing_speed_m_s * self.landing_flow_kg_s(t_s)
+        )
 
     def _peak_time_s(self) -> float:
         """The maximum of dF: inside the closing ramp, where g w + v dw/dt = 0.
@@ -244,14 +266,31 @@ class BalanceArm:
         """The main-load increment; breakpoints: first landing, steady flow, closing, last landing."""
         t_peak = self._peak_time_s()
         peak = max(float(self.force_N(t_peak)), self.level_N)
-        names = ("level_N", "stream_s", "lever_ratio", "fall_height_mm", "open_s", "close_s", "g_m_s2",
-                 "sand_mass_kg", "flow_kg_s", "landing_speed_m_s", "fall_time_s", "momentum_force_N",
-                 "preload_offset_N")
+        names = (
+            "level_N",
+            "stream_s",
+            "lever_ratio",
+            "fall_height_mm",
+            "open_s",
+            "close_s",
+            "g_m_s2",
+            "sand_mass_kg",
+            "flow_kg_s",
+            "landing_speed_m_s",
+            "fall_time_s",
+            "momentum_force_N",
+            "preload_offset_N",
+        )
         params = tuple((name, float(getattr(self, name))) for name in names)
-        return ForceHistory(kind="balance_arm",
-                            breakpoints=(0.0, self.open_s, self.t_close_s, self.stream_s),
-                            final_N=self.level_N, peak_N=peak, t_peak_s=t_peak, parameters=params,
-                            profile=self.force_N)
+        return ForceHistory(
+            kind="balance_arm",
+            breakpoints=(0.0, self.open_s, self.t_close_s, self.stream_s),
+            final_N=self.level_N,
+            peak_N=peak,
+            t_peak_s=t_peak,
+            parameters=params,
+            profile=self.force_N,
+        )
 
     def scattered(self, rng: np.random.Generator, flow_cv: float = 0.03, mass_cv: float = 0.01) -> BalanceArm:
         """A repeat of the test: this arm with the sand flow and the sand mass perturbed.
@@ -270,12 +309,14 @@ class BalanceArm:
         z_flow, z_mass = rng.standard_normal(2)
         flow_factor, mass_factor = 1.0 + flow_cv * z_flow, 1.0 + mass_cv * z_mass
         ramps = 0.5 * (self.open_s + self.close_s)
-        return replace(self, level_N=self.level_N * mass_factor,
-                       stream_s=ramps + (self.stream_s - ramps) * mass_factor / flow_factor)
+        return replace(
+            self,
+            level_N=self.level_N * mass_factor,
+            stream_s=ramps + (self.stream_s - ramps) * mass_factor / flow_factor,
+        )
 
 
 # ----------------------------------------------------------------------------- c) measured record
-
 
 
 def _interp_profile(t_knots: np.ndarray, f_knots: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -290,8 +331,11 @@ def _read_rows(path: Path) -> tuple[list[str], list[tuple[int, list[str]]]]:
         raise LoadFileError(f"{path}: file not found") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise LoadFileError(f"{path}: cannot be read ({exc})") from None
-    rows = [(n, next(csv.reader([line]))) for n, line in enumerate(text.splitlines(), start=1)
-            if line.strip() and not line.lstrip().startswith("#")]
+    rows = [
+        (n, next(csv.reader([line])))
+        for n, line in enumerate(text.splitlines(), start=1)
+        if line.strip() and not line.lstrip().startswith("#")
+    ]
     if not rows:
         raise LoadFileError(f"{path}: no header line (expected columns t_s, F_N)")
     (_, header), data = rows[0], rows[1:]
@@ -313,8 +357,9 @@ def from_csv(path: str | Path) -> ForceHistory:
     header, data = _read_rows(path)
     missing = [c for c in ("t_s", "F_N") if c not in header]
     if missing:
-        raise LoadFileError(f"{path}: missing column {', '.join(missing)} "
-                            f"(found columns: {', '.join(header)})")
+        raise LoadFileError(
+            f"{path}: missing column {', '.join(missing)} (found columns: {', '.join(header)})"
+        )
     if len(data) < 2:
         raise LoadFileError(f"{path}: needs at least 2 data rows, found {len(data)}")
     cols = {c: header.index(c) for c in ("t_s", "F_N")}
@@ -333,26 +378,36 @@ def from_csv(path: str | Path) -> ForceHistory:
     t, f = values["t_s"], values["F_N"]
     lines = [line for line, _ in data]
     if t[0] < 0:
-        raise LoadFileError(f"{path}: line {lines[0]}, column t_s: negative time {t[0]!r} (t = 0 is the "
-                            f"start of the main load)")
+        raise LoadFileError(
+            f"{path}: line {lines[0]}, column t_s: negative time {t[0]!r} (t = 0 is the "
+            f"start of the main load)"
+        )
     bad = np.flatnonzero(np.diff(t) <= 0)
     if bad.size:
         i = bad[0] + 1
-        raise LoadFileError(f"{path}: line {lines[i]}, column t_s: time not strictly increasing "
-                            f"({t[i]!r} after {t[i - 1]!r})")
+        raise LoadFileError(
+            f"{path}: line {lines[i]}, column t_s: time not strictly increasing ({t[i]!r} after {t[i - 1]!r})"
+        )
     bad = np.flatnonzero(f < -NEGATIVE_FORCE_TOL_N)
     if bad.size:
         i = bad[0]
-        raise LoadFileError(f"{path}: line {lines[i]}, column F_N: negative force {f[i]!r} N (the main-load "
-                            f"increment must be >= 0)")
+        raise LoadFileError(
+            f"{path}: line {lines[i]}, column F_N: negative force {f[i]!r} N (the main-load "
+            f"increment must be >= 0)"
+        )
     f = np.maximum(f, 0.0)
     t.setflags(write=False)
     f.setflags(write=False)
     i_max = int(np.argmax(f))
-    return ForceHistory(kind="csv", breakpoints=tuple(sorted({float(t[0]), float(t[i_max]), float(t[-1])})),
-                        final_N=float(f[-1]), peak_N=float(f[i_max]), t_peak_s=float(t[i_max]),
-                        parameters=(("path", str(path)), ("n_samples", int(t.size))),
-                        profile=partial(_interp_profile, t, f))
+    return ForceHistory(
+        kind="csv",
+        breakpoints=tuple(sorted({float(t[0]), float(t[i_max]), float(t[-1])})),
+        final_N=float(f[-1]),
+        peak_N=float(f[i_max]),
+        t_peak_s=float(t[i_max]),
+        parameters=(("path", str(path)), ("n_samples", int(t.size))),
+        profile=partial(_interp_profile, t, f),
+    )
 
 
 def to_csv(history: ForceHistory, path: str | Path, t_s: np.ndarray) -> Path:

@@ -52,7 +52,6 @@ from __future__ import annotations
 import csv
 import math
 import re
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -60,7 +59,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from vlab.core.errors import ConfigError, MeasurementFileError
+from vlab.core.errors import MeasurementFileError
 from vlab.io.output import write_text
 from vlab.rig.instruments import INSTRUMENTS, default_instruments
 
@@ -98,6 +97,8 @@ def engineering_columns() -> tuple[str, ...]:
 def value_columns() -> tuple[str, ...]:
     """The columns that may carry a ``<col>_sd`` in an averaged file."""
     return (*engineering_columns()[1:], FORCE_COLUMN)
+
+
 SD_SUFFIX = "_sd"
 REL_TOL = 1e-9  # level and rate comparisons
 
@@ -120,8 +121,6 @@ HEADER_KEYS: dict[str, tuple[bool, str]] = {
 _ALLOWED_KEYS = ", ".join(HEADER_KEYS)
 _HEADER_LINE = re.compile(r"^#\s*([A-Za-z_][A-Za-z0-9_]*)\s*:\s*(.*?)\s*$")
 _INT = re.compile(r"^[+]?\d+$")
-
-
 
 
 @dataclass(frozen=True, eq=False)
@@ -158,6 +157,7 @@ class Measurement:
 
 # ----------------------------------------------------------------------------- header
 
+
 def _fail(where: str, message: str) -> MeasurementFileError:
     return MeasurementFileError(f"{where}: {message}")
 
@@ -187,8 +187,9 @@ def _parse_value(label: str, key: str, text: str) -> Any:
         if not _INT.match(text):
             raise _key_error(label, key, f"not an integer: {text!r}")
         if int(text) != FORMAT_VERSION:
-            raise _key_error(label, key, f"version {int(text)} is not supported (this vlab reads "
-                                         f"version {FORMAT_VERSION})")
+            raise _key_error(
+                label, key, f"version {int(text)} is not supported (this vlab reads version {FORMAT_VERSION})"
+            )
         return int(text)
     if key in ("configuration", "meniscus", "units"):
         choices = {"configuration": CONFIGURATIONS, "meniscus": MENISCI, "units": UNITS}[key]
@@ -218,23 +219,33 @@ def _check_meta(label: str, meta: dict) -> dict:
     """Cross-key rules of a parsed header; fills the volts calibrations' defaults."""
     for key, (required, allowed) in HEADER_KEYS.items():
         if required and key not in meta:
-            raise _fail(label, f"missing header key {key!r} ({allowed}); a file starts with "
-                               f"'# key: value' lines, required: "
-                               + ", ".join(k for k, (r, _) in HEADER_KEYS.items() if r))
+            raise _fail(
+                label,
+                f"missing header key {key!r} ({allowed}); a file starts with "
+                f"'# key: value' lines, required: " + ", ".join(k for k, (r, _) in HEADER_KEYS.items() if r),
+            )
     conf, men = meta["configuration"], meta["meniscus"]
     if CONFIGURATION_MENISCUS[conf] != men:
-        raise _fail(label, f"header key 'meniscus': {men!r} does not match configuration {conf} "
-                           f"(allowed: " + ", ".join(f"{c} {m}" for c, m in CONFIGURATION_MENISCUS.items())
-                    + ")")
+        raise _fail(
+            label,
+            f"header key 'meniscus': {men!r} does not match configuration {conf} "
+            f"(allowed: " + ", ".join(f"{c} {m}" for c, m in CONFIGURATION_MENISCUS.items()) + ")",
+        )
     if ("repeat" in meta) == ("repeats" in meta):
-        raise _fail(label, "header key 'repeat': exactly one of 'repeat' (a single record) and 'repeats' "
-                           "(an average) is required")
+        raise _fail(
+            label,
+            "header key 'repeat': exactly one of 'repeat' (a single record) and 'repeats' "
+            "(an average) is required",
+        )
     if "n_repeats" in meta:
         if "repeats" not in meta:
             raise _key_error(label, "n_repeats", "given without 'repeats'")
         if meta["n_repeats"] != len(meta["repeats"]):
-            raise _key_error(label, "n_repeats", f"{meta['n_repeats']} does not match the "
-                                                 f"{len(meta['repeats'])} entries of 'repeats'")
+            raise _key_error(
+                label,
+                "n_repeats",
+                f"{meta['n_repeats']} does not match the {len(meta['repeats'])} entries of 'repeats'",
+            )
     if "repeats" in meta and len(set(meta["repeats"])) != len(meta["repeats"]):
         raise _key_error(label, "repeats", f"repeated entries in {meta['repeats']}")
     if meta["units"] == "volts":
@@ -244,6 +255,7 @@ def _check_meta(label: str, meta: dict) -> dict:
 
 
 # ----------------------------------------------------------------------------- reading
+
 
 def _columns_allowed(meta: dict) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(required, optional) columns of a file with this header."""
@@ -275,8 +287,9 @@ def _parse(text: str, label: str) -> tuple[dict, pd.DataFrame]:
             raise _fail(label, f"line {i}: header key {key!r} given twice")
         meta[key] = _parse_value(label, key, value)
     if not meta:
-        raise _fail(label, f"no header: a measurement file starts with '# key: value' lines "
-                           f"(keys: {_ALLOWED_KEYS})")
+        raise _fail(
+            label, f"no header: a measurement file starts with '# key: value' lines (keys: {_ALLOWED_KEYS})"
+        )
     meta = _check_meta(label, meta)
     if i >= len(lines):
         raise _fail(label, "no column header after the '#' header lines")
@@ -286,48 +299,67 @@ def _parse(text: str, label: str) -> tuple[dict, pd.DataFrame]:
     allowed = required + optional
     for c in header:
         if c not in allowed:
-            raise _fail(label, f"line {header_line}: unknown column {c!r} for units = {meta['units']}; "
-                               f"allowed: {', '.join(allowed)}")
+            raise _fail(
+                label,
+                f"line {header_line}: unknown column {c!r} for units = {meta['units']}; "
+                f"allowed: {', '.join(allowed)}",
+            )
     dup = sorted({c for c in header if header.count(c) > 1})
     if dup:
         raise _fail(label, f"line {header_line}: column {dup[0]!r} given twice")
     missing = [c for c in required if c not in header]
     if missing:
-        raise _fail(label, f"missing column {', '.join(repr(c) for c in missing)} (units = "
-                           f"{meta['units']} needs {', '.join(required)}; found {', '.join(header)})")
-    rows = [(n, line) for n, line in enumerate(lines[i + 1:], start=header_line + 1) if line.strip()]
+        raise _fail(
+            label,
+            f"missing column {', '.join(repr(c) for c in missing)} (units = "
+            f"{meta['units']} needs {', '.join(required)}; found {', '.join(header)})",
+        )
+    rows = [(n, line) for n, line in enumerate(lines[i + 1 :], start=header_line + 1) if line.strip()]
     if len(rows) < 2:
         raise _fail(label, f"needs at least 2 data rows, found {len(rows)}")
     values = np.empty((len(rows), len(header)))
     for r, (n, line) in enumerate(rows, start=1):
         fields = line.split(",")
         if len(fields) != len(header):
-            raise _fail(label, f"row {r} (line {n}): {len(fields)} fields, the column header has "
-                               f"{len(header)}")
+            raise _fail(
+                label, f"row {r} (line {n}): {len(fields)} fields, the column header has {len(header)}"
+            )
         for j, s in enumerate(fields):
             try:
                 x = float(s)
             except ValueError:
-                raise _fail(label, f"column {header[j]}, row {r} (line {n}): not a number: {s.strip()!r} "
-                                   "(allowed: finite numbers)") from None
+                raise _fail(
+                    label,
+                    f"column {header[j]}, row {r} (line {n}): not a number: {s.strip()!r} "
+                    "(allowed: finite numbers)",
+                ) from None
             if not math.isfinite(x):
-                raise _fail(label, f"column {header[j]}, row {r} (line {n}): non-finite value {s.strip()!r} "
-                                   "(allowed: finite numbers)")
+                raise _fail(
+                    label,
+                    f"column {header[j]}, row {r} (line {n}): non-finite value {s.strip()!r} "
+                    "(allowed: finite numbers)",
+                )
             values[r - 1, j] = x
     raw = pd.DataFrame(values, columns=header)
     t = raw["t_s"].to_numpy()
     bad = np.flatnonzero(np.diff(t) <= 0)
     if bad.size:
         r = int(bad[0]) + 2
-        raise _fail(label, f"column t_s, row {r} (line {rows[r - 1][0]}): time not strictly increasing "
-                           f"({t[r - 1]!r} after {t[r - 2]!r})")
+        raise _fail(
+            label,
+            f"column t_s, row {r} (line {rows[r - 1][0]}): time not strictly increasing "
+            f"({t[r - 1]!r} after {t[r - 2]!r})",
+        )
     for c in header:
         if c.endswith(SD_SUFFIX):
             neg = np.flatnonzero(raw[c].to_numpy() < 0)
             if neg.size:
                 r = int(neg[0]) + 1
-                raise _fail(label, f"column {c}, row {r} (line {rows[r - 1][0]}): negative standard "
-                                   "deviation (allowed: >= 0)")
+                raise _fail(
+                    label,
+                    f"column {c}, row {r} (line {rows[r - 1][0]}): negative standard "
+                    "deviation (allowed: >= 0)",
+                )
     order = [c for c in allowed if c in header]
     return meta, raw[order]
 
@@ -338,8 +370,13 @@ def _engineering(meta: dict, raw: pd.DataFrame) -> pd.DataFrame:
         data = raw.copy()
     else:
         cal = meta["calibration_kPa_per_V"]
-        data = pd.DataFrame({"t_s": raw["t_s"], "V_mm": meta["lvdt_mm_per_V"] * raw["V_V"],
-                             **{f"{c}_kPa": cal[i] * raw[f"{c}_V"] for i, c in enumerate(gauge_names())}})
+        data = pd.DataFrame(
+            {
+                "t_s": raw["t_s"],
+                "V_mm": meta["lvdt_mm_per_V"] * raw["V_V"],
+                **{f"{c}_kPa": cal[i] * raw[f"{c}_V"] for i, c in enumerate(gauge_names())},
+            }
+        )
         if FORCE_COLUMN in raw:
             data[FORCE_COLUMN] = raw[FORCE_COLUMN]
     order = [*engineering_columns(), FORCE_COLUMN, *(c + SD_SUFFIX for c in value_columns())]
@@ -361,6 +398,7 @@ def read_measurement(path: str | Path) -> Measurement:
 
 
 # ----------------------------------------------------------------------------- writing
+
 
 def _format_value(key: str, value: Any) -> str:
     if isinstance(value, bool):
@@ -415,102 +453,14 @@ def write_measurement(path: str | Path, meta: dict, data: pd.DataFrame) -> Path:
     return path
 
 
-# ----------------------------------------------------------------------------- repeats
-
-def _same(a: float, b: float) -> bool:
-    return abs(a - b) <= REL_TOL * max(abs(a), abs(b))
-
-
-def average_repeats(measurements: Sequence[Measurement]) -> Measurement:
-    """The mean of repeats of one level (001 §2.5: the lab averaged them), with the scatter kept.
-
-    All must have the same configuration and level.  If their sample times differ, every record
-    is interpolated (linearly) onto the first one's times inside the intersection of their time
-    ranges.  Returns engineering data with the mean columns and ``<col>_sd``, the sample standard
-    deviation over the repeats (0 for a single record); meta ``repeats`` (the repeat numbers) and
-    ``n_repeats``; ``synthetic`` is true if any input says so.
-    """
-    ms = list(measurements)
-    if not ms:
-        raise MeasurementFileError("average_repeats: no measurements given")
-    first = ms[0]
-    for m in ms:
-        if "repeats" in m.meta:
-            raise MeasurementFileError(f"{m.label}: header key 'repeats': already an average of repeats "
-                                       "(average the single records instead)")
-    for m in ms[1:]:
-        if m.meta["configuration"] != first.meta["configuration"]:
-            raise MeasurementFileError(f"{m.label}: header key 'configuration': "
-                                       f"{m.meta['configuration']!r} differs from {first.label} "
-                                       f"({first.meta['configuration']!r}); only repeats of one "
-                                       "configuration and level can be averaged")
-        if not _same(m.meta["level_N"], first.meta["level_N"]):
-            raise MeasurementFileError(f"{m.label}: header key 'level_N': {m.meta['level_N']!r} differs "
-                                       f"from {first.label} ({first.meta['level_N']!r}); only repeats of one "
-                                       "configuration and level can be averaged")
-    reps = [m.meta["repeat"] for m in ms]
-    if len(set(reps)) != len(reps):
-        given = ", ".join(f"{m.label}: {r}" for m, r in zip(ms, reps))
-        raise MeasurementFileError(f"average_repeats: header key 'repeat': the same repeat given twice "
-                                   f"({given})")
-    cols = [c for c in (*engineering_columns()[1:], FORCE_COLUMN) if all(c in m.data for m in ms)]
-    t0 = first.data["t_s"].to_numpy()
-    same_times = all(np.array_equal(m.data["t_s"].to_numpy(), t0) for m in ms)
-    if same_times:
-        t = t0
-        stack = np.stack([m.data[cols].to_numpy(dtype=float) for m in ms])
-    else:
-        lo = max(float(m.data["t_s"].iloc[0]) for m in ms)
-        hi = min(float(m.data["t_s"].iloc[-1]) for m in ms)
-        eps = 1e-9 * max(1.0, abs(hi))
-        t = t0[(t0 >= lo - eps) & (t0 <= hi + eps)]
-        if t.size < 2:
-            names = ", ".join(m.label for m in ms)
-            raise MeasurementFileError(f"average_repeats: the time ranges of {names} overlap on fewer "
-                                       f"than 2 samples of {first.label}")
-        stack = np.stack([np.column_stack([np.interp(t, m.data["t_s"].to_numpy(), m.data[c].to_numpy())
-                                           for c in cols]) for m in ms])
-    mean = stack.mean(axis=0)
-    sd = stack.std(axis=0, ddof=1) if len(ms) > 1 else np.zeros_like(mean)
-    data = pd.DataFrame({"t_s": t, **{c: mean[:, j] for j, c in enumerate(cols)},
-                         **{c + SD_SUFFIX: sd[:, j] for j, c in enumerate(cols)}})
-    meta = {"vlab_measurement": FORMAT_VERSION, "configuration": first.meta["configuration"],
-            "meniscus": first.meta["meniscus"], "level_N": first.meta["level_N"],
-            "repeats": reps, "n_repeats": len(ms), "units": "engineering", "rate_Hz": first.meta["rate_Hz"]}
-    if any("synthetic" in m.meta for m in ms):
-        meta["synthetic"] = any(m.meta.get("synthetic", False) for m in ms)
-    how = "" if same_times else ", interpolated onto the first file's times"
-    meta["description"] = (f"mean of {len(ms)} repeat(s) {', '.join(map(str, reps))}{how}: "
-                           + "; ".join(m.label for m in ms))
-    sources = tuple(p for m in ms for p in ((m.path,) if m.path is not None else m.sources))
-    return Measurement(meta, data, None, None, sources)
-
-
-# ----------------------------------------------------------------------------- scene check
-
-def check_scene(measurement: Measurement, cfg: dict, source: str) -> None:
-    """Raise :class:`vlab.core.errors.ConfigError` if a resolved rig scene does not match the file:
-    the kind, the meniscus presence, ``load.level_N`` (relative 1e-9) and ``instruments.rate_Hz``."""
-    label, meta = measurement.label, measurement.meta
-    if cfg.get("kind") != "indentation_rig":
-        raise ConfigError(source, "kind", f"{cfg.get('kind')!r} cannot be compared with the measurement "
-                                          f"{label}; expected 'indentation_rig'")
-    present = bool(cfg["meniscus"]["present"])
-    want = meta["meniscus"] != "none"
-    if present != want:
-        raise ConfigError(source, "meniscus.present",
-                          f"{str(present).lower()} does not match the measurement {label} (configuration "
-                          f"{meta['configuration']}, meniscus {meta['meniscus']}): expected "
-                          f"{str(want).lower()}")
-    for key, file_key in (("load.level_N", "level_N"), ("instruments.rate_Hz", "rate_Hz")):
-        section, name = key.split(".")
-        v = float(cfg[section][name])
-        if not _same(v, float(meta[file_key])):
-            raise ConfigError(source, key, f"{v!r} does not match the measurement {label} "
-                                           f"({file_key} = {meta[file_key]!r})")
-
-
-__all__ = ["CONFIGURATIONS", "CONFIGURATION_MENISCUS", "HEADER_KEYS", "MENISCI", "Measurement",
-           "MeasurementFileError", "average_repeats", "check_scene", "format_measurement", "read_measurement",
-           "write_measurement"]
-
+__all__ = [
+    "CONFIGURATIONS",
+    "CONFIGURATION_MENISCUS",
+    "HEADER_KEYS",
+    "MENISCI",
+    "Measurement",
+    "MeasurementFileError",
+    "format_measurement",
+    "read_measurement",
+    "write_measurement",
+]

@@ -17,8 +17,15 @@ from vlab.rig.rig_model import RigModel
 
 Probe = Callable[[np.ndarray, float], float]
 
-CONTACT_COLUMNS = ("F_applied_N", "F_contact_disc_N", "F_contact_meniscus_N", "F_reaction_bottom_N",
-                   "meniscus_load_percent", "contact_radius_mm", "contact_edge_mm")
+CONTACT_COLUMNS = (
+    "F_applied_N",
+    "F_contact_disc_N",
+    "F_contact_meniscus_N",
+    "F_reaction_bottom_N",
+    "meniscus_load_percent",
+    "contact_radius_mm",
+    "contact_edge_mm",
+)
 
 
 def contact_radius(contact, lam: np.ndarray) -> float:
@@ -47,8 +54,9 @@ def hertz_radius_mm(force_N: float, R_mm: float, E_MPa: float, nu: float) -> flo
     return (3 * force_N * R_mm / (4 * e_star)) ** (1.0 / 3.0)
 
 
-def trace_probes(rig: RigModel, slices: dict[str, slice], w_start: float,
-                 force: Callable[[float], float]) -> dict[str, Probe]:
+def trace_probes(
+    rig: RigModel, slices: dict[str, slice], w_start: float, force: Callable[[float], float]
+) -> dict[str, Probe]:
     """``F_N`` (the main-load increment) and one probe per registered instrument: a gauge reads
     the pore pressure (kPa) averaged over its opening, the LVDT the indenter's travel down
     since ``w_start``."""
@@ -58,14 +66,15 @@ def trace_probes(rig: RigModel, slices: dict[str, slice], w_start: float,
             probes[inst.column] = lambda x, t: float(x[slices["w"]][0] - w_start)
         elif inst.quantity == "pore_pressure":
             dofs, w = rig.channels[inst.name]
-            probes[inst.column] = (lambda d, ww: (lambda x, t: 1000.0 * float(ww @ x[d])))(dofs, w)
+            probes[inst.column] = (lambda d, ww: lambda x, t: 1000.0 * float(ww @ x[d]))(dofs, w)
         else:
             raise ValueError(f"instrument {inst.name}: no probe reads the quantity {inst.quantity!r}")
     return probes
 
 
-def contact_probes(rig: RigModel, slices: dict[str, slice], indenter_force: Callable[[float], float]
-                   ) -> dict[str, Probe]:
+def contact_probes(
+    rig: RigModel, slices: dict[str, slice], indenter_force: Callable[[float], float]
+) -> dict[str, Probe]:
     """The contact record (:data:`CONTACT_COLUMNS`)."""
     model = rig.model
     nu = model.dofs.n_u

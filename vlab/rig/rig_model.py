@@ -62,10 +62,16 @@ class RigModel:
     bottom_uz: np.ndarray
 
 
-def build_rig_model(geo: RigGeometry, disc: Biphasic, meniscus: Biphasic | None,
-                    channels_r_mm: dict[str, float], channel_diameter_mm: float,
-                    refine: int = 0, transient: bool = True,
-                    layers: dict[str, Biphasic] | None = None) -> RigModel:
+def build_rig_model(
+    geo: RigGeometry,
+    disc: Biphasic,
+    meniscus: Biphasic | None,
+    channels_r_mm: dict[str, float],
+    channel_diameter_mm: float,
+    refine: int = 0,
+    transient: bool = True,
+    layers: dict[str, Biphasic] | None = None,
+) -> RigModel:
     """The rig's model; ``layers`` gives the materials of the disc's surface layers."""
     mesh = rig_mesh(geo, refine)
     from vlab.fem.assembly import DofMap
@@ -89,9 +95,16 @@ def build_rig_model(geo: RigGeometry, disc: Biphasic, meniscus: Biphasic | None,
     interfaces.spheres.append(SphereContact("disc", mesh, mesh.boundary_edges(disc_top), sphere))
     if has_m:
         interfaces.spheres.append(
-            SphereContact("meniscus_top", mesh, mesh.boundary_edges("meniscus_top"), sphere))
-        interfaces.flats.append(FlatContact("meniscus_bottom", mesh, mesh.boundary_edges("meniscus_bottom"),
-                                            mesh.boundary_nodes("disc_top_meniscus")))
+            SphereContact("meniscus_top", mesh, mesh.boundary_edges("meniscus_top"), sphere)
+        )
+        interfaces.flats.append(
+            FlatContact(
+                "meniscus_bottom",
+                mesh,
+                mesh.boundary_edges("meniscus_bottom"),
+                mesh.boundary_nodes("disc_top_meniscus"),
+            )
+        )
     fixed = model.constrained
     for c in interfaces.spheres:
         for i, node in enumerate(c.quad.nodes):
@@ -133,10 +146,24 @@ def model_for(scene: RigScene, refine: int, transient: bool = True) -> RigModel:
     dcfg = scene.config["disc"]
     gauges = [i.name for i in INSTRUMENTS.values() if i.quantity == "pore_pressure"]
     chans = dict(zip(gauges, scene.channels_r_mm))
-    layer = from_parameters(layer_parameters(scene.disc_params, dcfg["layer_E_factor"],
-                                           dcfg["layer_k_factor"]))
-    layers = {name: layer for name, thick in (("disc_top_layer", dcfg["top_layer_mm"]),
-                                               ("disc_bottom_layer", dcfg["bottom_layer_mm"])) if thick > 0}
-    return build_rig_model(scene.geometry, from_parameters(scene.disc_params),
-                           from_parameters(scene.meniscus_params) if scene.meniscus_params else None,
-                           chans, inst["channel_diameter_mm"], refine, transient, layers)
+    layer = from_parameters(
+        layer_parameters(scene.disc_params, dcfg["layer_E_factor"], dcfg["layer_k_factor"])
+    )
+    layers = {
+        name: layer
+        for name, thick in (
+            ("disc_top_layer", dcfg["top_layer_mm"]),
+            ("disc_bottom_layer", dcfg["bottom_layer_mm"]),
+        )
+        if thick > 0
+    }
+    return build_rig_model(
+        scene.geometry,
+        from_parameters(scene.disc_params),
+        from_parameters(scene.meniscus_params) if scene.meniscus_params else None,
+        chans,
+        inst["channel_diameter_mm"],
+        refine,
+        transient,
+        layers,
+    )

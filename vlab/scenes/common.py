@@ -25,17 +25,28 @@ def law_fields() -> dict[str, Field]:
             out[name] = Field("str", p.default, choices=p.choices, doc=p.doc, nullable=True)
         else:
             r = p.range
-            out[name] = Field(p.kind, None, lo=r.lo, hi=r.hi, lo_open=r.lo_open, hi_open=r.hi_open,
-                              nullable=True, doc=p.describe())
+            out[name] = Field(
+                p.kind,
+                None,
+                lo=r.lo,
+                hi=r.hi,
+                lo_open=r.lo_open,
+                hi_open=r.hi_open,
+                nullable=True,
+                doc=p.describe(),
+            )
     return out
 
 
 def material_schema() -> dict:
     """A ``[material]`` section: the solid and permeability laws by name and their parameters."""
-    return {"solid": Field("str", "elastic", choices=SOLIDS.names(), doc="solid matrix law"),
-            "permeability": Field("str", "constant", choices=PERMEABILITIES.names(),
-                                  doc="Darcy permeability law"),
-            **law_fields()}
+    return {
+        "solid": Field("str", "elastic", choices=SOLIDS.names(), doc="solid matrix law"),
+        "permeability": Field(
+            "str", "constant", choices=PERMEABILITIES.names(), doc="Darcy permeability law"
+        ),
+        **law_fields(),
+    }
 
 
 def material_from_config(params: dict, source: str, section: str = "material") -> Biphasic:
@@ -45,40 +56,77 @@ def material_from_config(params: dict, source: str, section: str = "material") -
     except ParameterError as exc:
         raise ConfigError(source, f"{section}.{exc.key}", str(exc)) from None
 
+
 SOLVER_SCHEMA = {
     "refine": Field("int", 0, lo=0, hi=6, doc="mesh refinement level (element count x 2^refine)"),
-    "time_integration": Field("str", "backward_euler", choices=tuple(INTEGRATORS),
-                              doc="implicit integrator"),
-    "time_refine": Field("int", 0, lo=0, hi=10,
-                         doc="every step split into 2^time_refine equal steps"),
-    "first_step_rel": Field("float", None, lo=0.0, hi=1.0, lo_open=True, nullable=True,
-                            doc="first step after a load change, as a fraction of the "
-                                "characteristic time (default per scene)"),
-    "steps_per_level": Field("int", None, lo=1, hi=1024, nullable=True,
-                             doc="equal steps before the step size doubles (default: "
-                                 "8 for bdf2, 128 for backward_euler: about the same accuracy)"),
-    "dt_max_rel": Field("float", 0.05, lo=0.0, lo_open=True,
-                        doc="largest step as a fraction of the characteristic time"),
-    "step_times_s": Field("floats", None, lo=0.0, lo_open=True, nullable=True,
-                          doc="explicit step end times (increasing, ending at the end of the run); "
-                              "replaces the generated steps"),
-    "factor_cache": Field("int", 8, lo=0, hi=64, doc="LU factorisations kept per linear system "
-                                                     "(0: every solve refactorises)"),
-    "max_border": Field("int", 16, lo=0, hi=256, doc="contact constraints a new active set may differ "
-                                                     "from a factorised one and still be solved by a "
-                                                     "bordered update (0: always refactorise)"),
-    "tolerance": Field("float", None, lo=0.0, hi=1.0, lo_open=True, hi_open=True, nullable=True,
-                       doc="accuracy-driven stepping: local error allowed per step, relative to "
-                           "the largest displacement and pressure (off when not given)"),
+    "time_integration": Field("str", "backward_euler", choices=tuple(INTEGRATORS), doc="implicit integrator"),
+    "time_refine": Field("int", 0, lo=0, hi=10, doc="every step split into 2^time_refine equal steps"),
+    "first_step_rel": Field(
+        "float",
+        None,
+        lo=0.0,
+        hi=1.0,
+        lo_open=True,
+        nullable=True,
+        doc="first step after a load change, as a fraction of the characteristic time (default per scene)",
+    ),
+    "steps_per_level": Field(
+        "int",
+        None,
+        lo=1,
+        hi=1024,
+        nullable=True,
+        doc="equal steps before the step size doubles (default: "
+        "8 for bdf2, 128 for backward_euler: about the same accuracy)",
+    ),
+    "dt_max_rel": Field(
+        "float", 0.05, lo=0.0, lo_open=True, doc="largest step as a fraction of the characteristic time"
+    ),
+    "step_times_s": Field(
+        "floats",
+        None,
+        lo=0.0,
+        lo_open=True,
+        nullable=True,
+        doc="explicit step end times (increasing, ending at the end of the run); "
+        "replaces the generated steps",
+    ),
+    "factor_cache": Field(
+        "int", 8, lo=0, hi=64, doc="LU factorisations kept per linear system (0: every solve refactorises)"
+    ),
+    "max_border": Field(
+        "int",
+        16,
+        lo=0,
+        hi=256,
+        doc="contact constraints a new active set may differ "
+        "from a factorised one and still be solved by a "
+        "bordered update (0: always refactorise)",
+    ),
+    "tolerance": Field(
+        "float",
+        None,
+        lo=0.0,
+        hi=1.0,
+        lo_open=True,
+        hi_open=True,
+        nullable=True,
+        doc="accuracy-driven stepping: local error allowed per step, relative to "
+        "the largest displacement and pressure (off when not given)",
+    ),
 }
 
 OUTPUT_SCHEMA = {
     "n_times": Field("int", 200, lo=2, hi=100000, doc="output times (log-spaced after each load change)"),
-    "fields": Field("bool", False, doc="write displacement, pressure, stress and flux fields "
-                                      "(XDMF time series for ParaView)"),
+    "fields": Field(
+        "bool",
+        False,
+        doc="write displacement, pressure, stress and flux fields (XDMF time series for ParaView)",
+    ),
     "n_field_times": Field("int", 20, lo=1, hi=10000, doc="how many of the output times carry fields"),
-    "equilibrium_only": Field("bool", False, doc="only the final drained equilibrium: one drained "
-                                                 "solve instead of a time march"),
+    "equilibrium_only": Field(
+        "bool", False, doc="only the final drained equilibrium: one drained solve instead of a time march"
+    ),
 }
 
 
@@ -91,11 +139,19 @@ class RunResult:
     ``tables`` and ``contact`` give them as pandas DataFrames (converted when first asked for).
     """
 
-    def __init__(self, traces: Any, stats: SolverStats, info: dict[str, Any] | None = None,
-                 tables: dict[str, Any] | None = None, fields: Any = None,
-                 step_times: np.ndarray | None = None):
-        self._raw: dict[str, Table] = {"traces": as_table(traces),
-                                       **{k: as_table(v) for k, v in (tables or {}).items()}}
+    def __init__(
+        self,
+        traces: Any,
+        stats: SolverStats,
+        info: dict[str, Any] | None = None,
+        tables: dict[str, Any] | None = None,
+        fields: Any = None,
+        step_times: np.ndarray | None = None,
+    ):
+        self._raw: dict[str, Table] = {
+            "traces": as_table(traces),
+            **{k: as_table(v) for k, v in (tables or {}).items()},
+        }
         self.stats = stats
         self.info = dict(info or {})
         self.fields = fields

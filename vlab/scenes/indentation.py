@@ -21,28 +21,21 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 
 from vlab.contact.solver import ContactStepSolver
-from vlab.core.errors import ConfigError, GeometryError, MaterialLookupError
-from vlab.io.config import Field
 from vlab.io.table import Table
-from vlab.physics.laws import all_params
-from vlab.physics.materials import from_parameters, parameter_keys
+from vlab.physics.materials import from_parameters
 from vlab.rig import COMPARISON_TIMES, loading
 from vlab.rig import instruments as ins
-from vlab.rig.geometry import Meniscus, RigGeometry
-from vlab.rig.library import material_parameters
 from vlab.rig.probes import CONTACT_COLUMNS, contact_probes, contact_radius, hertz_radius_mm, trace_probes
 from vlab.rig.rig_model import (
-    INDENTER_WEIGHT_N,
-    MENISCUS_EXTRA_PRELOAD_N,
     RigScene,
     model_for,
 )
-from vlab.scenes.common import OUTPUT_SCHEMA, SOLVER_SCHEMA, RunResult, field_subset, law_fields
+from vlab.scenes.common import RunResult, field_subset
+from vlab.scenes.indentation_setup import scene_from_config, schema  # noqa: F401 (the kind's API)
 from vlab.scenes.registry import SceneKind, register
 from vlab.solve.integrate import integrate
 from vlab.solve.integrators import INTEGRATORS
@@ -52,171 +45,16 @@ from vlab.solve.stats import SolverStats
 
 COMPARISON_TIMES_S = tuple(COMPARISON_TIMES.values())  # T1-T5
 FIRST_STEP_REL = 1e-2  # first step after a load change, fraction of the disc's H^2 / (H_A k)
-STEPS_PER_LEVEL = 4  # time error ~0.4 % of the P1 peak, 0.2 % of V (benchmarks/bench_rig.py)
 CONTACT_STRIDE = 10  # the contact table is kept at every 10th sample (10 Hz at 100 Hz)
 
 
-def _material_section() -> dict:
-    """A material by library name, and an override for every parameter a registered law declares
-    (checked against the named material's law when the scene is built)."""
-    return {"material": Field("str", "PU15_fitted", doc="a name from the material library"),
-            **{k: f for k, f in law_fields().items() if f.type != "str"}}
-
-
-def schema() -> dict:
-    """The rig scene's schema (the material sections derive from the registered laws)."""
-    return {
-        "kind": Field("str", choices=("indentation_rig",)),
-        "description": Field("str", ""),
-        "seed": Field("int", 1, lo=0, doc="random seed of the instruments and of the repeats"),
-        "repeats": Field("int", 1, lo=1, hi=100, doc="re-runs with run-to-run scatter in the sand flow"),
-        "geometry": {
-            "disc_radius_mm": Field("float", 26.0, lo=0.0, lo_open=True),
-            "disc_height_mm": Field("float", 10.0, lo=0.0, lo_open=True),
-            "indenter_radius_mm": Field("float", 30.0, lo=0.0, lo_open=True),
-            "indenter_center_z_mm": Field("float", 40.0),
-        },
-        "disc": {**_material_section(),
-                 "top_layer_mm": Field("float", 0.0, lo=0.0, doc="surface layer under the indenter"),
-                 "bottom_layer_mm": Field("float", 0.0, lo=0.0, doc="surface layer on the foundation"),
-                 "layer_E_factor": Field("float", 1.0, lo=0.0, lo_open=True,
-                                         doc="surface layers' moduli / the core's"),
-                 "layer_k_factor": Field("float", 1.0, lo=0.0, lo_open=True,
-                                         doc="surface layers' permeability / the core's")},
-        "meniscus": {
-            "present": Field("bool", False),
-            **_material_section(),
-            "r_inner_mm": Field("float", 10.0, lo=0.0, lo_open=True),
-            "r_outer_mm": Field("float", 20.0, lo=0.0, lo_open=True),
-            "inner_height_mm": Field("float", None, lo=0.0, lo_open=True, nullable=True,
-                                     doc="default: the indenter sphere's height at r_inner"),
-            "outer_height_mm": Field("float", None, lo=0.0, lo_open=True, nullable=True),
-        },
-        "load": {
-            "model": Field("str", "balance_arm", choices=("balance_arm", "ramp", "csv")),
-            "preload_N": Field("float", None, lo=0.0, nullable=True,
-                               doc="default: indenter weight 0.25 N, plus 1 N with a meniscus"),
-            "level_N": Field("float", 1.5, lo=0.0, lo_open=True, doc="main-load increment"),
-            "ramp_s": Field("float", 1.72, lo=0.0, lo_open=True,
-                            doc="ramp duration (ramp) or stream duration to the end of the spike"),
-            "t_end_s": Field("float", 12.0, lo=0.0, lo_open=True, doc="end of the record"),
-            "csv_file": Field("str", "", doc="force history t_s, F_N (load.model = 'csv'), "
-                                             "relative to the scene file"),
-            "lever_ratio": Field("float", 2.0, lo=0.0, lo_open=True),
-            "fall_height_mm": Field("float", 30.0, lo=0.0),
-            "open_s": Field("float", 0.05, lo=0.0, lo_open=True),
-            "close_s": Field("float", 0.05, lo=0.0, lo_open=True),
-            "counterweight_imbalance_N": Field("float", 0.0),
-            "flow_cv": Field("float", 0.03, lo=0.0, hi=0.2, doc="repeat scatter of the sand flow"),
-            "mass_cv": Field("float", 0.01, lo=0.0, hi=0.2, doc="repeat scatter of the sand mass"),
-        },
-        "instruments": {
-            "noise": Field("bool", True, doc="amplifier noise, interference and zero drift"),
-            "rate_Hz": Field("float", 100.0, lo=0.0, lo_open=True, hi=10000.0,
-                             doc="sampling rate (not given in the documents; 100 Hz puts five samples "
-                                 "on the 0.05 s end-of-stream spike)"),
-            "channels_r_mm": Field("floats", None, lo=0.0, nullable=True,
-                                   doc="gauge positions, one per registered gauge (default: the "
-                                       "registry's, r = 0, 7, 14, 21 mm)"),
-            "channel_diameter_mm": Field("float", 1.0, lo=0.0, lo_open=True,
-                                         doc="opening of each channel (not given; assumed 1 mm)"),
-            "adc_bits": Field("int", 16, lo=2, hi=32),
-            "adc_range_V": Field("float", 10.0, lo=0.0, lo_open=True),
-        },
-        "output": dict(OUTPUT_SCHEMA),
-        "solver": {**SOLVER_SCHEMA,
-                   "time_integration": Field("str", "bdf2", choices=tuple(INTEGRATORS)),
-                   "steps_per_level": Field("int", STEPS_PER_LEVEL, lo=1, hi=1024,
-                                            doc="equal steps before the step size doubles")},
-    }
-
-
-def _material(cfg: dict, section: str, source: str) -> dict:
-    sec = cfg[section]
-    try:
-        params = material_parameters(sec["material"])
-    except MaterialLookupError as exc:
-        raise ConfigError(source, f"{section}.material", str(exc)) from None
-    used = parameter_keys(params)
-    overrides = {k: v for k, v in sec.items() if k in all_params()}
-    for key, value in overrides.items():  # an override the material's law does not read would be ignored
-        if value is not None and key not in used:
-            raise ConfigError(source, f"{section}.{key}",
-                              f"material {sec['material']!r} is a {params.get('solid') or 'elastic'} solid "
-                              f"and does not use {key}; it takes {', '.join(used)}")
-    return material_parameters(sec["material"], overrides)
-
-
-def scene_from_config(cfg: dict, source: str) -> RigScene:
-    g = cfg["geometry"]
-    men = cfg["meniscus"]
-    geo = RigGeometry(g["disc_radius_mm"], g["disc_height_mm"], g["indenter_radius_mm"],
-                      g["indenter_center_z_mm"],
-                      Meniscus(men["r_inner_mm"], men["r_outer_mm"], men["inner_height_mm"],
-                               men["outer_height_mm"]) if men["present"] else None,
-                      cfg["disc"]["top_layer_mm"], cfg["disc"]["bottom_layer_mm"])
-    try:
-        geo.validate()
-    except GeometryError as exc:
-        raise ConfigError(source, exc.key, str(exc)) from None
-    inst = cfg["instruments"]
-    gauges = ins.default_instruments().gauges
-    radii = inst["channels_r_mm"] if inst["channels_r_mm"] is not None else [g.r_mm for g in gauges]
-    if len(radii) != len(gauges):
-        names = ", ".join(g.name for g in gauges)
-        raise ConfigError(source, "instruments.channels_r_mm",
-                          f"expected {len(gauges)} radii ({names}), got {len(radii)}")
-    r_max = geo.disc_radius_mm - 0.5 * inst["channel_diameter_mm"]
-    for i, r in enumerate(radii):
-        if r > r_max:
-            raise ConfigError(source, f"instruments.channels_r_mm[{i}]",
-                              f"{r:g} is outside the allowed range [0, {r_max:g}] (the opening must lie "
-                              "under the disc)")
-    ld = cfg["load"]
-    if ld["t_end_s"] < ld["ramp_s"]:
-        raise ConfigError(source, "load.t_end_s", f"{ld['t_end_s']:g} is outside the allowed range "
-                          f"[load.ramp_s = {ld['ramp_s']:g}, inf): the record covers the whole load")
-    arm = None
-    if ld["model"] == "csv" and not ld["csv_file"]:
-        raise ConfigError(source, "load.csv_file", "load.model = 'csv' needs a force history file")
-    try:
-        if ld["model"] == "ramp":
-            hist = loading.ramp(ld["level_N"], ld["ramp_s"])
-        elif ld["model"] == "balance_arm":
-            arm = loading.BalanceArm(ld["level_N"], ld["ramp_s"], ld["lever_ratio"], ld["fall_height_mm"],
-                                     ld["open_s"], ld["close_s"], ld["counterweight_imbalance_N"])
-            hist = arm.history()
-        else:
-            path = Path(ld["csv_file"])
-            if not path.is_absolute():
-                path = Path(source).parent / path
-            hist = loading.from_csv(path)
-    except loading.LoadFileError as exc:
-        raise ConfigError(source, "load.csv_file", str(exc)) from None
-    except ValueError as exc:
-        raise ConfigError(source, "load", str(exc)) from None
-    preload = ld["preload_N"]
-    if preload is None:
-        preload = INDENTER_WEIGHT_N + (MENISCUS_EXTRA_PRELOAD_N if men["present"] else 0.0)
-    if arm is not None:
-        preload += arm.preload_offset_N
-    disc = _material(cfg, "disc", source)
-    menp = _material(cfg, "meniscus", source) if men["present"] else None
-    for name, params in (("disc", disc), ("meniscus", menp)):
-        if params is None:
-            continue
-        try:
-            mat = from_parameters(params)
-        except ValueError as exc:
-            raise ConfigError(source, f"{name}.material", str(exc)) from None
-        if mat.permeability.strain_dependent:
-            raise ConfigError(source, f"{name}.material", "a strain-dependent permeability is available in "
-                              "the verification scenes; the rig's contact solver needs a constant one")
-    return RigScene(cfg, source, geo, disc, menp, preload, hist, arm, ld["t_end_s"], tuple(radii))
-
-
-def simulate(scene: RigScene, history: loading.ForceHistory | None = None,
-             field_output: bool = False, at_steps: bool = False, contact_table: bool = True) -> RunResult:
+def simulate(
+    scene: RigScene,
+    history: loading.ForceHistory | None = None,
+    field_output: bool = False,
+    at_steps: bool = False,
+    contact_table: bool = True,
+) -> RunResult:
     """Preload equilibrium, then the main load to t_end; traces at the acquisition's sample
     times (or, with ``at_steps``, at the solver's step times, where no value is interpolated)."""
     cfg = scene.config
@@ -232,12 +70,21 @@ def simulate(scene: RigScene, history: loading.ForceHistory | None = None,
     disc_c = rig.interfaces.spheres[0]
     x_pre = pre.solve(0.0, np.zeros(n), 0.0)[:n]
     w_pre = pre.w
-    preload = {"F_N": scene.preload_N, "w_mm": w_pre,
-               "contact_radius_mm": contact_radius(disc_c, pre.state.lam[disc_c.name])}
+    preload = {
+        "F_N": scene.preload_N,
+        "w_mm": w_pre,
+        "contact_radius_mm": contact_radius(disc_c, pre.state.lam[disc_c.name]),
+    }
     # ---- main load
     base_force = scene.preload_N
-    step = ContactStepSolver(model, stats, rig.interfaces, lambda t: base_force + float(history(t)),
-                             state=pre.state.copy(), settings=SolverSettings.from_config(solver_cfg))
+    step = ContactStepSolver(
+        model,
+        stats,
+        rig.interfaces,
+        lambda t: base_force + float(history(t)),
+        state=pre.state.copy(),
+        settings=SolverSettings.from_config(solver_cfg),
+    )
     step.start_from(x_pre, w=w_pre)
     x0 = np.concatenate([x_pre, step.extra()])
     tc = from_parameters(scene.disc_params).characteristic_time_s(scene.geometry.disc_height_mm)
@@ -250,11 +97,22 @@ def simulate(scene: RigScene, history: loading.ForceHistory | None = None,
         probes.update({k: p for k, p in contact_probes(rig, slices, step.indenter_force).items()})
     strides = {k: (1 if at_steps else CONTACT_STRIDE) for k in CONTACT_COLUMNS}
     ftimes = field_subset(t_out, cfg["output"]["n_field_times"]) if field_output else None
-    adaptive = adaptive_control(solver_cfg, tc, FIRST_STEP_REL, scene.t_end_s,
-                                forced=list(COMPARISON_TIMES_S))
-    res = integrate(model, schedule, INTEGRATORS[solver_cfg["time_integration"]], probes, t_out,
-                    x0=x0, field_times=ftimes, step_solver=step, stats=stats, strides=strides,
-                    adaptive=adaptive)
+    adaptive = adaptive_control(
+        solver_cfg, tc, FIRST_STEP_REL, scene.t_end_s, forced=list(COMPARISON_TIMES_S)
+    )
+    res = integrate(
+        model,
+        schedule,
+        INTEGRATORS[solver_cfg["time_integration"]],
+        probes,
+        t_out,
+        x0=x0,
+        field_times=ftimes,
+        step_solver=step,
+        stats=stats,
+        strides=strides,
+        adaptive=adaptive,
+    )
     v = res.values
     traces = Table({"t_s": res.t, "F_N": v["F_N"], **{c: v[c] for c in ins.trace_columns()}})
     if contact_table:
@@ -299,8 +157,10 @@ def _summary(traces: Table) -> dict:
     out = {}
     for name, ti in COMPARISON_TIMES.items():
         if ti <= t[-1]:
-            out[name] = {"t_s": ti, **{c: float(np.interp(ti, t, traces[c]))
-                                       for c in traces.columns if c.endswith("_kPa")}}
+            out[name] = {
+                "t_s": ti,
+                **{c: float(np.interp(ti, t, traces[c])) for c in traces.columns if c.endswith("_kPa")},
+            }
     out["V_end_mm"] = float(traces["V_mm"][-1])
     out["t_end_s"] = float(t[-1])
     return out
@@ -309,12 +169,21 @@ def _summary(traces: Table) -> dict:
 def _drained_contact(scene: RigScene, rig, stats: SolverStats, force_N: float) -> ContactStepSolver:
     """A drained contact solver under a constant force, its contact zone first guessed from
     Hertz's radius."""
-    solver = ContactStepSolver(rig.model, stats, rig.interfaces, lambda t: force_N, drained=True,
-                               settings=SolverSettings.from_config(scene.config["solver"]))
+    solver = ContactStepSolver(
+        rig.model,
+        stats,
+        rig.interfaces,
+        lambda t: force_N,
+        drained=True,
+        settings=SolverSettings.from_config(scene.config["solver"]),
+    )
     disc_c = rig.interfaces.spheres[0]
-    a0 = hertz_radius_mm(max(force_N, 1e-9), scene.geometry.indenter_radius_mm,
-                         from_parameters(scene.disc_params).solid.equilibrium_modulus_MPa,
-                         scene.disc_params.get("nu") or 0.3)
+    a0 = hertz_radius_mm(
+        max(force_N, 1e-9),
+        scene.geometry.indenter_radius_mm,
+        from_parameters(scene.disc_params).solid.equilibrium_modulus_MPa,
+        scene.disc_params.get("nu") or 0.3,
+    )
     solver.state.active[disc_c.name] |= disc_c.r < 0.8 * a0
     return solver
 
@@ -331,8 +200,10 @@ def equilibrium(scene: RigScene) -> RunResult:
         solver.solve(0.0, np.zeros(n), 0.0)
         ws.append(solver.w)
     stats.wall_s = time.perf_counter() - t0
-    final = {i.column: [0.0] if i.quantity == "pore_pressure" else [ws[1] - ws[0]]  # drained: no pore pressure
-             for i in ins.INSTRUMENTS.values()}
+    final = {
+        i.column: [0.0] if i.quantity == "pore_pressure" else [ws[1] - ws[0]]  # drained: no pore pressure
+        for i in ins.INSTRUMENTS.values()
+    }
     traces = Table({"t_s": [scene.t_end_s], "F_N": [scene.history.final_N], **final})
     return RunResult(traces, stats, {"equilibrium_only": True, "preload_w_mm": ws[0], "final_w_mm": ws[1]})
 
@@ -357,8 +228,16 @@ def run(cfg: dict, source: str) -> RunResult:
         r = simulate(scene, hist, field_output=cfg["output"]["fields"] and k == 0)
         runs.append(r)
         noise_rng = np.random.default_rng([cfg["seed"], k]) if k else rng
-        measured.append(ins.acquire(r.table(), gauges, lvdt, adc, noise_rng if inst_cfg["noise"] else None,
-                                    noise=inst_cfg["noise"]))
+        measured.append(
+            ins.acquire(
+                r.table(),
+                gauges,
+                lvdt,
+                adc,
+                noise_rng if inst_cfg["noise"] else None,
+                noise=inst_cfg["noise"],
+            )
+        )
     first = runs[0]
     stats = first.stats
     for r in runs[1:]:
@@ -370,11 +249,15 @@ def run(cfg: dict, source: str) -> RunResult:
         "load": scene.history.describe(),
         "summary": _summary(first.table()),
         "n_dofs": stats.n_dofs,
-        "meniscus_load_percent": {"at_T2": float(np.interp(t2, c["t_s"], c["meniscus_load_percent"])),
-                                  "at_end": float(c["meniscus_load_percent"][-1])},
-        "contact_radius_mm": {"preload": first.preload["contact_radius_mm"],
-                              "at_T2": float(np.interp(t2, c["t_s"], c["contact_radius_mm"])),
-                              "at_end": float(c["contact_radius_mm"][-1])},
+        "meniscus_load_percent": {
+            "at_T2": float(np.interp(t2, c["t_s"], c["meniscus_load_percent"])),
+            "at_end": float(c["meniscus_load_percent"][-1]),
+        },
+        "contact_radius_mm": {
+            "preload": first.preload["contact_radius_mm"],
+            "at_T2": float(np.interp(t2, c["t_s"], c["contact_radius_mm"])),
+            "at_end": float(c["contact_radius_mm"][-1]),
+        },
         "force_balance_max_N": float(np.max(np.abs(c["F_applied_N"] - c["F_reaction_bottom_N"]))),
         "repeats": cfg["repeats"],
     }

@@ -62,10 +62,17 @@ STEP_FIRST_REL = 1e-5
 OUTPUT_FIRST_REL = 1e-4
 
 _LOAD = {
-    "control": Field("str", choices=("stress", "strain"),
-                     doc="confined: stress (creep) or strain (relaxation); unconfined: strain"),
-    "target": Field("float", lo=0.0, lo_open=True,
-                    doc="compressive stress in MPa (stress control) or compressive axial strain"),
+    "control": Field(
+        "str",
+        choices=("stress", "strain"),
+        doc="confined: stress (creep) or strain (relaxation); unconfined: strain",
+    ),
+    "target": Field(
+        "float",
+        lo=0.0,
+        lo_open=True,
+        doc="compressive stress in MPa (stress control) or compressive axial strain",
+    ),
     "ramp_s": Field("float", lo=0.0, doc="ramp duration; 0 means a step"),
     "hold_s": Field("float", lo=0.0, lo_open=True, doc="time held after the ramp"),
 }
@@ -119,34 +126,52 @@ def scene_from_config(cfg: dict, source: str) -> CompressionScene:
     kind = cfg["kind"]
     ld = cfg["load"]
     if kind == "unconfined_compression" and ld["control"] != "strain":
-        raise ConfigError(source, "load.control",
-                          "unconfined compression is displacement controlled; expected 'strain'")
+        raise ConfigError(
+            source, "load.control", "unconfined compression is displacement controlled; expected 'strain'"
+        )
     if kind == "confined_compression" and ld["control"] == "strain" and ld["ramp_s"] == 0:
-        raise ConfigError(source, "load.ramp_s", "a step strain of an incompressible confined "
-                          "mixture needs infinite stress; expected a number in (0, inf) for relaxation")
+        raise ConfigError(
+            source,
+            "load.ramp_s",
+            "a step strain of an incompressible confined "
+            "mixture needs infinite stress; expected a number in (0, inf) for relaxation",
+        )
     if ld["control"] == "strain" and ld["target"] >= 1.0:
-        raise ConfigError(source, "load.target", f"{ld['target']!r} is outside the allowed range "
-                          "for a strain: a number in (0, 1)")
+        raise ConfigError(
+            source,
+            "load.target",
+            f"{ld['target']!r} is outside the allowed range for a strain: a number in (0, 1)",
+        )
     mat = material_from_config(cfg["material"], source)
     sp_ = cfg["specimen"]
-    return CompressionScene(kind, sp_["radius_mm"], sp_["height_mm"], mat, ld["control"],
-                            ld["target"], ld["ramp_s"], ld["hold_s"], cfg)
+    return CompressionScene(
+        kind,
+        sp_["radius_mm"],
+        sp_["height_mm"],
+        mat,
+        ld["control"],
+        ld["target"],
+        ld["ramp_s"],
+        ld["hold_s"],
+        cfg,
+    )
 
 
 def mesh_for(scene: CompressionScene, refine: int) -> Mesh:
     a, h = scene.radius_mm, scene.height_mm
     names = {"bottom": "bottom", "right": "outer", "top": "top", "left": "axis"}
     if scene.confined:
-        blk = Block(((0, 0), (a, 0), (a, h), (0, h)), CONFINED_NR, CONFINED_NZ, 1.0, CONFINED_GRADING,
-                    names=names)
+        blk = Block(
+            ((0, 0), (a, 0), (a, h), (0, h)), CONFINED_NR, CONFINED_NZ, 1.0, CONFINED_GRADING, names=names
+        )
     else:
-        blk = Block(((0, 0), (a, 0), (a, h), (0, h)), UNCONFINED_NR, 1, UNCONFINED_GRADING, 1.0,
-                    names=names)
+        blk = Block(((0, 0), (a, 0), (a, h), (0, h)), UNCONFINED_NR, 1, UNCONFINED_GRADING, 1.0, names=names)
     return build_mesh([blk.refined(refine)])
 
 
-def build_model(scene: CompressionScene, refine: int = 0,
-                transient: bool = True) -> tuple[BiphasicModel, dict]:
+def build_model(
+    scene: CompressionScene, refine: int = 0, transient: bool = True
+) -> tuple[BiphasicModel, dict]:
     """The discrete model and its probes (functions of the state and time)."""
     mesh = mesh_for(scene, refine)
     dofs_probe = {}
@@ -165,12 +190,14 @@ def build_model(scene: CompressionScene, refine: int = 0,
             bcs.loads.append(NodalLoad(f, history))
         else:
             top_z = dofs.u(top, 1)
-            bcs.prescribed.append(PrescribedDisplacement(
-                top_z, np.full(top_z.size, -scene.target * scene.height_mm), history))
+            bcs.prescribed.append(
+                PrescribedDisplacement(top_z, np.full(top_z.size, -scene.target * scene.height_mm), history)
+            )
     else:
         top_z = dofs.u(top, 1)
-        bcs.prescribed.append(PrescribedDisplacement(
-            top_z, np.full(top_z.size, -scene.target * scene.height_mm), history))
+        bcs.prescribed.append(
+            PrescribedDisplacement(top_z, np.full(top_z.size, -scene.target * scene.height_mm), history)
+        )
         bcs.drained_p.append(dofs.p(outer))
     model = BiphasicModel(mesh, {"default": scene.material}, bcs, transient=transient)
 
@@ -208,14 +235,20 @@ def run(cfg: dict, source: str) -> RunResult:
     tc = scene.characteristic_time_s
     history = load_history(scene.ramp_s, scene.hold_s)
     schedule = make_schedule([history], scene.t_end, tc, solver_cfg, STEP_FIRST_REL, source=source)
-    t_out = output_times(history.breakpoints(), scene.t_end, cfg["output"]["n_times"],
-                         OUTPUT_FIRST_REL * tc)
+    t_out = output_times(history.breakpoints(), scene.t_end, cfg["output"]["n_times"], OUTPUT_FIRST_REL * tc)
     ftimes = field_subset(t_out, cfg["output"]["n_field_times"]) if cfg["output"]["fields"] else None
     stats = SolverStats()
-    res = integrate(model, schedule, INTEGRATORS[solver_cfg["time_integration"]], probes, t_out,
-                    field_times=ftimes, stats=stats,
-                    adaptive=adaptive_control(solver_cfg, tc, STEP_FIRST_REL, scene.t_end),
-                    settings=SolverSettings.from_config(solver_cfg))
+    res = integrate(
+        model,
+        schedule,
+        INTEGRATORS[solver_cfg["time_integration"]],
+        probes,
+        t_out,
+        field_times=ftimes,
+        stats=stats,
+        adaptive=adaptive_control(solver_cfg, tc, STEP_FIRST_REL, scene.t_end),
+        settings=SolverSettings.from_config(solver_cfg),
+    )
     traces = Table({"t_s": res.t, **res.values})
     info = {
         "characteristic_time_s": tc,
@@ -247,6 +280,7 @@ def _equilibrium(scene: CompressionScene, refine: int) -> RunResult:
 
 # ------------------------------------------------------------------ analytical references
 
+
 def moduli(cfg: dict) -> tuple[float, float, float]:
     """(H_A, mu, k) of an elastic verification scene's material."""
     m = cfg["material"]
@@ -260,13 +294,27 @@ def analytic_reference(cfg: dict, t: np.ndarray):
     sp, ld, m = cfg["specimen"], cfg["load"], cfg["material"]
     if cfg["kind"] == "confined_compression":
         if ld["control"] == "stress":
-            return analytic.confined_creep(t, height_mm=sp["height_mm"], HA_MPa=ha, k_mm4_Ns=k,
-                                           stress_MPa=ld["target"], ramp_s=ld["ramp_s"])
-        return analytic.confined_relaxation(t, height_mm=sp["height_mm"], HA_MPa=ha, k_mm4_Ns=k,
-                                            strain=ld["target"], ramp_s=ld["ramp_s"])
-    return analytic.unconfined_relaxation(t, radius_mm=sp["radius_mm"], height_mm=sp["height_mm"],
-                                          E_MPa=m["E_MPa"], nu=m["nu"], k_mm4_Ns=k,
-                                          strain=ld["target"], ramp_s=ld["ramp_s"])
+            return analytic.confined_creep(
+                t,
+                height_mm=sp["height_mm"],
+                HA_MPa=ha,
+                k_mm4_Ns=k,
+                stress_MPa=ld["target"],
+                ramp_s=ld["ramp_s"],
+            )
+        return analytic.confined_relaxation(
+            t, height_mm=sp["height_mm"], HA_MPa=ha, k_mm4_Ns=k, strain=ld["target"], ramp_s=ld["ramp_s"]
+        )
+    return analytic.unconfined_relaxation(
+        t,
+        radius_mm=sp["radius_mm"],
+        height_mm=sp["height_mm"],
+        E_MPa=m["E_MPa"],
+        nu=m["nu"],
+        k_mm4_Ns=k,
+        strain=ld["target"],
+        ramp_s=ld["ramp_s"],
+    )
 
 
 def analytic_scales(cfg: dict) -> dict[str, float]:
@@ -291,11 +339,27 @@ def analytic_errors(cfg: dict, traces) -> dict[str, float]:
     """Max error over the whole history of each trace, relative to its equilibrium scale
     (:func:`analytic_scales`)."""
     ref = analytic_reference(cfg, np.asarray(traces["t_s"], float))
-    return {k: float(np.max(np.abs(np.asarray(traces[k], float) - getattr(ref, k))) / s)
-            for k, s in analytic_scales(cfg).items()}
+    return {
+        k: float(np.max(np.abs(np.asarray(traces[k], float) - getattr(ref, k))) / s)
+        for k, s in analytic_scales(cfg).items()
+    }
 
 
-register(SceneKind("confined_compression", lambda: _schema("confined_compression"), run, "verification",
-                   "confined compression (Terzaghi) creep or relaxation"))
-register(SceneKind("unconfined_compression", lambda: _schema("unconfined_compression"), run, "verification",
-                   "unconfined compression relaxation (Armstrong et al. 1984)"))
+register(
+    SceneKind(
+        "confined_compression",
+        lambda: _schema("confined_compression"),
+        run,
+        "verification",
+        "confined compression (Terzaghi) creep or relaxation",
+    )
+)
+register(
+    SceneKind(
+        "unconfined_compression",
+        lambda: _schema("unconfined_compression"),
+        run,
+        "verification",
+        "unconfined compression relaxation (Armstrong et al. 1984)",
+    )
+)

@@ -57,8 +57,9 @@ class AdaptiveStepping:
             stepper.history = stepper.history[-1:]
 
     def finished(self, stepper) -> bool:
-        return self._i >= len(self._marks) or (self._i == len(self._marks) - 1
-                                                and not self._before(self._marks[-1]))
+        return self._i >= len(self._marks) or (
+            self._i == len(self._marks) - 1 and not self._before(self._marks[-1])
+        )
 
     def advance(self, stepper):
         """The next accepted step (ta, tb, state): tried, rejected and retried smaller while its
@@ -79,11 +80,19 @@ class AdaptiveStepping:
             self.rejected += 1
             stepper.solver.restore(snap)
             stepper.history = list(hist0)
-            h_try = min(self._lattice(max(h_try * max(self.MIN_FACTOR,
-                                                    self.SAFETY * err ** (-1.0 / (order + 1))),
-                                          1e-6 * self.dt_first)), remaining)
+            h_try = min(
+                self._lattice(
+                    max(
+                        h_try * max(self.MIN_FACTOR, self.SAFETY * err ** (-1.0 / (order + 1))),
+                        1e-6 * self.dt_first,
+                    )
+                ),
+                remaining,
+            )
         stepper.stats.rejected_steps = self.rejected
-        grow = self.MAX_FACTOR if err == 0 else min(self.MAX_FACTOR, self.SAFETY * err ** (-1.0 / (order + 1)))
+        grow = (
+            self.MAX_FACTOR if err == 0 else min(self.MAX_FACTOR, self.SAFETY * err ** (-1.0 / (order + 1)))
+        )
         if h_try < remaining:  # a step cut to land on a mark says nothing about the next
             self._h = h_try * 2.0 if grow >= 2.0 else h_try  # dead band: keep the size until it can double
         self._t = t + h_try
@@ -110,7 +119,7 @@ class AdaptiveStepping:
         """Estimated local error / tolerance (0 while the segment has too little history)."""
         if len(hist) < order + 1:
             return 0.0
-        pts = [(p[0], p[1][:n]) for p in hist[-(order + 1):]]
+        pts = [(p[0], p[1][:n]) for p in hist[-(order + 1) :]]
         pred = np.zeros(n)
         for i, (ti, xi) in enumerate(pts):  # Lagrange extrapolation to tb
             w = 1.0

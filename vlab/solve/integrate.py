@@ -39,11 +39,20 @@ class SolveResult:
     step_times: np.ndarray
 
 
-def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
-              probes: dict[str, Probe], t_out: np.ndarray, x0: np.ndarray | None = None,
-              field_times: np.ndarray | None = None, step_solver: StepSolver | None = None,
-              stats: SolverStats | None = None, strides: dict[str, int] | None = None,
-              adaptive=None, settings: SolverSettings | None = None) -> SolveResult:
+def integrate(
+    model: BiphasicModel,
+    schedule: Schedule,
+    integrator: Integrator,
+    probes: dict[str, Probe],
+    t_out: np.ndarray,
+    x0: np.ndarray | None = None,
+    field_times: np.ndarray | None = None,
+    step_solver: StepSolver | None = None,
+    stats: SolverStats | None = None,
+    strides: dict[str, int] | None = None,
+    adaptive=None,
+    settings: SolverSettings | None = None,
+) -> SolveResult:
     """March the model through ``schedule``; return probe values at ``t_out``.
 
     ``field_times`` (a subset of output times) asks for full states to be kept there, for
@@ -57,7 +66,9 @@ def integrate(model: BiphasicModel, schedule: Schedule, integrator: Integrator,
     stats = stats or SolverStats()
     stats.assembly_s += model.assembly_s
     if step_solver is None:
-        step_solver = (NewtonStepSolver if model.nonlinear_permeability else StepSolver)(model, stats, settings)
+        step_solver = (NewtonStepSolver if model.nonlinear_permeability else StepSolver)(
+            model, stats, settings
+        )
     stepper = TimeStepper(model, step_solver, integrator, schedule, stats, x0, control=adaptive)
     t_out = np.asarray(t_out, float)
     field_set = set(np.round(np.asarray(field_times if field_times is not None else []), 12))
@@ -104,6 +115,6 @@ def drained_solve(model: BiphasicModel, t: float, stats: SolverStats | None = No
     u[free] = lu.solve(b)
     stats.solves += 1
     x[: model.dofs.n_u] = u
-    x[model.dofs.n_u:] = 0.0
+    x[model.dofs.n_u :] = 0.0
     stats.wall_s += time.perf_counter() - t0
     return x

@@ -43,8 +43,9 @@ class SolverSettings:
 
     @classmethod
     def from_config(cls, solver_cfg: dict) -> SolverSettings:
-        return cls(solver_cfg.get("factor_cache", cls.factor_cache),
-                   solver_cfg.get("max_border", cls.max_border))
+        return cls(
+            solver_cfg.get("factor_cache", cls.factor_cache), solver_cfg.get("max_border", cls.max_border)
+        )
 
 
 class FactorCache:
@@ -64,8 +65,9 @@ class FactorCache:
         try:
             lu = spla.splu(mat, **options)
         except RuntimeError as exc:  # "Factor is exactly singular"
-            raise SolverError(f"the system matrix is singular ({exc}); a body may be "
-                              "unconstrained or out of contact") from None
+            raise SolverError(
+                f"the system matrix is singular ({exc}); a body may be unconstrained or out of contact"
+            ) from None
         self.stats.factorization_s += time.perf_counter() - t0
         self.stats.factorizations += 1
         self._lu[key] = (lu, mat)
@@ -101,8 +103,13 @@ class LinearSystem:
     matrix depends on c only, for a viscoelastic one also on the step length dt.
     """
 
-    def __init__(self, model: BiphasicModel, stats: SolverStats, free: np.ndarray | None = None,
-                 settings: SolverSettings | None = None):
+    def __init__(
+        self,
+        model: BiphasicModel,
+        stats: SolverStats,
+        free: np.ndarray | None = None,
+        settings: SolverSettings | None = None,
+    ):
         self.model = model
         self.settings = settings or SolverSettings()
         self.stats = stats
@@ -156,5 +163,3 @@ class LinearSystem:
                 self._fc.pop(next(iter(self._fc)))
             self._fc[key] = fc
         return fc
-
-

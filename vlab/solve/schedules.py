@@ -47,8 +47,9 @@ class Schedule:
         return len({step_key(d) for d in self.dts})
 
 
-def segment_steps(length: float, dt_first: float, steps_per_level: int,
-                  dt_max: float | None = None, min_steps: int = 1) -> np.ndarray:
+def segment_steps(
+    length: float, dt_first: float, steps_per_level: int, dt_max: float | None = None, min_steps: int = 1
+) -> np.ndarray:
     """Steps covering ``length``: blocks of ``steps_per_level`` equal steps doubling in size.
 
     The sequence starts at ``dt_first``, is capped at ``dt_max`` and then scaled
@@ -71,11 +72,19 @@ def segment_steps(length: float, dt_first: float, steps_per_level: int,
     return s * (length / s.sum())
 
 
-def build_schedule(breakpoints: list[float], jumps: list[float], t_end: float,
-                   dt_first: float, steps_per_level: int, ramp_segments: set[int] | None = None,
-                   ramp_min_steps: int = RAMP_MIN_STEPS, dt_max: float | None = None,
-                   substeps: int = 1, forced: list[float] | None = None,
-                   t_start: float = 0.0) -> Schedule:
+def build_schedule(
+    breakpoints: list[float],
+    jumps: list[float],
+    t_end: float,
+    dt_first: float,
+    steps_per_level: int,
+    ramp_segments: set[int] | None = None,
+    ramp_min_steps: int = RAMP_MIN_STEPS,
+    dt_max: float | None = None,
+    substeps: int = 1,
+    forced: list[float] | None = None,
+    t_start: float = 0.0,
+) -> Schedule:
     """Schedule from ``t_start`` to ``t_end`` restarting the step growth at every breakpoint.
 
     ``ramp_segments`` lists the indices of segments over which the load changes
@@ -109,8 +118,9 @@ def build_schedule(breakpoints: list[float], jumps: list[float], t_end: float,
     return Schedule(np.array(times), np.array(restart, dtype=bool), tuple(sorted(set(jumps))))
 
 
-def output_times(breakpoints: list[float], t_end: float, n_times: int, first: float,
-                 t_start: float = 0.0) -> np.ndarray:
+def output_times(
+    breakpoints: list[float], t_end: float, n_times: int, first: float, t_start: float = 0.0
+) -> np.ndarray:
     """``n_times`` output times, log-spaced after each breakpoint, always including the ends."""
     pts = sorted({t for t in breakpoints if t_start <= t <= t_end} | {t_start, t_end})
     segs = list(zip(pts[:-1], pts[1:]))
@@ -137,9 +147,17 @@ def steps_per_level(solver_cfg: dict) -> int:
     return int(spl) if spl else STEPS_PER_LEVEL[solver_cfg["time_integration"]]
 
 
-def make_schedule(histories: list[PiecewiseLinear], t_end: float, t_char: float,
-                  solver_cfg: dict, default_first_rel: float, min_first_s: float = 0.0,
-                  forced: list[float] | None = None, t_start: float = 0.0, source: str = "") -> Schedule:
+def make_schedule(
+    histories: list[PiecewiseLinear],
+    t_end: float,
+    t_char: float,
+    solver_cfg: dict,
+    default_first_rel: float,
+    min_first_s: float = 0.0,
+    forced: list[float] | None = None,
+    t_start: float = 0.0,
+    source: str = "",
+) -> Schedule:
     """Steps restarting their growth at every load breakpoint; ramps get a minimum step count."""
     bps = sorted({b for h in histories for b in h.breakpoints()})
     jumps = sorted({j for h in histories for j in h.jumps()})
@@ -156,10 +174,18 @@ def make_schedule(histories: list[PiecewiseLinear], t_end: float, t_char: float,
             raise ConfigError(source, exc.key, exc.message) from None
     rel = solver_cfg.get("first_step_rel") or default_first_rel
     dt_first = max(rel * t_char, min_first_s)
-    return build_schedule(bps, jumps, t_end, dt_first, steps_per_level(solver_cfg),
-                          dt_max=largest_step(solver_cfg, t_char, t_end - t_start),
-                          ramp_segments=ramp_segments, substeps=2 ** solver_cfg["time_refine"],
-                          forced=forced, t_start=t_start)
+    return build_schedule(
+        bps,
+        jumps,
+        t_end,
+        dt_first,
+        steps_per_level(solver_cfg),
+        dt_max=largest_step(solver_cfg, t_char, t_end - t_start),
+        ramp_segments=ramp_segments,
+        substeps=2 ** solver_cfg["time_refine"],
+        forced=forced,
+        t_start=t_start,
+    )
 
 
 MIN_STEPS_PER_RUN = 200  # the step cap never forces more steps than this over the run
@@ -171,22 +197,27 @@ def largest_step(solver_cfg: dict, t_char: float, run_s: float) -> float:
     return max(solver_cfg.get("dt_max_rel", 0.05) * t_char, run_s / MIN_STEPS_PER_RUN)
 
 
-def explicit_schedule(times: list[float], breakpoints: list[float], jumps: list[float], t_start: float,
-                      t_end: float) -> Schedule:
+def explicit_schedule(
+    times: list[float], breakpoints: list[float], jumps: list[float], t_start: float, t_end: float
+) -> Schedule:
     """A schedule from the user's step end times; load breakpoints are added as step times
     (the integrator restarts its history there)."""
     t = np.asarray(times, float)
     if np.any(np.diff(t) <= 0) or abs(t[-1] - t_end) > 1e-9 * max(1.0, t_end) or t[0] <= t_start:
-        raise ConfigError("", "solver.step_times_s", f"step times must increase from after {t_start:g} s "
-                          f"and end at the end of the run, {t_end:g} s")
+        raise ConfigError(
+            "",
+            "solver.step_times_s",
+            f"step times must increase from after {t_start:g} s and end at the end of the run, {t_end:g} s",
+        )
     pts = sorted({t_start, *t.tolist(), *(b for b in breakpoints if t_start < b < t_end)})
     bset = set(breakpoints)
     restart = [k == 0 or pts[k] in bset for k in range(len(pts) - 1)]
     return Schedule(np.array(pts), np.array(restart, dtype=bool), tuple(sorted(set(jumps))))
 
 
-def adaptive_control(solver_cfg: dict, t_char: float, default_first_rel: float, run_s: float,
-                     forced: list[float] | None = None):
+def adaptive_control(
+    solver_cfg: dict, t_char: float, default_first_rel: float, run_s: float, forced: list[float] | None = None
+):
     """The accuracy-driven step control asked for by ``solver.tolerance`` (None if not)."""
     tol = solver_cfg.get("tolerance")
     if tol is None:
@@ -195,5 +226,3 @@ def adaptive_control(solver_cfg: dict, t_char: float, default_first_rel: float, 
 
     rel = solver_cfg.get("first_step_rel") or default_first_rel
     return AdaptiveStepping(tol, rel * t_char, largest_step(solver_cfg, t_char, run_s), forced)
-
-

@@ -41,6 +41,7 @@ class SolverStats:
 
     def as_dict(self) -> dict:
         d = dict(self.__dict__)
-        d["other_s"] = max(0.0, self.wall_s - self.assembly_s - self.factorization_s - self.solve_s
-                           - self.contact_s)
+        d["other_s"] = max(
+            0.0, self.wall_s - self.assembly_s - self.factorization_s - self.solve_s - self.contact_s
+        )
         return d

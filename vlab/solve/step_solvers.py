@@ -51,8 +51,9 @@ class StepSolver:
             self._undrained = LinearSystem(m, self.stats, free=free, settings=self.settings)
         return self._undrained
 
-    def solve(self, c: float, b_full: np.ndarray, t: float, dt: float | None = None,
-              undrained: bool = False) -> np.ndarray:
+    def solve(
+        self, c: float, b_full: np.ndarray, t: float, dt: float | None = None, undrained: bool = False
+    ) -> np.ndarray:
         m = self.model
         system = self.undrained_system() if undrained else self.system
         x = m.dirichlet_values(t)
@@ -87,8 +88,9 @@ class NewtonStepSolver(StepSolver):
     def start_from(self, x: np.ndarray) -> None:
         self._x_last = np.array(x, float)
 
-    def solve(self, c: float, b_full: np.ndarray, t: float, dt: float | None = None,
-              undrained: bool = False) -> np.ndarray:
+    def solve(
+        self, c: float, b_full: np.ndarray, t: float, dt: float | None = None, undrained: bool = False
+    ) -> np.ndarray:
         if undrained or c == 0.0:
             x = super().solve(c, b_full, t, dt, undrained)
             self._x_last = x
@@ -131,8 +133,10 @@ class NewtonStepSolver(StepSolver):
             self.stats.solves += 1
             self.stats.newton_iterations += 1
         else:
-            raise StepFailure(f"Newton did not converge in {NEWTON_MAXITER} iterations at t = {t:.6g} s "
-                              f"(residual {history[-1]:.1e})")
+            raise StepFailure(
+                f"Newton did not converge in {NEWTON_MAXITER} iterations at t = {t:.6g} s "
+                f"(residual {history[-1]:.1e})"
+            )
         if not np.all(np.isfinite(x)):
             raise StepFailure(f"non-finite solution at t = {t:.6g} s")
         self.residuals.append(history)

@@ -37,8 +37,11 @@ class FixedSteps:
 
     def __init__(self, schedule: Schedule):
         self._steps: Iterator[tuple[float, float, bool]] = iter(
-            [(schedule.times[k], schedule.times[k + 1], bool(schedule.restart[k]))
-             for k in range(schedule.n_steps)])
+            [
+                (schedule.times[k], schedule.times[k + 1], bool(schedule.restart[k]))
+                for k in range(schedule.n_steps)
+            ]
+        )
         self._next = next(self._steps, None)
 
     def start(self, stepper: TimeStepper) -> None:
@@ -67,8 +70,16 @@ class TimeStepper:
     jump).
     """
 
-    def __init__(self, model: BiphasicModel, solver: StepSolver, integrator: Integrator,
-                 schedule: Schedule, stats: SolverStats, x0: np.ndarray | None = None, control=None):
+    def __init__(
+        self,
+        model: BiphasicModel,
+        solver: StepSolver,
+        integrator: Integrator,
+        schedule: Schedule,
+        stats: SolverStats,
+        x0: np.ndarray | None = None,
+        control=None,
+    ):
         self.model = model
         self.solver = solver
         self.integrator = integrator
@@ -126,8 +137,9 @@ class TimeStepper:
                 x_b = self._solve_step(a, b)
             except StepFailure as exc:
                 if depth >= MAX_CUTBACKS:
-                    raise SolverError(f"step {a:.6g} -> {b:.6g} s failed after {depth} cut-backs: "
-                                      f"{exc}") from None
+                    raise SolverError(
+                        f"step {a:.6g} -> {b:.6g} s failed after {depth} cut-backs: {exc}"
+                    ) from None
                 self.stats.cutbacks += 1
                 self.stats.notes.append(f"step {a:.6g} -> {b:.6g} s cut back: {exc}")
                 m = 0.5 * (a + b)
@@ -155,10 +167,10 @@ class TimeStepper:
         b = self._rhs(tb, self.history_op @ hsum)
         x_n = hist[-1][1]
         if self.n_ve:
-            b[:nu] += self.ve.force(tb - ta, x_n[:nu], x_n[-self.n_ve:])
+            b[:nu] += self.ve.force(tb - ta, x_n[:nu], x_n[-self.n_ve :])
         sol = self.solver.solve(1.0 / a[0], b, tb, tb - ta)
         if self.n_ve:
-            sol = np.concatenate([sol, self.ve.update(tb - ta, x_n[:nu], sol[:nu], x_n[-self.n_ve:])])
+            sol = np.concatenate([sol, self.ve.update(tb - ta, x_n[:nu], sol[:nu], x_n[-self.n_ve :])])
         return sol
 
     def _instantaneous(self, x_before: np.ndarray, t: float) -> np.ndarray:
@@ -168,7 +180,7 @@ class TimeStepper:
         nu, n = self.n_u, self.n
         b = self._rhs(t, -(self.history_op @ x_before[:n]))
         if self.ve is not None:
-            v = x_before[-self.ve.size:]
+            v = x_before[-self.ve.size :]
             b[:nu] += self.ve.force(None, x_before[:nu], v)
         sol = self.solver.solve(0.0, b, t, None, undrained=True)
         if self.ve is None:

@@ -24,8 +24,9 @@ def resolve(path: Path | str, overrides: list[str] | None = None) -> tuple[dict,
     if kind is None:
         raise ConfigError(source, "kind", "missing required key; one of " + ", ".join(map(repr, KINDS)))
     if kind not in KINDS:
-        raise ConfigError(source, "kind", f"unknown scene kind {kind!r}; expected one of "
-                          + ", ".join(map(repr, KINDS)))
+        raise ConfigError(
+            source, "kind", f"unknown scene kind {kind!r}; expected one of " + ", ".join(map(repr, KINDS))
+        )
     return validate(raw, KINDS[kind].schema(), source), source
 
 

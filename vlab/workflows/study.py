@@ -31,7 +31,8 @@ from vlab.io.config import Field, override, read_toml, validate
 from vlab.io.output import check_writable, config_hash, versions, write_csv, write_json
 from vlab.rig import COMPARISON_TIMES, TRACE_CHANNELS, V_TIME_S
 from vlab.rig.library import material_parameters
-from vlab.rig.measurements import average_repeats, check_scene, read_measurement
+from vlab.rig.measurements import read_measurement
+from vlab.rig.repeats import average_repeats, check_scene
 from vlab.scenes import indentation as rig
 from vlab.workflows.calibration import Calibration, Windows, write_calibration
 from vlab.workflows.runner import resolve
@@ -95,13 +96,19 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
     out = check_writable(Path(out_dir))
     cal_cfg = cfg["calibration"]
     measured_b, files_b = _measured(cal_cfg["measured"], base, source, "calibration.measured")
-    cal = Calibration(base / cal_cfg["scene"], measured_b, cal_cfg["vary"].split(","),
-                      Windows(offsets=cal_cfg["fit_offsets"]), _override_list(cal_cfg["overrides"]))
+    cal = Calibration(
+        base / cal_cfg["scene"],
+        measured_b,
+        cal_cfg["vary"].split(","),
+        Windows(offsets=cal_cfg["fit_offsets"]),
+        _override_list(cal_cfg["overrides"]),
+    )
     # every scene the study runs, resolved, with its path as the study file gives it
     scenes = {"B": {"config": cal.config, "source": cal_cfg["scene"]}}
     if cal_cfg["method"] == "full":
-        result = cal.fit(starts=cal_cfg["starts"], ci=cal_cfg["confidence_intervals"],
-                         chi2_map=cal_cfg["chi2_map"])
+        result = cal.fit(
+            starts=cal_cfg["starts"], ci=cal_cfg["confidence_intervals"], chi2_map=cal_cfg["chi2_map"]
+        )
     else:
         result = cal.two_point()
     t_cal = time.perf_counter() - t_start
@@ -111,8 +118,11 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
     k_fit = result.values.get("disc.k_mm4_Ns", ref["k_mm4_Ns"])
     f_e, f_k = e_fit / ref["E_MPa"], k_fit / ref["k_mm4_Ns"]
     derived = {}
-    disc_over = [override("disc.material", cal_cfg["reference_material"]),
-                 override("disc.E_MPa", float(e_fit)), override("disc.k_mm4_Ns", float(k_fit))]
+    disc_over = [
+        override("disc.material", cal_cfg["reference_material"]),
+        override("disc.E_MPa", float(e_fit)),
+        override("disc.k_mm4_Ns", float(k_fit)),
+    ]
     rows, trace_rows, summary = [], [], {}
     b_fit = result.fitted
     summary["B"] = {"measured": _key_values(measured_b.data), "predicted": _key_values(b_fit)}
@@ -122,9 +132,12 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
         char = material_parameters(mat_name)
         men = {"E_MPa": char["E_MPa"] * f_e, "k_mm4_Ns": char["k_mm4_Ns"] * f_k, "nu": char["nu"]}
         derived[name] = {"meniscus_material": mat_name, **men}
-        over = disc_over + [override("meniscus.material", mat_name),
-                            override("meniscus.E_MPa", float(men["E_MPa"])),
-                            override("meniscus.k_mm4_Ns", float(men["k_mm4_Ns"])), "instruments.noise=false"]
+        over = disc_over + [
+            override("meniscus.material", mat_name),
+            override("meniscus.E_MPa", float(men["E_MPa"])),
+            override("meniscus.k_mm4_Ns", float(men["k_mm4_Ns"])),
+            "instruments.noise=false",
+        ]
         scfg, ssrc = resolve(base / p["scene"], over)
         scenes[name] = {"config": scfg, "source": p["scene"]}
         check_scene(meas, scfg, ssrc)
@@ -135,19 +148,42 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
             for c in channels:
                 mv, pv = _at(md, c, t), _at(pred, c, t)
                 sd = _at(md, f"{c}_sd", t) if f"{c}_sd" in md else 0.0
-                rows.append({"configuration": name, "channel": c, "time": label, "t_s": t,
-                             "measured": mv, "measured_sd": sd, "predicted": pv, "error": pv - mv,
-                             "relative_error": (pv - mv) / mv if mv else math.nan})
+                rows.append(
+                    {
+                        "configuration": name,
+                        "channel": c,
+                        "time": label,
+                        "t_s": t,
+                        "measured": mv,
+                        "measured_sd": sd,
+                        "predicted": pv,
+                        "error": pv - mv,
+                        "relative_error": (pv - mv) / mv if mv else math.nan,
+                    }
+                )
         for c in TRACE_CHANNELS:
-            trace_rows.append(pd.DataFrame({"configuration": name, "channel": c, "t_s": md["t_s"],
-                                            "measured": md[c],
-                                            "measured_sd": md.get(f"{c}_sd", pd.Series(0.0, index=md.index)),
-                                            "predicted": np.interp(md["t_s"], pred["t_s"], pred[c])}))
-        summary[name] = {"measured": _key_values(md), "predicted": _key_values(pred),
-                         "files": [str(f) for f in files]}
+            trace_rows.append(
+                pd.DataFrame(
+                    {
+                        "configuration": name,
+                        "channel": c,
+                        "t_s": md["t_s"],
+                        "measured": md[c],
+                        "measured_sd": md.get(f"{c}_sd", pd.Series(0.0, index=md.index)),
+                        "predicted": np.interp(md["t_s"], pred["t_s"], pred[c]),
+                    }
+                )
+            )
+        summary[name] = {
+            "measured": _key_values(md),
+            "predicted": _key_values(pred),
+            "files": [str(f) for f in files],
+        }
     facts = _facts(summary)
-    convergence = _convergence(base / cal_cfg["scene"], _override_list(cal_cfg["overrides"]) + [
-        override(p, float(v)) for p, v in result.values.items()])
+    convergence = _convergence(
+        base / cal_cfg["scene"],
+        _override_list(cal_cfg["overrides"]) + [override(p, float(v)) for p, v in result.values.items()],
+    )
     table = pd.DataFrame(rows)
     traces = pd.concat(trace_rows, ignore_index=True) if trace_rows else pd.DataFrame()
     # ---- write (all computed first)
@@ -156,14 +192,24 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
     if not traces.empty:
         write_csv(out / "prediction_traces.csv", traces)
     rec = {
-        "vlab_study": 1, "source": str(Path(source).resolve()), "config": cfg,
-        "config_hash": config_hash(cfg), "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+        "vlab_study": 1,
+        "source": str(Path(source).resolve()),
+        "config": cfg,
+        "config_hash": config_hash(cfg),
+        "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
         "versions": versions(),
         "calibration": {**result.as_dict(), "measured_files": [str(f) for f in files_b]},
-        "rule": {"reference_material": cal_cfg["reference_material"], "E_factor": f_e, "k_factor": f_k,
-                 "statement": "the reference material's fit correction (E_fit/E_char, k_fit/k_char) "
-                              "applied to each meniscus material's characterisation values"},
-        "derived_materials": derived, "scenes": scenes, "summary": summary, "facts": facts,
+        "rule": {
+            "reference_material": cal_cfg["reference_material"],
+            "E_factor": f_e,
+            "k_factor": f_k,
+            "statement": "the reference material's fit correction (E_fit/E_char, k_fit/k_char) "
+            "applied to each meniscus material's characterisation values",
+        },
+        "derived_materials": derived,
+        "scenes": scenes,
+        "summary": summary,
+        "facts": facts,
         "errors": _error_summary(table),
         "timing_s": {"calibration": t_cal, "total": time.perf_counter() - t_start},
     }
@@ -175,6 +221,7 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
 def _convergence(scene: Path, overrides: list[str]) -> dict:
     """Convergence evidence of the calibrated model: P1-P4 at T2 and V(12 s) at the default
     mesh and time steps against one mesh refinement and against halved time steps."""
+
     def key_values(extra: list[str]) -> dict[str, float]:
         cfg, src = resolve(scene, overrides + ["instruments.noise=false"] + extra)
         tr = rig.simulate(rig.scene_from_config(cfg, src), contact_table=False).traces
@@ -187,7 +234,7 @@ def _convergence(scene: Path, overrides: list[str]) -> dict:
     fine_time = key_values(["solver.time_refine=1"])
     return {
         "description": "relative difference of the default run from a once-refined mesh and from "
-                       "halved time steps (calibrated model B)",
+        "halved time steps (calibrated model B)",
         "mesh refine 0 vs 1": {k: base[k] / fine_mesh[k] - 1 for k in base},
         "time steps default vs halved": {k: base[k] / fine_time[k] - 1 for k in base},
         "values": base,
@@ -199,19 +246,37 @@ def _facts(summary: dict) -> list[dict]:
     if "A" in summary and "B" in summary:
         for which in ("measured", "predicted"):
             a, b = summary["A"][which], summary["B"][which]
-            out.append({"fact": "the meniscus lowers P1 at T2 about 2.5x (B/A)", "on": which,
-                        "value": b["P1_T2"] / a["P1_T2"], "documents": DOCUMENT_P1_RATIO_BA,
-                        "holds": bool(1.5 < b["P1_T2"] / a["P1_T2"] < 4.0)})
-            out.append({"fact": "the meniscus lowers V(12 s) about 3.5x (B/A)", "on": which,
-                        "value": b["V_end"] / a["V_end"], "documents": DOCUMENT_V_RATIO_BA,
-                        "holds": bool(2.0 < b["V_end"] / a["V_end"] < 5.0)})
+            out.append(
+                {
+                    "fact": "the meniscus lowers P1 at T2 about 2.5x (B/A)",
+                    "on": which,
+                    "value": b["P1_T2"] / a["P1_T2"],
+                    "documents": DOCUMENT_P1_RATIO_BA,
+                    "holds": bool(1.5 < b["P1_T2"] / a["P1_T2"] < 4.0),
+                }
+            )
+            out.append(
+                {
+                    "fact": "the meniscus lowers V(12 s) about 3.5x (B/A)",
+                    "on": which,
+                    "value": b["V_end"] / a["V_end"],
+                    "documents": DOCUMENT_V_RATIO_BA,
+                    "holds": bool(2.0 < b["V_end"] / a["V_end"] < 5.0),
+                }
+            )
     if all(k in summary for k in "ACD"):
         for which in ("measured", "predicted"):
             s = {k: summary[k][which] for k in "ACD"}
             for q in ("P1_T2", "V_end"):
-                out.append({"fact": f"C above A above D in {q}", "on": which,
-                            "value": [s["C"][q], s["A"][q], s["D"][q]], "documents": "C > A > D",
-                            "holds": bool(s["C"][q] > s["A"][q] > s["D"][q])})
+                out.append(
+                    {
+                        "fact": f"C above A above D in {q}",
+                        "on": which,
+                        "value": [s["C"][q], s["A"][q], s["D"][q]],
+                        "documents": "C > A > D",
+                        "holds": bool(s["C"][q] > s["A"][q] > s["D"][q]),
+                    }
+                )
     return out
 
 

@@ -17,8 +17,9 @@ def check_ramp(ramp_s: float, *, allow_step: bool) -> float:
     if not np.isfinite(v) or v < 0.0:
         raise ValueError(f"ramp_s must be a finite number >= 0, got {ramp_s!r}")
     if v == 0.0 and not allow_step:
-        raise ValueError("ramp_s must be > 0: a step in prescribed displacement gives an "
-                         "infinite stress at t = 0+")
+        raise ValueError(
+            "ramp_s must be > 0: a step in prescribed displacement gives an infinite stress at t = 0+"
+        )
     return v
 
 

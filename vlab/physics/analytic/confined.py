@@ -34,18 +34,21 @@ __all__ = [
 
 def confined_time_constant_s(height_mm: float, HA_MPa: float, k_mm4_Ns: float) -> float:
     """Characteristic time of confined compression, H^2/(H_A k) (s): T = t / this."""
-    return (POSITIVE.check("height_mm", height_mm) ** 2
-            / (POSITIVE.check("HA_MPa", HA_MPa) * POSITIVE.check("k_mm4_Ns", k_mm4_Ns)))
+    return POSITIVE.check("height_mm", height_mm) ** 2 / (
+        POSITIVE.check("HA_MPa", HA_MPa) * POSITIVE.check("k_mm4_Ns", k_mm4_Ns)
+    )
 
 
-def confined_creep_equilibrium_u_top_mm(height_mm: float, HA_MPa: float,
-                                        stress_MPa: float) -> float:
+def confined_creep_equilibrium_u_top_mm(height_mm: float, HA_MPa: float, stress_MPa: float) -> float:
     """Equilibrium (drained) top displacement of confined creep, sigma0 H / H_A (mm).
 
     The instantaneous response of a step is undrained: u_top = 0, p = sigma0.
     """
-    return (FINITE.check("stress_MPa", stress_MPa) * POSITIVE.check("height_mm", height_mm)
-            / POSITIVE.check("HA_MPa", HA_MPa))
+    return (
+        FINITE.check("stress_MPa", stress_MPa)
+        * POSITIVE.check("height_mm", height_mm)
+        / POSITIVE.check("HA_MPa", HA_MPa)
+    )
 
 
 def confined_relaxation_equilibrium_stress_MPa(HA_MPa: float, strain: float) -> float:
@@ -69,15 +72,26 @@ def _creep_series(zeta: FloatArray) -> list[DiffusionSeries]:
     n = np.arange(N_IMAGE)
     sign = (-1.0) ** n
     u = DiffusionSeries(
-        s0=np.array([1.0]), s0_image=np.array([0.0]), lam=M ** 2, coef=(-2.0 / M ** 2)[:, None],
-        K=np.array([-1.0 / 3.0]), order=1, w=np.where(n == 0, 1.0, 2.0 * sign)[None, :], x=(2.0 * n)[None, :])
-    depth = 1.0 - zeta                                   # distance from the drained top
+        s0=np.array([1.0]),
+        s0_image=np.array([0.0]),
+        lam=M**2,
+        coef=(-2.0 / M**2)[:, None],
+        K=np.array([-1.0 / 3.0]),
+        order=1,
+        w=np.where(n == 0, 1.0, 2.0 * sign)[None, :],
+        x=(2.0 * n)[None, :],
+    )
+    depth = 1.0 - zeta  # distance from the drained top
     p = DiffusionSeries(
-        s0=np.zeros(zeta.size), s0_image=np.ones(zeta.size), lam=M ** 2,
-        coef=(2.0 / M)[:, None] * np.sin(np.outer(M, depth)),   # = 2(-1)^m/M cos(M zeta)
-        K=0.5 * depth * (1.0 + zeta), order=0,
+        s0=np.zeros(zeta.size),
+        s0_image=np.ones(zeta.size),
+        lam=M**2,
+        coef=(2.0 / M)[:, None] * np.sin(np.outer(M, depth)),  # = 2(-1)^m/M cos(M zeta)
+        K=0.5 * depth * (1.0 + zeta),
+        order=0,
         w=-np.tile(np.concatenate([sign, sign]), (zeta.size, 1)),
-        x=np.hstack([2.0 * n[None, :] + depth[:, None], 2.0 * n[None, :] + 2.0 - depth[:, None]]))
+        x=np.hstack([2.0 * n[None, :] + depth[:, None], 2.0 * n[None, :] + 2.0 - depth[:, None]]),
+    )
     return [u, p]
 
 
@@ -98,17 +112,32 @@ def _relaxation_series(zeta: FloatArray) -> list[DiffusionSeries]:
     k = np.arange(N_IMAGE)
     w_sigma = np.where(k == 0, 1.0, 2.0)
     sigma = DiffusionSeries(
-        s0=np.array([1.0]), s0_image=np.array([0.0]), lam=lam, coef=np.full((n.size, 1), 2.0),
-        K=np.array([1.0 / 3.0]), order=-1, w=w_sigma[None, :], x=(2.0 * k)[None, :])
+        s0=np.array([1.0]),
+        s0_image=np.array([0.0]),
+        lam=lam,
+        coef=np.full((n.size, 1), 2.0),
+        K=np.array([1.0 / 3.0]),
+        order=-1,
+        w=w_sigma[None, :],
+        x=(2.0 * k)[None, :],
+    )
     nz = zeta.size
     p = DiffusionSeries(
-        s0=np.zeros(nz), s0_image=np.zeros(nz), lam=lam,
+        s0=np.zeros(nz),
+        s0_image=np.zeros(nz),
+        lam=lam,
         coef=4.0 * np.sin(np.outer(n * np.pi / 2, 1.0 - zeta)) ** 2,  # 2(1 - (-1)^n cos(n pi zeta))
-        K=0.5 * (1.0 - zeta) * (1.0 + zeta), order=-1,
+        K=0.5 * (1.0 - zeta) * (1.0 + zeta),
+        order=-1,
         w=np.hstack([np.tile(w_sigma, (nz, 1)), -np.ones((nz, 2 * k.size))]),
-        x=np.hstack([np.tile(2.0 * k, (nz, 1)),
-                     2.0 * k[None, :] + 1.0 - zeta[:, None],
-                     2.0 * k[None, :] + 1.0 + zeta[:, None]]))
+        x=np.hstack(
+            [
+                np.tile(2.0 * k, (nz, 1)),
+                2.0 * k[None, :] + 1.0 - zeta[:, None],
+                2.0 * k[None, :] + 1.0 + zeta[:, None],
+            ]
+        ),
+    )
     return [sigma, p]
 
 
@@ -132,8 +161,9 @@ class ConfinedSolution:
     time_constant_s: float
 
 
-def _confined_inputs(t: ArrayLike, height_mm: float, HA_MPa: float, k_mm4_Ns: float,
-                     z_mm: ArrayLike | None) -> tuple[FloatArray, float, float, FloatArray | None]:
+def _confined_inputs(
+    t: ArrayLike, height_mm: float, HA_MPa: float, k_mm4_Ns: float, z_mm: ArrayLike | None
+) -> tuple[FloatArray, float, float, FloatArray | None]:
     t_s = check_times(t)
     H = POSITIVE.check("height_mm", height_mm)
     tc = confined_time_constant_s(H, HA_MPa, k_mm4_Ns)
@@ -141,9 +171,16 @@ def _confined_inputs(t: ArrayLike, height_mm: float, HA_MPa: float, k_mm4_Ns: fl
     return t_s, H, tc, z
 
 
-def confined_creep(t: ArrayLike, *, height_mm: float, HA_MPa: float, k_mm4_Ns: float,
-                   stress_MPa: float, ramp_s: float = 0.0,
-                   z_mm: ArrayLike | None = None) -> ConfinedSolution:
+def confined_creep(
+    t: ArrayLike,
+    *,
+    height_mm: float,
+    HA_MPa: float,
+    k_mm4_Ns: float,
+    stress_MPa: float,
+    ramp_s: float = 0.0,
+    z_mm: ArrayLike | None = None,
+) -> ConfinedSolution:
     """Confined compression creep under a compressive stress sigma0 r(t) on the top.
 
     p_z = 0 at the impervious bottom z = 0, p = 0 at the drained top z = H;
@@ -174,12 +211,20 @@ def confined_creep(t: ArrayLike, *, height_mm: float, HA_MPa: float, k_mm4_Ns: f
         sigma_top_MPa=readonly(s0 * ramp_factor(t_s, tr)),
         z_mm=None if z is None else readonly(z),
         p_MPa=None if z is None else readonly(s0 * R[:, 2:]),
-        time_constant_s=tc)
+        time_constant_s=tc,
+    )
 
 
-def confined_relaxation(t: ArrayLike, *, height_mm: float, HA_MPa: float, k_mm4_Ns: float,
-                        strain: float, ramp_s: float,
-                        z_mm: ArrayLike | None = None) -> ConfinedSolution:
+def confined_relaxation(
+    t: ArrayLike,
+    *,
+    height_mm: float,
+    HA_MPa: float,
+    k_mm4_Ns: float,
+    strain: float,
+    ramp_s: float,
+    z_mm: ArrayLike | None = None,
+) -> ConfinedSolution:
     """Confined compression stress relaxation under a top displacement eps0 H r(t).
 
     The compressive displacement w(z, t) solves ``w_t = c w_zz`` with
@@ -207,4 +252,5 @@ def confined_relaxation(t: ArrayLike, *, height_mm: float, HA_MPa: float, k_mm4_
         sigma_top_MPa=readonly(HA * eps0 * R[:, 0]),
         z_mm=None if z is None else readonly(z),
         p_MPa=None if z is None else readonly(HA * eps0 * R[:, 2:]),
-        time_constant_s=tc)
+        time_constant_s=tc,
+    )

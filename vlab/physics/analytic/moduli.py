@@ -24,7 +24,10 @@ def elastic_moduli(E_MPa: float, nu: float) -> ElasticModuli:
     """Aggregate, shear and Lame moduli from Young's modulus and Poisson's ratio."""
     E = POSITIVE.check("E_MPa", E_MPa)
     v = POISSON.check("nu", nu)
-    return ElasticModuli(E_MPa=E, nu=v,
-                         HA_MPa=E * (1 - v) / ((1 + v) * (1 - 2 * v)),
-                         mu_MPa=E / (2 * (1 + v)),
-                         lambda_MPa=E * v / ((1 + v) * (1 - 2 * v)))
+    return ElasticModuli(
+        E_MPa=E,
+        nu=v,
+        HA_MPa=E * (1 - v) / ((1 + v) * (1 - 2 * v)),
+        mu_MPa=E / (2 * (1 + v)),
+        lambda_MPa=E * v / ((1 + v) * (1 - 2 * v)),
+    )

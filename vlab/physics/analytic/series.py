@@ -16,12 +16,21 @@ from scipy import special
 
 from vlab.physics.analytic._checks import FloatArray
 
-__all__ = ["MIDPOINT_RAMP", "N_FOURIER", "N_IMAGE", "T_SWITCH", "DiffusionSeries", "diffusion_response",
-           "phi", "ramp_factor", "repeated_erfc_term"]
+__all__ = [
+    "MIDPOINT_RAMP",
+    "N_FOURIER",
+    "N_IMAGE",
+    "T_SWITCH",
+    "DiffusionSeries",
+    "diffusion_response",
+    "phi",
+    "ramp_factor",
+    "repeated_erfc_term",
+]
 
-T_SWITCH = 0.25     # Fourier series for T >= 1/4, image series below
-N_FOURIER = 8       # first omitted Fourier term <= exp(-(17 pi/2)^2 / 4) ~ e^-178 at T >= 1/4
-N_IMAGE = 5         # image orders 0..4: first omitted source >= 10 away, <= exp(-10^2/(4T)) < e^-100
+T_SWITCH = 0.25  # Fourier series for T >= 1/4, image series below
+N_FOURIER = 8  # first omitted Fourier term <= exp(-(17 pi/2)^2 / 4) ~ e^-178 at T >= 1/4
+N_IMAGE = 5  # image orders 0..4: first omitted source >= 10 away, <= exp(-10^2/(4T)) < e^-100
 MIDPOINT_RAMP = 1e-5  # t_r/t below which (1/t_r) int_{t-t_r}^t S is taken as S(t - t_r/2)
 
 
@@ -60,7 +69,7 @@ def repeated_erfc_term(order: int, x: FloatArray, T: FloatArray) -> FloatArray:
     if order == 0:
         out[pos] = special.erfc(y)
         return out
-    j_prev, j = np.full_like(y, 2.0 / np.sqrt(np.pi)), special.erfcx(y)   # j_-1, j_0
+    j_prev, j = np.full_like(y, 2.0 / np.sqrt(np.pi)), special.erfcx(y)  # j_-1, j_0
     if order == -1:
         j = j_prev
     for n in range(1, order + 1):
@@ -100,8 +109,12 @@ class DiffusionSeries:
         G = repeated_erfc_term(order, self.x[None, :, :], T[:, None, None])
         return np.sum(G * self.w[None, :, :], axis=2)
 
-    def _hybrid(self, T: FloatArray, fourier: Callable[[FloatArray], FloatArray],
-                image: Callable[[FloatArray], FloatArray]) -> FloatArray:
+    def _hybrid(
+        self,
+        T: FloatArray,
+        fourier: Callable[[FloatArray], FloatArray],
+        image: Callable[[FloatArray], FloatArray],
+    ) -> FloatArray:
         out = np.empty((T.size, self.s0.size))
         long = T >= T_SWITCH
         out[long] = fourier(T[long])
@@ -112,14 +125,17 @@ class DiffusionSeries:
         return self._hybrid(
             T,
             lambda Tl: self.s0 + np.exp(-np.outer(Tl, self.lam)) @ self.coef,
-            lambda Ts: self.s0_image + self._image(Ts, self.order))
+            lambda Ts: self.s0_image + self._image(Ts, self.order),
+        )
 
     def integral(self, T: FloatArray) -> FloatArray:
         return self._hybrid(
             T,
-            lambda Tl: (np.outer(Tl, self.s0) + self.K
-                        - (np.exp(-np.outer(Tl, self.lam)) / self.lam) @ self.coef),
-            lambda Ts: np.outer(Ts, self.s0_image) + self._image(Ts, self.order + 2))
+            lambda Tl: (
+                np.outer(Tl, self.s0) + self.K - (np.exp(-np.outer(Tl, self.lam)) / self.lam) @ self.coef
+            ),
+            lambda Ts: np.outer(Ts, self.s0_image) + self._image(Ts, self.order + 2),
+        )
 
     def held(self, delta: FloatArray, Tr: float) -> FloatArray:
         """(1/Tr) int_{T-Tr}^T S for delta = T - Tr >= T_SWITCH (Fourier form)."""

@@ -31,14 +31,13 @@ __all__ = [
     "unconfined_time_constant_s",
 ]
 
-_EXP_CUTOFF = 40.0   # keep every root with alpha_n^2 theta < 40
+_EXP_CUTOFF = 40.0  # keep every root with alpha_n^2 theta < 40
 _MIN_ROOTS = 64
 _MAX_ROOTS = 16384
-_CHUNK = 2 ** 22     # max elements of one (times x roots) weight matrix
+_CHUNK = 2**22  # max elements of one (times x roots) weight matrix
 
 
-def unconfined_time_constant_s(radius_mm: float, E_MPa: float, nu: float,
-                               k_mm4_Ns: float) -> float:
+def unconfined_time_constant_s(radius_mm: float, E_MPa: float, nu: float, k_mm4_Ns: float) -> float:
     """Characteristic time of unconfined compression, a^2/(H_A k) (s): tau = t / this.
 
     The n-th relaxation time is this constant divided by ``alpha_n^2``
@@ -122,8 +121,7 @@ class UnconfinedLimit:
     p_MPa: float
 
 
-def unconfined_instantaneous(*, radius_mm: float, E_MPa: float, nu: float,
-                             strain: float) -> UnconfinedLimit:
+def unconfined_instantaneous(*, radius_mm: float, E_MPa: float, nu: float, strain: float) -> UnconfinedLimit:
     """Undrained (t = 0+) response of a step strain eps0: the solid deforms isochorically.
 
     F = 3 mu eps0 pi a^2 (3 mu is the incompressible Young's modulus),
@@ -132,18 +130,17 @@ def unconfined_instantaneous(*, radius_mm: float, E_MPa: float, nu: float,
     a = POSITIVE.check("radius_mm", radius_mm)
     m = elastic_moduli(E_MPa, nu)
     eps0 = FINITE.check("strain", strain)
-    return UnconfinedLimit(F_N=3.0 * m.mu_MPa * eps0 * np.pi * a * a,
-                           ur_edge_mm=0.5 * eps0 * a, p_MPa=m.mu_MPa * eps0)
+    return UnconfinedLimit(
+        F_N=3.0 * m.mu_MPa * eps0 * np.pi * a * a, ur_edge_mm=0.5 * eps0 * a, p_MPa=m.mu_MPa * eps0
+    )
 
 
-def unconfined_equilibrium(*, radius_mm: float, E_MPa: float, nu: float,
-                           strain: float) -> UnconfinedLimit:
+def unconfined_equilibrium(*, radius_mm: float, E_MPa: float, nu: float, strain: float) -> UnconfinedLimit:
     """Drained (t -> inf) response to a held strain eps0: F = E eps0 pi a^2, u_r(a) = nu eps0 a, p = 0."""
     a = POSITIVE.check("radius_mm", radius_mm)
     m = elastic_moduli(E_MPa, nu)
     eps0 = FINITE.check("strain", strain)
-    return UnconfinedLimit(F_N=m.E_MPa * eps0 * np.pi * a * a, ur_edge_mm=m.nu * eps0 * a,
-                           p_MPa=0.0)
+    return UnconfinedLimit(F_N=m.E_MPa * eps0 * np.pi * a * a, ur_edge_mm=m.nu * eps0 * a, p_MPa=0.0)
 
 
 def _roots_needed(theta: FloatArray) -> NDArray[np.int64]:
@@ -155,8 +152,14 @@ def _roots_needed(theta: FloatArray) -> NDArray[np.int64]:
     return n.astype(np.int64)
 
 
-def _modal_response(modes: Callable[[int], tuple[FloatArray, FloatArray]], x_inf: FloatArray,
-                    x_0: FloatArray, w: FloatArray, tau: FloatArray, tau_r: float) -> FloatArray:
+def _modal_response(
+    modes: Callable[[int], tuple[FloatArray, FloatArray]],
+    x_inf: FloatArray,
+    x_0: FloatArray,
+    w: FloatArray,
+    tau: FloatArray,
+    tau_r: float,
+) -> FloatArray:
     """Response to the strain history r(tau) of outputs with unit step response
     ``x_inf + sum_n coef_n exp(-alpha_n^2 tau)``.
 
@@ -172,11 +175,11 @@ def _modal_response(modes: Callable[[int], tuple[FloatArray, FloatArray]], x_inf
     """
     out = np.zeros((tau.size, x_inf.size))
     if tau_r == 0.0:
-        kind = np.where(tau > 0.0, 0, -1)            # 0: step, -1: instantaneous
+        kind = np.where(tau > 0.0, 0, -1)  # 0: step, -1: instantaneous
         theta = tau
         out[tau == 0.0] = x_0
     else:
-        kind = np.where(tau > tau_r, 2, np.where(tau > 0.0, 1, -1))   # 1 loading, 2 held
+        kind = np.where(tau > tau_r, 2, np.where(tau > 0.0, 1, -1))  # 1 loading, 2 held
         theta = np.where(kind == 2, tau - tau_r, tau)
     active = kind >= 0
     if not np.any(active):
@@ -207,9 +210,18 @@ def _modal_response(modes: Callable[[int], tuple[FloatArray, FloatArray]], x_inf
     return out
 
 
-def unconfined_relaxation(t: ArrayLike, *, radius_mm: float, height_mm: float, E_MPa: float,
-                          nu: float, k_mm4_Ns: float, strain: float, ramp_s: float = 0.0,
-                          r_mm: ArrayLike | None = None) -> UnconfinedSolution:
+def unconfined_relaxation(
+    t: ArrayLike,
+    *,
+    radius_mm: float,
+    height_mm: float,
+    E_MPa: float,
+    nu: float,
+    k_mm4_Ns: float,
+    strain: float,
+    ramp_s: float = 0.0,
+    r_mm: ArrayLike | None = None,
+) -> UnconfinedSolution:
     """Unconfined compression stress relaxation under an axial strain eps0 r(t).
 
     Armstrong, Lai & Mow (1984).  With the tensile axial strain
@@ -259,14 +271,14 @@ def unconfined_relaxation(t: ArrayLike, *, radius_mm: float, height_mm: float, E
         delta = HA * HA * alpha * alpha - 4.0 * mu * (HA - mu)
         c_force = 4.0 * mu * mu * HA / delta
         c_p = (2.0 * HA * HA * mu * alpha / (special.j1(alpha) * delta))[:, None] * (
-            special.j0(np.outer(alpha, rho)) - special.j0(alpha)[:, None])
+            special.j0(np.outer(alpha, rho)) - special.j0(alpha)[:, None]
+        )
         return alpha * alpha, np.column_stack([c_force, c_force / (2.0 * mu), c_p])
 
     w_force = mu * mu * HA / (8.0 * (HA - mu) ** 2)
     x_inf = np.concatenate([[E, m.nu], np.zeros(rho.size)])
     x_0 = np.concatenate([[3.0 * mu, 0.5], np.where(rho < 1.0, mu, 0.0)])
-    w = np.concatenate([[w_force, w_force / (2.0 * mu)],
-                        HA * mu * (1.0 - rho ** 2) / (4.0 * (HA - mu))])
+    w = np.concatenate([[w_force, w_force / (2.0 * mu)], HA * mu * (1.0 - rho**2) / (4.0 * (HA - mu))])
     R = _modal_response(modes, x_inf, x_0, w, t_s / tc, tr / tc)
     return UnconfinedSolution(
         t_s=readonly(t_s.copy()),
@@ -276,4 +288,5 @@ def unconfined_relaxation(t: ArrayLike, *, radius_mm: float, height_mm: float, E
         p_center_MPa=readonly(eps0 * R[:, 2]),
         r_mm=None if r is None else readonly(r),
         p_MPa=None if r is None else readonly(eps0 * R[:, 3:]),
-        time_constant_s=tc)
+        time_constant_s=tc,
+    )

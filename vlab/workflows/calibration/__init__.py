@@ -26,11 +26,28 @@ from vlab.workflows.calibration.problem import (
     Windows,
     parse_vary,
 )
-from vlab.workflows.calibration.text_report import report, write_calibration
 from vlab.workflows.calibration.statistics import information_criteria, newey_west_covariance, robust_stderr
+from vlab.workflows.calibration.text_report import report, write_calibration
 
 __all__ = [
-    "CI_SIGMAS", "EPSFCN", "LOG_SUFFIXES", "MAX_WORKERS", "Calibration", "CalibrationResult", "ForwardModel",
-    "StartResult", "Varied", "Windows", "chi2_map", "fit", "information_criteria", "newey_west_covariance",
-    "parse_vary", "report", "robust_stderr", "spread_starts", "two_point", "write_calibration",
+    "CI_SIGMAS",
+    "EPSFCN",
+    "LOG_SUFFIXES",
+    "MAX_WORKERS",
+    "Calibration",
+    "CalibrationResult",
+    "ForwardModel",
+    "StartResult",
+    "Varied",
+    "Windows",
+    "chi2_map",
+    "fit",
+    "information_criteria",
+    "newey_west_covariance",
+    "parse_vary",
+    "report",
+    "robust_stderr",
+    "spread_starts",
+    "two_point",
+    "write_calibration",
 ]

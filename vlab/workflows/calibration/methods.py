@@ -75,22 +75,38 @@ class CalibrationResult:
 
     def as_dict(self) -> dict:
         return {
-            "method": self.method, "scene": self.scene, "measured": self.measured,
-            "varied": [{"path": v.path, "initial": v.initial, "lower": v.lower, "upper": v.upper,
-                        "log_scale": v.log} for v in self.varied],
-            "values": self.values, "stderr": self.stderr, "correlation": self.correlation,
-            "chisqr": self.chisqr, "redchi": self.redchi, "aic": self.aic, "bic": self.bic,
-            "n_data": self.n_data, "forward_solves": self.n_solves, "wall_s": self.wall_s,
-            "s_per_solve": self.wall_s / max(self.n_solves, 1), "success": self.success,
+            "method": self.method,
+            "scene": self.scene,
+            "measured": self.measured,
+            "varied": [
+                {"path": v.path, "initial": v.initial, "lower": v.lower, "upper": v.upper, "log_scale": v.log}
+                for v in self.varied
+            ],
+            "values": self.values,
+            "stderr": self.stderr,
+            "correlation": self.correlation,
+            "chisqr": self.chisqr,
+            "redchi": self.redchi,
+            "aic": self.aic,
+            "bic": self.bic,
+            "n_data": self.n_data,
+            "forward_solves": self.n_solves,
+            "wall_s": self.wall_s,
+            "s_per_solve": self.wall_s / max(self.n_solves, 1),
+            "success": self.success,
             "message": self.message,
             "multistart": {"starts": [s.__dict__ for s in self.starts], "all_agree": self.starts_agree},
-            "confidence_intervals": self.ci, "chi2_map": self.chi2_map, "targets": self.targets,
-            "stderr_robust": self.stderr_robust, "offsets": self.offsets,
+            "confidence_intervals": self.ci,
+            "chi2_map": self.chi2_map,
+            "targets": self.targets,
+            "stderr_robust": self.stderr_robust,
+            "offsets": self.offsets,
         }
 
 
-def fit(cal: Calibration, starts: int = 1, ci: bool = False, chi2_map: int = 0,
-        workers: int | None = None) -> CalibrationResult:
+def fit(
+    cal: Calibration, starts: int = 1, ci: bool = False, chi2_map: int = 0, workers: int | None = None
+) -> CalibrationResult:
     """Weighted least squares (method ``full``) from ``starts`` initial guesses.
 
     Independent work -- the starts, the profile of each parameter, the chi-square
@@ -104,16 +120,14 @@ def fit(cal: Calibration, starts: int = 1, ci: bool = False, chi2_map: int = 0,
     best, res = min(((o[0], o[1]) for o in outs), key=lambda o: o[0].chisqr)
     agree = None
     if len(runs) > 1:
-        agree = all(all(abs(math.log(r.values[p] / best.values[p])) < 0.01 for p in r.values)
-                    for r in runs)
+        agree = all(all(abs(math.log(r.values[p] / best.values[p])) < 0.01 for p in r.values) for r in runs)
     values = cal.values_of(res.params)  # the best start's own result carries the covariance
     intervals: dict = {}
     if ci and res.errorbars:
         outs = pmap(_task_ci, [(cal.spec, res, v.name) for v in cal.varied], workers)
         for v, (pts, n) in zip(cal.varied, outs):
             solves += n
-            intervals[v.path] = (pts if isinstance(pts, str)
-                                 else [(s, v.from_param(val)) for s, val in pts])
+            intervals[v.path] = pts if isinstance(pts, str) else [(s, v.from_param(val)) for s, val in pts]
     stderr = {}
     for v in cal.varied:
         p = res.params[v.name]
@@ -121,9 +135,19 @@ def fit(cal: Calibration, starts: int = 1, ci: bool = False, chi2_map: int = 0,
             stderr[v.path] = None
         else:  # delta method for the log scale
             stderr[v.path] = float(p.stderr * math.log(10) * values[v.path]) if v.log else float(p.stderr)
-    corr = {v.path: {w.path: (1.0 if v is w else float(res.params[v.name].correl.get(w.name, np.nan))
-                              if res.params[v.name].correl else float("nan"))
-                     for w in cal.varied} for v in cal.varied}
+    corr = {
+        v.path: {
+            w.path: (
+                1.0
+                if v is w
+                else float(res.params[v.name].correl.get(w.name, np.nan))
+                if res.params[v.name].correl
+                else float("nan")
+            )
+            for w in cal.varied
+        }
+        for v in cal.varied
+    }
     cmap = None
     if chi2_map and len(cal.varied) >= 2:
         cmap, n = cal.chi2_map(values, chi2_map, workers)
@@ -131,16 +155,37 @@ def fit(cal: Calibration, starts: int = 1, ci: bool = False, chi2_map: int = 0,
     fitted = cal.forward.traces(values)
     robust = cal.robust_stderr(values)
     aic, bic = information_criteria(res.chisqr, res.ndata, res.nvarys)
-    return CalibrationResult("full", str(cal.scene_path), _label(cal.measured), tuple(cal.varied),
-                             values, stderr, corr, float(res.chisqr), float(res.redchi),
-                             aic, bic, int(res.ndata),
-                             solves + cal.forward.n_solves, time.perf_counter() - t0,
-                             bool(res.success), str(res.message), tuple(runs), agree, intervals,
-                             cmap, {}, fitted, robust, cal.offsets(values))
+    return CalibrationResult(
+        "full",
+        str(cal.scene_path),
+        _label(cal.measured),
+        tuple(cal.varied),
+        values,
+        stderr,
+        corr,
+        float(res.chisqr),
+        float(res.redchi),
+        aic,
+        bic,
+        int(res.ndata),
+        solves + cal.forward.n_solves,
+        time.perf_counter() - t0,
+        bool(res.success),
+        str(res.message),
+        tuple(runs),
+        agree,
+        intervals,
+        cmap,
+        {},
+        fitted,
+        robust,
+        cal.offsets(values),
+    )
 
 
-def chi2_map(cal: Calibration, center: dict[str, float], n: int, workers: int = 1,
-             span: float = 2.0) -> tuple[dict, int]:
+def chi2_map(
+    cal: Calibration, center: dict[str, float], n: int, workers: int = 1, span: float = 2.0
+) -> tuple[dict, int]:
     """chi-square on an n x n grid over the first two parameters, factors 1/span..span of
     the optimum; returns the map and the forward solves it took."""
     a, b = cal.varied[0], cal.varied[1]
@@ -149,30 +194,38 @@ def chi2_map(cal: Calibration, center: dict[str, float], n: int, workers: int = 
     points = [{**center, a.path: float(x), b.path: float(y)} for x in va for y in vb]
     outs = pmap(_task_chi2, [(cal.spec, pt) for pt in points], workers)
     grid = np.array([o[0] for o in outs]).reshape(n, n)
-    return ({"x_path": a.path, "y_path": b.path, "x": va.tolist(), "y": vb.tolist(),
-             "chisqr": grid.tolist(), "optimum": [center[a.path], center[b.path]]},
-            sum(o[1] for o in outs))
+    return (
+        {
+            "x_path": a.path,
+            "y_path": b.path,
+            "x": va.tolist(),
+            "y": vb.tolist(),
+            "chisqr": grid.tolist(),
+            "optimum": [center[a.path], center[b.path]],
+        },
+        sum(o[1] for o in outs),
+    )
 
 
 def two_point(cal: Calibration, e_path: str | None = None, k_path: str | None = None) -> CalibrationResult:
     """Match V(12 s) and P1(T2) exactly by adjusting one modulus and one permeability."""
     t0 = time.perf_counter()
     if len(cal.varied) != 2:
-        raise CalibrationError("two-point needs exactly two varied parameters (a modulus and a "
-                               "permeability)")
+        raise CalibrationError("two-point needs exactly two varied parameters (a modulus and a permeability)")
     data = cal.measured.data
     t_end = float(data["t_s"].iloc[-1])
     t_v = min(V_TIME_S, t_end)
     t_2 = COMPARISON_TIMES["T2"]
-    targets = {"V_mm": float(np.interp(t_v, data["t_s"], data["V_mm"])),
-               "P1_kPa": float(np.interp(t_2, data["t_s"], data["P1_kPa"]))}
+    targets = {
+        "V_mm": float(np.interp(t_v, data["t_s"], data["V_mm"])),
+        "P1_kPa": float(np.interp(t_2, data["t_s"], data["P1_kPa"])),
+    }
     fwd = ForwardModel(cal.scene_path, cal.base_overrides, np.array([t_2, t_v]))
 
     def equations(z):
         vals = {v.path: v.from_param(zi) for v, zi in zip(cal.varied, z)}
         tr = fwd.traces(vals)
-        return [tr["V_mm"].iloc[1] / targets["V_mm"] - 1.0,
-                tr["P1_kPa"].iloc[0] / targets["P1_kPa"] - 1.0]
+        return [tr["V_mm"].iloc[1] / targets["V_mm"] - 1.0, tr["P1_kPa"].iloc[0] / targets["P1_kPa"] - 1.0]
 
     z0 = [v.to_param(v.initial) for v in cal.varied]
     sol = root(equations, z0, method="hybr", options={"xtol": 1e-10, "eps": EPSFCN})
@@ -184,14 +237,29 @@ def two_point(cal: Calibration, e_path: str | None = None, k_path: str | None = 
     aic, bic = information_criteria(chi, n, k)
     tr = fwd.traces(values)
     achieved = {"V_mm": float(tr["V_mm"].iloc[1]), "P1_kPa": float(tr["P1_kPa"].iloc[0])}
-    return CalibrationResult("two-point", str(cal.scene_path), _label(cal.measured),
-                             tuple(cal.varied), values, {p: None for p in values},
-                             {}, chi, chi / max(n - k, 1), aic, bic, n,
-                             fwd.n_solves + cal.forward.n_solves, time.perf_counter() - t0,
-                             bool(sol.success), str(sol.message),
-                             targets={**{f"target_{c}": v for c, v in targets.items()},
-                                      **{f"model_{c}": v for c, v in achieved.items()}},
-                             fitted=fitted)
+    return CalibrationResult(
+        "two-point",
+        str(cal.scene_path),
+        _label(cal.measured),
+        tuple(cal.varied),
+        values,
+        {p: None for p in values},
+        {},
+        chi,
+        chi / max(n - k, 1),
+        aic,
+        bic,
+        n,
+        fwd.n_solves + cal.forward.n_solves,
+        time.perf_counter() - t0,
+        bool(sol.success),
+        str(sol.message),
+        targets={
+            **{f"target_{c}": v for c, v in targets.items()},
+            **{f"model_{c}": v for c, v in achieved.items()},
+        },
+        fitted=fitted,
+    )
 
 
 def spread_starts(varied: list[Varied], n: int) -> list[dict[str, float]]:
@@ -222,6 +290,7 @@ def _label(m: Measurement) -> str:
 
 # ----------------------------------------------------------------------------- worker tasks
 # Each rebuilds the problem from its spec (a forked or spawned worker shares no state).
+
 
 def _task_fit(args) -> tuple[StartResult, lmfit.minimizer.MinimizerResult, int]:
     spec, start = args

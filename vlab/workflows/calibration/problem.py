@@ -20,7 +20,8 @@ from vlab.io.config import get, override
 from vlab.rig import TRACE_CHANNELS, V_TIME_S
 from vlab.rig.instruments import sensor_sd
 from vlab.rig.library import scene_value
-from vlab.rig.measurements import Measurement, check_scene
+from vlab.rig.measurements import Measurement
+from vlab.rig.repeats import check_scene
 from vlab.scenes import indentation as rig
 from vlab.workflows.calibration import statistics
 from vlab.workflows.runner import resolve
@@ -92,8 +93,10 @@ def parse_vary(items: list[str], cfg: dict) -> list[Varied]:
         lower = nums[1] if nums[1] is not None else (initial / 10 if initial > 0 else initial - 1)
         upper = nums[2] if nums[2] is not None else (initial * 10 if initial > 0 else initial + 1)
         if not lower < upper or not lower <= initial <= upper:
-            raise CalibrationError(f"--vary {item}: need lower <= initial <= upper and lower < upper, "
-                                   f"got {lower:g} <= {initial:g} <= {upper:g}")
+            raise CalibrationError(
+                f"--vary {item}: need lower <= initial <= upper and lower < upper, "
+                f"got {lower:g} <= {initial:g} <= {upper:g}"
+            )
         if log and lower <= 0:
             raise CalibrationError(f"--vary {item}: a log-scale parameter needs positive bounds")
         out.append(Varied(path, initial, lower, upper, log))
@@ -128,8 +131,9 @@ class ForwardModel:
         cfg, source = resolve(self.scene_path, over)
         tr = rig.simulate(rig.scene_from_config(cfg, source), contact_table=False).traces
         self.n_solves += 1
-        out = pd.DataFrame({"t_s": self.times, **{c: np.interp(self.times, tr["t_s"], tr[c])
-                                                   for c in TRACE_CHANNELS}})
+        out = pd.DataFrame(
+            {"t_s": self.times, **{c: np.interp(self.times, tr["t_s"], tr[c]) for c in TRACE_CHANNELS}}
+        )
         self._cache[key] = out
         return out
 
@@ -158,8 +162,14 @@ class Windows:
 class Calibration:
     """A calibration problem: forward model, measured data, weights and varied parameters."""
 
-    def __init__(self, scene_path: Path | str, measured: Measurement, vary: list[str],
-                 windows: Windows = Windows(), base_overrides: list[str] | None = None):
+    def __init__(
+        self,
+        scene_path: Path | str,
+        measured: Measurement,
+        vary: list[str],
+        windows: Windows = Windows(),
+        base_overrides: list[str] | None = None,
+    ):
         self.scene_path = Path(scene_path)
         self.measured = measured
         base = list(base_overrides or [])
@@ -170,8 +180,9 @@ class Calibration:
         data = measured.data
         mask = windows.mask(data["t_s"].to_numpy())
         if mask.sum() < 2:
-            raise CalibrationError(f"no measured samples in the window [{windows.t_min_s:g}, "
-                                   f"{windows.t_max_s:g}] s")
+            raise CalibrationError(
+                f"no measured samples in the window [{windows.t_min_s:g}, {windows.t_max_s:g}] s"
+            )
         self.data = data[mask].reset_index(drop=True)
         self.windows = windows
         try:
@@ -218,8 +229,10 @@ class Calibration:
     def offsets(self, values: dict[str, float]) -> dict[str, float]:
         """The fitted zero offsets, measured - model, per channel (0 when not fitted)."""
         model = self.forward.traces(values)
-        return {c: float(np.mean(self.data[c].to_numpy() - model[c].to_numpy())) if self.windows.offsets
-                else 0.0 for c in self.windows.channels}
+        return {
+            c: float(np.mean(self.data[c].to_numpy() - model[c].to_numpy())) if self.windows.offsets else 0.0
+            for c in self.windows.channels
+        }
 
     def robust_stderr(self, values: dict[str, float]) -> dict[str, float]:
         """Newey--West standard errors at ``values`` (:func:`.statistics.robust_stderr`)."""
@@ -228,20 +241,27 @@ class Calibration:
     @property
     def spec(self) -> tuple:
         """What a worker process needs to rebuild this problem."""
-        return (self.scene_path, self.measured, [_vary_item(v) for v in self.varied], self.windows,
-                self.base_overrides)
+        return (
+            self.scene_path,
+            self.measured,
+            [_vary_item(v) for v in self.varied],
+            self.windows,
+            self.base_overrides,
+        )
 
     # ------------------------------------------------------------------ methods (.methods)
-    def fit(self, starts: int = 1, ci: bool = False, chi2_map: int = 0,
-            workers: int | None = None) -> CalibrationResult:
+    def fit(
+        self, starts: int = 1, ci: bool = False, chi2_map: int = 0, workers: int | None = None
+    ) -> CalibrationResult:
         """Weighted least squares (method ``full``) from ``starts`` initial guesses
         (:func:`.methods.fit`)."""
         from vlab.workflows.calibration.methods import fit
 
         return fit(self, starts, ci, chi2_map, workers)
 
-    def chi2_map(self, center: dict[str, float], n: int, workers: int = 1,
-                 span: float = 2.0) -> tuple[dict, int]:
+    def chi2_map(
+        self, center: dict[str, float], n: int, workers: int = 1, span: float = 2.0
+    ) -> tuple[dict, int]:
         """chi-square on an n x n grid over the first two parameters (:func:`.methods.chi2_map`)."""
         from vlab.workflows.calibration.methods import chi2_map
 

@@ -26,8 +26,9 @@ def information_criteria(chisqr: float, n_data: int, n_varied: int) -> tuple[flo
     return float(neg2_log_likel + 2 * n_varied), float(neg2_log_likel + np.log(n_data) * n_varied)
 
 
-def newey_west_covariance(jacobians: Mapping[str, np.ndarray],
-                          residuals: Mapping[str, np.ndarray]) -> np.ndarray:
+def newey_west_covariance(
+    jacobians: Mapping[str, np.ndarray], residuals: Mapping[str, np.ndarray]
+) -> np.ndarray:
     """The sandwich covariance ``B^-1 M B^-1`` of the parameters: ``B = sum J^T J`` over the
     channels and ``M`` the channels' score covariances, each with Bartlett weights over lags up
     to a tenth of its record (at least 10).  ``jacobians[c]`` is (n, k), ``residuals[c]`` (n,)."""
@@ -48,9 +49,12 @@ def newey_west_covariance(jacobians: Mapping[str, np.ndarray],
     return inv @ meat @ inv
 
 
-def robust_stderr(varied: Sequence, values: Mapping[str, float], channels: Sequence[str],
-                  channel_residuals: Callable[[Mapping[str, float]], Mapping[str, np.ndarray]]
-                  ) -> dict[str, float]:
+def robust_stderr(
+    varied: Sequence,
+    values: Mapping[str, float],
+    channels: Sequence[str],
+    channel_residuals: Callable[[Mapping[str, float]], Mapping[str, np.ndarray]],
+) -> dict[str, float]:
     """Standard errors that allow for correlated sensor errors (drift, interference): the
     Newey--West covariance of the fit's score at ``values``, the Jacobian of the weighted
     residuals per channel by central differences in the parameters' own scale (``varied``: the

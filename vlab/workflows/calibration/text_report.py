@@ -14,14 +14,21 @@ from vlab.workflows.calibration.problem import Calibration
 
 def report(res: CalibrationResult) -> str:
     """A readable text report of a calibration."""
-    lines = [f"[[Calibration]] method {res.method}", f"    scene     {res.scene}",
-             f"    measured  {res.measured}",
-             f"    forward solves {res.n_solves}, wall time {res.wall_s:.1f} s "
-             f"({res.wall_s / max(res.n_solves, 1):.2f} s per solve)",
-             f"    success {res.success}: {res.message}", "[[Fit statistics]]",
-             f"    data points      = {res.n_data}", f"    chi-square       = {res.chisqr:.6g}",
-             f"    reduced chi-sq   = {res.redchi:.6g}", f"    Akaike info crit = {res.aic:.6g}",
-             f"    Bayesian info crit = {res.bic:.6g}", "[[Parameters]]"]
+    lines = [
+        f"[[Calibration]] method {res.method}",
+        f"    scene     {res.scene}",
+        f"    measured  {res.measured}",
+        f"    forward solves {res.n_solves}, wall time {res.wall_s:.1f} s "
+        f"({res.wall_s / max(res.n_solves, 1):.2f} s per solve)",
+        f"    success {res.success}: {res.message}",
+        "[[Fit statistics]]",
+        f"    data points      = {res.n_data}",
+        f"    chi-square       = {res.chisqr:.6g}",
+        f"    reduced chi-sq   = {res.redchi:.6g}",
+        f"    Akaike info crit = {res.aic:.6g}",
+        f"    Bayesian info crit = {res.bic:.6g}",
+        "[[Parameters]]",
+    ]
     for v in res.varied:
         val = res.values[v.path]
         se = res.stderr.get(v.path)
@@ -29,8 +36,10 @@ def report(res: CalibrationResult) -> str:
         rob = res.stderr_robust.get(v.path)
         if rob:
             se_s += f", robust +/- {rob:.4g}"
-        lines.append(f"    {v.path:24s} = {val:.6g} {se_s}  (start {v.initial:g}, bounds "
-                     f"[{v.lower:g}, {v.upper:g}]{', log scale' if v.log else ''})")
+        lines.append(
+            f"    {v.path:24s} = {val:.6g} {se_s}  (start {v.initial:g}, bounds "
+            f"[{v.lower:g}, {v.upper:g}]{', log scale' if v.log else ''})"
+        )
     if res.stderr_robust:
         lines.append("    (robust: Newey-West errors allowing for the sensors' correlated drift and noise)")
     if res.offsets and any(res.offsets.values()):
@@ -41,19 +50,24 @@ def report(res: CalibrationResult) -> str:
         lines.append("[[Correlations]]")
         paths = [v.path for v in res.varied]
         for i, a in enumerate(paths):
-            for b in paths[i + 1:]:
+            for b in paths[i + 1 :]:
                 lines.append(f"    C({a}, {b}) = {res.correlation[a][b]:+.4f}")
     if res.targets:
         lines.append("[[Two-point targets]]")
         for k, v in res.targets.items():
             lines.append(f"    {k:16s} = {v:.6g}")
     if res.starts:
-        lines.append(f"[[Multi-start]] {len(res.starts)} starts; all reach the same optimum: "
-                     f"{res.starts_agree}")
+        lines.append(
+            f"[[Multi-start]] {len(res.starts)} starts; all reach the same optimum: {res.starts_agree}"
+        )
         for s in res.starts:
-            lines.append("    from " + ", ".join(f"{k}={v:.4g}" for k, v in s.initial.items())
-                         + " -> " + ", ".join(f"{k}={v:.5g}" for k, v in s.values.items())
-                         + f"  chi2={s.chisqr:.6g} ({s.nfev} solves)")
+            lines.append(
+                "    from "
+                + ", ".join(f"{k}={v:.4g}" for k, v in s.initial.items())
+                + " -> "
+                + ", ".join(f"{k}={v:.5g}" for k, v in s.values.items())
+                + f"  chi2={s.chisqr:.6g} ({s.nfev} solves)"
+            )
     if res.ci:
         lines.append("[[Profile-likelihood confidence intervals]]")
         for path, pts in res.ci.items():
@@ -62,8 +76,10 @@ def report(res: CalibrationResult) -> str:
                 continue
             vals = sorted(v for _, v in pts)
             level = max(s for s, _ in pts)
-            lines.append(f"    {path}: [{vals[0]:.6g}, {vals[-1]:.6g}] at {100 * level:.1f} % "
-                         f"(best {res.values[path]:.6g})")
+            lines.append(
+                f"    {path}: [{vals[0]:.6g}, {vals[-1]:.6g}] at {100 * level:.1f} % "
+                f"(best {res.values[path]:.6g})"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -74,6 +90,8 @@ def write_calibration(out: Path, cal: Calibration, res: CalibrationResult) -> st
     write_json(out / "calibration.json", res.as_dict())
     write_text(out / "calibration_report.txt", text)
     fitted = res.fitted.rename(columns={c: f"{c}_model" for c in TRACE_CHANNELS}).drop(columns="t_s")
-    write_csv(out / "calibration_traces.csv",
-              pd.concat([cal.data[["t_s", *TRACE_CHANNELS]].reset_index(drop=True), fitted], axis=1))
+    write_csv(
+        out / "calibration_traces.csv",
+        pd.concat([cal.data[["t_s", *TRACE_CHANNELS]].reset_index(drop=True), fitted], axis=1),
+    )
     return text

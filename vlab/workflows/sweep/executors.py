@@ -26,6 +26,7 @@ START_METHOD = "spawn"  # local workers start fresh, as on a Dask worker (nothin
 
 # ----------------------------------------------------------------------------- one run (in a worker)
 
+
 def run_one(task: Mapping[str, Any]) -> dict:
     """Resolve and run one virtual experiment; the traces at the output times, or the error.
 
@@ -73,6 +74,7 @@ def _failed(task: Mapping[str, Any], exc: BaseException) -> dict:
 
 
 # ----------------------------------------------------------------------------- executors
+
 
 class _Executor:
     """An executor is a context manager (connect, release) with ``describe()`` and
@@ -141,8 +143,9 @@ class DaskExecutor(_Executor):
             try:
                 self.client = Client(self.scheduler, timeout=DASK_CONNECT_TIMEOUT_S)
             except Exception as exc:
-                raise ConfigError("--scheduler", self.scheduler,
-                                  f"cannot connect to the Dask scheduler: {exc}") from None
+                raise ConfigError(
+                    "--scheduler", self.scheduler, f"cannot connect to the Dask scheduler: {exc}"
+                ) from None
         return self
 
     def __exit__(self, *exc) -> None:

@@ -77,11 +77,18 @@ class _Scalars(Field):
 SWEEP_SCHEMA = {
     "description": Field("str", "", doc="what the sweep is for"),
     "base": Field("str", doc="the base scene file, relative to the sweep file"),
-    "mode": Field("str", choices=MODES,
-                  doc="grids one at a time, the full factorial grid, or random samples"),
+    "mode": Field(
+        "str", choices=MODES, doc="grids one at a time, the full factorial grid, or random samples"
+    ),
     "scheduler": Field("str", "", doc="Dask scheduler address; empty: a local process pool"),
-    "workers": Field("int", None, lo=1, hi=4096, nullable=True,
-                     doc="local worker processes (default: the CPUs; 1: serial, in-process)"),
+    "workers": Field(
+        "int",
+        None,
+        lo=1,
+        hi=4096,
+        nullable=True,
+        doc="local worker processes (default: the CPUs; 1: serial, in-process)",
+    ),
     "fixed": Field("table", {}, doc="dotted scene path = value, set in every run"),
     "parameters": Field("table", doc="dotted scene path = a grid or a distribution"),
     "random": {
@@ -89,24 +96,33 @@ SWEEP_SCHEMA = {
         "seed": Field("int", 0, lo=0, doc="seed of the samples"),
     },
     "output": {
-        "times_s": Field("floats", None, lo=0.0, nullable=True,
-                         doc="times the table keeps (interpolated); default: every output time"),
+        "times_s": Field(
+            "floats",
+            None,
+            lo=0.0,
+            nullable=True,
+            doc="times the table keeps (interpolated); default: every output time",
+        ),
         "format": Field("str", "csv", choices=FORMATS, doc="table format ('parquet' needs pyarrow)"),
     },
 }
 
 GRID_SCHEMA = {
     "values": _Scalars("scalars", None, nullable=True, doc="the values"),
-    "factors": Field("floats", None, lo=0.0, lo_open=True, nullable=True,
-                     doc="multiples of the reference value"),
-    "reference": Field("float", None, nullable=True,
-                       doc="the reference value (default: the base scene's value)"),
+    "factors": Field(
+        "floats", None, lo=0.0, lo_open=True, nullable=True, doc="multiples of the reference value"
+    ),
+    "reference": Field(
+        "float", None, nullable=True, doc="the reference value (default: the base scene's value)"
+    ),
 }
 
 _POSITIVE = Field("float", lo=0.0, lo_open=True)
 DISTRIBUTIONS = {
-    "lognormal": {"median": _POSITIVE, "cv": Field("float", lo=0.0, hi=10.0, lo_open=True,
-                                                  doc="coefficient of variation (sd / mean)")},
+    "lognormal": {
+        "median": _POSITIVE,
+        "cv": Field("float", lo=0.0, hi=10.0, lo_open=True, doc="coefficient of variation (sd / mean)"),
+    },
     "normal": {"mean": Field("float"), "sd": _POSITIVE},
     "uniform": {"low": Field("float"), "high": Field("float")},
     "loguniform": {"low": _POSITIVE, "high": _POSITIVE},
@@ -156,17 +172,29 @@ class Sweep:
     @property
     def fingerprint(self) -> str:
         """What the part files of an output folder must share to be reused."""
-        return config_hash({"base": self.base_config, "paths": self.paths,
-                            "times_s": None if self.times_s is None else list(self.times_s)})
+        return config_hash(
+            {
+                "base": self.base_config,
+                "paths": self.paths,
+                "times_s": None if self.times_s is None else list(self.times_s),
+            }
+        )
 
     def as_dict(self) -> dict:
-        return {"source": self.source, "base": str(self.base), "mode": self.mode,
-                "description": self.description, "fixed": list(self.fixed),
-                "parameters": {p.path: p.as_dict() for p in self.parameters},
-                "random": {"n": self.n, "seed": self.seed} if self.mode == "random" else None,
-                "output": {"times_s": None if self.times_s is None else list(self.times_s),
-                           "format": self.format},
-                "fingerprint": self.fingerprint}
+        return {
+            "source": self.source,
+            "base": str(self.base),
+            "mode": self.mode,
+            "description": self.description,
+            "fixed": list(self.fixed),
+            "parameters": {p.path: p.as_dict() for p in self.parameters},
+            "random": {"n": self.n, "seed": self.seed} if self.mode == "random" else None,
+            "output": {
+                "times_s": None if self.times_s is None else list(self.times_s),
+                "format": self.format,
+            },
+            "fingerprint": self.fingerprint,
+        }
 
 
 def _flatten(table: Mapping, prefix: str = "", is_leaf: Callable[[Any], bool] | None = None):
@@ -192,8 +220,9 @@ def _scene_value(cfg: dict, path: str, source: str, key: str, base: Path) -> Any
     except ScenePathError as exc:
         if exc.problem == "table":
             raise ConfigError(source, key, str(exc)) from None
-        raise ConfigError(source, key, f"unknown scene path {path!r} for {base.name}; "
-                                       f"allowed {exc.where}: {exc.allowed}") from None
+        raise ConfigError(
+            source, key, f"unknown scene path {path!r} for {base.name}; allowed {exc.where}: {exc.allowed}"
+        ) from None
 
 
 def _normalise(value: Any, base_value: Any) -> Any:
@@ -206,9 +235,12 @@ def _normalise(value: Any, base_value: Any) -> Any:
 def _grid_parameter(path: str, spec: dict, cfg: dict, sweep: dict, source: str, base: Path) -> Parameter:
     key = f'parameters."{path}"'
     if "distribution" in spec:
-        raise ConfigError(source, f"{key}.distribution",
-                          f"distributions need mode = 'random'; mode {sweep['mode']!r} takes "
-                          "values = [...] or factors = [...]")
+        raise ConfigError(
+            source,
+            f"{key}.distribution",
+            f"distributions need mode = 'random'; mode {sweep['mode']!r} takes "
+            "values = [...] or factors = [...]",
+        )
     spec = validate(spec, GRID_SCHEMA, source, key + ".")
     default = _scene_value(cfg, path, source, key, base)
     base_value = get(cfg, path)  # the scene's own value: None where the library material gives it
@@ -224,9 +256,12 @@ def _grid_parameter(path: str, spec: dict, cfg: dict, sweep: dict, source: str, 
             raise ConfigError(source, f"{key}.factors", "expected a non-empty list of numbers in (0, inf)")
         if not isinstance(reference, float):
             what = "null" if reference is None else repr(reference)
-            raise ConfigError(source, f"{key}.factors",
-                              f"factors multiply a real-valued reference; the base scene's {path} is {what}: "
-                              "give reference = <number>, or values = [...]")
+            raise ConfigError(
+                source,
+                f"{key}.factors",
+                f"factors multiply a real-valued reference; the base scene's {path} is {what}: "
+                "give reference = <number>, or values = [...]",
+            )
         values = [reference * f for f in spec["factors"]]
     else:
         values = [_normalise(v, base_value) for v in spec["values"]]
@@ -234,9 +269,12 @@ def _grid_parameter(path: str, spec: dict, cfg: dict, sweep: dict, source: str, 
         if v in values[:i]:
             raise ConfigError(source, key, f"duplicate value {v!r}")
     if sweep["mode"] == "one_at_a_time" and reference is None:
-        raise ConfigError(source, f"{key}.reference",
-                          f"the base scene leaves {path} unset (null); one_at_a_time keeps each "
-                          "parameter at its reference in the other lines: give reference = <value>")
+        raise ConfigError(
+            source,
+            f"{key}.reference",
+            f"the base scene leaves {path} unset (null); one_at_a_time keeps each "
+            "parameter at its reference in the other lines: give reference = <value>",
+        )
     if reference is not None:
         reference = _normalise(reference, base_value)
     return Parameter(path, tuple(values), reference=reference)
@@ -245,16 +283,20 @@ def _grid_parameter(path: str, spec: dict, cfg: dict, sweep: dict, source: str, 
 def _random_parameter(path: str, spec: dict, cfg: dict, source: str, base: Path) -> Parameter:
     key = f'parameters."{path}"'
     if "distribution" not in spec:
-        raise ConfigError(source, key, "mode = 'random' needs distribution = one of "
-                          + ", ".join(map(repr, DISTRIBUTIONS)))
+        raise ConfigError(
+            source, key, "mode = 'random' needs distribution = one of " + ", ".join(map(repr, DISTRIBUTIONS))
+        )
     dist_field = Field("str", choices=tuple(DISTRIBUTIONS))
     dist = dist_field.check(spec["distribution"], source, f"{key}.distribution")
     args = validate(spec, {"distribution": dist_field, **DISTRIBUTIONS[dist]}, source, key + ".")
     args.pop("distribution")
     _scene_value(cfg, path, source, key, base)
     if "high" in args and not args["high"] > args["low"]:
-        raise ConfigError(source, f"{key}.high", f"{args['high']!r} is outside the allowed range: "
-                                                 f"a number above low = {args['low']!r}")
+        raise ConfigError(
+            source,
+            f"{key}.high",
+            f"{args['high']!r} is outside the allowed range: a number above low = {args['low']!r}",
+        )
     return Parameter(path, distribution=dist, args=args)
 
 
@@ -271,8 +313,9 @@ def load_sweep(path: Path | str) -> Sweep:
     if mode != "random" and "random" in raw:
         raise ConfigError(source, "random", f"[random] is for mode = 'random', not {mode!r}")
     if mode == "random" and data["random"]["n"] is None:
-        raise ConfigError(source, "random.n",
-                          "missing required key for mode = 'random' (an integer in [1, inf))")
+        raise ConfigError(
+            source, "random.n", "missing required key for mode = 'random' (an integer in [1, inf))"
+        )
 
     base_cfg, _ = runner.resolve(base)
     fixed: list[str] = []
@@ -303,8 +346,12 @@ def load_sweep(path: Path | str) -> Sweep:
         if isinstance(spec, list):
             spec = {"values": spec}
         if not isinstance(spec, dict):
-            raise ConfigError(source, key, "expected a table, e.g. { values = [...] }, { factors = [...] } "
-                                           f"or {{ distribution = ... }}, got {spec!r}")
+            raise ConfigError(
+                source,
+                key,
+                "expected a table, e.g. { values = [...] }, { factors = [...] } "
+                f"or {{ distribution = ... }}, got {spec!r}",
+            )
         if mode == "random":
             params.append(_random_parameter(ppath, spec, cfg, source, base))
         else:
@@ -314,15 +361,32 @@ def load_sweep(path: Path | str) -> Sweep:
     times = out["times_s"]
     if times is not None:
         if not times:
-            raise ConfigError(source, "output.times_s",
-                              "expected a non-empty list of times (or leave it out)")
+            raise ConfigError(
+                source, "output.times_s", "expected a non-empty list of times (or leave it out)"
+            )
         for i, t in enumerate(times):
             if t in times[:i]:
                 raise ConfigError(source, f"output.times_s[{i}]", f"duplicate time {t!r}")
         times = tuple(times)
     if out["format"] == "parquet" and importlib.util.find_spec("pyarrow") is None:
-        raise ConfigError(source, "output.format", "'parquet' needs pyarrow, which is not installed: "
-                                                   "pip install 'vlab[parquet]', or use format = 'csv'")
-    return Sweep(source, base, mode, tuple(params), tuple(fixed), times, out["format"],
-                 data["random"]["n"], data["random"]["seed"], data["scheduler"], data["workers"],
-                 data["description"], cfg)
+        raise ConfigError(
+            source,
+            "output.format",
+            "'parquet' needs pyarrow, which is not installed: "
+            "pip install 'vlab[parquet]', or use format = 'csv'",
+        )
+    return Sweep(
+        source,
+        base,
+        mode,
+        tuple(params),
+        tuple(fixed),
+        times,
+        out["format"],
+        data["random"]["n"],
+        data["random"]["seed"],
+        data["scheduler"],
+        data["workers"],
+        data["description"],
+        cfg,
+    )

@@ -60,15 +60,18 @@ def read_parts(out_dir: Path, fingerprint: str | None = None) -> dict[str, dict]
         if not isinstance(rec, dict) or rec.get("vlab_sweep_part") != PART_VERSION:
             continue
         if fingerprint is not None and rec.get("fingerprint") != fingerprint:
-            raise OutputError(f"{out_dir}: holds runs of a different sweep (base scene, fixed settings, "
-                              "parameter paths or output times differ); use another --out, or remove "
-                              f"{Path(out_dir) / 'parts'}")
+            raise OutputError(
+                f"{out_dir}: holds runs of a different sweep (base scene, fixed settings, "
+                "parameter paths or output times differ); use another --out, or remove "
+                f"{Path(out_dir) / 'parts'}"
+            )
         parts[rec["run_id"]] = rec
     return parts
 
 
-def assemble(sweep: Sweep, runs: Sequence[Run],
-             parts: Mapping[str, dict]) -> tuple[pd.DataFrame, pd.DataFrame]:
+def assemble(
+    sweep: Sweep, runs: Sequence[Run], parts: Mapping[str, dict]
+) -> tuple[pd.DataFrame, pd.DataFrame]:
     """The results table and the failures table of ``runs`` from their part records."""
     frames, failed = [], []
     for run in runs:
@@ -80,8 +83,15 @@ def assemble(sweep: Sweep, runs: Sequence[Run],
             continue
         data = rec["data"]
         n = len(data["t_s"])
-        frames.append(pd.DataFrame({"run_id": [run.run_id] * n, **{k: [v] * n for k, v in run.values.items()},
-                                    **{c: data[c] for c in rec["columns"]}}))
+        frames.append(
+            pd.DataFrame(
+                {
+                    "run_id": [run.run_id] * n,
+                    **{k: [v] * n for k, v in run.values.items()},
+                    **{c: data[c] for c in rec["columns"]},
+                }
+            )
+        )
     if frames:
         table = pd.concat(frames, ignore_index=True)
         table = table.sort_values(["run_id", "t_s"], kind="mergesort").reset_index(drop=True)
@@ -123,9 +133,15 @@ def _versions() -> dict:
     return out
 
 
-def run_sweep(sweep: Sweep | Path | str, out_dir: Path | str, workers: int | None = None,
-              scheduler: Any = None, executor: Any = None, progress: bool = True,
-              retry_failed: bool = True) -> SweepResult:
+def run_sweep(
+    sweep: Sweep | Path | str,
+    out_dir: Path | str,
+    workers: int | None = None,
+    scheduler: Any = None,
+    executor: Any = None,
+    progress: bool = True,
+    retry_failed: bool = True,
+) -> SweepResult:
     """Run a sweep into ``out_dir``, resuming what an earlier run of it left there.
 
     ``executor``: anything with ``map_unordered(fn, tasks)`` yielding ``(task, result)`` and
@@ -147,34 +163,66 @@ def run_sweep(sweep: Sweep | Path | str, out_dir: Path | str, workers: int | Non
     done = {rid for rid, rec in parts.items() if rid in planned and rec["status"] == "ok"}
     earlier_failed = {rid for rid, rec in parts.items() if rid in planned and rec["status"] != "ok"}
     todo = [r for r in runs if r.run_id not in done and (retry_failed or r.run_id not in earlier_failed)]
-    counts = {"planned": len(runs), "already_done": len(done),
-              "retried_failures": len(earlier_failed) if retry_failed else 0,
-              "skipped_failures": 0 if retry_failed else len(earlier_failed),
-              "executed": 0, "succeeded": 0, "failed": 0,
-              "stale_parts": len(set(parts) - planned)}
+    counts = {
+        "planned": len(runs),
+        "already_done": len(done),
+        "retried_failures": len(earlier_failed) if retry_failed else 0,
+        "skipped_failures": 0 if retry_failed else len(earlier_failed),
+        "executed": 0,
+        "succeeded": 0,
+        "failed": 0,
+        "stale_parts": len(set(parts) - planned),
+    }
     base = str(sweep.base)
-    tasks = [{"run_id": r.run_id, "base": base, "overrides": [*sweep.fixed, *r.overrides],
-              "times_s": None if sweep.times_s is None else list(sweep.times_s)} for r in todo]
+    tasks = [
+        {
+            "run_id": r.run_id,
+            "base": base,
+            "overrides": [*sweep.fixed, *r.overrides],
+            "times_s": None if sweep.times_s is None else list(sweep.times_s),
+        }
+        for r in todo
+    ]
     by_id = {r.run_id: r for r in todo}
     run_walls: list[float] = []
     with executor if tasks else nullcontext():  # connect (Dask) before anything is written
         check_writable(out_dir)
         check_writable(out_dir / "parts")
-        record = {"vlab_sweep": 1, "status": "running", "command": sys.argv, "sweep": sweep.as_dict(),
-                  "executor": executor.describe(), "versions": _versions(), "counts": counts}
+        record = {
+            "vlab_sweep": 1,
+            "status": "running",
+            "command": sys.argv,
+            "sweep": sweep.as_dict(),
+            "executor": executor.describe(),
+            "versions": _versions(),
+            "counts": counts,
+        }
         write_json(out_dir / "sweep.json", record)
         status = "interrupted"
         t_exec = time.perf_counter()
         try:
             from tqdm import tqdm
 
-            with (tqdm(total=len(tasks), desc="sweep", unit="run", file=sys.stderr, disable=not progress,
-                       dynamic_ncols=True) as bar,
-                  closing(executor.map_unordered(run_one, tasks)) as results):
+            with (
+                tqdm(
+                    total=len(tasks),
+                    desc="sweep",
+                    unit="run",
+                    file=sys.stderr,
+                    disable=not progress,
+                    dynamic_ncols=True,
+                ) as bar,
+                closing(executor.map_unordered(run_one, tasks)) as results,
+            ):
                 for task, res in results:
                     run = by_id[task["run_id"]]
-                    rec = {"vlab_sweep_part": PART_VERSION, "fingerprint": fingerprint, **res,
-                           "values": dict(run.values), "overrides": list(run.overrides)}
+                    rec = {
+                        "vlab_sweep_part": PART_VERSION,
+                        "fingerprint": fingerprint,
+                        **res,
+                        "values": dict(run.values),
+                        "overrides": list(run.overrides),
+                    }
                     write_text(part_path(out_dir, run.run_id), json.dumps(rec, allow_nan=False) + "\n")
                     parts[run.run_id] = rec
                     counts["executed"] += 1
@@ -192,12 +240,18 @@ def run_sweep(sweep: Sweep | Path | str, out_dir: Path | str, workers: int | Non
             write_table(out_dir / "failures.csv", failures)
             counts["in_table"] = int(table["run_id"].nunique()) if len(table) else 0
             counts["failures"] = len(failures)
-            record.update(status=status, wall_s=time.perf_counter() - t_start, execution_wall_s=exec_wall,
-                          throughput_runs_per_min=(60.0 * counts["executed"] / exec_wall
-                                                   if counts["executed"] and exec_wall > 0 else None),
-                          run_wall_s={"mean": float(np.mean(run_walls)) if run_walls else None,
-                                      "total": float(np.sum(run_walls))},
-                          files={"table": f"results.{sweep.format}", "failures": "failures.csv",
-                                 "parts": "parts/"})
+            record.update(
+                status=status,
+                wall_s=time.perf_counter() - t_start,
+                execution_wall_s=exec_wall,
+                throughput_runs_per_min=(
+                    60.0 * counts["executed"] / exec_wall if counts["executed"] and exec_wall > 0 else None
+                ),
+                run_wall_s={
+                    "mean": float(np.mean(run_walls)) if run_walls else None,
+                    "total": float(np.sum(run_walls)),
+                },
+                files={"table": f"results.{sweep.format}", "failures": "failures.csv", "parts": "parts/"},
+            )
             write_json(out_dir / "sweep.json", record)
     return SweepResult(out_dir, table, failures, record)

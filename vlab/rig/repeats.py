@@ -1,0 +1,146 @@
+"""Repeats of one level averaged, and a rig scene checked against a measurement file."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+
+from vlab.core.errors import ConfigError, MeasurementFileError
+from vlab.rig.measurements import (
+    FORCE_COLUMN,
+    FORMAT_VERSION,
+    REL_TOL,
+    SD_SUFFIX,
+    Measurement,
+    engineering_columns,
+)
+
+
+def _same(a: float, b: float) -> bool:
+    return abs(a - b) <= REL_TOL * max(abs(a), abs(b))
+
+
+def average_repeats(measurements: Sequence[Measurement]) -> Measurement:
+    """The mean of repeats of one level (001 §2.5: the lab averaged them), with the scatter kept.
+
+    All must have the same configuration and level.  If their sample times differ, every record
+    is interpolated (linearly) onto the first one's times inside the intersection of their time
+    ranges.  Returns engineering data with the mean columns and ``<col>_sd``, the sample standard
+    deviation over the repeats (0 for a single record); meta ``repeats`` (the repeat numbers) and
+    ``n_repeats``; ``synthetic`` is true if any input says so.
+    """
+    ms = list(measurements)
+    if not ms:
+        raise MeasurementFileError("average_repeats: no measurements given")
+    first = ms[0]
+    for m in ms:
+        if "repeats" in m.meta:
+            raise MeasurementFileError(
+                f"{m.label}: header key 'repeats': already an average of repeats "
+                "(average the single records instead)"
+            )
+    for m in ms[1:]:
+        if m.meta["configuration"] != first.meta["configuration"]:
+            raise MeasurementFileError(
+                f"{m.label}: header key 'configuration': "
+                f"{m.meta['configuration']!r} differs from {first.label} "
+                f"({first.meta['configuration']!r}); only repeats of one "
+                "configuration and level can be averaged"
+            )
+        if not _same(m.meta["level_N"], first.meta["level_N"]):
+            raise MeasurementFileError(
+                f"{m.label}: header key 'level_N': {m.meta['level_N']!r} differs "
+                f"from {first.label} ({first.meta['level_N']!r}); only repeats of one "
+                "configuration and level can be averaged"
+            )
+    reps = [m.meta["repeat"] for m in ms]
+    if len(set(reps)) != len(reps):
+        given = ", ".join(f"{m.label}: {r}" for m, r in zip(ms, reps))
+        raise MeasurementFileError(
+            f"average_repeats: header key 'repeat': the same repeat given twice ({given})"
+        )
+    cols = [c for c in (*engineering_columns()[1:], FORCE_COLUMN) if all(c in m.data for m in ms)]
+    t0 = first.data["t_s"].to_numpy()
+    same_times = all(np.array_equal(m.data["t_s"].to_numpy(), t0) for m in ms)
+    if same_times:
+        t = t0
+        stack = np.stack([m.data[cols].to_numpy(dtype=float) for m in ms])
+    else:
+        lo = max(float(m.data["t_s"].iloc[0]) for m in ms)
+        hi = min(float(m.data["t_s"].iloc[-1]) for m in ms)
+        eps = 1e-9 * max(1.0, abs(hi))
+        t = t0[(t0 >= lo - eps) & (t0 <= hi + eps)]
+        if t.size < 2:
+            names = ", ".join(m.label for m in ms)
+            raise MeasurementFileError(
+                f"average_repeats: the time ranges of {names} overlap on fewer "
+                f"than 2 samples of {first.label}"
+            )
+        stack = np.stack(
+            [
+                np.column_stack([np.interp(t, m.data["t_s"].to_numpy(), m.data[c].to_numpy()) for c in cols])
+                for m in ms
+            ]
+        )
+    mean = stack.mean(axis=0)
+    sd = stack.std(axis=0, ddof=1) if len(ms) > 1 else np.zeros_like(mean)
+    data = pd.DataFrame(
+        {
+            "t_s": t,
+            **{c: mean[:, j] for j, c in enumerate(cols)},
+            **{c + SD_SUFFIX: sd[:, j] for j, c in enumerate(cols)},
+        }
+    )
+    meta = {
+        "vlab_measurement": FORMAT_VERSION,
+        "configuration": first.meta["configuration"],
+        "meniscus": first.meta["meniscus"],
+        "level_N": first.meta["level_N"],
+        "repeats": reps,
+        "n_repeats": len(ms),
+        "units": "engineering",
+        "rate_Hz": first.meta["rate_Hz"],
+    }
+    if any("synthetic" in m.meta for m in ms):
+        meta["synthetic"] = any(m.meta.get("synthetic", False) for m in ms)
+    how = "" if same_times else ", interpolated onto the first file's times"
+    meta["description"] = f"mean of {len(ms)} repeat(s) {', '.join(map(str, reps))}{how}: " + "; ".join(
+        m.label for m in ms
+    )
+    sources = tuple(p for m in ms for p in ((m.path,) if m.path is not None else m.sources))
+    return Measurement(meta, data, None, None, sources)
+
+
+# ----------------------------------------------------------------------------- scene check
+
+
+def check_scene(measurement: Measurement, cfg: dict, source: str) -> None:
+    """Raise :class:`vlab.core.errors.ConfigError` if a resolved rig scene does not match the file:
+    the kind, the meniscus presence, ``load.level_N`` (relative 1e-9) and ``instruments.rate_Hz``."""
+    label, meta = measurement.label, measurement.meta
+    if cfg.get("kind") != "indentation_rig":
+        raise ConfigError(
+            source,
+            "kind",
+            f"{cfg.get('kind')!r} cannot be compared with the measurement "
+            f"{label}; expected 'indentation_rig'",
+        )
+    present = bool(cfg["meniscus"]["present"])
+    want = meta["meniscus"] != "none"
+    if present != want:
+        raise ConfigError(
+            source,
+            "meniscus.present",
+            f"{str(present).lower()} does not match the measurement {label} (configuration "
+            f"{meta['configuration']}, meniscus {meta['meniscus']}): expected "
+            f"{str(want).lower()}",
+        )
+    for key, file_key in (("load.level_N", "level_N"), ("instruments.rate_Hz", "rate_Hz")):
+        section, name = key.split(".")
+        v = float(cfg[section][name])
+        if not _same(v, float(meta[file_key])):
+            raise ConfigError(
+                source, key, f"{v!r} does not match the measurement {label} ({file_key} = {meta[file_key]!r})"
+            )

@@ -1,0 +1,250 @@
+"""The indentation rig's scene file: its schema (the material sections derive from the registered
+laws) and the resolved configuration turned into a :class:`~vlab.rig.rig_model.RigScene`: geometry,
+materials from the library with the scene's overrides, the load history and the preload.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from vlab.core.errors import ConfigError, GeometryError, MaterialLookupError
+from vlab.io.config import Field
+from vlab.physics.laws import all_params
+from vlab.physics.materials import from_parameters, parameter_keys
+from vlab.rig import instruments as ins
+from vlab.rig import loading
+from vlab.rig.geometry import Meniscus, RigGeometry
+from vlab.rig.library import material_parameters
+from vlab.rig.rig_model import (
+    INDENTER_WEIGHT_N,
+    MENISCUS_EXTRA_PRELOAD_N,
+    RigScene,
+)
+from vlab.scenes.common import OUTPUT_SCHEMA, SOLVER_SCHEMA, law_fields
+from vlab.solve.integrators import INTEGRATORS
+
+STEPS_PER_LEVEL = 4  # time error ~0.4 % of the P1 peak, 0.2 % of V (benchmarks/bench_rig.py)
+
+
+def _material_section() -> dict:
+    """A material by library name, and an override for every parameter a registered law declares
+    (checked against the named material's law when the scene is built)."""
+    return {
+        "material": Field("str", "PU15_fitted", doc="a name from the material library"),
+        **{k: f for k, f in law_fields().items() if f.type != "str"},
+    }
+
+
+def schema() -> dict:
+    """The rig scene's schema (the material sections derive from the registered laws)."""
+    return {
+        "kind": Field("str", choices=("indentation_rig",)),
+        "description": Field("str", ""),
+        "seed": Field("int", 1, lo=0, doc="random seed of the instruments and of the repeats"),
+        "repeats": Field("int", 1, lo=1, hi=100, doc="re-runs with run-to-run scatter in the sand flow"),
+        "geometry": {
+            "disc_radius_mm": Field("float", 26.0, lo=0.0, lo_open=True),
+            "disc_height_mm": Field("float", 10.0, lo=0.0, lo_open=True),
+            "indenter_radius_mm": Field("float", 30.0, lo=0.0, lo_open=True),
+            "indenter_center_z_mm": Field("float", 40.0),
+        },
+        "disc": {
+            **_material_section(),
+            "top_layer_mm": Field("float", 0.0, lo=0.0, doc="surface layer under the indenter"),
+            "bottom_layer_mm": Field("float", 0.0, lo=0.0, doc="surface layer on the foundation"),
+            "layer_E_factor": Field(
+                "float", 1.0, lo=0.0, lo_open=True, doc="surface layers' moduli / the core's"
+            ),
+            "layer_k_factor": Field(
+                "float", 1.0, lo=0.0, lo_open=True, doc="surface layers' permeability / the core's"
+            ),
+        },
+        "meniscus": {
+            "present": Field("bool", False),
+            **_material_section(),
+            "r_inner_mm": Field("float", 10.0, lo=0.0, lo_open=True),
+            "r_outer_mm": Field("float", 20.0, lo=0.0, lo_open=True),
+            "inner_height_mm": Field(
+                "float",
+                None,
+                lo=0.0,
+                lo_open=True,
+                nullable=True,
+                doc="default: the indenter sphere's height at r_inner",
+            ),
+            "outer_height_mm": Field("float", None, lo=0.0, lo_open=True, nullable=True),
+        },
+        "load": {
+            "model": Field("str", "balance_arm", choices=("balance_arm", "ramp", "csv")),
+            "preload_N": Field(
+                "float",
+                None,
+                lo=0.0,
+                nullable=True,
+                doc="default: indenter weight 0.25 N, plus 1 N with a meniscus",
+            ),
+            "level_N": Field("float", 1.5, lo=0.0, lo_open=True, doc="main-load increment"),
+            "ramp_s": Field(
+                "float",
+                1.72,
+                lo=0.0,
+                lo_open=True,
+                doc="ramp duration (ramp) or stream duration to the end of the spike",
+            ),
+            "t_end_s": Field("float", 12.0, lo=0.0, lo_open=True, doc="end of the record"),
+            "csv_file": Field(
+                "str", "", doc="force history t_s, F_N (load.model = 'csv'), relative to the scene file"
+            ),
+            "lever_ratio": Field("float", 2.0, lo=0.0, lo_open=True),
+            "fall_height_mm": Field("float", 30.0, lo=0.0),
+            "open_s": Field("float", 0.05, lo=0.0, lo_open=True),
+            "close_s": Field("float", 0.05, lo=0.0, lo_open=True),
+            "counterweight_imbalance_N": Field("float", 0.0),
+            "flow_cv": Field("float", 0.03, lo=0.0, hi=0.2, doc="repeat scatter of the sand flow"),
+            "mass_cv": Field("float", 0.01, lo=0.0, hi=0.2, doc="repeat scatter of the sand mass"),
+        },
+        "instruments": {
+            "noise": Field("bool", True, doc="amplifier noise, interference and zero drift"),
+            "rate_Hz": Field(
+                "float",
+                100.0,
+                lo=0.0,
+                lo_open=True,
+                hi=10000.0,
+                doc="sampling rate (not given in the documents; 100 Hz puts five samples "
+                "on the 0.05 s end-of-stream spike)",
+            ),
+            "channels_r_mm": Field(
+                "floats",
+                None,
+                lo=0.0,
+                nullable=True,
+                doc="gauge positions, one per registered gauge (default: the "
+                "registry's, r = 0, 7, 14, 21 mm)",
+            ),
+            "channel_diameter_mm": Field(
+                "float", 1.0, lo=0.0, lo_open=True, doc="opening of each channel (not given; assumed 1 mm)"
+            ),
+            "adc_bits": Field("int", 16, lo=2, hi=32),
+            "adc_range_V": Field("float", 10.0, lo=0.0, lo_open=True),
+        },
+        "output": dict(OUTPUT_SCHEMA),
+        "solver": {
+            **SOLVER_SCHEMA,
+            "time_integration": Field("str", "bdf2", choices=tuple(INTEGRATORS)),
+            "steps_per_level": Field(
+                "int", STEPS_PER_LEVEL, lo=1, hi=1024, doc="equal steps before the step size doubles"
+            ),
+        },
+    }
+
+
+def _material(cfg: dict, section: str, source: str) -> dict:
+    sec = cfg[section]
+    try:
+        params = material_parameters(sec["material"])
+    except MaterialLookupError as exc:
+        raise ConfigError(source, f"{section}.material", str(exc)) from None
+    used = parameter_keys(params)
+    overrides = {k: v for k, v in sec.items() if k in all_params()}
+    for key, value in overrides.items():  # an override the material's law does not read would be ignored
+        if value is not None and key not in used:
+            raise ConfigError(
+                source,
+                f"{section}.{key}",
+                f"material {sec['material']!r} is a {params.get('solid') or 'elastic'} solid "
+                f"and does not use {key}; it takes {', '.join(used)}",
+            )
+    return material_parameters(sec["material"], overrides)
+
+
+def scene_from_config(cfg: dict, source: str) -> RigScene:
+    g = cfg["geometry"]
+    men = cfg["meniscus"]
+    geo = RigGeometry(
+        g["disc_radius_mm"],
+        g["disc_height_mm"],
+        g["indenter_radius_mm"],
+        g["indenter_center_z_mm"],
+        Meniscus(men["r_inner_mm"], men["r_outer_mm"], men["inner_height_mm"], men["outer_height_mm"])
+        if men["present"]
+        else None,
+        cfg["disc"]["top_layer_mm"],
+        cfg["disc"]["bottom_layer_mm"],
+    )
+    try:
+        geo.validate()
+    except GeometryError as exc:
+        raise ConfigError(source, exc.key, str(exc)) from None
+    inst = cfg["instruments"]
+    gauges = ins.default_instruments().gauges
+    radii = inst["channels_r_mm"] if inst["channels_r_mm"] is not None else [g.r_mm for g in gauges]
+    if len(radii) != len(gauges):
+        names = ", ".join(g.name for g in gauges)
+        raise ConfigError(
+            source, "instruments.channels_r_mm", f"expected {len(gauges)} radii ({names}), got {len(radii)}"
+        )
+    r_max = geo.disc_radius_mm - 0.5 * inst["channel_diameter_mm"]
+    for i, r in enumerate(radii):
+        if r > r_max:
+            raise ConfigError(
+                source,
+                f"instruments.channels_r_mm[{i}]",
+                f"{r:g} is outside the allowed range [0, {r_max:g}] (the opening must lie under the disc)",
+            )
+    ld = cfg["load"]
+    if ld["t_end_s"] < ld["ramp_s"]:
+        raise ConfigError(
+            source,
+            "load.t_end_s",
+            f"{ld['t_end_s']:g} is outside the allowed range "
+            f"[load.ramp_s = {ld['ramp_s']:g}, inf): the record covers the whole load",
+        )
+    arm = None
+    if ld["model"] == "csv" and not ld["csv_file"]:
+        raise ConfigError(source, "load.csv_file", "load.model = 'csv' needs a force history file")
+    try:
+        if ld["model"] == "ramp":
+            hist = loading.ramp(ld["level_N"], ld["ramp_s"])
+        elif ld["model"] == "balance_arm":
+            arm = loading.BalanceArm(
+                ld["level_N"],
+                ld["ramp_s"],
+                ld["lever_ratio"],
+                ld["fall_height_mm"],
+                ld["open_s"],
+                ld["close_s"],
+                ld["counterweight_imbalance_N"],
+            )
+            hist = arm.history()
+        else:
+            path = Path(ld["csv_file"])
+            if not path.is_absolute():
+                path = Path(source).parent / path
+            hist = loading.from_csv(path)
+    except loading.LoadFileError as exc:
+        raise ConfigError(source, "load.csv_file", str(exc)) from None
+    except ValueError as exc:
+        raise ConfigError(source, "load", str(exc)) from None
+    preload = ld["preload_N"]
+    if preload is None:
+        preload = INDENTER_WEIGHT_N + (MENISCUS_EXTRA_PRELOAD_N if men["present"] else 0.0)
+    if arm is not None:
+        preload += arm.preload_offset_N
+    disc = _material(cfg, "disc", source)
+    menp = _material(cfg, "meniscus", source) if men["present"] else None
+    for name, params in (("disc", disc), ("meniscus", menp)):
+        if params is None:
+            continue
+        try:
+            mat = from_parameters(params)
+        except ValueError as exc:
+            raise ConfigError(source, f"{name}.material", str(exc)) from None
+        if mat.permeability.strain_dependent:
+            raise ConfigError(
+                source,
+                f"{name}.material",
+                "a strain-dependent permeability is available in "
+                "the verification scenes; the rig's contact solver needs a constant one",
+            )
+    return RigScene(cfg, source, geo, disc, menp, preload, hist, arm, ld["t_end_s"], tuple(radii))
