@@ -31,6 +31,7 @@ def test_time_error_follows_the_tolerance(integrator, order):
     assert steps[1] > steps[0]
 
 
+@pytest.mark.slow
 def test_rig_steps_land_on_the_comparison_times():
     cfg, src = resolve(ROOT / "rig_configs" / "model_F.toml", ["solver.tolerance=1e-3"])
     r = rig.simulate(rig.scene_from_config(cfg, src))

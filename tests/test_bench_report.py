@@ -71,6 +71,7 @@ def test_the_benchmark_module_draws_nothing():
     assert r.returncode == 0, r.stderr
 
 
+@pytest.mark.slow
 def test_bench_command_draws_the_pdfs_from_the_record(tmp_path: Path, monkeypatch):
     out = tmp_path / "bench"
     _earlier_results(out)

@@ -15,6 +15,8 @@ from vlab.rig.measurements import read_measurement, write_measurement
 from vlab.workflows.calibration import Calibration, Windows, parse_vary, report
 from vlab.workflows.runner import execute, resolve
 
+pytestmark = pytest.mark.slow  # every test here runs full rig solves or fits
+
 ROOT = Path(__file__).resolve().parents[1]
 MODEL_B = ROOT / "rig_configs" / "model_B.toml"
 SHORT = ["load.t_end_s=5.0"]  # a shorter record keeps each forward solve ~0.3 s

@@ -69,6 +69,7 @@ def test_viscoelastic_instantaneous_and_equilibrium_moduli():
     assert tr["F_N"].iloc[-1] == pytest.approx(e_inf * eps * np.pi * a**2, rel=1e-4)
 
 
+@pytest.mark.slow
 def test_maxwell_time_step_convergence_order():
     """Viscoelastic ramp creep: the exact exponential update keeps BDF2 second order."""
     base = [
@@ -92,6 +93,7 @@ def test_maxwell_time_step_convergence_order():
     assert np.all(np.abs(orders - 2) < 0.3)
 
 
+@pytest.mark.slow
 def test_model_J_creeps_after_the_pressure_has_gone():
     """001 §3.3.3: with the viscoelastic disc the indenter still moves once the pressures are
     nearly gone; with the elastic disc (F) the rest of the consolidation moves it far less."""
@@ -108,6 +110,7 @@ def test_model_J_creeps_after_the_pressure_has_gone():
     assert growth["model_J.toml"] > 3 * growth["model_F.toml"]  # the solid creeps, not the fluid
 
 
+@pytest.mark.slow
 def test_rig_maxwell_overrides_and_a_vanishing_branch_is_elastic():
     """The rig takes E0/E1/tau1 overrides for a Maxwell disc; with E1 -> 0 it is the elastic disc
     of modulus E0 (same traces as model F with E = E0), and an override the law does not read
@@ -188,6 +191,7 @@ def _reference_1d(law, sigma0, ramp_s, t_eval, H=1.0, HA=None, n=400):
         ("porosity", ["material.porosity=0.3"]),
     ],
 )
+@pytest.mark.slow
 def test_strain_dependent_permeability_against_1d_reference(law, params):
     """10 % strain, k changing several-fold: settlement and bottom pressure within 1 %."""
     over = [
@@ -214,6 +218,7 @@ def test_strain_dependent_permeability_against_1d_reference(law, params):
     assert eu < 0.01 and ep < 0.01
 
 
+@pytest.mark.slow
 def test_newton_converges_quadratically():
     cfg, source = resolve(
         VERIFICATION / "confined_ramp_creep.toml",
@@ -317,6 +322,7 @@ def test_transverse_isotropy_unconfined_equilibrium(axis):
 # ---------------------------------------------------------------- layered disc
 
 
+@pytest.mark.slow
 def test_layered_disc():
     """Layers of the core's own material change nothing beyond mesh error; less permeable
     surface layers hold the pressure longer."""

@@ -10,7 +10,13 @@ import pytest
 from tests.golden import goldens
 
 
-@pytest.mark.parametrize("name", list(goldens.SCENES))
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param(n, marks=pytest.mark.slow) if goldens.SCENES[n][0].parent.name == "rig_configs" else n
+        for n in goldens.SCENES
+    ],
+)  # the rig's (full rig solves) in the slow tier, the verification scenes' in the quick one
 def test_traces_match_the_goldens(name):
     stored = goldens.load(name)
     now = goldens.compute(name)

@@ -362,6 +362,7 @@ def test_shipped_physics_is_plausible():
 # ----------------------------------------------------------------------------- the generator
 
 
+@pytest.mark.slow
 def test_generator_is_reproducible_and_physical(tmp_path: Path):
     from vlab.workflows.synthetic import generate
 
@@ -380,6 +381,7 @@ def test_generator_is_reproducible_and_physical(tmp_path: Path):
     assert np.all(np.diff(windows) > 0)  # V rises through the ramp (means of 0.1 s, above the noise)
 
 
+@pytest.mark.slow
 def test_shipped_file_matches_its_regeneration(tmp_path: Path):
     """Regenerating a shipped file from its sidecar's recipe gives the same volts (to the ADC step:
     exact on the platform that made it; a rounding flip elsewhere is one step)."""

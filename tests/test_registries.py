@@ -93,6 +93,7 @@ def test_a_new_scene_kind_is_one_record(tmp_path):
         resolve(path)
 
 
+@pytest.mark.slow
 def test_a_new_instrument_is_one_registry_entry(tmp_path):
     """A fifth gauge at the axis: the rig's traces, acquisition and measurement files carry it,
     and it reads exactly what P1 (also at the axis) reads."""

@@ -349,6 +349,7 @@ def _check_page(text: str, number: int, total: int, title: str, *labels: str) ->
 # ------------------------------------------------------------------------------- single run
 
 
+@pytest.mark.slow
 def test_single_run_report(run_f: Path, tmp_path: Path):
     pdf = build_report(run_f, tmp_path / "F.pdf")
     assert pdf == tmp_path / "F.pdf"
@@ -420,6 +421,7 @@ def test_single_run_report(run_f: Path, tmp_path: Path):
     _check_rendered(pdf)
 
 
+@pytest.mark.slow
 def test_verification_run_report(tmp_path: Path):
     out = tmp_path / "creep"
     scene = ROOT / "rig_configs" / "verification" / "confined_creep.toml"
@@ -540,6 +542,7 @@ STUDY_PAGES = [
 ]
 
 
+@pytest.mark.slow
 def test_study_report_pages_and_text(study_pdf):
     pdf, rec = study_pdf
     texts = _pages(pdf)
@@ -579,6 +582,7 @@ def test_study_metadata_and_rendering(study_pdf):
     _check_rendered(pdf)
 
 
+@pytest.mark.slow
 def test_study_without_convergence_or_sweep(tmp_path: Path):
     write_fake_study(tmp_path / "bare", convergence=False, sweep=False)
     pdf = build_report(tmp_path / "bare", tmp_path / "bare.pdf")
@@ -595,6 +599,7 @@ def test_pdf_is_vector(study_pdf):
         assert all(page.get_drawings() for page in doc)
 
 
+@pytest.mark.slow
 def test_a_page_that_cannot_be_drawn_spoils_no_other(tmp_path: Path):
     rec = write_fake_study(tmp_path / "odd", convergence=False, sweep=False)
     rec["calibration"]["chi2_map"]["chisqr"] = [[1.0, 2.0]]  # not the grid's shape

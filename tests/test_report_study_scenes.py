@@ -16,7 +16,7 @@ from vlab.report.build import build_report
 from vlab.workflows.runner import resolve
 
 pymupdf = pytest.importorskip("pymupdf")
-pytestmark = pytest.mark.filterwarnings("error:report page")
+pytestmark = [pytest.mark.filterwarnings("error:report page"), pytest.mark.slow]  # studies: rig solves
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = {"B": "model_B.toml", "A": "model_A.toml", "C": "model_C.toml", "D": "model_D.toml"}

@@ -18,6 +18,8 @@ from vlab.scenes.common import RunResult
 from vlab.solve.stats import SolverStats
 from vlab.workflows.runner import resolve
 
+pytestmark = pytest.mark.slow  # every test here runs full rig solves or fits
+
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "rig_configs"
 

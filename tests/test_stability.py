@@ -38,6 +38,7 @@ def _all_states(
 
 @pytest.mark.parametrize("integrator", ["backward_euler", "bdf2"])
 @pytest.mark.parametrize("first_step_rel", [1e-8, 1e-6, 1e-4])
+@pytest.mark.slow
 def test_step_load_pressure_is_monotone(first_step_rel, integrator):
     """A step load with tiny first steps: p never exceeds the applied stress, never goes negative."""
     cfg, sc, model, sched, res = _all_states(first_step_rel, integrator)

@@ -10,6 +10,8 @@ from conftest import ROOT
 
 from vlab.workflows.study import run_study
 
+pytestmark = pytest.mark.slow  # every test here runs full rig solves or fits
+
 STUDY = """
 description = "a quick study: the two-point calibration"
 [calibration]

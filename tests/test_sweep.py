@@ -68,6 +68,7 @@ def count_runs(monkeypatch):
     return calls
 
 
+@pytest.mark.slow
 def test_serial_process_pool_and_dask_give_the_same_table(tmp_path: Path):
     from dask.distributed import LocalCluster
 
@@ -120,6 +121,7 @@ def test_serial_process_pool_and_dask_give_the_same_table(tmp_path: Path):
     assert not list((tmp_path / "serial").rglob(".*tmp"))  # atomic writes left no temporaries
 
 
+@pytest.mark.slow
 def test_resume_after_interruption_loses_nothing_and_repeats_nothing(tmp_path: Path, count_runs):
     sweep = write(tmp_path, SMALL)
     clean = run_sweep(sweep, tmp_path / "clean", workers=1, progress=False).table
@@ -161,6 +163,7 @@ def test_resume_after_interruption_loses_nothing_and_repeats_nothing(tmp_path: P
         run_sweep(other, out, workers=1, progress=False)
 
 
+@pytest.mark.slow
 def test_a_failing_run_is_recorded_and_the_others_complete(tmp_path: Path, count_runs, monkeypatch):
     sweep = write(
         tmp_path,
@@ -316,6 +319,7 @@ def test_unknown_base_and_bad_workers_exit_2(tmp_path: Path, capsys):
     assert "--workers" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_random_samples_are_seeded_and_follow_their_distributions(tmp_path: Path):
     def sweep_file(seed: int, n: int, extra: str = "") -> Path:
         return write(
@@ -361,6 +365,7 @@ seed = {seed}
     assert [r.values["disc.E_MPa"] for r in d] == list(e)
 
 
+@pytest.mark.slow
 def test_random_sweep_runs_with_the_sampled_values(tmp_path: Path):
     sweep = write(
         tmp_path,
