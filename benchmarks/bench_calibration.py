@@ -12,7 +12,8 @@ import argparse
 import time
 from pathlib import Path
 
-from vlab.rig.measurements import average_repeats, read_measurement
+from vlab.rig.measurements import read_measurement
+from vlab.rig.repeats import average_repeats
 from vlab.workflows.calibration import Calibration
 
 ROOT = Path(__file__).resolve().parents[1]

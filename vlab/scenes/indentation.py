@@ -43,7 +43,6 @@ from vlab.solve.linear import SolverSettings
 from vlab.solve.schedules import adaptive_control, make_schedule
 from vlab.solve.stats import SolverStats
 
-COMPARISON_TIMES_S = tuple(COMPARISON_TIMES.values())  # T1-T5
 FIRST_STEP_REL = 1e-2  # first step after a load change, fraction of the disc's H^2 / (H_A k)
 CONTACT_STRIDE = 10  # the contact table is kept at every 10th sample (10 Hz at 100 Hz)
 
@@ -98,7 +97,7 @@ def simulate(
     strides = {k: (1 if at_steps else CONTACT_STRIDE) for k in CONTACT_COLUMNS}
     ftimes = field_subset(t_out, cfg["output"]["n_field_times"]) if field_output else None
     adaptive = adaptive_control(
-        solver_cfg, tc, FIRST_STEP_REL, scene.t_end_s, forced=list(COMPARISON_TIMES_S)
+        solver_cfg, tc, FIRST_STEP_REL, scene.t_end_s, forced=list(COMPARISON_TIMES.values())
     )
     res = integrate(
         model,
