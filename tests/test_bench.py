@@ -3,8 +3,11 @@ these check that what it reports means what it says)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
+import pytest
 
 from vlab.workflows.bench import mark_pareto, rig_error
 
@@ -46,3 +49,14 @@ def test_rig_error_is_relative_to_p1_peak_and_final_v():
     off = ref.copy()
     off["V_mm"] *= 1.02
     assert np.isclose(rig_error(off, ref), 0.02)
+
+
+@pytest.mark.parametrize("script", sorted((Path(__file__).resolve().parents[1] / "benchmarks").glob("*.py")))
+def test_benchmark_scripts_import(script):
+    """The scripts in benchmarks/ load (their imports follow the layout) and offer a main()."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(script.stem, script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert callable(getattr(module, "main", None))
