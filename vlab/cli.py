@@ -28,6 +28,13 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
         metavar="KEY=VALUE",
         help="override a scene key by its dotted path, e.g. --set material.E_MPa=0.4",
     )
+    p.add_argument(
+        "--sensitivities",
+        default=None,
+        metavar="PATH[,PATH...]",
+        help="material parameters whose trace sensitivities are computed along the solve "
+        "(sensitivities.csv), e.g. disc.E_MPa,disc.k_mm4_Ns",
+    )
     p.set_defaults(func=_cmd_run)
 
 
@@ -35,7 +42,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from vlab.workflows.runner import run_scene
 
     out = args.out or Path("runs") / args.scene.stem
-    result = run_scene(args.scene, out, args.overrides)
+    overrides = list(args.overrides)
+    if args.sensitivities is not None:
+        paths = [p.strip() for p in args.sensitivities.split(",") if p.strip()]
+        overrides.append("output.sensitivities=[" + ", ".join(f'"{p}"' for p in paths) + "]")
+    result = run_scene(args.scene, out, overrides)
     s = result.stats
     print(
         f"{args.scene}: {s.steps} steps, {s.factorizations} factorisations, "

@@ -31,6 +31,8 @@ FORCE_TOL = 1e-7  # force residual of the chord iteration, relative to the inden
 # broken by holding the cycling nodes closed; the step is accepted only if their tension stays
 # below this fraction of the indenter force (far below the discretisation error, ~1e-3).
 HELD_TENSION_TOL = 1e-4
+SENSITIVITY_ITERATIONS = 30  # passes of the sensitivities' fixed-point iteration on the curvature terms
+SENSITIVITY_TOL = 1e-6  # its convergence, relative to the largest sensitivity
 
 ConstraintId = tuple  # ("c", contact, node) | ("d", p_dof) | ("t", p_upper, p_lower)
 
@@ -183,7 +185,8 @@ class ContactStepSolver:
         y_rhs: np.ndarray,
         d: dict[ConstraintId, float],
     ) -> tuple[np.ndarray, dict[ConstraintId, float]]:
-        """Solve the saddle system for the constraint set ``ids`` with offsets d (C y = d)."""
+        """Solve the saddle system for the constraint set ``ids`` with offsets d (C y = d); with a
+        (n_y, m) right-hand side the offsets are (m,) arrays and so are the multipliers."""
         bkey = (("drained",) if self.drained else self._linear.key(c, dt), fluid)
         base = self._bases.get(bkey)
         in_s = set(ids)
@@ -201,7 +204,12 @@ class ContactStepSolver:
         def build():
             return self._matrix(c, dt, self._stack(base.ids))
 
-        r = np.concatenate([y_rhs, [-d.get(cid, 0.0) if cid in in_s else 0.0 for cid in base.ids]])
+        cols_shape = y_rhs.shape[1:]
+        rows = np.zeros((len(base.ids), *cols_shape))
+        for cid, v in d.items():  # C y = d: the base's rows of this set carry -d (others 0)
+            if cid in in_s and cid in base.index:
+                rows[base.index[cid]] = -v
+        r = np.concatenate([y_rhs, rows])
         if not removed and not added:
             z = self.cache.solve(factor_key, build, r)
             nu = np.zeros(0)
@@ -226,7 +234,9 @@ class ContactStepSolver:
                     return self._solve_set(c, dt, fluid, ids, y_rhs, d)
                 base.bordered[bk] = upd
             z_r = self.cache.solve(factor_key, build, r)
-            s = np.array([-d.get(cid, 0.0) for cid in added] + [0.0] * len(removed))
+            s = np.zeros((len(added) + len(removed), *cols_shape))
+            for k, cid in enumerate(added):
+                s[k] = -d.get(cid, 0.0)
             z, nu = base.bordered[bk].solve(z_r, s)
         mult = {cid: z[self.n_y + base.index[cid]] for cid in ids if cid in base.index}
         for k, cid in enumerate(added):
@@ -338,6 +348,75 @@ class ContactStepSolver:
         self.state, self.w, self._x_last = state, w, x_k
         self.stats.contact_s += time.perf_counter() - t_start
         return np.concatenate([x_k, self.extra()])
+
+    # ------------------------------------------------------------------ sensitivities
+    def solve_sensitivity(
+        self, c: float, dt: float | None, rhs: np.ndarray, undrained: bool = False
+    ) -> np.ndarray:
+        """The sensitivities (model dofs, w, contact pressures) x m of the step just solved.
+
+        Differentiated at the converged active set: the exact tangent has the current constraint
+        gradients G(x) and the sphere's geometric stiffness; it is solved with the factorised
+        chord matrix (reference gradients G0) by a fixed-point iteration on the difference, which
+        contracts by about |x|/R per pass (a few back-substitutions)."""
+        if undrained:
+            raise SolverError("a load jump on a contact problem is not supported")
+        fluid = not self.drained
+        ids = self._ids(self.state, fluid)
+        n, nu = self.model.dofs.n, self.model.dofs.n_u
+        x, w = self._x_last, self.w
+        u = x[:nu].reshape(-1, 2)
+        spheres = [cc for cc in self.interfaces.spheres if self.state.active[cc.name].any()]
+        kg = sp.csr_array((self.n_y, self.n_y))
+        dG = {}
+        for cc in spheres:
+            kg = kg + self._map_square(cc.geometric_stiffness(u, w, self.state.lam[cc.name]))
+            act = np.nonzero(self.state.active[cc.name])[0]
+            g = (self._rows(cc.gradient(u, w)) - self._mapped[cc.name])[act]
+            dG[cc.name] = (act, g, g.T.tocsr())
+        contacts = self.interfaces.all()
+        slices = self.extra_slices()
+        m = rhs.shape[1]
+        r = np.vstack([rhs[self.free], np.zeros((1, m))])
+        z_y = np.zeros((self.n_y, m))
+        z_l = {name: np.zeros((act.size, m)) for name, (act, _, _) in dG.items()}
+        for _ in range(SENSITIVITY_ITERATIONS):
+            y_rhs = r + kg @ z_y
+            d = {}
+            for name, (act, g, gt) in dG.items():
+                y_rhs = y_rhs + gt @ z_l[name]
+                off = -(g @ z_y)
+                d.update({("c", name, int(i)): off[k] for k, i in enumerate(act)})
+            y_new, mult = self._solve_set(c, dt, fluid, ids, y_rhs, d)
+            step = np.abs(y_new - z_y).max()
+            z_y = y_new
+            z_l = {
+                name: np.array([mult[("c", name, int(i))] for i in act]).reshape(act.size, m)
+                for name, (act, _, _) in dG.items()
+            }
+            if step <= SENSITIVITY_TOL * max(np.abs(z_y).max(), 1e-300):
+                break
+        else:
+            raise SolverError(
+                f"the sensitivity iteration did not converge in {SENSITIVITY_ITERATIONS} passes"
+            )
+        out = np.zeros((n + 1 + sum(cc.n for cc in contacts), m))
+        out[self.free] = z_y[:-1]
+        out[n] = z_y[-1]
+        for cc in contacts:
+            act = np.nonzero(self.state.active[cc.name])[0]
+            if act.size:
+                out[slices[cc.name].start + act] = np.array(
+                    [mult[("c", cc.name, int(i))] for i in act]
+                ).reshape(act.size, m)
+        return out
+
+    def _map_square(self, mat: sp.csr_array) -> sp.csr_array:
+        """A matrix over (u-dofs, w) x (u-dofs, w) mapped to the unknowns (rows and columns)."""
+        coo = mat.tocoo()
+        pr, pc = self._u_pos[coo.row], self._u_pos[coo.col]
+        keep = (pr >= 0) & (pc >= 0)
+        return sp.csr_array((coo.data[keep], (pr[keep], pc[keep])), shape=(self.n_y, self.n_y))
 
     def _correction(self, x: np.ndarray, w: float, state: ContactState) -> np.ndarray:
         """(G(x) - G0)^T lambda over the unknowns: the chord iteration's force-direction term."""

@@ -162,6 +162,39 @@ class SphereContact:
         a = np.einsum("qa,qa->q", q.q_hat, lam[q.q_hat_pos]) * q.q_dA
         return -float(a @ self._normals(u, w)[1][:, 1])
 
+    def gradient(self, u: np.ndarray, w: float) -> sp.csr_array:
+        """dg/d(u-dofs, w) of the weighted gaps in the configuration (u, w) (current normals)."""
+        return self._gradient(self._normals(u, w)[1])
+
+    def geometric_stiffness(self, u: np.ndarray, w: float, lam: np.ndarray) -> sp.csr_array:
+        """d(G(u, w)^T lambda)/d(u-dofs, w) at fixed multipliers: the sphere's curvature,
+        sum_q a_q J_q^T (I - n n^T) / |d_q| J_q with d_q the point's distance vector to the
+        centre and J_q = d d_q / d(u-dofs, w) (edge shape functions; +e_z for w)."""
+        q = self.quad
+        d = q.positions(u) - self.sphere.center(w)
+        dist = np.linalg.norm(d, axis=1)
+        nrm = d / dist[:, None]
+        a = np.einsum("qa,qa->q", q.q_hat, lam[q.q_hat_pos]) * q.q_dA
+        proj = (np.eye(2)[None] - nrm[:, :, None] * nrm[:, None, :]) * (a / dist)[:, None, None]  # (Q,2,2)
+        nq = q.q_dA.size
+        n_w = 2 * self.n_nodes_mesh
+        # the 7 coordinates of a point: (edge node k, component) for k < 3, then w (acts on z)
+        cols = np.concatenate(
+            [2 * q.q_edge_nodes[:, :, None] + np.arange(2)[None, None, :], np.full((nq, 1, 2), -1)], axis=1
+        ).reshape(nq, 8)
+        weight = np.concatenate([np.repeat(q.q_N, 2, axis=1), np.ones((nq, 2))], axis=1)  # (Q, 8)
+        comp = np.tile(np.arange(2), 4)
+        keep = np.ones(8, dtype=bool)
+        keep[6] = False  # w moves the centre along z only
+        cols, weight, comp = cols[:, keep], weight[:, keep], comp[keep]
+        cols = np.where(cols < 0, n_w, cols)
+        vals = weight[:, :, None] * weight[:, None, :] * proj[:, comp[:, None], comp[None, :]]
+        rows = np.broadcast_to(cols[:, :, None], vals.shape)
+        colx = np.broadcast_to(cols[:, None, :], vals.shape)
+        m = sp.coo_array((vals.ravel(), (rows.ravel(), colx.ravel())), shape=(n_w + 1, n_w + 1))
+        m.sum_duplicates()
+        return m.tocsr()
+
     def _gradient(self, nrm: np.ndarray) -> sp.csr_array:
         q = self.quad
         hw = q.q_hat * q.q_dA[:, None]  # (Q, 2)

@@ -30,7 +30,7 @@ REQUIRED = object()
 class Field:
     """One configuration key: its type, default, allowed range or choices and meaning."""
 
-    type: str  # "float", "int", "bool", "str", "floats" (list of float), "table"
+    type: str  # "float", "int", "bool", "str", "floats" (list of float), "strs" (list of str), "table"
     default: Any = REQUIRED
     lo: float | None = None
     hi: float | None = None
@@ -54,6 +54,7 @@ class Field:
                 "bool": "true or false",
                 "str": "a string",
                 "floats": "a list of numbers",
+                "strs": "a list of strings",
                 "table": "a table",
             }.get(self.type, self.type)
         kind = "an integer" if self.type == "int" else "a number"
@@ -90,6 +91,10 @@ class Field:
                 if not math.isfinite(v):
                     raise ConfigError(source, f"{key}[{i}]", f"expected a finite number, got {v!r}")
                 self._range(v, source, f"{key}[{i}]")
+        elif t == "strs":
+            if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+                raise ConfigError(source, key, f"expected a list of strings, got {value!r}")
+            value = list(value)
         elif t == "table":
             if not isinstance(value, dict):
                 raise ConfigError(source, key, f"expected a table, got {value!r}")

@@ -89,6 +89,8 @@ class BiphasicModel:
         kt = np.stack([m.permeability.tensor() for m in regions])[mesh.cell_region]
         cu = self.dofs.cell_u(mesh.cells)
         cp = self.dofs.cell_p(mesh.cells) - self.dofs.n_u
+        self._cu, self._cp = cu, cp
+        self.stabilization = stabilization
         nu, npr = self.dofs.n_u, self.dofs.n_p
         self.K = assemble(stiffness_local(self.basis, d), cu, cu, (nu, nu))
         branches = []
@@ -108,7 +110,6 @@ class BiphasicModel:
             if self.nonlinear_permeability:
                 self._laws = laws
                 self._div_b = self.basis.divergence_operator()  # (e, g, 18)
-                self._cu, self._cp = cu, cp
             h_a = 0.5 * (d[:, 0, 0] + d[:, 1, 1])
             beta = stabilization * element_metric(mesh) / h_a[:, None, None]
             self.S = assemble(conductivity_local(self.basis, beta), cp, cp, (npr, npr))
@@ -161,14 +162,15 @@ class BiphasicModel:
         a1 = sp.block_array([[sp.csr_array(self.K.shape), None], [None, -self.H]], format="csr")
         return a0, a1
 
-    def conductivity(self, x: np.ndarray) -> tuple[sp.csr_array, sp.csr_array]:
+    def conductivity(self, x: np.ndarray, laws: list | None = None) -> tuple[sp.csr_array, sp.csr_array]:
         """H(x) with the strain-dependent permeability k(e) at the Gauss points, and its
-        consistent tangent T = d(H(x) p)/du (n_p x n_u) for Newton's method."""
+        consistent tangent T = d(H(x) p)/du (n_p x n_u) for Newton's method; ``laws`` (one per
+        region) replace the model's own (the sensitivities' perturbed laws)."""
         b = self.basis
         e_g = np.einsum("egk,ek->eg", self._div_b, x[self._cu])
         k = np.empty_like(e_g)
         dk = np.empty_like(e_g)
-        for ir, law in enumerate(self._laws):
+        for ir, law in enumerate(laws or self._laws):
             sel = self.mesh.cell_region == ir
             k[sel], dk[sel] = law.k(e_g[sel])
         h_local = np.einsum("egia,egja,eg->eij", b.dMdx, b.dMdx, k * b.dV, optimize=True)
@@ -214,6 +216,17 @@ class BiphasicModel:
         r = rows[0] @ x[: self.dofs.n] - self.force(t)[dofs]
         if self.viscoelastic is not None and x.size >= self.dofs.n + self.viscoelastic.size:
             r += rows[1] @ x[-self.viscoelastic.size :]  # (a drained state has relaxed branches)
+        return r
+
+    def reaction_derivative(self, x: np.ndarray, s: np.ndarray, deriv, dofs: np.ndarray) -> np.ndarray:
+        """d/dtheta of :meth:`reaction` at dofs: the reaction of the sensitivity s plus the
+        operators' derivative (``deriv``, a :class:`~vlab.physics.sensitivity.ModelDerivative`)
+        on the state x (loads do not depend on material parameters)."""
+        r = self.reaction(s, 0.0, dofs) + self.force(0.0)[dofs]  # linear part, without the load
+        r += deriv.dK[dofs] @ x[: self.dofs.n_u]
+        if self.viscoelastic is not None and x.size >= self.dofs.n + self.viscoelastic.size:
+            for dk, v in zip(deriv.dK_branches, self.viscoelastic.split(x[-self.viscoelastic.size :])):
+                r += dk[dofs] @ v
         return r
 
     def solid_volume_change(self, x: np.ndarray) -> float:

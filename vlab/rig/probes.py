@@ -97,3 +97,17 @@ def contact_probes(
         "contact_radius_mm": lambda x, t: contact_radius(disc_c, x[slices[disc_c.name]]),
         "contact_edge_mm": lambda x, t: contact_edge(disc_c.r, x[slices[disc_c.name]]),
     }
+
+
+def trace_sensitivity_probes(rig: RigModel, slices: dict[str, slice], s_w_start: np.ndarray) -> dict:
+    """The sensitivities of :func:`trace_probes`: a gauge's pressure is linear in the state; the
+    travel subtracts the start's travel, whose sensitivity to parameter j is ``s_w_start[j]``;
+    the applied force does not depend on material parameters."""
+    probes = {"F_N": lambda x, s, t, j: 0.0}
+    for inst in INSTRUMENTS.values():
+        if inst.quantity == "indenter_travel":
+            probes[inst.column] = lambda x, s, t, j: float(s[slices["w"]][0] - s_w_start[j])
+        elif inst.quantity == "pore_pressure":
+            dofs, w = rig.channels[inst.name]
+            probes[inst.column] = (lambda d, ww: lambda x, s, t, j: 1000.0 * float(ww @ s[d]))(dofs, w)
+    return probes

@@ -140,27 +140,36 @@ def layer_parameters(core: dict, e_factor: float, k_factor: float) -> dict:
     return out
 
 
-def model_for(scene: RigScene, refine: int, transient: bool = True) -> RigModel:
-    """The rig model of a scene at mesh level ``refine`` (``transient = False``: drained only)."""
-    inst = scene.config["instruments"]
+def region_materials(scene: RigScene) -> dict[str, Biphasic]:
+    """The material of every mesh region of a scene: the disc (its core), its surface layers (the
+    core's parameters scaled by the layer factors) and the meniscus."""
     dcfg = scene.config["disc"]
-    gauges = [i.name for i in INSTRUMENTS.values() if i.quantity == "pore_pressure"]
-    chans = dict(zip(gauges, scene.channels_r_mm))
+    out = {"disc": from_parameters(scene.disc_params)}
     layer = from_parameters(
         layer_parameters(scene.disc_params, dcfg["layer_E_factor"], dcfg["layer_k_factor"])
     )
-    layers = {
-        name: layer
-        for name, thick in (
-            ("disc_top_layer", dcfg["top_layer_mm"]),
-            ("disc_bottom_layer", dcfg["bottom_layer_mm"]),
-        )
-        if thick > 0
-    }
+    for name, thick in (
+        ("disc_top_layer", dcfg["top_layer_mm"]),
+        ("disc_bottom_layer", dcfg["bottom_layer_mm"]),
+    ):
+        if thick > 0:
+            out[name] = layer
+    if scene.meniscus_params:
+        out["meniscus"] = from_parameters(scene.meniscus_params)
+    return out
+
+
+def model_for(scene: RigScene, refine: int, transient: bool = True) -> RigModel:
+    """The rig model of a scene at mesh level ``refine`` (``transient = False``: drained only)."""
+    inst = scene.config["instruments"]
+    gauges = [i.name for i in INSTRUMENTS.values() if i.quantity == "pore_pressure"]
+    chans = dict(zip(gauges, scene.channels_r_mm))
+    mats = region_materials(scene)
+    layers = {k: v for k, v in mats.items() if k.startswith("disc_")}
     return build_rig_model(
         scene.geometry,
-        from_parameters(scene.disc_params),
-        from_parameters(scene.meniscus_params) if scene.meniscus_params else None,
+        mats["disc"],
+        mats.get("meniscus"),
         chans,
         inst["channel_diameter_mm"],
         refine,

@@ -124,6 +124,13 @@ OUTPUT_SCHEMA = {
         doc="write displacement, pressure, stress and flux fields (XDMF time series for ParaView)",
     ),
     "n_field_times": Field("int", 20, lo=1, hi=10000, doc="how many of the output times carry fields"),
+    "sensitivities": Field(
+        "strs",
+        [],
+        doc="material parameters (dotted scene paths) whose trace "
+        "sensitivities are computed along the solve "
+        "(sensitivities.csv)",
+    ),
     "equilibrium_only": Field(
         "bool", False, doc="only the final drained equilibrium: one drained solve instead of a time march"
     ),

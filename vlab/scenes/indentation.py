@@ -29,18 +29,28 @@ from vlab.io.table import Table
 from vlab.physics.materials import from_parameters
 from vlab.rig import COMPARISON_TIMES, loading
 from vlab.rig import instruments as ins
-from vlab.rig.probes import CONTACT_COLUMNS, contact_probes, contact_radius, hertz_radius_mm, trace_probes
+from vlab.rig.probes import (
+    CONTACT_COLUMNS,
+    contact_probes,
+    contact_radius,
+    hertz_radius_mm,
+    trace_probes,
+    trace_sensitivity_probes,
+)
 from vlab.rig.rig_model import (
     RigScene,
     model_for,
+    region_materials,
 )
 from vlab.scenes.common import RunResult, field_subset
 from vlab.scenes.indentation_setup import scene_from_config, schema  # noqa: F401 (the kind's API)
 from vlab.scenes.registry import SceneKind, register
+from vlab.scenes.sensitivities import check_parameters, derivatives, sensitivity_table
 from vlab.solve.integrate import integrate
 from vlab.solve.integrators import INTEGRATORS
 from vlab.solve.linear import SolverSettings
 from vlab.solve.schedules import adaptive_control, make_schedule
+from vlab.solve.sensitivity import StepSensitivity
 from vlab.solve.stats import SolverStats
 
 FIRST_STEP_REL = 1e-2  # first step after a load change, fraction of the disc's H^2 / (H_A k)
@@ -53,9 +63,14 @@ def simulate(
     field_output: bool = False,
     at_steps: bool = False,
     contact_table: bool = True,
+    sensitivities: list[str] | None = None,
 ) -> RunResult:
     """Preload equilibrium, then the main load to t_end; traces at the acquisition's sample
-    times (or, with ``at_steps``, at the solver's step times, where no value is interpolated)."""
+    times (or, with ``at_steps``, at the solver's step times, where no value is interpolated).
+
+    ``sensitivities`` (default: the scene's ``output.sensitivities``) are material parameter
+    paths whose trace sensitivities are computed along the solve, the preload's included
+    (table ``sensitivities``)."""
     cfg = scene.config
     solver_cfg = cfg["solver"]
     history = history or scene.history
@@ -69,6 +84,15 @@ def simulate(
     disc_c = rig.interfaces.spheres[0]
     x_pre = pre.solve(0.0, np.zeros(n), 0.0)[:n]
     w_pre = pre.w
+    paths = check_rig_parameters(scene) if sensitivities is None else list(sensitivities)
+    sens = s0 = None
+    if paths:
+        derivs = derivatives(
+            model, cfg, paths, lambda c: region_materials(scene_from_config(c, scene.source))
+        )
+        sens = StepSensitivity(model, derivs)
+        rhs = np.vstack([sens.drained_rhs(x_pre), np.zeros((n - model.dofs.n_u, len(paths)))])
+        s0 = pre.solve_sensitivity(0.0, None, rhs)
     preload = {
         "F_N": scene.preload_N,
         "w_mm": w_pre,
@@ -86,6 +110,8 @@ def simulate(
     )
     step.start_from(x_pre, w=w_pre)
     x0 = np.concatenate([x_pre, step.extra()])
+    if s0 is not None:
+        s0 = np.vstack([s0[:n], s0[n:]])  # (model dofs, w, contact pressures) x parameters, as x0
     tc = from_parameters(scene.disc_params).characteristic_time_s(scene.geometry.disc_height_mm)
     hist_bp = _StepHistory(history)
     schedule = make_schedule([hist_bp], scene.t_end_s, tc, solver_cfg, FIRST_STEP_REL, source=scene.source)
@@ -111,6 +137,9 @@ def simulate(
         stats=stats,
         strides=strides,
         adaptive=adaptive,
+        sensitivity=sens,
+        sensitivity_probes=trace_sensitivity_probes(rig, slices, s0[n]) if paths else None,
+        s0=s0,
     )
     v = res.values
     traces = Table({"t_s": res.t, "F_N": v["F_N"], **{c: v[c] for c in ins.trace_columns()}})
@@ -124,7 +153,19 @@ def simulate(
         from vlab.fem.fields import FieldSeries
 
         fields = FieldSeries.from_states(model, [(t, x[:n]) for t, x in res.fields])
-    return RunResult(traces, stats, {"preload": preload}, {"contact": contact}, fields, res.step_times)
+    tables = {"contact": contact}
+    if paths:
+        tables["sensitivities"] = sensitivity_table(res.t, res.sensitivities, paths)
+    return RunResult(traces, stats, {"preload": preload}, tables, fields, res.step_times)
+
+
+def check_rig_parameters(scene: RigScene) -> list[str]:
+    """The scene's ``output.sensitivities``: material parameters of the disc (or, with a meniscus,
+    of the meniscus) and the disc's layer factors."""
+    sections = ("disc", "meniscus") if scene.meniscus_params else ("disc",)
+    return check_parameters(
+        scene.config, scene.source, sections, ("disc.layer_E_factor", "disc.layer_k_factor")
+    )
 
 
 class _StepHistory:
@@ -224,7 +265,9 @@ def run(cfg: dict, source: str) -> RunResult:
         if cfg["repeats"] > 1 and scene.arm is not None:
             load_rng = np.random.default_rng([cfg["seed"], k, 1])
             hist = scene.arm.scattered(load_rng, cfg["load"]["flow_cv"], cfg["load"]["mass_cv"]).history()
-        r = simulate(scene, hist, field_output=cfg["output"]["fields"] and k == 0)
+        r = simulate(
+            scene, hist, field_output=cfg["output"]["fields"] and k == 0, sensitivities=None if k == 0 else []
+        )
         runs.append(r)
         noise_rng = np.random.default_rng([cfg["seed"], k]) if k else rng
         measured.append(
@@ -261,10 +304,12 @@ def run(cfg: dict, source: str) -> RunResult:
         "repeats": cfg["repeats"],
     }
     tables = {"measured": measured[0], "contact": c}
+    if "sensitivities" in first.table_names:
+        tables["sensitivities"] = first.table("sensitivities")
     if cfg["repeats"] > 1:
         tables["traces_repeats"] = _stacked([r.table() for r in runs])
         tables["measured_repeats"] = _stacked(measured)
-    return RunResult(first.table(), stats, info, tables, first.fields)
+    return RunResult(first.table(), stats, info, tables, first.fields, first.step_times)
 
 
 register(SceneKind("indentation_rig", schema, run, "rig", "the indentation rig: a virtual experiment"))

@@ -43,10 +43,12 @@ from vlab.scenes.common import (
     material_schema,
 )
 from vlab.scenes.registry import SceneKind, register
+from vlab.scenes.sensitivities import check_parameters, derivatives, sensitivity_table
 from vlab.solve.integrate import drained_solve, integrate
 from vlab.solve.integrators import INTEGRATORS
 from vlab.solve.linear import SolverSettings
 from vlab.solve.schedules import adaptive_control, make_schedule, output_times
+from vlab.solve.sensitivity import StepSensitivity
 from vlab.solve.stats import SolverStats
 
 # base element counts at refine = 0 (doubled per level), with a boundary layer of small
@@ -88,7 +90,17 @@ def _schema(kind: str) -> dict:
         },
         "material": dict(material_schema()),
         "load": dict(_LOAD),
-        "output": dict(OUTPUT_SCHEMA),
+        "output": {
+            **OUTPUT_SCHEMA,
+            "times_s": Field(
+                "floats",
+                None,
+                lo=0.0,
+                nullable=True,
+                doc="explicit output times (increasing, within the run), replacing the "
+                "n_times log-spaced ones",
+            ),
+        },
         "solver": dict(SOLVER_SCHEMA),
     }
 
@@ -174,14 +186,12 @@ def build_model(
 ) -> tuple[BiphasicModel, dict]:
     """The discrete model and its probes (functions of the state and time)."""
     mesh = mesh_for(scene, refine)
-    dofs_probe = {}
     dofs = DofMap.for_mesh(mesh)
     bottom, top = mesh.boundary_nodes("bottom"), mesh.boundary_nodes("top")
     axis, outer = mesh.boundary_nodes("axis"), mesh.boundary_nodes("outer")
     history = load_history(scene.ramp_s, scene.hold_s)
     bcs = BoundaryConditions()
     bcs.fixed_u += [dofs.u(bottom, 1), dofs.u(axis, 0)]
-    area = np.pi * scene.radius_mm**2
     if scene.confined:
         bcs.fixed_u.append(dofs.u(outer, 0))
         bcs.drained_p.append(dofs.p(top))
@@ -201,29 +211,51 @@ def build_model(
         bcs.drained_p.append(dofs.p(outer))
     model = BiphasicModel(mesh, {"default": scene.material}, bcs, transient=transient)
 
+    return model, _probes(scene, model)[0]
+
+
+def _probes(scene: CompressionScene, model: BiphasicModel, derivs: list | None = None) -> tuple[dict, dict]:
+    """The traces' probes (functions of the state and time) and, for the parameters of ``derivs``
+    (:class:`~vlab.physics.sensitivity.ModelDerivative`), their sensitivities (functions of the
+    state, its sensitivity, the time and the parameter's index)."""
+    mesh, dofs = model.mesh, model.dofs
     pts = mesh.points
+    top, bottom = mesh.boundary_nodes("top"), mesh.boundary_nodes("bottom")
     i_top_axis = int(top[np.argmin(pts[top, 0])])
     i_bottom_axis = int(bottom[np.argmin(pts[bottom, 0])])
     i_rim = int(top[np.argmax(pts[top, 0])])
     pb = int(dofs.p([i_bottom_axis])[0])
     uz_top = 2 * i_top_axis + 1
     top_z = dofs.u(top, 1)
+    area = np.pi * scene.radius_mm**2
+    history = load_history(scene.ramp_s, scene.hold_s)
+    derivs = derivs or []
 
     def compressive_force(x: np.ndarray, t: float) -> float:
         return -float(np.sum(model.reaction(x, t, top_z)))
 
+    def compressive_force_s(x: np.ndarray, s: np.ndarray, t: float, j: int) -> float:
+        return -float(np.sum(model.reaction_derivative(x, s, derivs[j], top_z)))
+
+    probes = {"u_top_mm": lambda x, t: -x[uz_top]}
+    sens = {"u_top_mm": lambda x, s, t, j: -s[uz_top]}
     if scene.confined:
-        dofs_probe["u_top_mm"] = lambda x, t: -x[uz_top]
-        dofs_probe["p_bottom_MPa"] = lambda x, t: x[pb]
+        probes["p_bottom_MPa"] = lambda x, t: x[pb]
+        sens["p_bottom_MPa"] = lambda x, s, t, j: s[pb]
         if scene.control == "stress":
-            dofs_probe["sigma_top_MPa"] = lambda x, t: scene.target * history(t)
+            probes["sigma_top_MPa"] = lambda x, t: scene.target * history(t)
+            sens["sigma_top_MPa"] = lambda x, s, t, j: 0.0
         else:
-            dofs_probe["sigma_top_MPa"] = lambda x, t: compressive_force(x, t) / area
+            probes["sigma_top_MPa"] = lambda x, t: compressive_force(x, t) / area
+            sens["sigma_top_MPa"] = lambda x, s, t, j: compressive_force_s(x, s, t, j) / area
+        order = ("u_top_mm", "p_bottom_MPa", "sigma_top_MPa")
     else:
-        dofs_probe["F_N"] = compressive_force
-        dofs_probe["u_top_mm"] = lambda x, t: -x[uz_top]
-        dofs_probe["ur_edge_mm"] = lambda x, t: x[2 * i_rim]
-    return model, dofs_probe
+        probes["F_N"] = compressive_force
+        sens["F_N"] = compressive_force_s
+        probes["ur_edge_mm"] = lambda x, t: x[2 * i_rim]
+        sens["ur_edge_mm"] = lambda x, s, t, j: s[2 * i_rim]
+        order = ("F_N", "u_top_mm", "ur_edge_mm")
+    return {k: probes[k] for k in order}, {k: sens[k] for k in order}
 
 
 def run(cfg: dict, source: str) -> RunResult:
@@ -236,8 +268,21 @@ def run(cfg: dict, source: str) -> RunResult:
     history = load_history(scene.ramp_s, scene.hold_s)
     schedule = make_schedule([history], scene.t_end, tc, solver_cfg, STEP_FIRST_REL, source=source)
     t_out = output_times(history.breakpoints(), scene.t_end, cfg["output"]["n_times"], OUTPUT_FIRST_REL * tc)
+    if cfg["output"]["times_s"] is not None:
+        t_out = np.asarray(cfg["output"]["times_s"], float)
+        if t_out.size < 1 or np.any(np.diff(t_out) <= 0) or t_out[-1] > scene.t_end * (1 + 1e-12):
+            raise ConfigError(
+                source, "output.times_s", f"expected increasing times in [0, {scene.t_end:g}] s"
+            )
     ftimes = field_subset(t_out, cfg["output"]["n_field_times"]) if cfg["output"]["fields"] else None
     stats = SolverStats()
+    paths = check_parameters(cfg, source, ("material",))
+    sens = sprobes = None
+    if paths:
+        derivs = derivatives(
+            model, cfg, paths, lambda c: {"default": material_from_config(c["material"], source)}
+        )
+        sens, sprobes = StepSensitivity(model, derivs), _probes(scene, model, derivs)[1]
     res = integrate(
         model,
         schedule,
@@ -248,8 +293,11 @@ def run(cfg: dict, source: str) -> RunResult:
         stats=stats,
         adaptive=adaptive_control(solver_cfg, tc, STEP_FIRST_REL, scene.t_end),
         settings=SolverSettings.from_config(solver_cfg),
+        sensitivity=sens,
+        sensitivity_probes=sprobes,
     )
     traces = Table({"t_s": res.t, **res.values})
+    tables = {"sensitivities": sensitivity_table(res.t, res.sensitivities, paths)} if paths else {}
     info = {
         "characteristic_time_s": tc,
         "n_elements": model.mesh.n_cells,
@@ -262,7 +310,7 @@ def run(cfg: dict, source: str) -> RunResult:
         from vlab.fem.fields import FieldSeries
 
         fields = FieldSeries.from_states(model, res.fields)
-    return RunResult(traces, stats, info, fields=fields)
+    return RunResult(traces, stats, info, tables, fields=fields, step_times=res.step_times)
 
 
 def _equilibrium(scene: CompressionScene, refine: int) -> RunResult:

@@ -73,8 +73,8 @@ class AdaptiveStepping:
             h_try = remaining
         snap, hist0 = stepper.solver.snapshot(), list(stepper.history)
         for _ in range(self.MAX_REJECTS):
-            x_new = stepper.attempt(t, t + h_try)
-            err = self._error(stepper.history, x_new, t + h_try, stepper.n_u, stepper.n, order)
+            state = stepper.attempt(t, t + h_try)
+            err = self._error(stepper.history, state[0], t + h_try, stepper.n_u, stepper.n, order)
             if err <= 1.0 or h_try <= 1e-6 * self.dt_first:
                 break
             self.rejected += 1
@@ -96,7 +96,7 @@ class AdaptiveStepping:
         if h_try < remaining:  # a step cut to land on a mark says nothing about the next
             self._h = h_try * 2.0 if grow >= 2.0 else h_try  # dead band: keep the size until it can double
         self._t = t + h_try
-        return t, t + h_try, x_new
+        return t, t + h_try, state
 
     # ------------------------------------------------------------------ internals
     def _before(self, mark: float) -> bool:

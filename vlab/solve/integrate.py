@@ -19,17 +19,21 @@ from vlab.physics.model import BiphasicModel
 from vlab.solve.integrators import Integrator
 from vlab.solve.linear import SolverSettings
 from vlab.solve.schedules import Schedule
+from vlab.solve.sensitivity import StepSensitivity
 from vlab.solve.stats import SolverStats
 from vlab.solve.step_solvers import NewtonStepSolver, StepSolver
 from vlab.solve.stepper import TimeStepper, interpolate
 
 Probe = Callable[[np.ndarray, float], float]
+# a probe's sensitivity: (state x, its sensitivity s to parameter j, time, j) -> d(probe)/d(theta_j)
+SensitivityProbe = Callable[[np.ndarray, np.ndarray, float, int], float]
 
 
 @dataclass
 class SolveResult:
     """What :func:`integrate` returns: output times ``t``, probe ``values`` there, the ``fields``
-    (time, state) asked for, the solver ``stats``, the ``final_state`` and the ``step_times``."""
+    (time, state) asked for, the solver ``stats``, the ``final_state`` and the ``step_times``;
+    with sensitivities, ``sensitivities[probe]`` is (len(t), parameters) of d(probe)/d(theta)."""
 
     t: np.ndarray
     values: dict[str, np.ndarray]
@@ -37,6 +41,7 @@ class SolveResult:
     stats: SolverStats
     final_state: np.ndarray
     step_times: np.ndarray
+    sensitivities: dict[str, np.ndarray] | None = None
 
 
 def integrate(
@@ -52,6 +57,9 @@ def integrate(
     strides: dict[str, int] | None = None,
     adaptive=None,
     settings: SolverSettings | None = None,
+    sensitivity: StepSensitivity | None = None,
+    sensitivity_probes: dict[str, SensitivityProbe] | None = None,
+    s0: np.ndarray | None = None,
 ) -> SolveResult:
     """March the model through ``schedule``; return probe values at ``t_out``.
 
@@ -60,7 +68,9 @@ def integrate(
     evaluates costly probes only at every n-th output time (NaN elsewhere).  With ``adaptive``
     (an :class:`~vlab.solve.adaptive.AdaptiveStepping`) the steps are chosen by local error
     control; the schedule then only supplies the segment boundaries (load changes).
-    ``settings`` configure the step solver made here when none is given.
+    ``settings`` configure the step solver made here when none is given.  ``sensitivity``
+    carries ds/dtheta along the march (from ``s0``, default zero) and ``sensitivity_probes``
+    turn it into the probes' sensitivities at the output times.
     """
     wall0 = time.perf_counter()
     stats = stats or SolverStats()
@@ -69,7 +79,12 @@ def integrate(
         step_solver = (NewtonStepSolver if model.nonlinear_permeability else StepSolver)(
             model, stats, settings
         )
-    stepper = TimeStepper(model, step_solver, integrator, schedule, stats, x0, control=adaptive)
+    stepper = TimeStepper(
+        model, step_solver, integrator, schedule, stats, x0, control=adaptive, sensitivity=sensitivity, s0=s0
+    )
+    sprobes = sensitivity_probes if sensitivity is not None else {}
+    m = sensitivity.m if sensitivity is not None else 0
+    sens_out = {k: np.full((np.size(t_out), m), np.nan) for k in sprobes}
     t_out = np.asarray(t_out, float)
     field_set = set(np.round(np.asarray(field_times if field_times is not None else []), 12))
     names = list(probes)
@@ -85,6 +100,10 @@ def integrate(
             tt = t_out[i_out]
             xx = interpolate(hist, tt)
             out[i_out] = [probes[k](xx, tt) if i_out % s == 0 else np.nan for k, s in zip(names, stride)]
+            if sprobes:
+                ss = interpolate(hist, tt, 2)
+                for k, f in sprobes.items():
+                    sens_out[k][i_out] = [f(xx, ss[:, j], tt, j) for j in range(m)]
             if round(tt, 12) in field_set:
                 fields.append((tt, xx.copy()))
             i_out += 1
@@ -98,7 +117,9 @@ def integrate(
         emit_until(stepper.t, stepper.history)
     stats.wall_s += time.perf_counter() - wall0
     values = {k: out[:, i] for i, k in enumerate(names)}
-    return SolveResult(t_out, values, fields, stats, stepper.x, np.array(stepper.step_times))
+    return SolveResult(
+        t_out, values, fields, stats, stepper.x, np.array(stepper.step_times), sens_out if sprobes else None
+    )
 
 
 def drained_solve(model: BiphasicModel, t: float, stats: SolverStats | None = None) -> np.ndarray:

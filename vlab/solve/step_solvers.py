@@ -63,6 +63,17 @@ class StepSolver:
             raise SolverError(f"non-finite solution at t = {t:g} s")
         return x
 
+    def solve_sensitivity(
+        self, c: float, dt: float | None, rhs: np.ndarray, undrained: bool = False
+    ) -> np.ndarray:
+        """The sensitivities (n, m) of the step just solved: A s = rhs on the free dofs with the
+        step's own factorisation, s = 0 on prescribed dofs (their values do not depend on
+        material parameters)."""
+        system = self.undrained_system() if undrained else self.system
+        s = np.zeros((self.model.dofs.n, rhs.shape[1]))
+        s[system.free] = system.solve(c, rhs[system.free], dt)
+        return s
+
 
 NEWTON_MAXITER = 25
 NEWTON_TOL = 1e-10  # residual, relative to the right-hand side
@@ -77,6 +88,7 @@ class NewtonStepSolver(StepSolver):
         terms = model.step_terms()
         self._terms = [terms[0], *terms[2:]]  # A0 and the viscous branches: c H(x) replaces c A1
         self._x_last: np.ndarray | None = None
+        self._lu_last = None
         self.residuals: list[list[float]] = []  # per step: the relative residual of each iteration
 
     def snapshot(self):
@@ -87,6 +99,22 @@ class NewtonStepSolver(StepSolver):
 
     def start_from(self, x: np.ndarray) -> None:
         self._x_last = np.array(x, float)
+
+    def solve_sensitivity(
+        self, c: float, dt: float | None, rhs: np.ndarray, undrained: bool = False
+    ) -> np.ndarray:
+        """With the Jacobian of the step's last Newton iteration (converged quadratically: it differs
+        from the converged state's by the last, tiny update)."""
+        if undrained or c == 0.0:
+            return super().solve_sensitivity(c, dt, rhs, undrained)
+        if self._lu_last is None:  # the step needed no iteration: factorise its Jacobian once
+            a_ff, c_step, t = self._last_step
+            self._lu_last = self._factor_jacobian(a_ff, c_step, *self.model.conductivity(self._x_last), t)
+        free = self.system.free
+        s = np.zeros((self.model.dofs.n, rhs.shape[1]))
+        s[free] = self._lu_last.solve(np.ascontiguousarray(rhs[free]))
+        self.stats.solves += rhs.shape[1]
+        return s
 
     def solve(
         self, c: float, b_full: np.ndarray, t: float, dt: float | None = None, undrained: bool = False
@@ -107,9 +135,9 @@ class NewtonStepSolver(StepSolver):
             if k:
                 a_lin = k * mat if a_lin is None else a_lin + k * mat
         a_ff = a_lin[free][:, free]
-        no_u_rows = sp.csr_array((nu, m.dofs.n))
         scale = max(np.linalg.norm(b_full[free]), 1e-300)
         history = []
+        self._lu_last = None
         for _ in range(NEWTON_MAXITER):
             h, tangent = m.conductivity(x)
             r = a_lin @ x - b_full
@@ -118,17 +146,10 @@ class NewtonStepSolver(StepSolver):
             history.append(float(np.linalg.norm(r) / scale))
             if history[-1] <= NEWTON_TOL:
                 break
-            jac_p = sp.vstack([no_u_rows, sp.hstack([tangent, h])], format="csr")  # d(H(x) p)/dx
-            jac = (a_ff - c * jac_p[free][:, free]).tocsc()
-            t0 = time.perf_counter()
-            try:
-                lu = spla.splu(jac, **LU_FALLBACK)
-            except RuntimeError as exc:
-                raise StepFailure(f"singular Newton matrix at t = {t:.6g} s: {exc}") from None
-            self.stats.factorization_s += time.perf_counter() - t0
-            self.stats.factorizations += 1
+            lu = self._factor_jacobian(a_ff, c, h, tangent, t)
             t0 = time.perf_counter()
             x[free] -= lu.solve(r)
+            self._lu_last = lu
             self.stats.solve_s += time.perf_counter() - t0
             self.stats.solves += 1
             self.stats.newton_iterations += 1
@@ -141,4 +162,20 @@ class NewtonStepSolver(StepSolver):
             raise StepFailure(f"non-finite solution at t = {t:.6g} s")
         self.residuals.append(history)
         self._x_last = x.copy()
+        self._last_step = (a_ff, c, t)
         return x
+
+    def _factor_jacobian(self, a_ff, c: float, h, tangent, t: float):
+        """LU of the Newton matrix A_lin - c d(H(x) p)/dx on the free dofs."""
+        m, free = self.model, self.system.free
+        no_u_rows = sp.csr_array((m.dofs.n_u, m.dofs.n))
+        jac_p = sp.vstack([no_u_rows, sp.hstack([tangent, h])], format="csr")  # d(H(x) p)/dx
+        jac = (a_ff - c * jac_p[free][:, free]).tocsc()
+        t0 = time.perf_counter()
+        try:
+            lu = spla.splu(jac, **LU_FALLBACK)
+        except RuntimeError as exc:
+            raise StepFailure(f"singular Newton matrix at t = {t:.6g} s: {exc}") from None
+        self.stats.factorization_s += time.perf_counter() - t0
+        self.stats.factorizations += 1
+        return lu

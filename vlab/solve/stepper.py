@@ -25,6 +25,7 @@ from vlab.core.errors import SolverError, StepFailure
 from vlab.physics.model import BiphasicModel
 from vlab.solve.integrators import Integrator
 from vlab.solve.schedules import Schedule
+from vlab.solve.sensitivity import StepSensitivity
 from vlab.solve.stats import SolverStats
 from vlab.solve.step_solvers import StepSolver
 
@@ -50,7 +51,7 @@ class FixedSteps:
     def finished(self, stepper: TimeStepper) -> bool:
         return self._next is None
 
-    def advance(self, stepper: TimeStepper) -> tuple[float, float, np.ndarray]:
+    def advance(self, stepper: TimeStepper) -> tuple[float, float, tuple]:
         ta, tb, restart = self._next
         self._next = next(self._steps, None)
         if restart:
@@ -79,6 +80,8 @@ class TimeStepper:
         stats: SolverStats,
         x0: np.ndarray | None = None,
         control=None,
+        sensitivity: StepSensitivity | None = None,
+        s0: np.ndarray | None = None,
     ):
         self.model = model
         self.solver = solver
@@ -90,16 +93,23 @@ class TimeStepper:
         self.ve = model.viscoelastic
         self.n_ve = self.ve.size if self.ve is not None else 0
         x = np.zeros(self.n) if x0 is None else np.asarray(x0, float).copy()
-        if self.n_ve:
-            x = np.concatenate([x, np.zeros(self.n_ve)])  # branches relaxed at the start
+        self.sensitivity = sensitivity
+        state = (x,)
+        if sensitivity is not None:
+            s = np.zeros((x.size, sensitivity.m)) if s0 is None else np.asarray(s0, float).copy()
+            state = (x, s)
+        if self.n_ve:  # branches relaxed at the start
+            state = tuple(np.concatenate([a, np.zeros((self.n_ve, *a.shape[1:]))]) for a in state)
         t0 = float(schedule.times[0])
         self.t_end = float(schedule.times[-1])
         self.jumps = [tj for tj in schedule.jumps if t0 <= tj < self.t_end]
         if t0 in self.jumps:
-            x = self._instantaneous(x, t0)
-        self.t, self.x = t0, x
-        self.history: list[tuple[float, np.ndarray]] = [(t0, x)]
-        self.history_before_jump: list[tuple[float, np.ndarray]] | None = None
+            state = self._instantaneous(state, t0)
+        self.t, self.x = t0, state[0]
+        self.s = state[1] if sensitivity is not None else None
+        # history points: (t, x) or, with sensitivities, (t, x, s) with s (state size, parameters)
+        self.history: list[tuple] = [(t0, *state)]
+        self.history_before_jump: list[tuple] | None = None
         self.step_times = [t0]
         self.control = control if control is not None else FixedSteps(schedule)
         self.control.start(self)
@@ -113,23 +123,25 @@ class TimeStepper:
             raise RuntimeError(f"the stepper is {self.status}")
         self.history = self.history[-HISTORY_KEPT:]
         self.history_before_jump = None
-        _, tb, x = self.control.advance(self)
+        _, tb, state = self.control.advance(self)
         self.step_times.append(tb)
         self.stats.steps += 1
-        self.history.append((tb, x))
+        self.history.append((tb, *state))
         if tb in self.jumps and tb < self.t_end:
             self.history_before_jump = self.history
-            x = self._instantaneous(x, tb)
-            self.history = [(tb, x)]
-        self.t, self.x = tb, x
+            state = self._instantaneous(state, tb)
+            self.history = [(tb, *state)]
+        self.t, self.x = tb, state[0]
+        if self.sensitivity is not None:
+            self.s = state[1]
         if self.control.finished(self):
             self.status = "finished"
 
     # ------------------------------------------------------------------ what controls call
-    def attempt(self, ta: float, tb: float) -> np.ndarray:
+    def attempt(self, ta: float, tb: float) -> tuple:
         """The step ta -> tb; a StepFailure halves the failing (sub)step, up to MAX_CUTBACKS times.
         Completed substeps join the history (output times inside the step are interpolated
-        between them); the state at tb is returned, not appended."""
+        between them); the state at tb (``(x,)`` or ``(x, s)``) is returned, not appended."""
         pending = [(ta, tb, 0)]
         while True:
             a, b, depth = pending[-1]
@@ -149,15 +161,15 @@ class TimeStepper:
             pending.pop()
             if not pending:
                 return x_b
-            self.history.append((b, x_b))
+            self.history.append((b, *x_b))
             self.stats.steps += 1
 
     # ------------------------------------------------------------------ one implicit step
     def _rhs(self, t: float, g: np.ndarray) -> np.ndarray:
         return np.concatenate([self.model.force(t), g])
 
-    def _solve_step(self, ta: float, tb: float) -> np.ndarray:
-        """One step ta -> tb from the newest history points."""
+    def _solve_step(self, ta: float, tb: float) -> tuple:
+        """One step ta -> tb from the newest history points; (x,) or (x, s)."""
         hist, n, nu = self.history, self.n, self.n_u
         dts = [tb - ta] + [hist[j][0] - hist[j - 1][0] for j in range(len(hist) - 1, 0, -1)]
         a = self.integrator.coefficients(dts[: self.integrator.order])
@@ -168,38 +180,58 @@ class TimeStepper:
         x_n = hist[-1][1]
         if self.n_ve:
             b[:nu] += self.ve.force(tb - ta, x_n[:nu], x_n[-self.n_ve :])
-        sol = self.solver.solve(1.0 / a[0], b, tb, tb - ta)
+        c, dt = 1.0 / a[0], tb - ta
+        sol = self.solver.solve(c, b, tb, dt)
+        x_new = sol
         if self.n_ve:
-            sol = np.concatenate([sol, self.ve.update(tb - ta, x_n[:nu], sol[:nu], x_n[-self.n_ve :])])
-        return sol
+            x_new = np.concatenate([sol, self.ve.update(dt, x_n[:nu], sol[:nu], x_n[-self.n_ve :])])
+        if self.sensitivity is None:
+            return (x_new,)
+        sens = self.sensitivity
+        s_new = self.solver.solve_sensitivity(c, dt, sens.step_rhs(c, dt, a, hist, sol))
+        if self.n_ve:
+            s_new = np.vstack([s_new, sens.ve_update(dt, x_n, hist[-1][2], x_new, s_new)])
+        return x_new, s_new
 
-    def _instantaneous(self, x_before: np.ndarray, t: float) -> np.ndarray:
+    def _instantaneous(self, before: tuple, t: float) -> tuple:
         """Undrained response to a load jump: Q^T (u+ - u-) + S (p+ - p-) = 0 everywhere, drained
         edges included (the c -> 0 limit of a step, with no fluid crossing any boundary); a
         viscoelastic solid responds with its instantaneous modulus."""
+        x_before = before[0]
         nu, n = self.n_u, self.n
         b = self._rhs(t, -(self.history_op @ x_before[:n]))
         if self.ve is not None:
             v = x_before[-self.ve.size :]
             b[:nu] += self.ve.force(None, x_before[:nu], v)
         sol = self.solver.solve(0.0, b, t, None, undrained=True)
-        if self.ve is None:
-            return sol
-        return np.concatenate([sol, self.ve.update(None, x_before[:nu], sol[:nu], v)])
+        x_after = (
+            sol
+            if self.ve is None
+            else np.concatenate([sol, self.ve.update(None, x_before[:nu], sol[:nu], v)])
+        )
+        if self.sensitivity is None:
+            return (x_after,)
+        sens = self.sensitivity
+        s_after = self.solver.solve_sensitivity(
+            0.0, None, sens.jump_rhs(x_before, before[1], sol), undrained=True
+        )
+        if self.ve is not None:
+            s_after = np.vstack([s_after, sens.ve_update(None, x_before, before[1], x_after, s_after)])
+        return x_after, s_after
 
 
-def interpolate(hist: list[tuple[float, np.ndarray]], t: float) -> np.ndarray:
-    """State at t from the history points around it: quadratic through the point at or after t
-    and the two before it, linear when only one is before it."""
+def interpolate(hist: list[tuple], t: float, k: int = 1) -> np.ndarray:
+    """Entry ``k`` of the history points (1: the state, 2: its sensitivities) at t: quadratic
+    through the point at or after t and the two before it, linear when only one is before it."""
     ts = [h[0] for h in hist]
     if len(hist) == 1 or t >= ts[-1]:
-        return hist[-1][1]
+        return hist[-1][k]
     i = max(1, bisect.bisect_left(ts, t))  # ts[i-1] < t <= ts[i]
     if i == 1:
-        (ta, xa), (tb, xb) = hist[0], hist[1]
+        ta, xa, tb, xb = hist[0][0], hist[0][k], hist[1][0], hist[1][k]
         w = (t - ta) / (tb - ta)
         return (1 - w) * xa + w * xb
-    (t0, x0), (t1, x1), (t2, x2) = hist[i - 2], hist[i - 1], hist[i]
+    (t0, x0), (t1, x1), (t2, x2) = ((h[0], h[k]) for h in hist[i - 2 : i + 1])
     l0 = (t - t1) * (t - t2) / ((t0 - t1) * (t0 - t2))
     l1 = (t - t0) * (t - t2) / ((t1 - t0) * (t1 - t2))
     l2 = (t - t0) * (t - t1) / ((t2 - t0) * (t2 - t1))

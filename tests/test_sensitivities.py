@@ -1,0 +1,170 @@
+"""Trace sensitivities along the solve (forward, tangent-linear) against central finite
+differences of whole solves on the same time grid (the schedule and output times frozen to the
+base run's, so that the comparison is of the same discrete map): agreement to 1e-4 of each
+channel's sensitivity scale at every output time, through the undrained jump, viscoelastic
+histories, Newton's method, the contact active set, the sphere's curvature and the meniscus."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import ROOT, VERIFICATION
+
+from vlab.cli import main
+from vlab.core.errors import ConfigError
+from vlab.rig.library import scene_value
+from vlab.scenes.sensitivities import log_scaled
+from vlab.workflows.runner import execute, resolve
+
+REL_H = 1e-4  # relative finite-difference step of the whole-solve differences
+TOL = 1e-4  # agreement, relative to each channel's largest sensitivity
+
+
+def _list(paths):
+    return "[" + ", ".join(f'"{p}"' for p in paths) + "]"
+
+
+def check_against_finite_differences(scene, params, extra=()):
+    extra = list(extra)
+    cfg, src = resolve(scene, extra + [f"output.sensitivities={_list(params)}"])
+    base = execute(cfg, src)
+    tr, sens = base.traces, base.tables["sensitivities"]
+    frozen = extra + [f"solver.step_times_s={list(map(float, base.step_times[1:]))!r}"]
+    if cfg["kind"] != "indentation_rig":
+        frozen.append(f"output.times_s={list(map(float, tr['t_s']))!r}")
+    worst = {}
+    for p in params:
+        v = float(scene_value(cfg, p))
+        h = REL_H * v
+        plus, minus = (execute(*resolve(scene, frozen + [f"{p}={v + s * h!r}"])).traces for s in (1, -1))
+        for ch in tr.columns[1:]:
+            fd = (plus[ch].to_numpy() - minus[ch].to_numpy()) / (2 * h) * (v if log_scaled(p) else 1.0)
+            an = sens[(sens["channel"] == ch) & (sens["parameter"] == p)]["value"].to_numpy()
+            assert an.size == fd.size
+            scale = max(np.abs(fd).max(), 1e-9 * max(np.abs(tr[ch]).max(), 1e-300))
+            worst[(p, ch)] = float(np.abs(an - fd).max() / scale)
+    bad = {k: v for k, v in worst.items() if v > TOL}
+    assert not bad, f"sensitivities off: {bad}"
+    return worst
+
+
+@pytest.mark.parametrize(
+    "scene,params,extra",
+    [
+        (
+            "confined_creep.toml",
+            ["material.E_MPa", "material.k_mm4_Ns", "material.nu"],
+            [],
+        ),  # a step: the jump
+        (
+            "confined_relaxation.toml",
+            ["material.E_MPa", "material.k_mm4_Ns"],
+            ['solver.time_integration="bdf2"'],
+        ),
+        ("unconfined_relaxation.toml", ["material.E_MPa", "material.nu", "material.k_mm4_Ns"], []),
+        (
+            "unconfined_relaxation.toml",
+            ["material.E0_MPa", "material.E1_MPa", "material.tau1_s", "material.k_mm4_Ns"],
+            [
+                'material.solid="maxwell"',
+                "material.E0_MPa=0.3",
+                "material.E1_MPa=0.2",
+                "material.tau1_s=50.0",
+                'solver.time_integration="bdf2"',
+            ],
+        ),
+        (
+            "confined_creep.toml",
+            ["material.k_mm4_Ns", "material.M", "material.E_MPa"],
+            ['material.permeability="exponential"', "material.M=5.0", 'solver.time_integration="bdf2"'],
+        ),
+    ],
+    ids=["creep-jump", "relaxation-bdf2", "unconfined", "maxwell", "newton"],
+)
+def test_verification_sensitivities_match_finite_differences(scene, params, extra):
+    check_against_finite_differences(VERIFICATION / scene, params, extra)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "model,params,extra",
+    [
+        ("model_B.toml", ["disc.E_MPa", "disc.k_mm4_Ns", "disc.nu"], []),
+        ("model_G.toml", ["disc.E_MPa", "meniscus.E_MPa", "meniscus.k_mm4_Ns", "meniscus.nu"], []),
+        ("model_J.toml", ["disc.E0_MPa", "disc.E1_MPa", "disc.tau1_s", "disc.k_mm4_Ns"], []),
+        (
+            "model_B.toml",
+            ["disc.layer_E_factor", "disc.layer_k_factor", "disc.E_MPa"],
+            [
+                "disc.top_layer_mm=1.0",
+                "disc.bottom_layer_mm=1.0",
+                "disc.layer_E_factor=0.7",
+                "disc.layer_k_factor=0.3",
+            ],
+        ),
+    ],
+    ids=["B", "G-meniscus", "J-maxwell", "B-layers"],
+)
+def test_rig_sensitivities_match_finite_differences(model, params, extra):
+    check_against_finite_differences(
+        ROOT / "rig_configs" / model, params, ["instruments.noise=false", *extra]
+    )
+
+
+def test_only_material_parameters_the_scene_uses(tmp_path, capsys):
+    with pytest.raises(ConfigError, match="not a material parameter"):
+        execute(
+            *resolve(VERIFICATION / "confined_creep.toml", ['output.sensitivities=["specimen.height_mm"]'])
+        )
+    with pytest.raises(ConfigError, match="not a number the scene uses"):
+        execute(*resolve(VERIFICATION / "confined_creep.toml", ['output.sensitivities=["material.E0_MPa"]']))
+    rc = main(
+        [
+            "run",
+            str(ROOT / "rig_configs" / "model_F.toml"),
+            "--out",
+            str(tmp_path / "o"),
+            "--sensitivities",
+            "meniscus.E_MPa",
+        ]
+    )
+    err = capsys.readouterr().err
+    assert rc == 2 and "output.sensitivities[0]" in err and err.count("\n") == 1
+    assert not (tmp_path / "o" / "traces.csv").exists()
+
+
+def test_the_command_writes_a_tidy_table(tmp_path):
+    out = tmp_path / "run"
+    assert (
+        main(
+            [
+                "run",
+                str(VERIFICATION / "confined_creep.toml"),
+                "--out",
+                str(out),
+                "--sensitivities",
+                "material.E_MPa,material.k_mm4_Ns",
+            ]
+        )
+        == 0
+    )
+    import pandas as pd
+
+    tab = pd.read_csv(out / "sensitivities.csv")
+    tr = pd.read_csv(out / "traces.csv")
+    assert list(tab.columns) == ["t_s", "channel", "parameter", "per", "value"]
+    assert len(tab) == len(tr) * (len(tr.columns) - 1) * 2
+    assert set(tab["per"]) == {"d/d", "d/dln"}
+    # E -> lambda E with k -> k / lambda scales K and 1/H, S (S ~ 1/H_A) alike: the discrete
+    # displacements scale by 1/lambda and the pressures stay, at every time; so
+    # du/dlnE - du/dlnk = -u and dp/dlnE - dp/dlnk = 0 exactly
+    e = 0.5  # the scene's E_MPa
+
+    def col(ch, par):
+        return tab[(tab["channel"] == ch) & (tab["parameter"] == par)]["value"].to_numpy()
+
+    u, p = tr["u_top_mm"].to_numpy(), tr["p_bottom_MPa"].to_numpy()
+    du = e * col("u_top_mm", "material.E_MPa") - col("u_top_mm", "material.k_mm4_Ns")
+    dp = e * col("p_bottom_MPa", "material.E_MPa") - col("p_bottom_MPa", "material.k_mm4_Ns")
+    assert np.max(np.abs(du + u)) < 1e-8 * np.abs(u).max()
+    assert np.max(np.abs(dp)) < 1e-8 * np.abs(p).max()
