@@ -142,7 +142,10 @@ def test_cli_calibrate_and_bad_inputs(tmpdir_module, tmp_path, capsys):
     ]
     assert main(argv) == 0
     rec = json.loads((out / "calibration.json").read_text())
-    assert rec["method"] == "two-point" and rec["forward_solves"] > 2
+    # the scene's own material is the truth: the equations hold at the start (one solve, with
+    # their Jacobian from the sensitivities), plus one solve of the fitted traces
+    assert rec["method"] == "two-point" and rec["forward_solves"] == 2
+    assert rec["values"]["disc.E_MPa"] == pytest.approx(0.4, rel=1e-9)
     assert (out / "calibration_report.txt").read_text().startswith("[[Calibration]]")
     capsys.readouterr()
     # a scene that does not match the file's configuration (a meniscus where B has none)

@@ -9,7 +9,7 @@ import meshio
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import VERIFICATION
+from conftest import ROOT, VERIFICATION
 
 from vlab.cli import main
 
@@ -201,3 +201,41 @@ def test_time_steps_from_a_list(tmp_out: Path, capsys):
     )
     err = capsys.readouterr().err
     assert "solver.step_times_s" in err and str(scene) in err
+
+
+def test_the_command_line_imports_nothing_heavy():
+    """Start-up: importing the command line must not pull in pandas, matplotlib, lmfit, dask,
+    meshio, tqdm or scipy.spatial (each command imports what it uses)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, vlab.cli; "
+        "print(' '.join(m for m in ('pandas', 'matplotlib', 'lmfit', 'dask', 'meshio', 'tqdm', 'scipy') "
+        "if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""
+
+
+RUN_AND_LIST_MODULES = """
+import sys, tempfile
+from vlab.cli import main
+rc = main(["run", sys.argv[1], "--out", tempfile.mkdtemp(), *sys.argv[2:]])
+heavy = ("pandas", "matplotlib", "lmfit", "dask", "scipy.spatial")
+print(rc, " ".join(m for m in heavy if m in sys.modules))
+"""
+
+
+def test_a_run_imports_no_pandas_or_matplotlib():
+    """`vlab run` of a verification scene and of the rig needs neither pandas nor matplotlib."""
+    import subprocess
+    import sys
+
+    for scene, over in (
+        ("rig_configs/verification/confined_creep.toml", ["--set", "load.hold_s=10.0"]),
+        ("rig_configs/model_F.toml", ["--set", "load.t_end_s=2.0"]),
+    ):
+        argv = [sys.executable, "-c", RUN_AND_LIST_MODULES, str(ROOT / scene), *over]
+        out = subprocess.run(argv, capture_output=True, text=True, check=True)
+        assert out.stdout.strip().splitlines()[-1] == "0", (scene, out.stdout)

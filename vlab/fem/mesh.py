@@ -17,7 +17,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from vlab.core.errors import MeshError
 from vlab.fem.element import Q9_EDGES, QuadratureRule, q9
@@ -271,8 +270,7 @@ def build_mesh(blocks: Sequence[Block], tol: float = 1e-9) -> Mesh:
     # merge coincident nodes within a body
     scale = max(np.ptp(pts[:, 0]), np.ptp(pts[:, 1]), 1.0)
     rep = np.arange(pts.shape[0])
-    tree = cKDTree(pts)
-    for i, j in sorted(tree.query_pairs(tol * scale)):
+    for i, j in close_pairs(pts, tol * scale):
         if node_body[i] == node_body[j]:
             ri, rj = _find(rep, i), _find(rep, j)
             if ri != rj:
@@ -299,6 +297,37 @@ def _edge_cells(edge: str, nx: int, ny: int) -> np.ndarray:
     return {"bottom": i * ny, "right": (nx - 1) * ny + j, "top": (i * ny + ny - 1)[::-1], "left": j[::-1]}[
         edge
     ]
+
+
+def close_pairs(pts: np.ndarray, r: float) -> list[tuple[int, int]]:
+    """All index pairs (i < j, sorted) of points at most ``r`` apart: the points are binned into
+    cells of size r, and only the 3 x 3 neighbouring cells are compared (what a k-d tree's
+    pair query gives, without importing scipy.spatial at every start-up)."""
+    cell = np.floor(pts / r).astype(np.int64)
+    cell -= cell.min(axis=0)
+    code = cell[:, 0] * (int(cell[:, 1].max()) + 3) + cell[:, 1]
+    order = np.argsort(code, kind="stable")
+    sorted_code = code[order]
+    width = int(cell[:, 1].max()) + 3
+    pairs = []
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            target = code + dx * width + dy
+            lo = np.searchsorted(sorted_code, target, side="left")
+            hi = np.searchsorted(sorted_code, target, side="right")
+            counts = hi - lo
+            if not counts.any():
+                continue
+            i = np.repeat(np.arange(pts.shape[0]), counts)
+            start = np.repeat(lo, counts)
+            within = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+            j = order[start + within]
+            keep = (i < j) & (np.linalg.norm(pts[i] - pts[j], axis=1) <= r)
+            pairs.append(np.column_stack([i[keep], j[keep]]))
+    if not pairs:
+        return []
+    both = np.unique(np.concatenate(pairs), axis=0)
+    return [(int(a), int(b)) for a, b in both]
 
 
 def chain_edges(edges: np.ndarray) -> np.ndarray:

@@ -112,9 +112,7 @@ def simulate(
     x0 = np.concatenate([x_pre, step.extra()])
     if s0 is not None:
         s0 = np.vstack([s0[:n], s0[n:]])  # (model dofs, w, contact pressures) x parameters, as x0
-    tc = from_parameters(scene.disc_params).characteristic_time_s(scene.geometry.disc_height_mm)
-    hist_bp = _StepHistory(history)
-    schedule = make_schedule([hist_bp], scene.t_end_s, tc, solver_cfg, FIRST_STEP_REL, source=scene.source)
+    tc, schedule = _schedule(scene, history)
     t_out = schedule.times if at_steps else ins.sample_times(scene.t_end_s, cfg["instruments"]["rate_Hz"])
     slices = step.extra_slices()
     probes = trace_probes(rig, slices, w_pre, history)
@@ -166,6 +164,25 @@ def check_rig_parameters(scene: RigScene) -> list[str]:
     return check_parameters(
         scene.config, scene.source, sections, ("disc.layer_E_factor", "disc.layer_k_factor")
     )
+
+
+def _schedule(scene: RigScene, history: loading.ForceHistory):
+    """(the disc's characteristic time, the main load's step schedule)."""
+    tc = from_parameters(scene.disc_params).characteristic_time_s(scene.geometry.disc_height_mm)
+    schedule = make_schedule(
+        [_StepHistory(history)],
+        scene.t_end_s,
+        tc,
+        scene.config["solver"],
+        FIRST_STEP_REL,
+        source=scene.source,
+    )
+    return tc, schedule
+
+
+def step_times(scene: RigScene) -> np.ndarray:
+    """The main load's step times of a scene's fixed schedule (nothing is solved)."""
+    return _schedule(scene, scene.history)[1].times
 
 
 class _StepHistory:

@@ -18,7 +18,6 @@ from vlab.workflows.calibration.methods import (
     two_point,
 )
 from vlab.workflows.calibration.problem import (
-    EPSFCN,
     LOG_SUFFIXES,
     Calibration,
     ForwardModel,
@@ -31,7 +30,6 @@ from vlab.workflows.calibration.text_report import report, write_calibration
 
 __all__ = [
     "CI_SIGMAS",
-    "EPSFCN",
     "LOG_SUFFIXES",
     "MAX_WORKERS",
     "Calibration",

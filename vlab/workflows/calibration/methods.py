@@ -28,7 +28,7 @@ from scipy.optimize import root
 from vlab.core.errors import CalibrationError
 from vlab.rig import COMPARISON_TIMES, V_TIME_S
 from vlab.rig.measurements import Measurement
-from vlab.workflows.calibration.problem import EPSFCN, Calibration, ForwardModel, Varied
+from vlab.workflows.calibration.problem import Calibration, ForwardModel, Varied
 from vlab.workflows.calibration.statistics import information_criteria
 from vlab.workflows.pool import pmap
 
@@ -117,7 +117,10 @@ def fit(
     outs = pmap(_task_fit, [(cal.spec, g) for g in guesses], workers)
     runs = [o[0] for o in outs]
     solves = sum(o[2] for o in outs)
-    best, res = min(((o[0], o[1]) for o in outs), key=lambda o: o[0].chisqr)
+    best, res, steps = min(((o[0], o[1], o[3]) for o in outs), key=lambda o: o[0].chisqr)
+    if steps != cal.forward.step_override:  # the best start's steps, frozen at its optimum
+        cal.forward.step_override = steps
+        cal.forward._cache.clear()
     agree = None
     if len(runs) > 1:
         agree = all(all(abs(math.log(r.values[p] / best.values[p])) < 0.01 for p in r.values) for r in runs)
@@ -220,16 +223,23 @@ def two_point(cal: Calibration, e_path: str | None = None, k_path: str | None = 
         "V_mm": float(np.interp(t_v, data["t_s"], data["V_mm"])),
         "P1_kPa": float(np.interp(t_2, data["t_s"], data["P1_kPa"])),
     }
-    fwd = ForwardModel(cal.scene_path, cal.base_overrides, np.array([t_2, t_v]))
+    fwd = ForwardModel(cal.scene_path, cal.base_overrides, np.array([t_2, t_v]), cal.varied)
 
     def equations(z):
         vals = {v.path: v.from_param(zi) for v, zi in zip(cal.varied, z)}
-        tr = fwd.traces(vals)
-        return [tr["V_mm"].iloc[1] / targets["V_mm"] - 1.0, tr["P1_kPa"].iloc[0] / targets["P1_kPa"] - 1.0]
+        tr, jac = fwd.evaluate(vals, jacobian=True)
+        f = [tr["V_mm"].iloc[1] / targets["V_mm"] - 1.0, tr["P1_kPa"].iloc[0] / targets["P1_kPa"] - 1.0]
+        return f, np.vstack([jac["V_mm"][1] / targets["V_mm"], jac["P1_kPa"][0] / targets["P1_kPa"]])
 
     z0 = [v.to_param(v.initial) for v in cal.varied]
-    sol = root(equations, z0, method="hybr", options={"xtol": 1e-10, "eps": EPSFCN})
+    sol = root(equations, z0, jac=True, method="hybr", options={"xtol": 1e-10})
     values = {v.path: float(v.from_param(zi)) for v, zi in zip(cal.varied, sol.x)}
+    if fwd.freeze_at(values):  # match again with the solution's own steps
+        sol = root(equations, sol.x, jac=True, method="hybr", options={"xtol": 1e-10})
+        values = {v.path: float(v.from_param(zi)) for v, zi in zip(cal.varied, sol.x)}
+    if cal.forward.step_override != fwd.step_override:
+        cal.forward.step_override = fwd.step_override
+        cal.forward._cache.clear()
     fitted = cal.forward.traces(values)
     chi = cal.chisqr(values)
     n = int(sum(len(cal.data) for _ in cal.windows.channels))
@@ -292,12 +302,16 @@ def _label(m: Measurement) -> str:
 # Each rebuilds the problem from its spec (a forked or spawned worker shares no state).
 
 
-def _task_fit(args) -> tuple[StartResult, lmfit.minimizer.MinimizerResult, int]:
+def _task_fit(args) -> tuple[StartResult, lmfit.minimizer.MinimizerResult, int, str | None]:
     spec, start = args
     cal = Calibration(*spec)
     res = cal.minimizer(start).minimize(method="leastsq")
-    found = StartResult(start, cal.values_of(res.params), float(res.chisqr), int(res.nfev))
-    return found, res, cal.forward.n_solves
+    nfev = int(res.nfev)
+    if cal.forward.freeze_at(cal.values_of(res.params)):  # polish with the optimum's own steps
+        res = cal.minimizer(cal.values_of(res.params)).minimize(method="leastsq")
+        nfev += int(res.nfev)
+    found = StartResult(start, cal.values_of(res.params), float(res.chisqr), nfev)
+    return found, res, cal.forward.n_solves, cal.forward.step_override
 
 
 def _task_ci(args) -> tuple[list | str, int]:

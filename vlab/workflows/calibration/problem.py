@@ -23,14 +23,12 @@ from vlab.rig.library import scene_value
 from vlab.rig.measurements import Measurement
 from vlab.rig.repeats import check_scene
 from vlab.scenes import indentation as rig
+from vlab.scenes.sensitivities import LOG_SUFFIXES, log_scaled
 from vlab.workflows.calibration import statistics
 from vlab.workflows.runner import resolve
 
 if TYPE_CHECKING:
     from vlab.workflows.calibration.methods import CalibrationResult
-
-EPSFCN = 1e-6  # finite-difference step ~ sqrt(EPSFCN) = 1e-3 relative: above the solver's tolerance
-LOG_SUFFIXES = ("k_mm4_Ns",)
 
 
 @dataclass(frozen=True)
@@ -111,31 +109,94 @@ def _vary_item(v: Varied) -> str:
 
 
 class ForwardModel:
-    """The rig scene as a function of the varied parameters: noise-free traces at given times."""
+    """The rig scene as a function of the varied parameters: noise-free traces at given times and
+    their sensitivities to the varied parameters (the Jacobian), computed along the same solve.
 
-    def __init__(self, scene_path: Path | str, base_overrides: list[str], times: np.ndarray):
+    The time steps are frozen to one schedule (unless the scene asks for accuracy-driven steps or
+    gives its own), so that the forward map is smooth in the parameters and its sensitivities are
+    its exact derivatives; a schedule that followed each trial value would make the map jump
+    wherever a block of steps changes its count.  It starts as the schedule of the problem's
+    initial values; :meth:`freeze_at` moves it to another point (the fit re-freezes at its
+    optimum and polishes there, so that the fitted model is the scene as it runs at the fitted
+    values).
+    """
+
+    def __init__(
+        self,
+        scene_path: Path | str,
+        base_overrides: list[str],
+        times: np.ndarray,
+        varied: list[Varied] | None = None,
+        steps: str | None = None,
+    ):
         self.scene_path = Path(scene_path)
         self.base = list(base_overrides) + ["instruments.noise=false", "repeats=1"]
         self.times = np.asarray(times, float)
+        self.varied = list(varied or [])
         self.n_solves = 0
-        cfg, _ = resolve(self.scene_path, self.base)
+        cfg, source = resolve(self.scene_path, self.base)
         if cfg["kind"] != "indentation_rig":
             raise CalibrationError(f"{scene_path}: calibration needs an indentation_rig scene")
-        self._cache: dict[tuple, pd.DataFrame] = {}
+        self.frozen = cfg["solver"].get("tolerance") is None and cfg["solver"].get("step_times_s") is None
+        self.step_override: str | None = None
+        self._cache: dict[tuple, tuple[pd.DataFrame, dict | None]] = {}
+        if self.frozen:
+            if steps is not None:  # a worker rebuilding the problem: the steps frozen where it was
+                self.step_override = steps
+            else:
+                self.freeze_at({v.path: float(v.initial) for v in self.varied})
 
-    def traces(self, values: dict[str, float]) -> pd.DataFrame:
+    def freeze_at(self, values: dict[str, float]) -> bool:
+        """Freeze the steps to the scene's schedule at ``values``; True if that changed them (the
+        cache of solves is then dropped)."""
+        if not self.frozen:
+            return False
+        at = self.base + [override(p, float(v)) for p, v in values.items()]
+        steps = rig.step_times(rig.scene_from_config(*resolve(self.scene_path, at)))
+        item = override("solver.step_times_s", [float(t) for t in steps[1:]])
+        if item == self.step_override:
+            return False
+        self.step_override = item
+        self._cache.clear()
+        return True
+
+    def evaluate(self, values: dict[str, float], jacobian: bool = False) -> tuple[pd.DataFrame, dict | None]:
+        """(traces at ``times``, None or {channel: (n, k) d(trace)/d(parameter in its fit scale)})."""
         key = tuple(sorted((p, float(v)) for p, v in values.items()))
-        if key in self._cache:
-            return self._cache[key]
-        over = self.base + [override(p, float(v)) for p, v in values.items()]
-        cfg, source = resolve(self.scene_path, over)
-        tr = rig.simulate(rig.scene_from_config(cfg, source), contact_table=False).traces
+        hit = self._cache.get(key)
+        if hit is not None and (hit[1] is not None or not jacobian):
+            return hit
+        over = self.base + ([self.step_override] if self.step_override else [])
+        cfg, source = resolve(self.scene_path, over + [override(p, float(v)) for p, v in values.items()])
+        paths = [v.path for v in self.varied] if jacobian else []
+        run = rig.simulate(rig.scene_from_config(cfg, source), contact_table=False, sensitivities=paths)
         self.n_solves += 1
+        tr = run.table()
         out = pd.DataFrame(
             {"t_s": self.times, **{c: np.interp(self.times, tr["t_s"], tr[c]) for c in TRACE_CHANNELS}}
         )
-        self._cache[key] = out
-        return out
+        jac = None
+        if jacobian:
+            sens = run.table("sensitivities")
+            jac = {}
+            for c in TRACE_CHANNELS:
+                cols = []
+                for v in self.varied:
+                    sel = (sens["channel"] == c) & (sens["parameter"] == v.path)
+                    d = np.interp(self.times, sens["t_s"][sel], sens["value"][sel])
+                    per_ln = log_scaled(v.path)  # reported per ln(theta), else per theta
+                    value = float(values.get(v.path, v.initial))
+                    if v.log:  # the fit's variable is log10(theta)
+                        d = d * math.log(10) * (1.0 if per_ln else value)
+                    elif per_ln:
+                        d = d / value
+                    cols.append(d)
+                jac[c] = np.column_stack(cols)
+        self._cache[key] = (out, jac)
+        return out, jac
+
+    def traces(self, values: dict[str, float]) -> pd.DataFrame:
+        return self.evaluate(values)[0]
 
 
 @dataclass(frozen=True)
@@ -169,6 +230,7 @@ class Calibration:
         vary: list[str],
         windows: Windows = Windows(),
         base_overrides: list[str] | None = None,
+        frozen_steps: str | None = None,
     ):
         self.scene_path = Path(scene_path)
         self.measured = measured
@@ -189,7 +251,9 @@ class Calibration:
             self.varied = parse_vary(vary, cfg)
         except CalibrationError as exc:
             raise ConfigError(source, "--vary", str(exc)) from None
-        self.forward = ForwardModel(self.scene_path, base, self.data["t_s"].to_numpy())
+        self.forward = ForwardModel(
+            self.scene_path, base, self.data["t_s"].to_numpy(), self.varied, frozen_steps
+        )
         sd = sensor_sd(list(windows.channels))
         n_rep = int(measured.meta.get("n_repeats", 1))
         # each channel weighted by its sensor's accuracy; the mean of n repeats by sqrt(n) less
@@ -204,27 +268,44 @@ class Calibration:
         return ps
 
     def minimizer(self, start: dict[str, float] | None = None) -> lmfit.Minimizer:
-        """The least-squares problem from ``start``; the finite-difference step is the
-        Minimizer's own setting, so conf_interval's profile refits use it too."""
-        return lmfit.Minimizer(self.residual, self.parameters(start), epsfcn=EPSFCN)
+        """The least-squares problem from ``start``, with the residuals' Jacobian from the trace
+        sensitivities; both are the Minimizer's own settings, so conf_interval's profile refits
+        use them too."""
+        return lmfit.Minimizer(self.residual, self.parameters(start), Dfun=self.jacobian)
 
     def values_of(self, params: lmfit.Parameters) -> dict[str, float]:
         return {v.path: float(v.from_param(params[v.name].value)) for v in self.varied}
 
-    def channel_residuals(self, values: dict[str, float]) -> dict[str, np.ndarray]:
-        """(model - measured) / sigma per channel, minus its mean when offsets are fitted."""
-        model = self.forward.traces(values)
+    def channel_residuals(self, values: dict[str, float], jacobian: bool = True) -> dict[str, np.ndarray]:
+        """(model - measured) / sigma per channel, minus its mean when offsets are fitted (computed
+        with the sensitivities unless ``jacobian`` is false: the fit asks for them next)."""
+        model = self.forward.evaluate(values, jacobian)[0]
         out = {}
         for c in self.windows.channels:
             r = (model[c].to_numpy() - self.data[c].to_numpy()) / self.sigma[c]
             out[c] = r - r.mean() if self.windows.offsets else r
         return out
 
+    def channel_jacobians(self, values: dict[str, float]) -> dict[str, np.ndarray]:
+        """d(weighted residual)/d(parameter in its fit scale) per channel, (n, k) each."""
+        jac = self.forward.evaluate(values, True)[1]
+        out = {}
+        for c in self.windows.channels:
+            j = jac[c] / self.sigma[c]
+            out[c] = j - j.mean(axis=0) if self.windows.offsets else j
+        return out
+
     def residual(self, params: lmfit.Parameters) -> np.ndarray:
         return np.concatenate(list(self.channel_residuals(self.values_of(params)).values()))
 
+    def jacobian(self, params: lmfit.Parameters) -> np.ndarray:
+        """The residual's Jacobian over the parameters lmfit varies (a profile refit holds one)."""
+        cols = [i for i, v in enumerate(self.varied) if params[v.name].vary]
+        jac = self.channel_jacobians(self.values_of(params))
+        return np.concatenate([jac[c][:, cols] for c in self.windows.channels])
+
     def chisqr(self, values: dict[str, float]) -> float:
-        return float(sum(np.sum(r**2) for r in self.channel_residuals(values).values()))
+        return float(sum(np.sum(r**2) for r in self.channel_residuals(values, jacobian=False).values()))
 
     def offsets(self, values: dict[str, float]) -> dict[str, float]:
         """The fitted zero offsets, measured - model, per channel (0 when not fitted)."""
@@ -235,18 +316,23 @@ class Calibration:
         }
 
     def robust_stderr(self, values: dict[str, float]) -> dict[str, float]:
-        """Newey--West standard errors at ``values`` (:func:`.statistics.robust_stderr`)."""
-        return statistics.robust_stderr(self.varied, values, self.windows.channels, self.channel_residuals)
+        """Newey--West standard errors at ``values`` from the same Jacobian
+        (:func:`.statistics.robust_stderr`)."""
+        return statistics.robust_stderr(
+            self.varied, values, self.channel_jacobians(values), self.channel_residuals(values)
+        )
 
     @property
     def spec(self) -> tuple:
-        """What a worker process needs to rebuild this problem."""
+        """What a worker process needs to rebuild this problem (with the forward model's steps as
+        they are frozen now)."""
         return (
             self.scene_path,
             self.measured,
             [_vary_item(v) for v in self.varied],
             self.windows,
             self.base_overrides,
+            self.forward.step_override,
         )
 
     # ------------------------------------------------------------------ methods (.methods)

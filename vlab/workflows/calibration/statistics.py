@@ -11,7 +11,7 @@ synthetic measurements, also shows a reduced chi-square far above 1).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -52,28 +52,15 @@ def newey_west_covariance(
 def robust_stderr(
     varied: Sequence,
     values: Mapping[str, float],
-    channels: Sequence[str],
-    channel_residuals: Callable[[Mapping[str, float]], Mapping[str, np.ndarray]],
+    jacobians: Mapping[str, np.ndarray],
+    residuals: Mapping[str, np.ndarray],
 ) -> dict[str, float]:
     """Standard errors that allow for correlated sensor errors (drift, interference): the
-    Newey--West covariance of the fit's score at ``values``, the Jacobian of the weighted
-    residuals per channel by central differences in the parameters' own scale (``varied``: the
+    Newey--West covariance of the fit's score at ``values`` from the weighted residuals'
+    Jacobians per channel (``jacobians[c]`` (n, k) in the parameters' fit scale; ``varied``: the
     :class:`~vlab.workflows.calibration.problem.Varied` parameters); errors of log-scale
     parameters mapped back by the delta method."""
-    theta = np.array([v.to_param(values[v.path]) for v in varied])
-    step = 1e-3 * np.maximum(np.abs(theta), 1e-3)
-    jac: dict[str, list] = {c: [] for c in channels}
-    for i in range(len(varied)):
-        cols = []
-        for sgn in (1, -1):
-            th = theta.copy()
-            th[i] += sgn * step[i]
-            point = {w.path: w.from_param(t) for w, t in zip(varied, th)}
-            cols.append(channel_residuals(point))
-        for c in channels:
-            jac[c].append((cols[0][c] - cols[1][c]) / (2 * step[i]))
-    r = channel_residuals(values)
-    cov = newey_west_covariance({c: np.array(jac[c]).T for c in channels}, r)  # each (n, k)
+    cov = newey_west_covariance(dict(jacobians), residuals)
     out = {}
     for i, v in enumerate(varied):
         se = float(np.sqrt(max(cov[i, i], 0.0)))
