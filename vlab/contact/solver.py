@@ -32,7 +32,7 @@ FORCE_TOL = 1e-7  # force residual of the chord iteration, relative to the inden
 # below this fraction of the indenter force (far below the discretisation error, ~1e-3).
 HELD_TENSION_TOL = 1e-4
 SENSITIVITY_ITERATIONS = 30  # passes of the sensitivities' fixed-point iteration on the curvature terms
-SENSITIVITY_TOL = 1e-6  # its convergence, relative to the largest sensitivity
+SENSITIVITY_TOL = 1e-5  # its convergence, relative to the largest sensitivity (tests ask 1e-4 of FD)
 
 ConstraintId = tuple  # ("c", contact, node) | ("d", p_dof) | ("t", p_upper, p_lower)
 
@@ -87,6 +87,7 @@ class ContactStepSolver:
         self._u_pos = self.pos[np.where(col == model.dofs.n_u, n, col)]  # (u-dofs, w) -> unknowns
         self._mapped = {c.name: self._rows(c.G0) for c in interfaces.all()}
         self._row_cache: dict[ConstraintId, sp.csr_array] = {}
+        self._kg_patterns: dict[str, tuple] = {}
         self._bases: dict[tuple, _Base] = {}
         self.state = state or interfaces.initial_state(model.mesh)
         self.w = 0.0
@@ -370,7 +371,7 @@ class ContactStepSolver:
         kg = sp.csr_array((self.n_y, self.n_y))
         dG = {}
         for cc in spheres:
-            kg = kg + self._map_square(cc.geometric_stiffness(u, w, self.state.lam[cc.name]))
+            kg = kg + self._geometric_stiffness(cc, u, w)
             act = np.nonzero(self.state.active[cc.name])[0]
             g = (self._rows(cc.gradient(u, w)) - self._mapped[cc.name])[act]
             dG[cc.name] = (act, g, g.T.tocsr())
@@ -411,12 +412,22 @@ class ContactStepSolver:
                 ).reshape(act.size, m)
         return out
 
-    def _map_square(self, mat: sp.csr_array) -> sp.csr_array:
-        """A matrix over (u-dofs, w) x (u-dofs, w) mapped to the unknowns (rows and columns)."""
-        coo = mat.tocoo()
-        pr, pc = self._u_pos[coo.row], self._u_pos[coo.col]
-        keep = (pr >= 0) & (pc >= 0)
-        return sp.csr_array((coo.data[keep], (pr[keep], pc[keep])), shape=(self.n_y, self.n_y))
+    def _geometric_stiffness(self, cc, u: np.ndarray, w: float) -> sp.csr_array:
+        """A sphere contact's geometric stiffness over the unknowns; its sparsity pattern (the
+        entries on prescribed dofs dropped, duplicates summed) is worked out once per surface."""
+        pattern = self._kg_patterns.get(cc.name)
+        if pattern is None:
+            rows, cols = (self._u_pos[a.ravel()] for a in cc.geometric_stiffness_pattern())
+            keep = np.nonzero((rows >= 0) & (cols >= 0))[0]
+            r, c = rows[keep], cols[keep]
+            key = r * self.n_y + c
+            uniq, slot_of = np.unique(key, return_inverse=True)  # CSR order: by row, then column
+            indptr = np.searchsorted(uniq // self.n_y, np.arange(self.n_y + 1))
+            pattern = self._kg_patterns[cc.name] = (keep, slot_of, uniq % self.n_y, indptr)
+        keep, slot_of, indices, indptr = pattern
+        vals = cc.geometric_stiffness_values(u, w, self.state.lam[cc.name]).ravel()[keep]
+        data = np.bincount(slot_of, weights=vals, minlength=indices.size)
+        return sp.csr_array((data, indices, indptr), shape=(self.n_y, self.n_y))
 
     def _correction(self, x: np.ndarray, w: float, state: ContactState) -> np.ndarray:
         """(G(x) - G0)^T lambda over the unknowns: the chord iteration's force-direction term."""

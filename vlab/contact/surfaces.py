@@ -166,32 +166,41 @@ class SphereContact:
         """dg/d(u-dofs, w) of the weighted gaps in the configuration (u, w) (current normals)."""
         return self._gradient(self._normals(u, w)[1])
 
-    def geometric_stiffness(self, u: np.ndarray, w: float, lam: np.ndarray) -> sp.csr_array:
-        """d(G(u, w)^T lambda)/d(u-dofs, w) at fixed multipliers: the sphere's curvature,
-        sum_q a_q J_q^T (I - n n^T) / |d_q| J_q with d_q the point's distance vector to the
-        centre and J_q = d d_q / d(u-dofs, w) (edge shape functions; +e_z for w)."""
+    def geometric_stiffness_pattern(self) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, cols), each (Q, 7, 7), of :meth:`geometric_stiffness_values` over (u-dofs, w):
+        the 7 coordinates a point moves with are (edge node k, component) for k < 3, and w."""
+        q = self.quad
+        nq = q.q_dA.size
+        cols = np.concatenate(
+            [
+                (2 * q.q_edge_nodes[:, :, None] + np.arange(2)[None, None, :]).reshape(nq, 6),
+                np.full((nq, 1), 2 * self.n_nodes_mesh),
+            ],
+            axis=1,
+        )
+        return (np.broadcast_to(cols[:, :, None], (nq, 7, 7)), np.broadcast_to(cols[:, None, :], (nq, 7, 7)))
+
+    def geometric_stiffness_values(self, u: np.ndarray, w: float, lam: np.ndarray) -> np.ndarray:
+        """d(G(u, w)^T lambda)/d(u-dofs, w) at fixed multipliers (the sphere's curvature), as (Q, 7, 7)
+        entries on :meth:`geometric_stiffness_pattern` (duplicates add up):
+        sum_q a_q J_q^T (I - n n^T) / |d_q| J_q with d_q the point's distance vector to the centre
+        and J_q = d d_q / d(u-dofs, w) (edge shape functions; +e_z for w)."""
         q = self.quad
         d = q.positions(u) - self.sphere.center(w)
         dist = np.linalg.norm(d, axis=1)
         nrm = d / dist[:, None]
         a = np.einsum("qa,qa->q", q.q_hat, lam[q.q_hat_pos]) * q.q_dA
         proj = (np.eye(2)[None] - nrm[:, :, None] * nrm[:, None, :]) * (a / dist)[:, None, None]  # (Q,2,2)
-        nq = q.q_dA.size
-        n_w = 2 * self.n_nodes_mesh
-        # the 7 coordinates of a point: (edge node k, component) for k < 3, then w (acts on z)
-        cols = np.concatenate(
-            [2 * q.q_edge_nodes[:, :, None] + np.arange(2)[None, None, :], np.full((nq, 1, 2), -1)], axis=1
-        ).reshape(nq, 8)
-        weight = np.concatenate([np.repeat(q.q_N, 2, axis=1), np.ones((nq, 2))], axis=1)  # (Q, 8)
-        comp = np.tile(np.arange(2), 4)
-        keep = np.ones(8, dtype=bool)
-        keep[6] = False  # w moves the centre along z only
-        cols, weight, comp = cols[:, keep], weight[:, keep], comp[keep]
-        cols = np.where(cols < 0, n_w, cols)
-        vals = weight[:, :, None] * weight[:, None, :] * proj[:, comp[:, None], comp[None, :]]
-        rows = np.broadcast_to(cols[:, :, None], vals.shape)
-        colx = np.broadcast_to(cols[:, None, :], vals.shape)
-        m = sp.coo_array((vals.ravel(), (rows.ravel(), colx.ravel())), shape=(n_w + 1, n_w + 1))
+        weight = np.concatenate([np.repeat(q.q_N, 2, axis=1), np.ones((q.q_dA.size, 1))], axis=1)  # (Q, 7)
+        comp = np.array([0, 1, 0, 1, 0, 1, 1])  # the component each coordinate moves (w moves z)
+        return weight[:, :, None] * weight[:, None, :] * proj[:, comp[:, None], comp[None, :]]
+
+    def geometric_stiffness(self, u: np.ndarray, w: float, lam: np.ndarray) -> sp.csr_array:
+        """:meth:`geometric_stiffness_values` assembled over (u-dofs, w) x (u-dofs, w)."""
+        rows, cols = self.geometric_stiffness_pattern()
+        vals = self.geometric_stiffness_values(u, w, lam)
+        n = 2 * self.n_nodes_mesh + 1
+        m = sp.coo_array((vals.ravel(), (rows.ravel(), cols.ravel())), shape=(n, n))
         m.sum_duplicates()
         return m.tocsr()
 
