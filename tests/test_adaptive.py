@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from conftest import ROOT, run_scene
 
+from vlab.rig import COMPARISON_TIMES
 from vlab.scenes import indentation as rig
 from vlab.workflows.runner import resolve
 
@@ -35,7 +36,7 @@ def test_time_error_follows_the_tolerance(integrator, order):
 def test_rig_steps_land_on_the_comparison_times():
     cfg, src = resolve(ROOT / "rig_configs" / "model_F.toml", ["solver.tolerance=1e-3"])
     r = rig.simulate(rig.scene_from_config(cfg, src))
-    for ti in rig.COMPARISON_TIMES_S:
+    for ti in COMPARISON_TIMES.values():
         assert np.min(np.abs(r.step_times - ti)) < 1e-9
     t = r.traces["t_s"].to_numpy()
     # and the answer agrees with the fixed schedule's

@@ -86,3 +86,34 @@ def test_adaptive_error_estimate_is_exact_for_a_quadratic_history():
     assert ctl._error(hist, np.array([0.6, 0.9]), 0.3, n_u=1, n=2, order=2) == pytest.approx(0.0, abs=1e-12)
     err = ctl._error(hist, np.array([0.6 + 0.01, 0.9]), 0.3, n_u=1, n=2, order=2)
     assert err == pytest.approx(2.0 / 11.0 * 0.01 / 0.61 / 1e-3, rel=1e-9)
+
+
+def test_a_load_jump_after_the_start_is_undrained_and_the_step_before_sees_the_old_load():
+    """Confined creep with a second stress jump (x1.5) at t = 100 s: just before it nothing has
+    jumped; at the jump the pore pressure rises by the stress increment at once (undrained, an
+    incompressible mixture: the displacement does not move), as at t = 0."""
+    from conftest import VERIFICATION
+
+    from vlab.physics.loads import PiecewiseLinear
+    from vlab.physics.model import NodalLoad
+    from vlab.scenes.verification import build_model, scene_from_config
+    from vlab.solve.integrate import integrate
+    from vlab.solve.integrators import INTEGRATORS
+    from vlab.solve.schedules import build_schedule
+    from vlab.workflows.runner import resolve
+
+    cfg, src = resolve(VERIFICATION / "confined_creep.toml", [])
+    sc = scene_from_config(cfg, src)
+    model, probes = build_model(sc, 0)
+    hist = PiecewiseLinear((0.0, 0.0, 100.0, 100.0, 4000.0), (0.0, 1.0, 1.0, 1.5, 1.5))
+    model.bcs.loads[0] = NodalLoad(model.bcs.loads[0].vector, hist)
+    sched = build_schedule(hist.breakpoints(), hist.jumps(), 4000.0, 1.0, 8)
+    t_out = np.array([0.0, 100.0 - 1e-6, 100.0, 200.0])
+    for ti in ("backward_euler", "bdf2"):
+        v = integrate(model, sched, INTEGRATORS[ti], probes, t_out).values
+        u, p = v["u_top_mm"], v["p_bottom_MPa"]
+        stress = sc.target
+        assert p[0] == pytest.approx(stress, rel=1e-3)  # the first jump: p = sigma at 0+
+        assert u[2] == pytest.approx(u[1], rel=1e-6)  # no displacement in zero time
+        assert p[2] - p[1] == pytest.approx(0.5 * stress, rel=1e-3)  # the increment, undrained
+        assert p[1] < p[0]  # before the jump the first load had been draining for 100 s

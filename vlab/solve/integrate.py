@@ -93,10 +93,12 @@ def integrate(
     stride = [max(1, (strides or {}).get(k, 1)) for k in names]
     i_out = 0
 
-    def emit_until(t_hi: float, hist: list[tuple[float, np.ndarray]]) -> None:
-        """Record every output time <= t_hi from the history ``hist``."""
+    def emit_until(t_hi: float, hist: list[tuple[float, np.ndarray]], before: bool = False) -> None:
+        """Record every output time <= t_hi (< t_hi with ``before``: the states just before a load
+        jump at t_hi; the jump's own time reads the state after it) from the history ``hist``."""
         nonlocal i_out
-        while i_out < t_out.size and t_out[i_out] <= t_hi + 1e-12 * max(1.0, abs(t_hi)):
+        tol = 1e-12 * max(1.0, abs(t_hi))
+        while i_out < t_out.size and (t_out[i_out] < t_hi - tol if before else t_out[i_out] <= t_hi + tol):
             tt = t_out[i_out]
             xx = interpolate(hist, tt)
             out[i_out] = [probes[k](xx, tt) if i_out % s == 0 else np.nan for k, s in zip(names, stride)]
@@ -112,8 +114,7 @@ def integrate(
     while stepper.status == "running":
         stepper.step()
         if stepper.history_before_jump is not None:
-            tb = stepper.t
-            emit_until(tb - 1e-12 * max(1.0, tb), stepper.history_before_jump)
+            emit_until(stepper.t, stepper.history_before_jump, before=True)
         emit_until(stepper.t, stepper.history)
     stats.wall_s += time.perf_counter() - wall0
     values = {k: out[:, i] for i, k in enumerate(names)}

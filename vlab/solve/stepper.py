@@ -176,12 +176,15 @@ class TimeStepper:
         hsum = np.zeros(n)
         for j in range(1, a.size):
             hsum += (a[j] / a[0]) * hist[-j][1][:n]
-        b = self._rhs(tb, self.history_op @ hsum)
+        # a step ending on a load jump sees the load just before it (the jump itself is the
+        # undrained solve that follows); histories are right-continuous, so read them 1 ulp earlier
+        t_load = float(np.nextafter(tb, -np.inf)) if tb in self.jumps else tb
+        b = self._rhs(t_load, self.history_op @ hsum)
         x_n = hist[-1][1]
         if self.n_ve:
             b[:nu] += self.ve.force(tb - ta, x_n[:nu], x_n[-self.n_ve :])
         c, dt = 1.0 / a[0], tb - ta
-        sol = self.solver.solve(c, b, tb, dt)
+        sol = self.solver.solve(c, b, t_load, dt)
         x_new = sol
         if self.n_ve:
             x_new = np.concatenate([sol, self.ve.update(dt, x_n[:nu], sol[:nu], x_n[-self.n_ve :])])

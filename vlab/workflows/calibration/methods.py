@@ -32,6 +32,8 @@ from vlab.workflows.calibration.problem import Calibration, ForwardModel, Varied
 from vlab.workflows.calibration.statistics import information_criteria
 from vlab.workflows.pool import pmap
 
+FIT_TOL = 1e-6  # MINPACK's ftol and xtol: relative changes far below a standard error (~1e-3)
+APPROACH_TOL = 1e-4  # the approach on the start's steps stops earlier: the polish refines it
 CI_SIGMAS = (1,)  # profile-likelihood intervals at 1 sigma (each level costs ~100 forward solves)
 MAX_WORKERS = 4
 
@@ -117,10 +119,11 @@ def fit(
     outs = pmap(_task_fit, [(cal.spec, g) for g in guesses], workers)
     runs = [o[0] for o in outs]
     solves = sum(o[2] for o in outs)
-    best, res, steps = min(((o[0], o[1], o[3]) for o in outs), key=lambda o: o[0].chisqr)
+    best, res, steps, entry = min(((o[0], o[1], o[3], o[4]) for o in outs), key=lambda o: o[0].chisqr)
     if steps != cal.forward.step_override:  # the best start's steps, frozen at its optimum
         cal.forward.step_override = steps
         cal.forward._cache.clear()
+    cal.forward.seed(best.values, entry)  # its solve at the optimum (traces, Jacobian)
     agree = None
     if len(runs) > 1:
         agree = all(all(abs(math.log(r.values[p] / best.values[p])) < 0.01 for p in r.values) for r in runs)
@@ -155,8 +158,8 @@ def fit(
     if chi2_map and len(cal.varied) >= 2:
         cmap, n = cal.chi2_map(values, chi2_map, workers)
         solves += n
-    fitted = cal.forward.traces(values)
     robust = cal.robust_stderr(values)
+    fitted = cal.forward.traces(values)
     aic, bic = information_criteria(res.chisqr, res.ndata, res.nvarys)
     return CalibrationResult(
         "full",
@@ -302,16 +305,21 @@ def _label(m: Measurement) -> str:
 # Each rebuilds the problem from its spec (a forked or spawned worker shares no state).
 
 
-def _task_fit(args) -> tuple[StartResult, lmfit.minimizer.MinimizerResult, int, str | None]:
+def _task_fit(args) -> tuple:
     spec, start = args
     cal = Calibration(*spec)
-    res = cal.minimizer(start).minimize(method="leastsq")
-    nfev = int(res.nfev)
-    if cal.forward.freeze_at(cal.values_of(res.params)):  # polish with the optimum's own steps
-        res = cal.minimizer(cal.values_of(res.params)).minimize(method="leastsq")
+    nfev = 0
+    if cal.forward.frozen:  # approach loosely on the start's steps; the polish below is tight
+        cal.forward.freeze_at({**{v.path: v.initial for v in cal.varied}, **start})
+        res = cal.minimizer(start).minimize(method="leastsq", ftol=APPROACH_TOL, xtol=APPROACH_TOL)
         nfev += int(res.nfev)
-    found = StartResult(start, cal.values_of(res.params), float(res.chisqr), nfev)
-    return found, res, cal.forward.n_solves, cal.forward.step_override
+        start = cal.values_of(res.params)
+        cal.forward.freeze_at(start)  # the scene's own steps at the approached optimum
+    res = cal.minimizer(start).minimize(method="leastsq", ftol=FIT_TOL, xtol=FIT_TOL)
+    nfev += int(res.nfev)
+    values = cal.values_of(res.params)
+    found = StartResult(args[1], values, float(res.chisqr), nfev)
+    return found, res, cal.forward.n_solves, cal.forward.step_override, cal.forward.cached(values)
 
 
 def _task_ci(args) -> tuple[list | str, int]:

@@ -198,6 +198,15 @@ class ForwardModel:
     def traces(self, values: dict[str, float]) -> pd.DataFrame:
         return self.evaluate(values)[0]
 
+    def cached(self, values: dict[str, float]):
+        """The stored solve at ``values`` (None if there is none): to hand to another process."""
+        return self._cache.get(tuple(sorted((p, float(v)) for p, v in values.items())))
+
+    def seed(self, values: dict[str, float], entry) -> None:
+        """Store a solve made elsewhere (a worker's) at ``values``."""
+        if entry is not None:
+            self._cache[tuple(sorted((p, float(v)) for p, v in values.items()))] = entry
+
 
 @dataclass(frozen=True)
 class Windows:
