@@ -72,7 +72,11 @@ class BiphasicModel:
         bcs: BoundaryConditions,
         transient: bool = True,
         stabilization: float = STABILIZATION_ALPHA,
+        dofs: DofMap | None = None,
     ):
+        """``dofs`` numbers the unknowns (default :meth:`DofMap.for_mesh`); a map that gives several
+        pressure nodes one number ties their pressures to one unknown (the assembly sums their
+        rows), as the falling-head permeameter ties the face under its oil column."""
         t0 = time.perf_counter()
         missing = [r for r in mesh.regions if r not in materials]
         if missing:
@@ -82,7 +86,7 @@ class BiphasicModel:
         self.bcs = bcs
         self.transient = transient
         self._step_terms: list | None = None
-        self.dofs = DofMap.for_mesh(mesh)
+        self.dofs = dofs if dofs is not None else DofMap.for_mesh(mesh)
         self.basis = Basis(mesh)
         regions = [materials[r] for r in mesh.regions]
         d = np.stack([m.solid.d_matrix() for m in regions])[mesh.cell_region]
