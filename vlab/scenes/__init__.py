@@ -5,7 +5,7 @@ compression) and the indentation rig.  May import: ``core``, ``io``, ``fem``, ``
 ``solve``, ``contact``, ``rig``.
 """
 
-from vlab.scenes import indentation, verification  # noqa: F401 (each registers its kinds)
+from vlab.scenes import falling_head, indentation, unconfined_steps, verification  # noqa: F401 (each registers)
 from vlab.scenes.common import RunResult
 from vlab.scenes.registry import KINDS, SceneKind
 
