@@ -187,6 +187,49 @@ def _cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_characterise(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "characterise",
+        help="the documents' material tests (unconfined step test, falling-head permeameter) run "
+        "virtually on a material: E and k as 001 Table 1 has them",
+    )
+    p.add_argument(
+        "--material", default=None, help="a library material, e.g. PU15 (or give disc.* with --set)"
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a test's key: disc.* (both), steps.* (step test), permeameter.*, solver.*",
+    )
+    p.add_argument(
+        "--out", type=Path, default=None, help="output folder (default: runs/characterise_<material>)"
+    )
+    p.set_defaults(func=_cmd_characterise)
+
+
+def _cmd_characterise(args: argparse.Namespace) -> int:
+    from vlab.io.output import check_writable
+    from vlab.workflows.characterise import characterise, configs_for, write_characterisation
+
+    disc = {"material": args.material} if args.material else {}
+    configs_for(disc, args.overrides)  # every check before anything is made or written
+    out = check_writable(args.out or Path("runs") / f"characterise_{args.material or 'material'}")
+    ch = characterise(disc, args.overrides)
+    record = write_characterisation(out, ch)
+    from vlab.report.build import build_report
+
+    pdf = build_report(out, out / "characterisation.pdf")
+    r = ch.record
+    print(
+        f"{r['label']}: E = {r['E_MPa']:.4g} MPa, k = {r['k_mm4_Ns']:.4g} +- {r['k_sd_mm4_Ns']:.2g} mm^4/Ns "
+        f"({ch.wall_s:.1f} s) -> {record}, {pdf}"
+    )
+    return 0
+
+
 def _add_synthesize(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "synthesize",
@@ -290,6 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_study(sub)
     _add_bench(sub)
     _add_synthesize(sub)
+    _add_characterise(sub)
     _add_report(sub)
     return parser
 

@@ -6,8 +6,10 @@ Agg, no window) that a reviewer reads without running anything.  A study folder 
 pages (:mod:`vlab.report.study_pages`).  A run folder gets the page set that its scene kind names
 (``vlab.scenes.KINDS[kind].report``), looked up in :data:`PAGE_SETS`: ``"rig"``
 (:mod:`vlab.report.rig_pages`) and ``"verification"`` (:mod:`vlab.report.verification_pages`) are
-registered here; a kind that is not registered, or whose page set is not, is a ConfigError naming
-the folder.  A new scene kind's pages are one ``PAGE_SETS.add(name, function)`` away.
+registered here, and so are the characterisation tests' ``"unconfined_steps"`` and
+``"falling_head"`` (:mod:`vlab.report.characterisation_pages`, which also draws the folder of
+``vlab characterise``); a kind that is not registered, or whose page set is not, is a ConfigError
+naming the folder.  A new scene kind's pages are one ``PAGE_SETS.add(name, function)`` away.
 
 The PDF's metadata carry the Title, Author ``vlab``, Subject and Keywords with the
 configuration hash.  It is written atomically (:func:`vlab.io.output.atomic_write`).
@@ -24,6 +26,11 @@ import matplotlib
 from vlab.core.registry import Registry
 from vlab.io.output import atomic_write, check_writable
 from vlab.report import layout as rp
+from vlab.report.characterisation_pages import (
+    characterisation_pages,
+    falling_head_pages,
+    unconfined_steps_pages,
+)
 from vlab.report.readers import RunFolder, folder_error, read_run, read_study, source_kind
 from vlab.report.rig_pages import rig_pages
 from vlab.report.study_pages import study_pages
@@ -36,6 +43,8 @@ PageSet = Callable[[RunFolder], tuple[list[Callable], dict]]
 PAGE_SETS: Registry[PageSet] = Registry("report page set")
 PAGE_SETS.add("rig", rig_pages)
 PAGE_SETS.add("verification", verification_pages)
+PAGE_SETS.add("unconfined_steps", unconfined_steps_pages)
+PAGE_SETS.add("falling_head", falling_head_pages)
 
 
 def build_report(source_dir: Path | str, out_pdf: Path | str) -> Path:
@@ -46,6 +55,8 @@ def build_report(source_dir: Path | str, out_pdf: Path | str) -> Path:
     if kind == "study":
         res = read_study(source_dir)
         pages, meta = study_pages(res)
+    elif kind == "characterisation":
+        pages, meta = characterisation_pages(source_dir)
     else:
         res = read_run(source_dir)
         pages, meta = run_pages(res)

@@ -70,7 +70,8 @@ def _csv(path: Path, folder: Path, required: bool = False) -> pd.DataFrame | Non
 
 
 def source_kind(folder: Path | str) -> str:
-    """``"study"`` (a ``study.json``) or ``"run"`` (a ``run.json``); anything else is a ConfigError
+    """``"study"`` (a ``study.json``), ``"characterisation"`` (a ``characterisation.json``, what
+    ``vlab characterise`` writes) or ``"run"`` (a ``run.json``); anything else is a ConfigError
     naming the folder."""
     folder = Path(folder)
     if not folder.is_dir():
@@ -79,6 +80,8 @@ def source_kind(folder: Path | str) -> str:
         )
     if (folder / "study.json").is_file():
         return "study"
+    if (folder / "characterisation.json").is_file():
+        return "characterisation"
     if (folder / "run.json").is_file():
         return "run"
     raise folder_error(folder, "neither a run folder (no run.json) nor a study folder (no study.json)")

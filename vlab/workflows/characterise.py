@@ -1,0 +1,178 @@
+"""Virtual characterisation: the documents' two material tests run on any material, and the
+Table-1-like record of what they read (``vlab characterise``).
+
+001 App. C characterised each PU solution by an unconfined step test (E, Tabel C1) and a
+falling-head permeameter (k, Tabel C3); Table 1 holds the results, and the study's puzzle is that
+the fitted values differ (15 %: E 0.25 -> 0.4 MPa, k 84.1 -> 22.5).  :func:`characterise` runs
+the scene kinds ``unconfined_steps`` and ``falling_head`` with the documents' protocols (their
+schema defaults) on one disc, so that what a characterisation would have read on a material can
+be put beside the material's own values and beside the fit.
+
+``--set`` overrides go to the test(s) whose schema has the key: ``disc.*`` and ``solver.refine``
+to both, ``steps.*`` to the step test, ``permeameter.*`` to the permeameter.  Results, all
+computed before anything is written (``write_characterisation``): ``characterisation.json`` (the
+record), and each test's run folder (``unconfined_steps/``, ``falling_head/``: traces.csv,
+readings.csv, run.json).  The PDF page is drawn by the report layer (``vlab report DIR``).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from vlab.core.errors import ConfigError
+from vlab.io.config import apply_overrides, parse_override, validate
+from vlab.io.output import check_writable, config_hash, versions, write_json
+from vlab.rig.library import library
+from vlab.scenes import KINDS, RunResult
+from vlab.scenes import falling_head as fh
+from vlab.scenes import unconfined_steps as us
+from vlab.workflows.runner import write_results
+
+TESTS = ("unconfined_steps", "falling_head")
+SOURCE = "vlab characterise"
+RECORD = "characterisation.json"
+NOTICE = (
+    "VIRTUAL CHARACTERISATION -- NOT A LABORATORY MEASUREMENT: the documents' unconfined step test and "
+    "falling-head permeameter (001 App. C) run by vlab's finite-element scenes on the material below."
+)
+# 001 Table 1 (Tabel C1, C3): the characterised values are the library's entries of these names;
+# the permeameter's scatter (+- over 5 repeats) is Tabel C3's
+DOCUMENT_ENTRIES = {"PU10": 17.9, "PU15": 3.2, "PU15_cast": None, "PU20": 2.8}
+DOCUMENTS_FIT = "PU15_fitted"  # the 15 % material fitted to test B (001 Table 3, model F)
+
+
+@dataclass
+class Characterisation:
+    """The two tests' configurations and results and the record."""
+
+    configs: dict[str, dict]
+    results: dict[str, RunResult]
+    record: dict
+    wall_s: float
+
+
+def _applies(schema: dict, parts: list[str]) -> bool:
+    node = schema
+    for p in parts:
+        if not isinstance(node, dict) or p not in node:
+            return False
+        node = node[p]
+    return True
+
+
+def configs_for(disc: dict, overrides: list[str] | tuple = ()) -> dict[str, dict]:
+    """The validated configuration of each test: the documents' protocol, the ``disc`` section,
+    the overrides routed to the tests that have the key; every check that needs no solve done."""
+    raws = {
+        kind: {
+            "kind": kind,
+            "description": f"virtual characterisation: {KINDS[kind].doc}",
+            "disc": dict(disc),
+        }
+        for kind in TESTS
+    }
+    routed: dict[str, list[str]] = {kind: [] for kind in TESTS}
+    for item in overrides:
+        parts, _ = parse_override(item)
+        hits = [kind for kind in TESTS if _applies(KINDS[kind].schema(), parts)]
+        if not hits:
+            raise ConfigError(
+                "--set",
+                ".".join(parts),
+                "not a key of either test; the sections are disc (both), steps (unconfined_steps), "
+                "permeameter (falling_head) and solver",
+            )
+        for kind in hits:
+            routed[kind].append(item)
+    out = {}
+    for kind in TESTS:
+        src = f"{SOURCE} ({kind})"
+        out[kind] = validate(apply_overrides(raws[kind], routed[kind]), KINDS[kind].schema(), src)
+    us.prepare(out["unconfined_steps"], f"{SOURCE} (unconfined_steps)")
+    fh.prepare(out["falling_head"], f"{SOURCE} (falling_head)")
+    return out
+
+
+def documents_row(material: str | None) -> dict | None:
+    """001 Table 1's row of a library material the documents characterised (None otherwise)."""
+    if material not in DOCUMENT_ENTRIES:
+        return None
+    e = library()[material]
+    return {
+        "E_MPa": e["E_MPa"],
+        "k_mm4_Ns": e["k_mm4_Ns"],
+        "k_sd_mm4_Ns": DOCUMENT_ENTRIES[material],
+        "source": "001 Table 1 (Tabel C1, Tabel C3)",
+    }
+
+
+def documents_pair() -> dict:
+    """The documents' own characterised -> fitted pair of the 15 % PU (001 Table 1 -> Table 3)."""
+    char, fit = library()["PU15"], library()[DOCUMENTS_FIT]
+    return {
+        "characterised": {"E_MPa": char["E_MPa"], "k_mm4_Ns": char["k_mm4_Ns"]},
+        "fitted": {"E_MPa": fit["E_MPa"], "k_mm4_Ns": fit["k_mm4_Ns"]},
+        "source": "001 Table 1 and Table 3 (model F): adjusted until V(12 s) and P1(T2) matched test B",
+    }
+
+
+def characterise(disc: dict, overrides: list[str] | tuple = (), label: str | None = None) -> Characterisation:
+    """Run both tests on the disc section ``disc`` (``{"material": "PU15"}``, or a rig scene's disc
+    with its surface layers) and make the record."""
+    t0 = time.perf_counter()
+    cfgs = configs_for(disc, overrides)
+    results = {kind: KINDS[kind].run(cfgs[kind], f"{SOURCE} ({kind})") for kind in TESTS}
+    steps, perm = results["unconfined_steps"], results["falling_head"]
+    fit, k = steps.info["fit"], perm.info["permeability"]
+    material = cfgs["unconfined_steps"]["disc"].get("material")
+    rd_s = steps.table("readings")
+    rd_k = perm.table("readings")
+    record = {
+        "vlab_characterisation": 1,
+        "synthetic": True,
+        "notice": NOTICE,
+        "label": label or material or "the scene's own material",
+        "material": material,
+        "disc": cfgs["unconfined_steps"]["disc"],
+        "E_MPa": fit["E_MPa"],
+        "E": {**fit, "strain": list(rd_s["strain"]), "stress_MPa": list(rd_s["stress_MPa"])},
+        "k_mm4_Ns": k["k_mm4_Ns"],
+        "k_sd_mm4_Ns": k["k_sd_mm4_Ns"],
+        "k": {
+            **k,
+            "h1_mm": list(rd_k["h1_mm"]),
+            "k_readings_mm4_Ns": list(rd_k["k_mm4_Ns"]),
+            "repeat": list(rd_k["repeat"]),
+        },
+        "own_values": steps.info["material"],
+        "boundary_conditions": {
+            key: cfgs["falling_head"]["permeameter"][key] for key in ("rim", "edge", "filter")
+        },
+        "documents": documents_row(material),
+        "documents_pair": documents_pair(),
+        "runs": {kind: {"folder": kind, "config_hash": config_hash(cfgs[kind])} for kind in TESTS},
+        "overrides": list(overrides),
+    }
+    return Characterisation(cfgs, results, record, time.perf_counter() - t0)
+
+
+def write_characterisation(out_dir: Path | str, ch: Characterisation) -> Path:
+    """Each test's run folder, then the record (last, so a complete record means a complete folder)."""
+    out = check_writable(Path(out_dir))
+    for kind in TESTS:
+        sub = check_writable(out / kind)
+        write_results(
+            sub, ch.configs[kind], f"{SOURCE} ({kind})", ch.results[kind], ch.results[kind].stats.wall_s
+        )
+    rec = {
+        **ch.record,
+        "command": sys.argv,
+        "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+        "versions": versions(),
+        "wall_s": ch.wall_s,
+    }
+    write_json(out / RECORD, rec)
+    return out / RECORD
