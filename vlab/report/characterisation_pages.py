@@ -227,8 +227,9 @@ def _head_traces(res: RunFolder, rd, subtitle: str):
     ax = fig.add_subplot(gs[0, 1])
     ax.plot(tr["t_s"], tr["q_tube_mm3_s"], lw=1.0, label="out of the tube")
     ax.plot(tr["t_s"], tr["q_filter_mm3_s"], lw=1.0, ls="--", label="out through the filter")
-    ax.set_yscale("symlog", linthresh=1.0)
-    ax.set_xlabel("t (s)")
+    top = np.nanpercentile(np.abs(tr["q_filter_mm3_s"].to_numpy(float)), 98)
+    ax.set_ylim(0.0, 1.3 * top)  # each fill's first steps (the disc's compaction) are off the scale
+    ax.set_xlabel("t since the first fill (s)")
     ax.set_ylabel("flow (mm^3/s)")
     ax.legend()
     ax = fig.add_subplot(gs[0, 2])

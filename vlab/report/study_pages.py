@@ -20,6 +20,7 @@ from vlab.report.calibration_pages import (
     prediction_bars_page,
     prediction_table_page,
 )
+from vlab.report.characterisation_pages import study_characterisation_page
 from vlab.report.common_pages import (
     bars_page,
     geometry_page,
@@ -225,6 +226,8 @@ def study_pages(res: StudyFolder) -> tuple[list[Callable], dict]:
             )
         )
     pages.append(lambda: calibration_page(res))
+    if isinstance(res.record.get("characterisation"), dict):  # [calibration] start = "characterised"
+        pages.append(study_characterisation_page(res.record, subtitle))
     pages.append(lambda: calibration_map_page(res))
     if res.predictions is not None:
         pages.append(lambda: prediction_table_page(res))

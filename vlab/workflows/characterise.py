@@ -17,6 +17,7 @@ readings.csv, run.json).  The PDF page is drawn by the report layer (``vlab repo
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from dataclasses import dataclass
@@ -176,3 +177,62 @@ def write_characterisation(out_dir: Path | str, ch: Characterisation) -> Path:
     }
     write_json(out / RECORD, rec)
     return out / RECORD
+
+
+# ---------------------------------------------------------------------------------- the study's start
+
+
+def _truth_section(path: Path, role: str, source: str) -> dict:
+    """The material section (``disc`` or ``meniscus``) of the truth a synthetic measurement file's
+    sidecar records, reduced to the keys of a characterisation disc."""
+    sidecar = Path(path).with_suffix(".json")
+    try:
+        truth = json.loads(sidecar.read_text(encoding="utf-8"))["truth"]["scene"][role]
+    except (OSError, ValueError, KeyError, TypeError):
+        raise ConfigError(
+            source,
+            "calibration.start",
+            f"'characterised' characterises the materials the measurements were made of, read from the "
+            f"truth in their sidecars; {sidecar.name} has no truth.scene.{role} (a laboratory measurement "
+            "needs a characterisation of its own)",
+        ) from None
+    keys = set(us.schema()["disc"]) - {"radius_mm", "height_mm"}
+    return {k: v for k, v in truth.items() if k in keys and v is not None}
+
+
+def characterise_truths(
+    calibration_files: list[Path], predictions: dict[str, list[Path]], source: str
+) -> dict:
+    """Characterise, virtually, the materials behind a study's synthetic measurements: the disc of
+    the calibration's files and the meniscus of each prediction's; the calibration starts from
+    the disc's values, and the rule for the menisci uses theirs (what the documents did with the
+    real discs, 001 App. C and §4)."""
+    sections = {"disc": _truth_section(calibration_files[0], "disc", source)}
+    for name, files in predictions.items():
+        sections[name] = _truth_section(files[0], "meniscus", source)
+    done: dict[str, dict] = {}
+    materials = {}
+    for role, sec in sections.items():
+        key = json.dumps(sec, sort_keys=True)
+        if key not in done:
+            rec = characterise(sec).record
+            done[key] = {
+                "label": rec["label"]
+                + (" (layered)" if sec.get("top_layer_mm") or sec.get("bottom_layer_mm") else ""),
+                "disc": sec,
+                "E_MPa": rec["E_MPa"],
+                "k_mm4_Ns": rec["k_mm4_Ns"],
+                "k_sd_mm4_Ns": rec["k_sd_mm4_Ns"],
+                "own_values": rec["own_values"],
+                "E_statement": rec["E"]["statement"],
+                "k_statement": rec["k"]["statement"],
+                "boundary_conditions": rec["boundary_conditions"],
+            }
+        materials[role] = done[key]
+    return {
+        "materials": materials,
+        "documents_pair": documents_pair(),
+        "source": "the truth recorded in the measurements' sidecars (synthetic data)",
+        "statement": "The calibration starts at the disc's characterised E and k; the menisci's values "
+        "for the rule are their characterised E and k (nu from the library material).",
+    }

@@ -54,6 +54,14 @@ SCHEMA = {
         "chi2_map": Field("int", 5, lo=0, hi=25),
         "fit_offsets": Field("bool", False, doc="fit each channel's zero offset (see calibration.Windows)"),
         "reference_material": Field("str", "PU15", doc="characterisation values the fit corrects"),
+        "start": Field(
+            "str",
+            "scene",
+            choices=("scene", "characterised"),
+            doc="start from the scene's values, or characterise the measurements' (synthetic) truth "
+            "materials virtually (vlab.workflows.characterise) and start there; the rule then uses "
+            "the characterised values",
+        ),
     },
     "prediction": Field("table", {}, doc="name -> {scene, measured, meniscus_material}"),
 }
@@ -96,12 +104,21 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
     out = check_writable(Path(out_dir))
     cal_cfg = cfg["calibration"]
     measured_b, files_b = _measured(cal_cfg["measured"], base, source, "calibration.measured")
+    char, start = None, []
+    if cal_cfg["start"] == "characterised":  # characterise -> calibrate -> predict
+        from vlab.workflows.characterise import characterise_truths
+
+        globbed = {n: sorted(base.glob(p["measured"])) for n, p in cfg["prediction"].items()}
+        pred_files = {n: f for n, f in globbed.items() if f}  # no files: _measured says so below
+        char = characterise_truths(files_b, pred_files, source)
+        d = char["materials"]["disc"]
+        start = [override("disc.E_MPa", float(d["E_MPa"])), override("disc.k_mm4_Ns", float(d["k_mm4_Ns"]))]
     cal = Calibration(
         base / cal_cfg["scene"],
         measured_b,
         cal_cfg["vary"].split(","),
         Windows(offsets=cal_cfg["fit_offsets"]),
-        _override_list(cal_cfg["overrides"]),
+        _override_list(cal_cfg["overrides"]) + start,
     )
     # every scene the study runs, resolved, with its path as the study file gives it
     scenes = {"B": {"config": cal.config, "source": cal_cfg["scene"]}}
@@ -114,6 +131,8 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
     t_cal = time.perf_counter() - t_start
     # ---- the rule: the reference material's correction applied to each characterisation
     ref = material_parameters(cal_cfg["reference_material"])
+    if char:
+        ref = {**ref, **{k: char["materials"]["disc"][k] for k in ("E_MPa", "k_mm4_Ns")}}
     e_fit = result.values.get("disc.E_MPa", ref["E_MPa"])
     k_fit = result.values.get("disc.k_mm4_Ns", ref["k_mm4_Ns"])
     f_e, f_k = e_fit / ref["E_MPa"], k_fit / ref["k_mm4_Ns"]
@@ -129,8 +148,10 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
     for name, p in cfg["prediction"].items():
         meas, files = _measured(p["measured"], base, source, f"prediction.{name}.measured")
         mat_name = p.get("meniscus_material", cal_cfg["reference_material"])
-        char = material_parameters(mat_name)
-        men = {"E_MPa": char["E_MPa"] * f_e, "k_mm4_Ns": char["k_mm4_Ns"] * f_k, "nu": char["nu"]}
+        char_m = material_parameters(mat_name)
+        if char:
+            char_m = {**char_m, **{k: char["materials"][name][k] for k in ("E_MPa", "k_mm4_Ns")}}
+        men = {"E_MPa": char_m["E_MPa"] * f_e, "k_mm4_Ns": char_m["k_mm4_Ns"] * f_k, "nu": char_m["nu"]}
         derived[name] = {"meniscus_material": mat_name, **men}
         over = disc_over + [
             override("meniscus.material", mat_name),
@@ -207,6 +228,7 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
             "applied to each meniscus material's characterisation values",
         },
         "derived_materials": derived,
+        **({"characterisation": char} if char else {}),
         "scenes": scenes,
         "summary": summary,
         "facts": facts,
