@@ -423,7 +423,14 @@ def study_characterisation_page(rec: dict, subtitle: str) -> Callable:
         y = rp.draw_table(
             fig,
             (rp.MARGIN_L, y - 0.04, 0.92),
-            ["role", "truth material", "E read (MPa)", "E_inf own", "k read (mm^4/Ns)", "k0 own (series)"],
+            [
+                "role",
+                "truth material",
+                "E read (MPa)",
+                "E_inf own (core)",
+                "k read (mm^4/Ns)",
+                "k0 own (series)",
+            ],
             mrows,
             title="Every truth material, characterised virtually (the calibration starts at the disc's)",
         )
