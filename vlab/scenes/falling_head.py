@@ -34,7 +34,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy.optimize import brentq
 
 from vlab.core.errors import ConfigError
 from vlab.io.config import Field
@@ -162,6 +161,8 @@ def _crossing(t: np.ndarray, P: np.ndarray, target: float) -> float:
             return ps[0] + (ps[1] - ps[0]) * (tt - ts[0]) / (ts[1] - ts[0]) - target
         lag = [np.prod([(tt - ts[m]) / (ts[k] - ts[m]) for m in range(3) if m != k]) for k in range(3)]
         return float(np.dot(lag, ps)) - target
+
+    from scipy.optimize import brentq  # only here: scipy.optimize costs every start-up otherwise
 
     return float(brentq(f, t[i - 1], t[i], xtol=1e-12 * max(1.0, t[i])))
 

@@ -214,7 +214,8 @@ class HeadSteps:
                 f"the head did not fall to its last reading within {self.t_limit:.4g} s of repeat "
                 f"{self.done + 1} (ten times the time a disc of the reference permeability takes)"
             )
-        x = stepper.attempt(ta, tb)
+        state = stepper.attempt(ta, tb)
+        x = state[0]
         self._record(tb, x, stepper.history)
         self.k += 1
         if self.k % self.spl == 0:
@@ -222,7 +223,7 @@ class HeadSteps:
         if x[self.model.head_dof] <= self.P_end:
             self.done += 1
             self.k = -1
-        return ta, tb, x
+        return ta, tb, state
 
     def _record(self, t: float, x: np.ndarray, hist) -> None:
         m, n = self.model, self.model.dofs.n
