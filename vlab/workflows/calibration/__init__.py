@@ -8,7 +8,7 @@ optimistic; :mod:`.statistics`), and the text report and output files (:mod:`.re
 """
 
 from vlab.workflows.calibration.methods import (
-    CI_SIGMAS,
+    CI_PROBABILITY,
     MAX_WORKERS,
     CalibrationResult,
     StartResult,
@@ -29,7 +29,7 @@ from vlab.workflows.calibration.statistics import information_criteria, newey_we
 from vlab.workflows.calibration.text_report import report, write_calibration
 
 __all__ = [
-    "CI_SIGMAS",
+    "CI_PROBABILITY",
     "LOG_SUFFIXES",
     "MAX_WORKERS",
     "Calibration",

@@ -1,11 +1,12 @@
 """The methods that solve a :class:`~.problem.Calibration`.
 
 * :func:`fit` -- method ``full``: lmfit's Levenberg--Marquardt from one or more spread
-  starting points (multi-start), optionally with profile-likelihood confidence intervals
-  (lmfit's ``conf_interval``) and a chi-square map over the two main parameters, which shows how
-  identifiable they are; the starts, the profiles and the map's points are independent forward
-  solves and run on a process pool (:func:`vlab.workflows.pool.pmap`, one problem rebuilt per
-  task from :attr:`Calibration.spec <.problem.Calibration.spec>`);
+  starting points (multi-start), with the residuals' Jacobian from the trace sensitivities;
+  optionally profile-likelihood confidence intervals (lmfit's definition, each end found by
+  Newton's method on the profile) and a chi-square map over the two main parameters, which
+  shows how identifiable they are; the starts, the interval ends and the map's points are
+  independent and run on a process pool (:func:`vlab.workflows.pool.pmap`, one problem rebuilt
+  per task from :attr:`Calibration.spec <.problem.Calibration.spec>`);
 * :func:`two_point` -- the documents' procedure (001 §3.2, 000 §4.2.2): one modulus and one
   permeability adjusted until V(12 s) and P1(T2) equal the measured values exactly.
 
@@ -34,7 +35,9 @@ from vlab.workflows.pool import pmap
 
 FIT_TOL = 1e-6  # MINPACK's ftol and xtol: relative changes far below a standard error (~1e-3)
 APPROACH_TOL = 1e-4  # the approach on the start's steps stops earlier: the polish refines it
-CI_SIGMAS = (1,)  # profile-likelihood intervals at 1 sigma (each level costs ~100 forward solves)
+CI_PROBABILITY = 0.6826894921370859  # profile-likelihood intervals at 1 sigma, erf(1 / sqrt 2)
+PROFILE_ITERATIONS = 12  # refits of one end of a profile interval
+PROFILE_TOL = 1e-3  # the end's chi-square within this fraction of the interval's chi-square rise
 MAX_WORKERS = 4
 
 
@@ -130,10 +133,18 @@ def fit(
     values = cal.values_of(res.params)  # the best start's own result carries the covariance
     intervals: dict = {}
     if ci and res.errorbars:
-        outs = pmap(_task_ci, [(cal.spec, res, v.name) for v in cal.varied], workers)
-        for v, (pts, n) in zip(cal.varied, outs):
-            solves += n
-            intervals[v.path] = pts if isinstance(pts, str) else [(s, v.from_param(val)) for s, val in pts]
+        tasks = [(cal.spec, res, v.name, side) for v in cal.varied for side in (-1, 1)]
+        outs = pmap(_task_profile_bound, tasks, workers)
+        for i, v in enumerate(cal.varied):
+            (lo, n_lo), (hi, n_hi) = outs[2 * i], outs[2 * i + 1]
+            solves += n_lo + n_hi
+            bad = next((b for b in (lo, hi) if isinstance(b, str)), None)
+            best_z = res.params[v.name].value
+            intervals[v.path] = bad or [
+                (CI_PROBABILITY, v.from_param(lo)),
+                (0.0, v.from_param(best_z)),
+                (CI_PROBABILITY, v.from_param(hi)),
+            ]
     stderr = {}
     for v in cal.varied:
         p = res.params[v.name]
@@ -322,16 +333,58 @@ def _task_fit(args) -> tuple:
     return found, res, cal.forward.n_solves, cal.forward.step_override, cal.forward.cached(values)
 
 
-def _task_ci(args) -> tuple[list | str, int]:
-    """lmfit's profile-likelihood interval of one parameter around the fit's optimum ``res``."""
-    spec, res, name = args
+def _task_profile_bound(args) -> tuple[float | str, int]:
+    """One end of a parameter's profile-likelihood interval (lmfit's definition: the value where
+    the F-test probability of the profile's chi-square against the optimum's reaches
+    :data:`CI_PROBABILITY`), found by Newton's method on the profile chi-square, whose slope is
+    2 r . dr/dtheta at each profile optimum (the other parameters re-fitted, warm-started); the
+    value in the fit's scale, or why there is none; and the forward solves it took."""
+    from scipy.stats import f as f_dist
+
+    spec, res, name, side = args
     cal = Calibration(*spec)
-    mini = cal.minimizer({v.path: v.from_param(res.params[v.name].value) for v in cal.varied})
-    try:
-        raw = lmfit.conf_interval(mini, res, p_names=[name], sigmas=CI_SIGMAS)
-        return [(float(s), float(v)) for s, v in raw[name]], cal.forward.n_solves
-    except (lmfit.MinimizerException, ValueError) as exc:
-        return f"no interval: {exc}", cal.forward.n_solves
+    i = next(k for k, v in enumerate(cal.varied) if v.name == name)
+    target = res.chisqr * (1.0 + f_dist.ppf(CI_PROBABILITY, 1, res.nfree) / res.nfree)
+    gap = target - res.chisqr
+    params = res.params.copy()
+    params[name].vary = False
+    lo, hi = params[name].min, params[name].max
+    z_best = res.params[name].value
+    z = z_best + side * (res.params[name].stderr or 1e-3 * max(abs(z_best), 1.0))
+    inside = z_best  # a point known to lie inside the interval (the profile below target)
+    for _ in range(PROFILE_ITERATIONS):
+        z = min(max(z, lo), hi)
+        params[name].value = z
+        fit = (
+            lmfit.Minimizer(cal.residual, params, Dfun=cal.jacobian).minimize(
+                method="leastsq", ftol=FIT_TOL, xtol=FIT_TOL
+            )
+            if len(cal.varied) > 1
+            else None
+        )
+        if fit is not None:
+            params = fit.params
+        values = cal.values_of(params)
+        r = cal.residual(params)
+        jac = cal.channel_jacobians(values)
+        g = float(r @ r) - target
+        slope = 2.0 * float(r @ np.concatenate([jac[c][:, i] for c in cal.windows.channels]))
+        if abs(g) <= PROFILE_TOL * gap:
+            return z, cal.forward.n_solves
+        if g < 0:
+            inside = z
+            if z in (lo, hi):
+                return f"no interval: the profile stays below the 1-sigma level up to the bound {z:g}", (
+                    cal.forward.n_solves
+                )
+        newton = z - g / slope if slope * side > 0 else None
+        # stay between the last point known inside and, once overshot, the outside point
+        if newton is None or (g > 0 and not min(inside, z) < newton < max(inside, z)):
+            newton = 0.5 * (inside + z)
+        z = newton
+    return f"no interval: the profile search did not converge in {PROFILE_ITERATIONS} refits", (
+        cal.forward.n_solves
+    )
 
 
 def _task_chi2(args) -> tuple[float, int]:
