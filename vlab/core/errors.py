@@ -21,6 +21,20 @@ class OutputError(OSError):
     """The output folder cannot be created or written."""
 
 
+class InputFileError(ValueError):
+    """An input file that vlab will not read: not a regular file (a FIFO, a device, a folder),
+    larger than its stated limit, or not text; the message names the file, never its content."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM arrived (``signum``); ``note`` says what was kept, if anything (a sweep
+    keeps its finished runs), else nothing was written."""
+
+    def __init__(self, signum: int, note: str = ""):
+        self.signum, self.note = signum, note
+        super().__init__(note or f"signal {signum}")
+
+
 class MeasurementFileError(ValueError):
     """A measurement file (or data meant for one) that breaks the format; names file and place."""
 
@@ -99,4 +113,4 @@ class ScenePathError(KeyError, ValueError):
 
 
 # what the command line reports as bad input (exit status 2)
-INPUT_ERRORS = (ConfigError, OutputError, MeasurementFileError, LoadFileError)
+INPUT_ERRORS = (ConfigError, OutputError, MeasurementFileError, LoadFileError, InputFileError)

@@ -6,6 +6,13 @@ by its dotted path before validation, so overrides get exactly the checks the
 file gets.  Validation follows a declarative schema of :class:`Field` entries:
 unknown keys, missing keys, wrong types and out-of-range values all raise one
 :class:`ConfigError` that names the file, the key and the allowed range.
+
+Every file vlab reads goes through :func:`read_text_file`: it must be a regular file (not a
+FIFO, a device or a folder: opened without blocking), at most its stated size
+(:data:`MAX_TOML_BYTES` for scene, sweep and study files, :data:`MAX_CSV_BYTES` for
+measurement and force files) and UTF-8 text without NUL bytes; the error names the file and the
+problem, never the content.  An ``extends`` chain is at most :data:`MAX_EXTENDS` files deep.
+Paths in messages are as given, or relative to the working directory (:func:`display_path`).
 """
 
 from __future__ import annotations
@@ -14,16 +21,95 @@ import copy
 import json
 import math
 import numbers
+import os
+import stat
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from vlab.core.errors import ConfigError
+from vlab.core.errors import ConfigError, InputFileError
 from vlab.core.ranges import Range
 
 REQUIRED = object()
+
+MAX_TOML_BYTES = 1 << 20  # 1 MiB: a scene, sweep or study file (the shipped ones are < 4 KiB)
+MAX_CSV_BYTES = 64 << 20  # 64 MiB: a measurement or force file (12 s at 10 kHz in volts is ~15 MiB)
+MAX_EXTENDS = 16  # files in an extends chain (the shipped scenes use 2)
+
+
+def display_path(path: Path | str) -> str:
+    """``path`` as vlab writes it into outputs and messages: relative to the working directory
+    when it lies inside it, else as given; never made absolute."""
+    text = os.path.normpath(str(path))
+    if os.path.isabs(text):
+        try:
+            rel = os.path.relpath(text)
+        except ValueError:  # another drive (Windows)
+            return text
+        if not rel.startswith(os.pardir):
+            return rel
+    return text
+
+
+_KINDS = (
+    (stat.S_ISDIR, "a folder"),
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def _not_regular(mode: int) -> str:
+    what = next((name for test, name in _KINDS if test(mode)), "not a regular file")
+    return f"is {what}, not a regular file"
+
+
+def read_text_file(
+    path: Path | str, limit_bytes: int, what: str = "file", fail: Callable[[str], Exception] | None = None
+) -> str:
+    """The text of a regular file of at most ``limit_bytes`` bytes, UTF-8 without NUL bytes.
+
+    Anything else raises ``fail(problem)`` (default :class:`InputFileError` naming the file):
+    a missing or unreadable file, a FIFO, device or folder (opened without blocking, so a FIFO
+    never hangs), a larger file, binary content.  The problem never quotes the content."""
+    label = display_path(path)
+    fail = fail or (lambda problem: InputFileError(f"{label}: {problem}"))
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0)
+    try:
+        fd = os.open(path, flags)
+    except FileNotFoundError:
+        raise fail("file not found") from None
+    except OSError as exc:
+        raise fail(f"cannot read the file: {exc.strerror or exc}") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise fail(f"{_not_regular(st.st_mode)}; expected a {what}")
+        if st.st_size > limit_bytes:
+            raise fail(f"{st.st_size} bytes, more than the {limit_bytes} bytes allowed for a {what}")
+        chunks, size = [], 0
+        while size <= limit_bytes:
+            chunk = os.read(fd, min(1 << 20, limit_bytes + 1 - size))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+    except OSError as exc:
+        raise fail(f"cannot read the file: {exc.strerror or exc}") from None
+    finally:
+        os.close(fd)
+    if size > limit_bytes:  # a file that grew, or a /proc-like file reporting size 0
+        raise fail(f"more than the {limit_bytes} bytes allowed for a {what}")
+    data = b"".join(chunks)
+    if b"\0" in data:
+        raise fail(f"binary content (NUL bytes); expected a {what} (UTF-8 text)")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise fail(f"not UTF-8 text (byte {exc.start}); expected a {what}") from None
 
 
 @dataclass(frozen=True)
@@ -141,22 +227,22 @@ def deep_merge(base: dict, over: Mapping) -> dict:
     return out
 
 
-def read_toml(path: Path, _chain: tuple[Path, ...] = ()) -> dict:
-    """Read a TOML file and resolve its ``extends`` chain."""
+def read_toml(path: Path, _chain: tuple[tuple[Path, str], ...] = ()) -> dict:
+    """Read a TOML file and resolve its ``extends`` chain (at most :data:`MAX_EXTENDS` files)."""
     path = Path(path)
-    src = str(path)
-    if path.resolve() in _chain:
-        raise ConfigError(
-            src,
-            "extends",
-            "circular extends chain: " + " -> ".join(str(p) for p in _chain + (path.resolve(),)),
-        )
+    src = display_path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(src, "", "file not found") from None
-    except OSError as exc:
-        raise ConfigError(src, "", f"cannot read the file: {exc.strerror}") from None
+        ident = path.resolve()
+    except (OSError, RuntimeError):  # a symlink loop
+        raise ConfigError(src, "", "cannot read the file: a symbolic link loop") from None
+    if ident in [c[0] for c in _chain]:
+        names = [c[1] for c in _chain] + [src]
+        raise ConfigError(src, "extends", "circular extends chain: " + " -> ".join(names))
+    if len(_chain) >= MAX_EXTENDS:
+        raise ConfigError(
+            src, "extends", f"the extends chain is longer than {MAX_EXTENDS} files (allowed: 1-{MAX_EXTENDS})"
+        )
+    text = read_text_file(path, MAX_TOML_BYTES, "TOML file", lambda problem: ConfigError(src, "", problem))
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -164,9 +250,9 @@ def read_toml(path: Path, _chain: tuple[Path, ...] = ()) -> dict:
     base_name = data.pop("extends", None)
     if base_name is None:
         return data
-    if not isinstance(base_name, str):
+    if not isinstance(base_name, str) or not base_name:
         raise ConfigError(src, "extends", f"expected a file name, got {base_name!r}")
-    base = read_toml(path.parent / base_name, _chain + (path.resolve(),))
+    base = read_toml(path.parent / base_name, _chain + ((ident, src),))
     return deep_merge(base, data)
 
 
@@ -188,6 +274,8 @@ def parse_override(item: str) -> tuple[list[str], Any]:
 
 
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
+    """``--set`` items applied in order; an inline table (``meniscus={r_inner_mm=11.0}``) is
+    merged key by key into the table it names, so the table's other keys stay as they were."""
     out = copy.deepcopy(data)
     for item in overrides:
         parts, value = parse_override(item)
@@ -197,7 +285,11 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
             if not isinstance(nxt, dict):
                 raise ConfigError("--set", ".".join(parts), f"{p!r} is not a table")
             node = nxt
-        node[parts[-1]] = value
+        old = node.get(parts[-1])
+        if isinstance(value, dict) and isinstance(old, dict):
+            node[parts[-1]] = deep_merge(old, value)
+        else:
+            node[parts[-1]] = value
     return out
 
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from functools import partial
@@ -34,6 +35,7 @@ import numpy as np
 
 from vlab.core.errors import LoadFileError
 from vlab.core.ranges import FINITE, NON_NEGATIVE, POSITIVE
+from vlab.io.config import MAX_CSV_BYTES, display_path, read_text_file
 
 DOCUMENT_LEVELS_N = (0.75, 1.5, 2.25)  # main-load levels tested (001 §2.4, 000 §4.1.3)
 NEGATIVE_FORCE_TOL_N = 1e-9  # a measured increment down to -this is read as 0
@@ -323,14 +325,15 @@ def _interp_profile(t_knots: np.ndarray, f_knots: np.ndarray, t: np.ndarray) -> 
     return np.interp(t, t_knots, f_knots)
 
 
+_COLUMN_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,40}$")
+
+
 def _read_rows(path: Path) -> tuple[list[str], list[tuple[int, list[str]]]]:
     """Header and (line number, fields) rows; '#' comment lines and blank lines skipped."""
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise LoadFileError(f"{path}: file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise LoadFileError(f"{path}: cannot be read ({exc})") from None
+    label = display_path(path)
+    text = read_text_file(
+        path, MAX_CSV_BYTES, "force history (CSV)", lambda p: LoadFileError(f"{label}: {p}")
+    )
     rows = [
         (n, next(csv.reader([line])))
         for n, line in enumerate(text.splitlines(), start=1)
@@ -357,9 +360,12 @@ def from_csv(path: str | Path) -> ForceHistory:
     header, data = _read_rows(path)
     missing = [c for c in ("t_s", "F_N") if c not in header]
     if missing:
-        raise LoadFileError(
-            f"{path}: missing column {', '.join(missing)} (found columns: {', '.join(header)})"
-        )
+        found = (
+            f"found columns: {', '.join(header)}"
+            if all(_COLUMN_NAME.match(h) for h in header)
+            else "the first line that is not a comment is not a column header"
+        )  # a file that is not a CSV: its content is not quoted
+        raise LoadFileError(f"{path}: missing column {', '.join(missing)} ({found})")
     if len(data) < 2:
         raise LoadFileError(f"{path}: needs at least 2 data rows, found {len(data)}")
     cols = {c: header.index(c) for c in ("t_s", "F_N")}

@@ -60,6 +60,7 @@ import numpy as np
 import pandas as pd
 
 from vlab.core.errors import MeasurementFileError
+from vlab.io.config import MAX_CSV_BYTES, display_path, read_text_file
 from vlab.io.output import write_text
 from vlab.rig.instruments import INSTRUMENTS, default_instruments
 
@@ -101,6 +102,7 @@ def value_columns() -> tuple[str, ...]:
 
 SD_SUFFIX = "_sd"
 REL_TOL = 1e-9  # level and rate comparisons
+RATE_TOL = 1e-3  # the header's rate_Hz against the time column's median step (relative)
 
 # key -> (required, description of what is allowed); the canonical order of a written header
 HEADER_KEYS: dict[str, tuple[bool, str]] = {
@@ -350,6 +352,14 @@ def _parse(text: str, label: str) -> tuple[dict, pd.DataFrame]:
             f"column t_s, row {r} (line {rows[r - 1][0]}): time not strictly increasing "
             f"({t[r - 1]!r} after {t[r - 2]!r})",
         )
+    step = float(np.median(np.diff(t)))
+    if abs(step * meta["rate_Hz"] - 1.0) > RATE_TOL:
+        raise _fail(
+            label,
+            f"header key 'rate_Hz': {meta['rate_Hz']!r} Hz does not match the time column t_s (its "
+            f"median step is {step:.6g} s, {1.0 / step:.6g} Hz); allowed: the time column's rate, "
+            f"within {100 * RATE_TOL:g} %",
+        )
     for c in header:
         if c.endswith(SD_SUFFIX):
             neg = np.flatnonzero(raw[c].to_numpy() < 0)
@@ -385,14 +395,14 @@ def _engineering(meta: dict, raw: pd.DataFrame) -> pd.DataFrame:
 
 def read_measurement(path: str | Path) -> Measurement:
     """Read a measurement file (module docstring for the format); volts are converted with the
-    file's own calibrations.  Raises :class:`MeasurementFileError` naming the file and the place."""
+    file's own calibrations.  Raises :class:`MeasurementFileError` naming the file and the place;
+    a file that is not a regular text file of at most :data:`vlab.io.config.MAX_CSV_BYTES` bytes
+    is refused before it is read."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise _fail(str(path), "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise _fail(str(path), f"cannot be read ({exc})") from None
+    label = display_path(path)
+    text = read_text_file(
+        path, MAX_CSV_BYTES, "measurement file (CSV)", lambda problem: _fail(label, problem)
+    )
     meta, raw = _parse(text, str(path))
     return Measurement(meta, _engineering(meta, raw), path, raw)
 
