@@ -275,21 +275,21 @@ def test_average_interpolates_differing_time_bases():
 
 
 def test_check_scene(tmp_path: Path):
-    m = read_measurement(_write_text(tmp_path / "b.csv", _good_text()))
+    m = read_measurement(_write_text(tmp_path / "b.csv", _good_text()))  # a record of 0.02 s
     cfg, src = resolve(RIG_CONFIGS / "model_B.toml")
-    check_scene(m, cfg, src)
+    check_scene(m, cfg, src, until_s=0.02)  # an explicit window inside the record
     cfg, src = resolve(RIG_CONFIGS / "model_A.toml")
     with pytest.raises(ConfigError) as err:
-        check_scene(m, cfg, src)
+        check_scene(m, cfg, src, until_s=0.02)
     assert err.value.key == "meniscus.present"
     assert "b.csv" in str(err.value) and "model_A.toml" in str(err.value)
     for key, value in (("load.level_N", 0.75), ("instruments.rate_Hz", 200.0)):
         cfg, src = resolve(RIG_CONFIGS / "model_B.toml", [f"{key}={value}"])
         with pytest.raises(ConfigError) as err:
-            check_scene(m, cfg, src)
+            check_scene(m, cfg, src, until_s=0.02)
         assert err.value.key == key and "b.csv" in str(err.value)
     cfg, src = resolve(RIG_CONFIGS / "model_B.toml", ["load.level_N=1.5000000000001"])
-    check_scene(m, cfg, src)  # within the relative 1e-9
+    check_scene(m, cfg, src, until_s=0.02)  # within the relative 1e-9
 
 
 # ----------------------------------------------------------------------------- weights

@@ -116,9 +116,17 @@ def average_repeats(measurements: Sequence[Measurement]) -> Measurement:
 # ----------------------------------------------------------------------------- scene check
 
 
-def check_scene(measurement: Measurement, cfg: dict, source: str) -> None:
+def material_family(name: str) -> str:
+    """The PU concentration a library material name stands for: ``PU15_fitted`` -> ``PU15``."""
+    return str(name).split("_", 1)[0]
+
+
+def check_scene(measurement: Measurement, cfg: dict, source: str, until_s: float | None = None) -> None:
     """Raise :class:`vlab.core.errors.ConfigError` if a resolved rig scene does not match the file:
-    the kind, the meniscus presence, ``load.level_N`` (relative 1e-9) and ``instruments.rate_Hz``."""
+    the kind, the configuration (meniscus presence and the meniscus material's concentration,
+    001 Table 2), ``load.level_N`` (relative 1e-9), ``instruments.rate_Hz``, and the record's
+    length: it must reach the scene's ``load.t_end_s`` (or ``until_s``, the end of an explicit
+    fit window), within half a sample."""
     label, meta = measurement.label, measurement.meta
     if cfg.get("kind") != "indentation_rig":
         raise ConfigError(
@@ -137,6 +145,14 @@ def check_scene(measurement: Measurement, cfg: dict, source: str) -> None:
             f"{meta['configuration']}, meniscus {meta['meniscus']}): expected "
             f"{str(want).lower()}",
         )
+    if want and material_family(cfg["meniscus"]["material"]) != meta["meniscus"]:
+        raise ConfigError(
+            source,
+            "meniscus.material",
+            f"{cfg['meniscus']['material']!r} is not a {meta['meniscus']} material, as the measurement "
+            f"{label} needs (configuration {meta['configuration']}, meniscus {meta['meniscus']}); "
+            f"allowed: a {meta['meniscus']}* material of the library",
+        )
     for key, file_key in (("load.level_N", "level_N"), ("instruments.rate_Hz", "rate_Hz")):
         section, name = key.split(".")
         v = float(cfg[section][name])
@@ -144,3 +160,19 @@ def check_scene(measurement: Measurement, cfg: dict, source: str) -> None:
             raise ConfigError(
                 source, key, f"{v!r} does not match the measurement {label} ({file_key} = {meta[file_key]!r})"
             )
+    t = measurement.data["t_s"].to_numpy()
+    half = 0.5 / float(meta["rate_Hz"])
+    t_end = float(cfg["load"]["t_end_s"])
+    if until_s is None and t[-1] < t_end - half:
+        raise ConfigError(
+            source,
+            "load.t_end_s",
+            f"{t_end:g} s, but the measurement {label} ends at {t[-1]:g} s: the record is shorter "
+            "than the scene; give a complete record, or fit an explicit window inside it (--window T0:T1)",
+        )
+    if until_s is not None and t[-1] < until_s - half:
+        raise ConfigError(
+            "--window",
+            f"{until_s:g}",
+            f"the window ends after the measurement {label} ({t[-1]:g} s); allowed: an end <= {t[-1]:g} s",
+        )

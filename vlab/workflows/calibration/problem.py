@@ -169,14 +169,33 @@ class Calibration:
         vary: list[str],
         windows: Windows = Windows(),
         base_overrides: list[str] | None = None,
+        explicit_window: bool = False,
     ):
+        """``explicit_window``: the window was chosen by the user, so a record shorter than the
+        scene is fitted inside it; otherwise the record must cover the scene's load.t_end_s."""
         self.scene_path = Path(scene_path)
         self.measured = measured
         base = list(base_overrides or [])
         self.base_overrides = base
+        self.explicit_window = explicit_window
         cfg, source = resolve(self.scene_path, base)
         self.config = cfg  # the scene resolved with the base overrides (before any varied value)
-        check_scene(measured, cfg, source)
+        check_scene(measured, cfg, source, until_s=windows.t_max_s if explicit_window else None)
+        t_end = float(cfg["load"]["t_end_s"])
+        if windows.t_max_s > t_end * (1 + 1e-9):
+            if explicit_window:
+                raise ConfigError(
+                    "--window",
+                    f"{windows.t_min_s:g}:{windows.t_max_s:g}",
+                    f"ends after the scene's end (load.t_end_s = {t_end:g} s in {source}); allowed: an "
+                    f"end <= {t_end:g} s",
+                )
+            raise ConfigError(
+                source,
+                "load.t_end_s",
+                f"{t_end:g} s ends before the fit window [{windows.t_min_s:g}, {windows.t_max_s:g}] s: "
+                f"give --window T0:T1 inside [0, {t_end:g}] s",
+            )
         data = measured.data
         mask = windows.mask(data["t_s"].to_numpy())
         if mask.sum() < 2:
@@ -247,6 +266,7 @@ class Calibration:
             [_vary_item(v) for v in self.varied],
             self.windows,
             self.base_overrides,
+            self.explicit_window,
         )
 
     # ------------------------------------------------------------------ methods (.methods)
