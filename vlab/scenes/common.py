@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -189,6 +190,47 @@ class RunResult:
     def preload(self) -> dict | None:
         """The rig's preloaded equilibrium (force, indenter travel, contact radius), if any."""
         return self.info.get("preload")
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """What one run of a scene needs, estimated before anything is solved: the model's unknowns,
+    the time steps over all repeats (None: chosen by error control as the run goes), the output
+    rows over all repeats and the peak memory in bytes (of the model and its factorisations, and of
+    the output); with the keys that set each."""
+
+    dofs: int
+    steps: int | None
+    samples: int
+    memory: tuple[float, float]
+    mesh_keys: tuple[str, ...] = ("solver.refine",)
+    step_keys: tuple[str, ...] = ()
+    sample_keys: tuple[str, ...] = ()
+
+    @property
+    def memory_bytes(self) -> float:
+        return sum(self.memory)
+
+
+def peak_memory(
+    dofs: int, samples: int, lu_bytes: tuple[float, float], bytes_per_sample: float
+) -> tuple[float, float]:
+    """Peak memory of a run, (model, output): the interpreter and libraries (:data:`BASE_BYTES`)
+    with the model and its cached factorisations, ``a dofs^b`` with ``lu_bytes = (a, b)`` fitted to
+    a kind's measured peaks; and the output, ``bytes_per_sample`` per output row."""
+    a, b = lu_bytes
+    return BASE_BYTES + a * float(dofs) ** b, bytes_per_sample * float(samples)
+
+
+BASE_BYTES = 150e6  # python, numpy, scipy and vlab loaded (measured 77-132 MB at refine 0)
+
+
+def dofs_at(mesh0, refine: int) -> int:
+    """The unknowns of the model on ``mesh0`` (the refine-0 mesh) refined ``refine`` times,
+    without building it: two displacements per node and a pressure per element corner (Taylor-Hood
+    Q9/Q4), four times as many per level (an upper bound: boundary nodes only double)."""
+    corners = np.unique(mesh0.cells[:, :4]).size
+    return int((2 * mesh0.n_nodes + corners) * 4**refine)
 
 
 def load_history(ramp_s: float, hold_s: float) -> PiecewiseLinear:

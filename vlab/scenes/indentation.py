@@ -19,6 +19,7 @@ Outputs (t = 0 at the start of the main load):
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 
@@ -29,12 +30,13 @@ from vlab.io.table import Table
 from vlab.physics.materials import from_parameters
 from vlab.rig import COMPARISON_TIMES, loading
 from vlab.rig import instruments as ins
+from vlab.rig.geometry import rig_mesh
 from vlab.rig.probes import CONTACT_COLUMNS, contact_probes, contact_radius, hertz_radius_mm, trace_probes
 from vlab.rig.rig_model import (
     RigScene,
     model_for,
 )
-from vlab.scenes.common import RunResult, field_subset
+from vlab.scenes.common import Estimate, RunResult, dofs_at, field_subset, peak_memory
 from vlab.scenes.indentation_setup import scene_from_config, schema  # noqa: F401 (the kind's API)
 from vlab.scenes.registry import SceneKind, register
 from vlab.solve.integrate import integrate
@@ -267,4 +269,38 @@ def run(cfg: dict, source: str) -> RunResult:
     return RunResult(first.table(), stats, info, tables, first.fields)
 
 
-register(SceneKind("indentation_rig", schema, run, "rig", "the indentation rig: a virtual experiment"))
+def estimate(cfg: dict, source: str) -> Estimate:
+    """The unknowns, time steps, samples and peak memory a run needs (the scene built, nothing
+    solved)."""
+    scene = scene_from_config(cfg, source)
+    solver_cfg = cfg["solver"]
+    dofs = dofs_at(rig_mesh(scene.geometry, 0), solver_cfg["refine"])
+    if cfg["output"]["equilibrium_only"]:
+        return Estimate(dofs, 0, 1, peak_memory(dofs, 1, LU_BYTES, BYTES_PER_SAMPLE))
+    repeats = cfg["repeats"]
+    steps = None
+    if solver_cfg.get("tolerance") is None:
+        tc = from_parameters(scene.disc_params).characteristic_time_s(scene.geometry.disc_height_mm)
+        hist = _StepHistory(scene.history)
+        schedule = make_schedule([hist], scene.t_end_s, tc, solver_cfg, FIRST_STEP_REL, source=scene.source)
+        steps = schedule.n_steps * repeats
+    samples = (math.floor(scene.t_end_s * cfg["instruments"]["rate_Hz"] + 1e-9) + 1) * repeats
+    return Estimate(
+        dofs,
+        steps,
+        samples,
+        peak_memory(dofs, samples, LU_BYTES, BYTES_PER_SAMPLE),
+        step_keys=("solver.time_refine", "solver.steps_per_level", "solver.dt_max_rel", "load.t_end_s"),
+        sample_keys=("load.t_end_s", "instruments.rate_Hz", "repeats"),
+    )
+
+
+# peak memory fitted to model_B's measured peaks (/usr/bin/time, 100 Hz, 12 s): 2353 unknowns
+# (refine 0) 132 MB, 9313 (1) 430 MB, 37057 (2) 2154 MB; per sample at 10 kHz
+LU_BYTES = (1541.0, 1.34)
+BYTES_PER_SAMPLE = 2000.0
+
+
+register(
+    SceneKind("indentation_rig", schema, run, "rig", "the indentation rig: a virtual experiment", estimate)
+)

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 from vlab.core.registry import Registry
 
 if TYPE_CHECKING:
-    from vlab.scenes.common import RunResult
+    from vlab.scenes.common import Estimate, RunResult
 
 
 @dataclass(frozen=True)
@@ -23,13 +23,16 @@ class SceneKind:
     configuration schema, derived from the registries when called, so that a law or instrument
     registered later is part of it), ``run`` (validated configuration and its source name ->
     :class:`~vlab.scenes.common.RunResult`), ``report`` (the name of the report's page set for a
-    run of this kind) and a one-line ``doc``."""
+    run of this kind), a one-line ``doc`` and ``estimate`` (validated configuration and source ->
+    :class:`~vlab.scenes.common.Estimate` of the unknowns, steps and samples a run needs, computed
+    without solving; the runner refuses a run beyond its budgets; None: not estimated)."""
 
     name: str
     schema: Callable[[], dict]
     run: Callable[[dict, str], RunResult]
     report: str
     doc: str
+    estimate: Callable[[dict, str], Estimate] | None = None
 
 
 KINDS: Registry[SceneKind] = Registry("scene kind")

@@ -36,11 +36,14 @@ from vlab.physics.model import (
 from vlab.scenes.common import (
     OUTPUT_SCHEMA,
     SOLVER_SCHEMA,
+    Estimate,
     RunResult,
+    dofs_at,
     field_subset,
     load_history,
     material_from_config,
     material_schema,
+    peak_memory,
 )
 from vlab.scenes.registry import SceneKind, register
 from vlab.solve.integrate import drained_solve, integrate
@@ -345,6 +348,35 @@ def analytic_errors(cfg: dict, traces) -> dict[str, float]:
     }
 
 
+def estimate(cfg: dict, source: str) -> Estimate:
+    """The unknowns, time steps and output rows a run needs (nothing solved)."""
+    scene = scene_from_config(cfg, source)
+    solver_cfg = cfg["solver"]
+    dofs = dofs_at(mesh_for(scene, 0), solver_cfg["refine"])
+    if cfg["output"]["equilibrium_only"]:
+        return Estimate(dofs, 0, 1, peak_memory(dofs, 1, LU_BYTES, BYTES_PER_SAMPLE))
+    steps = None
+    if solver_cfg.get("tolerance") is None:
+        history = load_history(scene.ramp_s, scene.hold_s)
+        tc = scene.characteristic_time_s
+        steps = make_schedule([history], scene.t_end, tc, solver_cfg, STEP_FIRST_REL, source=source).n_steps
+    samples = cfg["output"]["n_times"]
+    return Estimate(
+        dofs,
+        steps,
+        samples,
+        peak_memory(dofs, samples, LU_BYTES, BYTES_PER_SAMPLE),
+        step_keys=("solver.time_refine", "solver.steps_per_level", "solver.dt_max_rel"),
+        sample_keys=("output.n_times",),
+    )
+
+
+# peak memory fitted to the measured peaks of the confined creep scene (/usr/bin/time): 481
+# unknowns (refine 0) 77 MB, 7111 (2) 186 MB, ... ; the output is a few hundred rows
+LU_BYTES = (1541.0, 1.34)
+BYTES_PER_SAMPLE = 1000.0
+
+
 register(
     SceneKind(
         "confined_compression",
@@ -352,6 +384,7 @@ register(
         run,
         "verification",
         "confined compression (Terzaghi) creep or relaxation",
+        estimate,
     )
 )
 register(
@@ -361,5 +394,6 @@ register(
         run,
         "verification",
         "unconfined compression relaxation (Armstrong et al. 1984)",
+        estimate,
     )
 )
