@@ -12,6 +12,7 @@ import pytest
 from conftest import VERIFICATION
 
 from vlab.cli import main
+from vlab.io.config import display_path
 
 CONFINED = VERIFICATION / "confined_creep.toml"
 
@@ -200,4 +201,4 @@ def test_time_steps_from_a_list(tmp_out: Path, capsys):
         == 2
     )
     err = capsys.readouterr().err
-    assert "solver.step_times_s" in err and str(scene) in err
+    assert "solver.step_times_s" in err and display_path(scene) in err

@@ -13,6 +13,7 @@ import pandas as pd
 import pytest
 
 from vlab.cli import main
+from vlab.io.folders import seal
 from vlab.report.build import build_report, default_output
 
 pymupdf = pytest.importorskip("pymupdf")
@@ -293,7 +294,10 @@ def write_fake_study(folder: Path, convergence: bool = True, sweep: bool = True)
                     )
         (folder / "meniscus_study").mkdir(exist_ok=True)
         pd.DataFrame(srows).to_csv(folder / "meniscus_study" / "results.csv", index=False)
-    return rec
+        sweep_rec = {"vlab_sweep": 1, "status": "complete", "outputs": {"table": "results.csv"}}
+        (folder / "meniscus_study" / "sweep.json").write_text(json.dumps(sweep_rec))
+        seal(folder / "meniscus_study", "sweep.json")
+    return seal(folder, "study.json")  # the record lists every file, as vlab writes it
 
 
 @pytest.fixture(scope="module")

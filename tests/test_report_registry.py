@@ -11,6 +11,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from vlab.io.folders import seal
 from vlab.cli import main
 from vlab.report import layout as rp
 from vlab.report.build import PAGE_SETS, build_report
@@ -35,6 +36,7 @@ def _toy_run(folder: Path, kind: str = "toy_kind") -> Path:
     (folder / "run.json").write_text(json.dumps(rec))
     traces = pd.DataFrame({"t_s": [0.0, 1.0, 2.0], "x_mm": [0.0, 0.5, 0.75]})
     traces.to_csv(folder / "traces.csv", index=False)
+    seal(folder, "run.json")  # the record lists its files, as vlab writes it
     return folder
 
 

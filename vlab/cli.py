@@ -1,19 +1,81 @@
 """Command-line interface: a thin layer over :mod:`vlab.workflows.runner` and friends.
 
-Errors a user can fix (configuration, input files, output folder) print one
-line naming the file, the key and the allowed range, and exit with status 2.
+Errors a user can fix (command-line values, configuration, input files, output folder) print one
+line naming the file, the key and the allowed range, and exit with status 2; every command-line
+value is checked before any work.  A solve that stops prints one line and exits with status 1.
+SIGINT and SIGTERM print one line and exit with 130 and 143: nothing is written (a sweep keeps
+its finished runs and resumes).  On a terminal, long solves show a progress bar (tqdm).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import signal
 import sys
+import threading
 from pathlib import Path
 
-from vlab.core.errors import ConfigError, LoadFileError, MeasurementFileError, OutputError, SolverError
+from vlab.core.errors import INPUT_ERRORS, ConfigError, Interrupted, SolverError
 
 EXIT_USAGE = 2
 EXIT_SOLVER = 1  # the input was valid but the solver stopped (a step failed after its cut-backs)
+MAX_STARTS = 16  # --starts (as the study file's calibration.starts)
+MAX_MAP = 25  # --map N: N x N forward solves (as the study file's calibration.chi2_map)
+
+
+class UsageError(Exception):
+    """A command-line value that argparse or a check here refuses (one line, exit status 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors as one line (no usage block), raised to :func:`main`."""
+
+    def error(self, message: str):
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def _int_in(lo: int, hi: int, zero: bool = False):
+    """An argparse type: an integer in [lo, hi] (or 0 with ``zero``)."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            v = None
+        if v is None or not (lo <= v <= hi or (zero and v == 0)):
+            allowed = f"0 or an integer in [{lo}, {hi}]" if zero else f"an integer in [{lo}, {hi}]"
+            raise argparse.ArgumentTypeError(f"{text!r} is not allowed; expected {allowed}")
+        return v
+
+    return parse
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed; expected a finite number > 0")
+    return v
+
+
+def _window(text: str) -> tuple[float, float]:
+    try:
+        t0, t1 = (float(v) for v in text.split(":"))
+    except ValueError:
+        t0 = t1 = math.nan
+    if not (math.isfinite(t0) and math.isfinite(t1) and 0 <= t0 < t1):
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed; expected T0:T1 in seconds, 0 <= T0 < T1")
+    return t0, t1
+
+
+def _names(text: str) -> tuple[str, ...]:
+    items = tuple(x.strip() for x in text.split(",") if x.strip())
+    if not items:
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed; expected a comma-separated list")
+    return items
 
 
 def _add_run(sub: argparse._SubParsersAction) -> None:
@@ -55,7 +117,7 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--workers",
-        type=int,
+        type=_int_in(1, 4096),
         default=None,
         help="local worker processes (default: the CPUs; 1 runs serially in-process)",
     )
@@ -93,11 +155,13 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--measured",
         required=True,
+        type=_names,
         help="measured file(s), comma-separated; repeats of one level are averaged",
     )
     p.add_argument(
         "--vary",
         required=True,
+        type=_names,
         metavar="PATH[,PATH...]",
         help="dotted scene paths, each optionally PATH=initial:lower:upper[:log|:lin]",
     )
@@ -113,12 +177,27 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--channels",
         default=None,
+        type=_names,
         help="channels in the fit (full method; default P1_kPa,P2_kPa,P3_kPa,P4_kPa,V_mm)",
     )
-    p.add_argument("--window", default=None, metavar="T0:T1", help="time window of the fit, s")
-    p.add_argument("--starts", type=int, default=1, help="multi-start: number of initial guesses")
+    p.add_argument(
+        "--window",
+        default=None,
+        type=_window,
+        metavar="T0:T1",
+        help="time window of the fit, s (needed to fit a record shorter than the scene)",
+    )
+    p.add_argument(
+        "--starts", type=_int_in(1, MAX_STARTS), default=1, help="multi-start: number of initial guesses"
+    )
     p.add_argument("--ci", action="store_true", help="profile-likelihood confidence intervals")
-    p.add_argument("--map", type=int, default=0, metavar="N", help="chi-square map on an N x N grid")
+    p.add_argument(
+        "--map",
+        type=_int_in(2, MAX_MAP, zero=True),
+        default=0,
+        metavar="N",
+        help="chi-square map on an N x N grid (two --vary parameters)",
+    )
     p.add_argument(
         "--offsets",
         action="store_true",
@@ -130,37 +209,53 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from vlab.core.errors import CalibrationError
-    from vlab.io.output import check_writable
+    from vlab.io.folders import OutputFolder
     from vlab.rig import TRACE_CHANNELS
-    from vlab.rig.measurements import read_measurement
-    from vlab.rig.repeats import average_repeats
-    from vlab.workflows.calibration import Calibration, Windows, write_calibration
+    from vlab.workflows.calibration import Windows
 
-    out = check_writable(args.out or Path("runs") / "calibration")
-    files = [Path(f) for f in args.measured.split(",") if f]
-    meas = average_repeats([read_measurement(f) for f in files])
-    channels = (
-        tuple(c.strip() for c in args.channels.split(",") if c.strip()) if args.channels else Windows.channels
-    )
+    channels = args.channels or Windows.channels
     bad = [c for c in channels if c not in TRACE_CHANNELS]
     if bad:
         raise ConfigError(
             "--channels", ",".join(bad), f"unknown channel; allowed: {', '.join(TRACE_CHANNELS)}"
         )
-    t0, t1 = Windows.t_min_s, Windows.t_max_s
-    if args.window:
-        try:
-            t0, t1 = (float(v) for v in args.window.split(":"))
-        except ValueError:
-            raise ConfigError("--window", args.window, "expected T0:T1 in seconds") from None
+    if args.method == "two-point":
+        extra = [
+            o for o, on in (("--starts", args.starts != 1), ("--ci", args.ci), ("--map", args.map)) if on
+        ]
+        extra += [o for o, on in (("--channels", args.channels), ("--offsets", args.offsets)) if on]
+        if extra:
+            raise ConfigError(
+                "--method",
+                "two-point",
+                f"{', '.join(extra)} apply to --method full only (two-point matches V(12 s) and P1(T2))",
+            )
+    if args.map and len(args.vary) < 2:
+        raise ConfigError("--map", str(args.map), "a chi-square map needs two --vary parameters")
+    out = args.out or Path("runs") / "calibration"
+    target = OutputFolder(out)  # checked before anything is read or solved; nothing made yet
+
+    from vlab.rig.measurements import read_measurement
+    from vlab.rig.repeats import average_repeats
+    from vlab.workflows.calibration import Calibration, write_calibration
+
+    meas = average_repeats([read_measurement(Path(f)) for f in args.measured])
+    t0, t1 = args.window or (Windows.t_min_s, Windows.t_max_s)
     try:
         cal = Calibration(
-            args.scene, meas, args.vary.split(","), Windows(channels, t0, t1, args.offsets), args.overrides
+            args.scene,
+            meas,
+            list(args.vary),
+            Windows(channels, t0, t1, args.offsets),
+            args.overrides,
+            explicit_window=args.window is not None,
         )
         res = cal.two_point() if args.method == "two-point" else cal.fit(args.starts, args.ci, args.map)
     except CalibrationError as exc:
         raise ConfigError(str(args.scene), "--vary", str(exc)) from None
-    print(write_calibration(out, cal, res), end="")
+    with target.writing() as stage:
+        text = write_calibration(stage, cal, res)
+    print(text, end="")
     print(f"-> {out}/calibration.json, {out}/calibration_report.txt, {out}/calibration_traces.csv")
     return 0
 
@@ -199,15 +294,15 @@ def _add_synthesize(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--configurations", default="ABCD", help="experiments, letters from ABCD (default: ABCD)")
     p.add_argument(
         "--levels",
-        type=float,
+        type=_positive_float,
         nargs="+",
         default=[0.75, 1.5, 2.25],
         metavar="N",
         help="main-load levels in N (default: 0.75 1.5 2.25)",
     )
-    p.add_argument("--repeats", type=int, default=2, help="repeats per level (default: 2)")
+    p.add_argument("--repeats", type=_int_in(1, 9), default=2, help="repeats per level (default: 2)")
     p.add_argument(
-        "--t-end", dest="t_end_s", type=float, default=12.0, help="record length in s (default: 12)"
+        "--t-end", dest="t_end_s", type=_positive_float, default=12.0, help="record length in s (default: 12)"
     )
     p.set_defaults(func=_cmd_synthesize)
 
@@ -237,7 +332,7 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
 def _cmd_report(args: argparse.Namespace) -> int:
     from vlab.report.build import build_report, default_output
 
-    out = build_report(args.folder, args.out or default_output(args.folder))
+    out = build_report(args.folder, args.out or default_output(args.folder))  # checks --out first
     print(f"{args.folder} -> {out}")
     return 0
 
@@ -261,7 +356,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
         default="pareto,stress,skips,speed",
         help="comma-separated subset of pareto, stress, skips, speed",
     )
-    p.add_argument("--repeat", type=int, default=1, help="best of N timings")
+    p.add_argument("--repeat", type=_int_in(1, 100), default=1, help="best of N timings")
     p.set_defaults(func=_cmd_bench)
 
 
@@ -280,9 +375,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="vlab", description="vlab: a virtual biphasic indentation laboratory"
-    )
+    parser = _Parser(prog="vlab", description="vlab: a virtual biphasic indentation laboratory")
     sub = parser.add_subparsers(dest="command", required=True)
     _add_run(sub)
     _add_sweep(sub)
@@ -294,17 +387,82 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _on_sigterm(signum, frame):  # noqa: ARG001
+    raise Interrupted(signum)
+
+
+class _ProgressBar:
+    """The solver's progress (:mod:`vlab.core.progress`) as one tqdm bar on the terminal: the
+    simulated time of the current solve, shown once a solve has run for a second."""
+
+    def __init__(self):
+        self.bar = None
+        self.last = 0.0
+        self.solves = 0
+
+    def __call__(self, t: float, t_end: float) -> None:
+        from tqdm import tqdm
+
+        if self.bar is None:
+            self.bar = tqdm(
+                total=t_end,
+                unit="s",
+                desc="solve",
+                file=sys.stderr,
+                delay=1.0,
+                leave=False,
+                dynamic_ncols=True,
+            )
+        if t < self.last or t_end != self.bar.total:  # a new solve
+            self.solves += 1
+            self.bar.reset(total=t_end)
+            self.bar.set_description(f"solve {self.solves + 1}", refresh=False)
+            self.last = 0.0
+        self.bar.update(max(0.0, t - self.last))
+        self.last = t
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run one command; the exit status: 0, 1 (a solve stopped), 2 (bad input), 130 / 143
+    (interrupted by SIGINT / SIGTERM)."""
+    from contextlib import ExitStack
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    in_main = threading.current_thread() is threading.main_thread()
+    old_term = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
     try:
-        return args.func(args)
-    except (ConfigError, OutputError, MeasurementFileError, LoadFileError) as exc:
+        with ExitStack() as stack:
+            from vlab.core import progress
+            from vlab.io.output import command
+
+            stack.enter_context(command(argv))
+            if sys.stderr.isatty():
+                bar = _ProgressBar()
+                stack.callback(bar.close)
+                stack.enter_context(progress.reporting(bar))
+            args = build_parser().parse_args(argv)
+            return args.func(args)
+    except UsageError as exc:
+        print(f"vlab: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except INPUT_ERRORS as exc:
         print(f"vlab: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except SolverError as exc:
         print(f"vlab: solver stopped, nothing written: {exc}", file=sys.stderr)
         return EXIT_SOLVER
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        note = getattr(exc, "note", "")
+        print(f"vlab: interrupted, {note or 'nothing written'}", file=sys.stderr)
+        return 128 + int(signum)
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, old_term)
 
 
 if __name__ == "__main__":

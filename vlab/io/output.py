@@ -1,9 +1,11 @@
-"""Writing results: atomic files, the run record (run.json) and output folder checks.
+"""Writing results: atomic files, the run record (run.json) and the recorded command.
 
-Every file is written to a temporary name in its folder and renamed into
-place, so a reader never sees a half-written result, and a failed run leaves
-the folder as it was.  ``run.json`` records the resolved configuration, its
-hash, the package versions, the random seed and the solver statistics.
+Every file is written to a temporary name beside it and renamed into place
+(:func:`atomic_write`), so a reader never sees a half-written file; a result folder as a
+whole is one transaction (:mod:`vlab.io.folders`).  ``run.json`` records the resolved
+configuration, its hash, the package versions, the random seed, the solver statistics and the
+command as ``vlab ...`` with the paths as given (:func:`command`): no absolute path of the
+machine.
 """
 
 from __future__ import annotations
@@ -15,7 +17,8 @@ import os
 import platform
 import sys
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -23,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from vlab.core.errors import OutputError
+from vlab.io.config import display_path
 from vlab.io.table import as_table
 
 PACKAGES = ("vlab", "numpy", "scipy", "pandas", "matplotlib", "lmfit", "meshio")
@@ -66,7 +70,8 @@ def _finite(o: Any) -> Any:
 
 
 def check_writable(folder: Path) -> Path:
-    """Create ``folder`` if needed and prove it is writable, before any work is done."""
+    """Create ``folder`` if needed and prove it is writable (a folder that is not one
+    transaction: :class:`OutputFolder` checks without creating anything)."""
     folder = Path(folder)
     try:
         folder.mkdir(parents=True, exist_ok=True)
@@ -77,13 +82,15 @@ def check_writable(folder: Path) -> Path:
     return folder
 
 
-def _file_mode() -> int:
+def _umask() -> int:
     umask = os.umask(0)  # the only way to read it; set back at once, at import (no threads yet)
     os.umask(umask)
-    return 0o666 & ~umask
+    return umask
 
 
-_FILE_MODE = _file_mode()  # an ordinary new file's permissions
+_UMASK = _umask()
+_FILE_MODE = 0o666 & ~_UMASK  # an ordinary new file's permissions
+DIR_MODE = 0o777 & ~_UMASK  # an ordinary new folder's
 
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
@@ -124,8 +131,8 @@ def run_record(
 ) -> dict:
     rec = {
         "vlab_run": 1,
-        "source": source,
-        "command": sys.argv,
+        "source": display_path(source),
+        "command": recorded_command(),
         "config_hash": config_hash(cfg),
         "config": cfg,
         "seed": seed,
@@ -137,3 +144,30 @@ def run_record(
     if extra:
         rec.update(extra)
     return rec
+
+
+# ----------------------------------------------------------------------------- the command
+
+
+_COMMAND: list[str] | None = None
+
+
+@contextmanager
+def command(argv: list[str]) -> Iterator[None]:
+    """Record ``vlab <argv>`` as the command of what is written inside the block (the command line
+    sets it; paths stay as the user gave them)."""
+    global _COMMAND
+    before, _COMMAND = _COMMAND, ["vlab", *map(str, argv)]
+    try:
+        yield
+    finally:
+        _COMMAND = before
+
+
+def recorded_command() -> list[str]:
+    """The command that is writing: ``vlab ...`` from the command line, else the program's name
+    (not its path) and its arguments."""
+    if _COMMAND is not None:
+        return list(_COMMAND)
+    prog = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "python"
+    return [prog or "python", *sys.argv[1:]]

@@ -10,19 +10,24 @@ registered here; a kind that is not registered, or whose page set is not, is a C
 the folder.  A new scene kind's pages are one ``PAGE_SETS.add(name, function)`` away.
 
 The PDF's metadata carry the Title, Author ``vlab``, Subject and Keywords with the
-configuration hash.  It is written atomically (:func:`vlab.io.output.atomic_write`).
+configuration hash.  ``--out`` is checked before anything is read or drawn (not a folder, not
+inside the source folder, writable); the PDF is written atomically
+(:func:`vlab.io.output.write_output_file`).
 """
 
 from __future__ import annotations
 
+import os
 import warnings
 from collections.abc import Callable
 from pathlib import Path
 
 import matplotlib
 
+from vlab.core.errors import OutputError
 from vlab.core.registry import Registry
-from vlab.io.output import atomic_write, check_writable
+from vlab.io.config import display_path
+from vlab.io.folders import check_output_file, write_output_file
 from vlab.report import layout as rp
 from vlab.report.readers import RunFolder, folder_error, read_run, read_study, source_kind
 from vlab.report.rig_pages import rig_pages
@@ -41,7 +46,13 @@ PAGE_SETS.add("verification", verification_pages)
 def build_report(source_dir: Path | str, out_pdf: Path | str) -> Path:
     """Write the report of a run or study folder to ``out_pdf`` (atomically); return its path."""
     source_dir = Path(source_dir)
-    out_pdf = Path(out_pdf)
+    out_pdf = check_output_file(out_pdf)
+    src, dst = os.path.realpath(source_dir), os.path.realpath(out_pdf)
+    if os.path.commonpath([src, dst]) == src:
+        raise OutputError(
+            f"{display_path(out_pdf)}: inside the folder {display_path(source_dir)}, whose files its "
+            "record lists; write the report elsewhere"
+        )
     kind = source_kind(source_dir)
     if kind == "study":
         res = read_study(source_dir)
@@ -49,9 +60,7 @@ def build_report(source_dir: Path | str, out_pdf: Path | str) -> Path:
     else:
         res = read_run(source_dir)
         pages, meta = run_pages(res)
-    check_writable(out_pdf.parent)
-    atomic_write(out_pdf, lambda tmp: _save(tmp, pages, meta))
-    return out_pdf
+    return write_output_file(out_pdf, lambda tmp: _save(tmp, pages, meta))
 
 
 def default_output(source_dir: Path | str) -> Path:

@@ -5,8 +5,10 @@
 ``calibration_traces.csv``, ``predictions.csv``, ``prediction_traces.csv``, optional
 ``convergence.json`` and ``meniscus_study/results.csv``) into a :class:`StudyFolder`.  (The
 in-memory result of a scene run is :class:`vlab.scenes.common.RunResult`; these are what its
-folder holds.)  A folder that is not one of them, or a file that cannot be read, is a
-:class:`~vlab.core.errors.ConfigError` naming the folder.
+folder holds.)  A folder that is not one of them, a folder whose files do not match the list in
+its record (a file missing, changed, half-written or left from another run:
+:func:`vlab.io.output.verify_folder`; the study's ``meniscus_study`` against its ``sweep.json``),
+or a file that cannot be read, is a :class:`~vlab.core.errors.ConfigError` naming the folder.
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ from pathlib import Path
 import pandas as pd
 
 from vlab.core.errors import ConfigError
+from vlab.io.config import display_path
+from vlab.io.folders import read_record, verify_folder
 
 CONFIG_ORDER = ("B", "A", "C", "D")  # the study's configurations in the documents' order
 
@@ -48,7 +52,7 @@ class RunFolder:
 
 def folder_error(folder: Path, message: str) -> ConfigError:
     """The one-line error of a folder the report cannot use: ``<folder>: <message>``."""
-    return ConfigError(str(folder), "", message)
+    return ConfigError(display_path(folder), "", message)
 
 
 def _json(path: Path, folder: Path):
@@ -56,6 +60,14 @@ def _json(path: Path, folder: Path):
         return json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise folder_error(folder, f"{path.name} cannot be read as JSON ({exc})") from None
+
+
+def _record(folder: Path, name: str, required_key: str, what: str) -> dict:
+    """A folder's record, checked (its kind, then every file against its list)."""
+    rec = read_record(folder, name)
+    if required_key not in rec:
+        raise folder_error(folder, f"{name} has no {required_key!r}: not a vlab {what} record")
+    return verify_folder(folder, name, rec)
 
 
 def _csv(path: Path, folder: Path, required: bool = False) -> pd.DataFrame | None:
@@ -86,16 +98,17 @@ def source_kind(folder: Path | str) -> str:
 
 def read_study(folder: Path | str) -> StudyFolder:
     folder = Path(folder)
-    rec = _json(folder / "study.json", folder)
-    if not isinstance(rec, dict) or "calibration" not in rec:
-        raise folder_error(folder, "study.json has no 'calibration' record: not a vlab study")
+    rec = _record(folder, "study.json", "calibration", "study")
     conv = _json(folder / "convergence.json", folder) if (folder / "convergence.json").is_file() else None
     sweep = None
-    table = folder / "meniscus_study" / "results.csv"
-    if table.is_file():
-        from vlab.workflows.sweep import read_table
+    nested = folder / "meniscus_study"
+    if nested.is_dir():
+        from vlab.workflows.sweep import read_sweep, read_table
 
-        sweep = read_table(table)
+        srec = read_sweep(nested)
+        table = nested / srec.get("outputs", {}).get("table", "results.csv")
+        if table.is_file():
+            sweep = read_table(table)
     return StudyFolder(
         folder,
         rec,
@@ -109,9 +122,7 @@ def read_study(folder: Path | str) -> StudyFolder:
 
 def read_run(folder: Path | str) -> RunFolder:
     folder = Path(folder)
-    rec = _json(folder / "run.json", folder)
-    if not isinstance(rec, dict) or "config" not in rec:
-        raise folder_error(folder, "run.json has no 'config': not a vlab run record")
+    rec = _record(folder, "run.json", "config", "run")
     return RunFolder(
         folder,
         rec,

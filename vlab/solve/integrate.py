@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse.linalg as spla
 
+from vlab.core import progress
 from vlab.physics.model import BiphasicModel
 from vlab.solve.integrators import Integrator
 from vlab.solve.linear import SolverSettings
@@ -96,6 +97,7 @@ def integrate(
             tb = stepper.t
             emit_until(tb - 1e-12 * max(1.0, tb), stepper.history_before_jump)
         emit_until(stepper.t, stepper.history)
+        progress.advance(stepper.t, float(schedule.times[-1]))
     stats.wall_s += time.perf_counter() - wall0
     values = {k: out[:, i] for i, k in enumerate(names)}
     return SolveResult(t_out, values, fields, stats, stepper.x, np.array(stepper.step_times))

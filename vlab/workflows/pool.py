@@ -11,6 +11,7 @@ pool sees a fresh interpreter as on a Dask worker.
 from __future__ import annotations
 
 import multiprocessing as mp
+import signal
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
@@ -25,13 +26,28 @@ def mp_context(start_method: str = DEFAULT_START):
     return mp.get_context()
 
 
+def _worker_start() -> None:
+    """Workers leave SIGINT and SIGTERM to the parent (a Ctrl-C reaches the whole process group):
+    the parent stops them, and no worker prints a traceback."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
 @contextmanager
 def process_pool(workers: int, start_method: str = DEFAULT_START) -> Iterator[ProcessPoolExecutor]:
     """A pool of ``workers`` processes; on leaving the block, waits for the running tasks and
-    cancels those not started (an exception or an interruption inside the block)."""
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp_context(start_method))
+    cancels those not started (an exception inside the block); an interruption (SIGINT, SIGTERM)
+    kills the workers at once instead of waiting for their tasks."""
+    pool = ProcessPoolExecutor(
+        max_workers=workers, mp_context=mp_context(start_method), initializer=_worker_start
+    )
     try:
         yield pool
+    except KeyboardInterrupt:
+        procs = getattr(pool, "_processes", None) or {}  # the executor's own table of its workers
+        for proc in list(procs.values()):
+            proc.kill()
+        raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 

@@ -27,8 +27,9 @@ import numpy as np
 import pandas as pd
 
 from vlab.core.errors import ConfigError
-from vlab.io.config import Field, override, read_toml, validate
-from vlab.io.output import check_writable, config_hash, versions, write_csv, write_json
+from vlab.io.config import Field, display_path, override, read_toml, validate
+from vlab.io.folders import OutputFolder, write_record
+from vlab.io.output import config_hash, recorded_command, versions, write_csv, write_json
 from vlab.rig import COMPARISON_TIMES, TRACE_CHANNELS, V_TIME_S
 from vlab.rig.library import material_parameters
 from vlab.rig.measurements import read_measurement
@@ -93,7 +94,7 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
     t_start = time.perf_counter()
     cfg, source = load_study(path)
     base = Path(path).parent
-    out = check_writable(Path(out_dir))
+    target = OutputFolder(out_dir)  # checked now, written as one transaction at the end
     cal_cfg = cfg["calibration"]
     measured_b, files_b = _measured(cal_cfg["measured"], base, source, "calibration.measured")
     cal = Calibration(
@@ -177,7 +178,7 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
         summary[name] = {
             "measured": _key_values(md),
             "predicted": _key_values(pred),
-            "files": [str(f) for f in files],
+            "files": [display_path(f) for f in files],
         }
     facts = _facts(summary)
     convergence = _convergence(
@@ -186,19 +187,16 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
     )
     table = pd.DataFrame(rows)
     traces = pd.concat(trace_rows, ignore_index=True) if trace_rows else pd.DataFrame()
-    # ---- write (all computed first)
-    write_calibration(out, cal, result)
-    write_csv(out / "predictions.csv", table.fillna(0.0))
-    if not traces.empty:
-        write_csv(out / "prediction_traces.csv", traces)
+    # ---- write (all computed first), as one transaction: study.json, last, lists every file
     rec = {
         "vlab_study": 1,
-        "source": str(Path(source).resolve()),
+        "source": display_path(source),
+        "command": recorded_command(),
         "config": cfg,
         "config_hash": config_hash(cfg),
         "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
         "versions": versions(),
-        "calibration": {**result.as_dict(), "measured_files": [str(f) for f in files_b]},
+        "calibration": {**result.as_dict(), "measured_files": [display_path(f) for f in files_b]},
         "rule": {
             "reference_material": cal_cfg["reference_material"],
             "E_factor": f_e,
@@ -213,8 +211,13 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
         "errors": _error_summary(table),
         "timing_s": {"calibration": t_cal, "total": time.perf_counter() - t_start},
     }
-    write_json(out / "convergence.json", convergence)
-    write_json(out / "study.json", rec)
+    with target.writing() as out:
+        write_calibration(out, cal, result)
+        write_csv(out / "predictions.csv", table.fillna(0.0))
+        if not traces.empty:
+            write_csv(out / "prediction_traces.csv", traces)
+        write_json(out / "convergence.json", convergence)
+        rec = write_record(out, "study.json", rec)
     return rec
 
 

@@ -40,7 +40,8 @@ import numpy as np
 
 from vlab.core.errors import ConfigError
 from vlab.io.config import validate
-from vlab.io.output import check_writable, config_hash, versions, write_json
+from vlab.io.folders import FilesInto
+from vlab.io.output import config_hash, versions, write_json
 from vlab.rig import loading
 from vlab.rig.library import material_parameters
 from vlab.rig.measurements import (
@@ -58,6 +59,9 @@ DEFAULT_LEVELS_N = loading.DOCUMENT_LEVELS_N  # 0.75, 1.5, 2.25 N
 DEFAULT_REPEATS = 2  # 001 §2.5: each level twice
 DEFAULT_T_END_S = 12.0
 MAX_REPEATS = 9  # the seed formula keeps one digit for the repeat
+# The largest level: B's P1 reaches 8.75 V of the ADC's 10 V at 4.0 N and clips at 5.0 N
+# (measured on the truth); 4 N keeps ~13 % for the repeats' load scatter and the noise.
+MAX_LEVEL_N = 4.0
 
 TRUTH_DISC = {
     "material": "PU15_truth",
@@ -171,11 +175,12 @@ def _check_args(
         )
     lv = list(dict.fromkeys(float(x) for x in levels))
     for x in lv:
-        if not (np.isfinite(x) and x > 0 and abs(x * 1000.0 - round(x * 1000.0)) < 1e-6):
+        if not (np.isfinite(x) and 0 < x <= MAX_LEVEL_N and abs(x * 1000.0 - round(x * 1000.0)) < 1e-6):
             raise ConfigError(
                 SOURCE,
                 "levels",
-                f"{x!r} is not allowed; expected a level in N > 0, in whole mN (e.g. 0.75 1.5 2.25)",
+                f"{x!r} is not allowed; expected a level in N in (0, {MAX_LEVEL_N:g}], in whole mN "
+                f"(e.g. 0.75 1.5 2.25; above {MAX_LEVEL_N:g} N the gauges' ADC clips)",
             )
     if not lv:
         raise ConfigError(SOURCE, "levels", "no level given; expected levels in N, e.g. 0.75 1.5 2.25")
@@ -216,16 +221,17 @@ def generate(
     into ``out_dir``; return the CSV paths.  Bad arguments raise :class:`vlab.core.errors.ConfigError`,
     an unwritable folder :class:`vlab.output.OutputError`, before anything is run."""
     confs, lv = _check_args(configurations, levels, repeats, t_end_s)
-    out = check_writable(Path(out_dir))
+    target = FilesInto(Path(out_dir))  # checked now; the files are moved in together at the end
     vers = versions()
-    paths = []
-    for conf in confs:
-        for level in lv:
-            for rep in range(1, repeats + 1):
-                paths.append(_one(out, out_dir, conf, level, rep, repeats, t_end_s, vers))
-                if progress is not None:
-                    progress(paths[-1])
-    return paths
+    names = []
+    with target.writing() as stage:
+        for conf in confs:
+            for level in lv:
+                for rep in range(1, repeats + 1):
+                    names.append(_one(stage, out_dir, conf, level, rep, repeats, t_end_s, vers).name)
+                    if progress is not None:
+                        progress(Path(out_dir) / names[-1])
+    return [Path(out_dir) / n for n in names]
 
 
 def _one(
@@ -244,7 +250,12 @@ def _one(
     measured = result.tables["measured"]
     clipped = {c: n for c, n in measured.attrs.get("clipped_samples", {}).items() if n}
     if clipped:
-        raise RuntimeError(f"{stem}: the ADC clipped samples {clipped}; the truth overloads the gauges")
+        raise ConfigError(
+            SOURCE,
+            "levels",
+            f"{level!r} N: the ADC clipped samples of {stem} {clipped}; the truth overloads the gauges "
+            "(nothing written); give lower levels",
+        )
     volts = measured[list(volts_columns())].reset_index(drop=True)
     command = regenerate_command(out_arg, conf, level, repeats, t_end_s)
     meta = {

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from vlab.io.output import write_csv, write_json, write_text
+from vlab.io.folders import write_record
+from vlab.io.output import recorded_command, write_csv, write_text
 from vlab.rig import TRACE_CHANNELS
 from vlab.workflows.calibration.methods import CalibrationResult
 from vlab.workflows.calibration.problem import Calibration
@@ -84,14 +85,16 @@ def report(res: CalibrationResult) -> str:
 
 
 def write_calibration(out: Path, cal: Calibration, res: CalibrationResult) -> str:
-    """Write ``calibration.json``, ``calibration_report.txt`` and ``calibration_traces.csv``
-    (measured beside fitted, ``*_model``) into ``out``; return the report text."""
+    """Write ``calibration_report.txt``, ``calibration_traces.csv`` (measured beside fitted,
+    ``*_model``) and, last, ``calibration.json`` listing both with their sha256 into ``out``;
+    return the report text."""
     text = report(res)
-    write_json(out / "calibration.json", res.as_dict())
     write_text(out / "calibration_report.txt", text)
     fitted = res.fitted.rename(columns={c: f"{c}_model" for c in TRACE_CHANNELS}).drop(columns="t_s")
     write_csv(
         out / "calibration_traces.csv",
         pd.concat([cal.data[["t_s", *TRACE_CHANNELS]].reset_index(drop=True), fitted], axis=1),
     )
+    rec = {**res.as_dict(), "command": recorded_command()}
+    write_record(out, "calibration.json", rec, ["calibration_report.txt", "calibration_traces.csv"])
     return text

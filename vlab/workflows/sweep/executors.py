@@ -30,19 +30,27 @@ START_METHOD = "spawn"  # local workers start fresh, as on a Dask worker (nothin
 def run_one(task: Mapping[str, Any]) -> dict:
     """Resolve and run one virtual experiment; the traces at the output times, or the error.
 
-    ``task``: ``run_id``, ``base`` (scene file), ``overrides`` (``--set`` items), ``times_s``
-    (None: every output time).  Never raises an Exception: a failure is a result.
+    ``task``: ``run_id``, ``base`` (scene file), ``source`` (its name in messages: the path as
+    given, not the machine's), ``overrides`` (``--set`` items), ``times_s`` (None: every output
+    time).  Never raises an Exception: a failure is a result, whose ``traceback`` names the last
+    frames by file name and line only (no machine path).
     """
     t0 = time.perf_counter()
     rec: dict[str, Any] = {"run_id": task["run_id"], "status": "ok", "error": None}
     try:
-        cfg, src = runner.resolve(task["base"], list(task["overrides"]))
+        cfg, src = runner.resolve(task["base"], list(task["overrides"]), source=task.get("source"))
         out = runner.execute(cfg, src)
         rec["columns"], rec["data"] = _at_times(out.traces, task["times_s"])
     except Exception as exc:
-        rec.update(status="failed", error=error_message(exc), traceback=traceback.format_exc(limit=-3))
+        rec.update(status="failed", error=error_message(exc), traceback=_frames(exc))
     rec["wall_s"] = time.perf_counter() - t0
     return rec
+
+
+def _frames(exc: BaseException, n: int = 3) -> list[str]:
+    """The last ``n`` frames of an exception as ``file.py:line in function`` (no directories)."""
+    frames = traceback.extract_tb(exc.__traceback__)[-n:]
+    return [f"{os.path.basename(f.filename)}:{f.lineno} in {f.name}" for f in frames]
 
 
 def error_message(exc: BaseException) -> str:

@@ -46,13 +46,15 @@ from pathlib import Path
 from typing import Any
 
 from vlab.core.errors import ConfigError, ScenePathError
-from vlab.io.config import Field, get, override, read_toml, validate
+from vlab.io.config import Field, display_path, get, override, read_toml, validate
 from vlab.io.output import config_hash
 from vlab.rig.library import scene_value
 from vlab.workflows import runner
 
 MODES = ("one_at_a_time", "factorial", "random")
 FORMATS = ("csv", "parquet")
+MAX_RUNS = 100_000  # runs of one sweep (each a part file; the shipped sweep has 25)
+MAX_ROWS = 10_000_000  # rows of the results table: runs x output times
 
 
 class _Scalars(Field):
@@ -164,6 +166,7 @@ class Sweep:
     workers: int | None
     description: str
     base_config: dict  # the base scene resolved with the fixed settings
+    base_label: str = ""  # the base scene's path as written into outputs (relative, as given)
 
     @property
     def paths(self) -> list[str]:
@@ -183,7 +186,7 @@ class Sweep:
     def as_dict(self) -> dict:
         return {
             "source": self.source,
-            "base": str(self.base),
+            "base": self.base_label or display_path(self.base),
             "mode": self.mode,
             "description": self.description,
             "fixed": list(self.fixed),
@@ -303,13 +306,14 @@ def _random_parameter(path: str, spec: dict, cfg: dict, source: str, base: Path)
 def load_sweep(path: Path | str) -> Sweep:
     """Read and validate a sweep file, and check every path against the base scene."""
     path = Path(path)
-    source = str(path)
+    source = display_path(path)
     raw = read_toml(path)
     data = validate(raw, SWEEP_SCHEMA, source)
     mode = data["mode"]
+    base_label = display_path(path.parent / data["base"])
     base = (path.parent / data["base"]).resolve()
     if not base.is_file():
-        raise ConfigError(source, "base", f"{base}: file not found")
+        raise ConfigError(source, "base", f"{base_label}: file not found")
     if mode != "random" and "random" in raw:
         raise ConfigError(source, "random", f"[random] is for mode = 'random', not {mode!r}")
     if mode == "random" and data["random"]["n"] is None:
@@ -317,7 +321,7 @@ def load_sweep(path: Path | str) -> Sweep:
             source, "random.n", "missing required key for mode = 'random' (an integer in [1, inf))"
         )
 
-    base_cfg, _ = runner.resolve(base)
+    base_cfg, _ = runner.resolve(base, source=base_label)
     fixed: list[str] = []
     fixed_paths = []
     for fpath, value in _flatten(data["fixed"]):
@@ -329,7 +333,7 @@ def load_sweep(path: Path | str) -> Sweep:
             raise ConfigError(source, key, f"expected a TOML value, got {value!r}") from None
         fixed_paths.append(fpath)
     try:
-        cfg, _ = runner.resolve(base, fixed)
+        cfg, _ = runner.resolve(base, fixed, source=base_label)
     except ConfigError as exc:
         if exc.key in fixed_paths:
             raise ConfigError(source, f'fixed."{exc.key}"', exc.message) from None
@@ -368,6 +372,7 @@ def load_sweep(path: Path | str) -> Sweep:
             if t in times[:i]:
                 raise ConfigError(source, f"output.times_s[{i}]", f"duplicate time {t!r}")
         times = tuple(times)
+    _check_size(source, mode, params, data, times, cfg, base_label)
     if out["format"] == "parquet" and importlib.util.find_spec("pyarrow") is None:
         raise ConfigError(
             source,
@@ -389,4 +394,40 @@ def load_sweep(path: Path | str) -> Sweep:
         data["workers"],
         data["description"],
         cfg,
+        base_label,
     )
+
+
+def n_runs(mode: str, params: list[Parameter], n: int | None) -> int:
+    """The runs a sweep plans, before they are expanded: the grid's product (factorial), the sum
+    of the lines (one at a time: an upper bound, the shared centre counted per line), or ``n``."""
+    if mode == "factorial":
+        return math.prod(len(p.values) for p in params)
+    if mode == "one_at_a_time":
+        return sum(len(p.values) for p in params)
+    return int(n or 0)
+
+
+def _check_size(source, mode, params, data, times, cfg, base_label) -> None:
+    """Refuse, before anything is expanded or run, a sweep of more than :data:`MAX_RUNS` runs or
+    a results table of more than :data:`MAX_ROWS` rows, naming the keys and the estimate."""
+    runs = n_runs(mode, params, data["random"]["n"])
+    key = "random.n" if mode == "random" else "parameters"
+    if runs > MAX_RUNS:
+        what = (
+            f"random.n = {runs}"
+            if mode == "random"
+            else " x ".join(f'{len(p.values)} values of "{p.path}"' for p in params)
+        )
+        raise ConfigError(
+            source, key, f"{what}: {runs:.3g} runs; the budget is {MAX_RUNS:.0e} runs per sweep"
+        )
+    est = runner.check_budget(cfg, base_label)
+    per_run = len(times) if times is not None else (est.samples if est is not None else 0)
+    if runs * per_run > MAX_ROWS:
+        raise ConfigError(
+            source,
+            f"{key}, output.times_s",
+            f"{runs} runs x {per_run} output times = {runs * per_run:.3g} rows of results; the budget is "
+            f"{MAX_ROWS:.0e} rows (give output.times_s, or fewer runs)",
+        )
