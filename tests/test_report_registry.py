@@ -11,8 +11,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from vlab.io.folders import seal
 from vlab.cli import main
+from vlab.io.folders import seal
 from vlab.report import layout as rp
 from vlab.report.build import PAGE_SETS, build_report
 from vlab.report.common_pages import run_metadata, run_subtitle

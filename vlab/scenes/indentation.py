@@ -296,9 +296,11 @@ def estimate(cfg: dict, source: str) -> Estimate:
 
 
 # peak memory fitted to model_B's measured peaks (/usr/bin/time, 100 Hz, 12 s): 2353 unknowns
-# (refine 0) 132 MB, 9313 (1) 430 MB, 37057 (2) 2154 MB; per sample at 10 kHz
+# (refine 0) 132 MB, 9313 (1) 430 MB, 37057 (2) 2154 MB, 148k (3) more than 9.3 GB (still growing
+# after 20 minutes; the fit says 13.7 GiB); per output sample (all tables and their CSV text) about
+# 1000 bytes (120001 samples at 10 kHz: 252 MB against 132 MB at 100 Hz), taken as 1500
 LU_BYTES = (1541.0, 1.34)
-BYTES_PER_SAMPLE = 2000.0
+BYTES_PER_SAMPLE = 1500.0
 
 
 register(

@@ -371,9 +371,10 @@ def estimate(cfg: dict, source: str) -> Estimate:
     )
 
 
-# peak memory fitted to the measured peaks of the confined creep scene (/usr/bin/time): 481
-# unknowns (refine 0) 77 MB, 7111 (2) 186 MB, ... ; the output is a few hundred rows
-LU_BYTES = (1541.0, 1.34)
+# peak memory fitted to the confined creep scene's measured peaks (/usr/bin/time; estimated
+# unknowns): 680 (refine 0) 77 MB, 10880 (2) 186 MB, 174080 (4) more than 3.6 GB (still growing
+# after 20 minutes); the output is a few hundred rows of a few values
+LU_BYTES = (1028.0, 1.247)
 BYTES_PER_SAMPLE = 1000.0
 
 

@@ -47,7 +47,8 @@ def memory_budget() -> float:
 
 
 def _keys(cfg: dict, keys: tuple[str, ...]) -> str:
-    return ", ".join(f"{k} = {get(cfg, k)!r}" for k in keys)
+    """``= value`` of the keys, in their order (the keys themselves lead the message)."""
+    return "= " + ", ".join(repr(get(cfg, k)) for k in keys)
 
 
 def check_budget(cfg: dict, source: str) -> Estimate | None:
@@ -80,7 +81,7 @@ def check_budget(cfg: dict, source: str) -> Estimate | None:
             ", ".join(keys),
             f"{_keys(cfg, keys)}: {est.dofs:.3g} unknowns and {est.samples:.3g} output samples need an "
             f"estimated {est.memory_bytes / GIB:.3g} GiB of memory; the budget is {budget / GIB:.3g} GiB "
-            f"({MEMORY_ENV})",
+            f"(the environment variable {MEMORY_ENV} sets another)",
         )
     return est
 
