@@ -406,12 +406,12 @@ class _ProgressBar:
         if self.bar is None:
             self.bar = tqdm(
                 total=t_end,
-                unit="s",
                 desc="solve",
                 file=sys.stderr,
                 delay=1.0,
                 leave=False,
-                dynamic_ncols=True,
+                bar_format="{desc}: {percentage:3.0f}%|{bar}| t = {n:.4g} of {total:.4g} s "
+                "[{elapsed}<{remaining}]",
             )
         if t < self.last or t_end != self.bar.total:  # a new solve
             self.solves += 1
