@@ -12,19 +12,24 @@ registered here, and so are the characterisation tests' ``"unconfined_steps"`` a
 naming the folder.  A new scene kind's pages are one ``PAGE_SETS.add(name, function)`` away.
 
 The PDF's metadata carry the Title, Author ``vlab``, Subject and Keywords with the
-configuration hash.  It is written atomically (:func:`vlab.io.output.atomic_write`).
+configuration hash.  ``--out`` is checked before anything is read or drawn (not a folder, not
+inside the source folder, writable); the PDF is written atomically
+(:func:`vlab.io.output.write_output_file`).
 """
 
 from __future__ import annotations
 
+import os
 import warnings
 from collections.abc import Callable
 from pathlib import Path
 
 import matplotlib
 
+from vlab.core.errors import OutputError
 from vlab.core.registry import Registry
-from vlab.io.output import atomic_write, check_writable
+from vlab.io.config import display_path
+from vlab.io.folders import check_output_file, write_output_file
 from vlab.report import layout as rp
 from vlab.report.characterisation_pages import (
     characterisation_pages,
@@ -50,7 +55,13 @@ PAGE_SETS.add("falling_head", falling_head_pages)
 def build_report(source_dir: Path | str, out_pdf: Path | str) -> Path:
     """Write the report of a run or study folder to ``out_pdf`` (atomically); return its path."""
     source_dir = Path(source_dir)
-    out_pdf = Path(out_pdf)
+    out_pdf = check_output_file(out_pdf)
+    src, dst = os.path.realpath(source_dir), os.path.realpath(out_pdf)
+    if os.path.commonpath([src, dst]) == src:
+        raise OutputError(
+            f"{display_path(out_pdf)}: inside the folder {display_path(source_dir)}, whose files its "
+            "record lists; write the report elsewhere"
+        )
     kind = source_kind(source_dir)
     if kind == "study":
         res = read_study(source_dir)
@@ -60,9 +71,7 @@ def build_report(source_dir: Path | str, out_pdf: Path | str) -> Path:
     else:
         res = read_run(source_dir)
         pages, meta = run_pages(res)
-    check_writable(out_pdf.parent)
-    atomic_write(out_pdf, lambda tmp: _save(tmp, pages, meta))
-    return out_pdf
+    return write_output_file(out_pdf, lambda tmp: _save(tmp, pages, meta))
 
 
 def default_output(source_dir: Path | str) -> Path:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse.linalg as spla
 
+from vlab.core import progress
 from vlab.physics.model import BiphasicModel
 from vlab.solve.integrators import Integrator
 from vlab.solve.linear import SolverSettings
@@ -116,6 +117,7 @@ def integrate(
         if stepper.history_before_jump is not None:
             emit_until(stepper.t, stepper.history_before_jump, before=True)
         emit_until(stepper.t, stepper.history)
+        progress.advance(stepper.t, float(schedule.times[-1]))
     stats.wall_s += time.perf_counter() - wall0
     values = {k: out[:, i] for i, k in enumerate(names)}
     return SolveResult(
