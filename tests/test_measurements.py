@@ -374,7 +374,8 @@ def test_generator_is_reproducible_and_physical(tmp_path: Path):
     side = json.loads(a[0].with_suffix(".json").read_text())
     assert side["regenerate"].endswith("--configurations B --levels 1.5 --repeats 1 --t-end 2.0")
     d = m.data.set_index(m.data["t_s"].round(2))
-    end = side["truth"]["scene"]["load"]["ramp_s"]
+    ld = side["truth"]["scene"]["load"]
+    end = ld["level_N"] / ld["flow_N_s"]  # the end of the stream (equal gate ramps)
     late = d.loc[end - 0.1 : end]
     assert late["P1_kPa"].mean() > 1.0 and late["P1_kPa"].mean() > 5 * late["P4_kPa"].mean()
     windows = [d.loc[t0 : t0 + 0.1, "V_mm"].mean() for t0 in np.arange(0.0, end - 0.1, 0.2)]

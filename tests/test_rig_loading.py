@@ -15,14 +15,13 @@ G = 9.81
 
 
 def steady_window(arm: BalanceArm, n: int = 2001) -> np.ndarray:
-    """Times strictly inside the steady stream (between the end of opening and the start of closing)."""
-    return np.linspace(arm.open_s, arm.stream_s - arm.close_s, n)[1:-1]
+    """Times strictly inside the steady stream (between the end of opening and the end of the stream)."""
+    return np.linspace(arm.open_s, arm.stream_s, n)[1:-1]
 
 
 def expected_flow_kg_s(arm: BalanceArm) -> float:
-    """q0 from the parameters: the sand mass level/(L g) passed in the stream time less half of each ramp."""
-    mass = arm.level_N / (arm.lever_ratio * arm.g_m_s2)
-    return mass / (arm.stream_s - 0.5 * (arm.open_s + arm.close_s))
+    """q0 from the parameters: the weight rate flow_N_s at the indenter is L g q0."""
+    return arm.flow_N_s / (arm.lever_ratio * G)
 
 
 # ----------------------------------------------------------------------------- ramp
@@ -58,17 +57,42 @@ def test_ramp_rejects_bad_parameters(kwargs, name):
 def test_defaults_are_the_documents_middle_level():
     arm = BalanceArm()
     h = arm.history()
-    assert arm.level_N == 1.5 and arm.stream_s == 1.72
-    assert h.final_N == 1.5
+    assert arm.level_N == 1.5 and arm.stream_s == pytest.approx(1.72, abs=1e-15)
+    assert h.final_N == 1.5 and h.end_of_step_s == arm.stream_s
     assert h(30.0) == 1.5
-    assert h.breakpoints[0] == 0.0 and h.breakpoints[-1] == 1.72 and len(h.breakpoints) <= 8
+    assert h.breakpoints[0] == 0.0 and h.breakpoints[-1] == pytest.approx(1.77) and len(h.breakpoints) <= 8
     assert h(-0.01) == 0.0
     # continuous into the hold, to round-off
-    assert abs(h(1.72 - 1e-12) - 1.5) < 1e-9
-    # the peak (end of the stream) lies in the last 0.05 s before the spike ends at 1.72 s
-    assert 1.72 - arm.close_s < h.t_peak_s < 1.72
+    assert abs(h(h.breakpoints[-1] - 1e-12) - 1.5) < 1e-9
+    # the peak lies at the end of the stream, within the gate's closing (a few ms after 1.72 s)
+    assert 1.72 <= h.t_peak_s < 1.72 + 0.2 * arm.close_s
     assert h.peak_N > h.final_N
-    assert h(1.72 - 0.01) > h.final_N  # the spike lasts until the last sand lands
+    assert h(1.72) > h(1.70) and h(1.72) > h(1.74)
+
+
+def test_constant_flow_sets_the_stream_time_of_each_level():
+    """The documents' constant sand flow: 0.86 / 1.72 / 2.58 s at 0.75 / 1.5 / 2.25 N."""
+    for level, stream in zip(DOCUMENT_LEVELS_N, (0.86, 1.72, 2.58)):
+        arm = BalanceArm(level_N=level)
+        assert arm.stream_s == pytest.approx(stream, rel=1e-12)
+        h = arm.history()
+        t = np.linspace(0.1, 0.8, 71)  # during every level's steady stream: the same slope and force
+        np.testing.assert_allclose(h(t), BalanceArm().history()(t), rtol=1e-12)
+        assert h.end_of_step_s == pytest.approx(stream, rel=1e-12)
+    # unequal ramps: the mass still comes out right
+    arm = BalanceArm(open_s=0.1, close_s=0.04)
+    assert arm.stream_s == pytest.approx(1.72 + 0.03, rel=1e-12)
+
+
+def test_comparison_times_at_the_other_levels():
+    from vlab.rig.loading import comparison_times
+
+    assert comparison_times(1.72) == pytest.approx({"T1": 0.8, "T2": 1.72, "T3": 2.5, "T4": 3.5, "T5": 5.0})
+    low, high = comparison_times(0.86), comparison_times(2.58)
+    assert low["T2"] == 0.86 and high["T2"] == 2.58
+    assert low["T1"] == pytest.approx(0.4) and high["T1"] == pytest.approx(1.2)
+    assert high["T5"] - high["T2"] == pytest.approx(5.0 - 1.72)
+    assert list(high.values()) == sorted(high.values())
 
 
 def test_final_value_equals_level_for_the_documents_levels():
@@ -77,14 +101,7 @@ def test_final_value_equals_level_for_the_documents_levels():
         assert abs(h(h.breakpoints[-1] + 1.0) - level) <= 1e-12 * level
         # the sand model itself (not only the hold) reaches the level when the last sand has landed
         arm = BalanceArm(level_N=level)
-        assert abs(arm.force_N(arm.stream_s) - level) <= 1e-12 * level
-
-
-def test_levels_scale_the_history_linearly():
-    t = np.linspace(-0.1, 3.0, 3001)
-    shapes = [BalanceArm(level_N=level).history()(t) / level for level in DOCUMENT_LEVELS_N]
-    np.testing.assert_allclose(shapes[0], shapes[1], rtol=1e-12, atol=1e-15)
-    np.testing.assert_allclose(shapes[2], shapes[1], rtol=1e-12, atol=1e-15)
+        assert abs(arm.force_N(arm.last_landing_s) - level) <= 1e-12 * level
 
 
 def test_momentum_term_during_the_stream_is_lever_times_flow_times_landing_speed():
@@ -94,8 +111,9 @@ def test_momentum_term_during_the_stream_is_lever_times_flow_times_landing_speed
     extra = arm.history()(t) - still.history()(t)
     predicted = arm.lever_ratio * expected_flow_kg_s(arm) * math.sqrt(2 * G * arm.fall_height_mm * 1e-3)
     np.testing.assert_allclose(extra, predicted, rtol=1e-9)
-    # about 4.5 % of the level with the default 30 mm fall
+    # about 4.5 % of the level with the default 30 mm fall, the same force at every level
     assert 0.04 < predicted / arm.level_N < 0.05
+    assert BalanceArm(level_N=0.75).momentum_force_N == pytest.approx(arm.momentum_force_N, rel=1e-12)
 
 
 def test_spike_at_the_end_of_the_stream():
@@ -113,7 +131,7 @@ def test_spike_at_the_end_of_the_stream():
     assert abs(f.max() - h.peak_N) < 1e-9 * h.peak_N
     assert abs(t[f.argmax()] - h.t_peak_s) < 2e-5
     # after the last landing the force is the weight only
-    after = np.linspace(arm.stream_s, arm.stream_s + 10.0, 101)
+    after = np.linspace(arm.last_landing_s, arm.last_landing_s + 10.0, 101)
     np.testing.assert_array_equal(h(after), h.final_N)
 
 
@@ -126,7 +144,7 @@ def test_force_rises_nearly_linearly_over_the_stream():
     assert np.max(np.abs(h(t) - (slope * t + intercept))) < 1e-12 * arm.level_N
     assert slope == pytest.approx(arm.lever_ratio * G * expected_flow_kg_s(arm), rel=1e-9)
     # nearly linear from 0 to the end of the stream: deviations of a few per cent of the level
-    t = np.linspace(0.0, arm.stream_s - arm.close_s, 2001)
+    t = np.linspace(0.0, arm.stream_s, 2001)
     slope, intercept = np.polyfit(t, h(t), 1)
     assert np.max(np.abs(h(t) - (slope * t + intercept))) < 0.05 * arm.level_N
 
@@ -138,7 +156,7 @@ def test_no_fall_height_no_spike():
     f = h(t)
     assert np.all(np.diff(f) >= -1e-15)  # monotone: the weight only
     assert h.peak_N == h.final_N == arm.level_N
-    assert h.t_peak_s == arm.stream_s
+    assert h.t_peak_s == arm.last_landing_s
 
 
 def test_extra_force_is_the_landing_momentum_flux():
@@ -146,7 +164,7 @@ def test_extra_force_is_the_landing_momentum_flux():
     arm = BalanceArm(level_N=2.25, fall_height_mm=50.0, open_s=0.1, close_s=0.08)
     still = replace(arm, fall_height_mm=0.0)
     v = math.sqrt(2 * G * 0.05)
-    t = np.linspace(-0.05, arm.stream_s + 0.05, 400_001)
+    t = np.linspace(-0.05, arm.last_landing_s + 0.05, 400_001)
     extra = arm.history()(t) - still.history()(t)
     assert np.trapezoid(extra, t) == pytest.approx(arm.level_N * v / G, rel=1e-6)
     dfdt = np.gradient(still.history()(t), t)
@@ -173,12 +191,12 @@ def test_counterweight_imbalance_is_reported_apart_from_the_increment():
     "kwargs, name",
     [
         ({"level_N": -1.0}, "level_N"),
-        ({"stream_s": 0.0}, "stream_s"),
+        ({"flow_N_s": 0.0}, "flow_N_s"),
         ({"lever_ratio": 0.0}, "lever_ratio"),
         ({"fall_height_mm": -1.0}, "fall_height_mm"),
         ({"open_s": 0.0}, "open_s"),
         ({"close_s": -0.1}, "close_s"),
-        ({"open_s": 1.0, "close_s": 0.72}, "open_s \\+ close_s"),
+        ({"level_N": 0.1, "open_s": 0.5}, "open_s must be < the stream time"),
         ({"counterweight_imbalance_N": math.inf}, "counterweight"),
         ({"g_m_s2": 0.0}, "g_m_s2"),
     ],
@@ -197,7 +215,7 @@ def test_scattered_repeats_are_reproducible():
     b = arm.scattered(np.random.default_rng(11))
     c = arm.scattered(np.random.default_rng(12))
     assert a == b and a != c
-    assert replace(a, level_N=arm.level_N, stream_s=arm.stream_s) == arm  # nothing else changes
+    assert replace(a, level_N=arm.level_N, flow_N_s=arm.flow_N_s) == arm  # nothing else changes
     assert arm.scattered(np.random.default_rng(1), flow_cv=0.0, mass_cv=0.0) == arm
 
 
@@ -206,12 +224,13 @@ def test_scattered_spread_of_level_and_duration():
     rng = np.random.default_rng(2024)
     reps = [arm.scattered(rng, flow_cv=0.03, mass_cv=0.01) for _ in range(2000)]
     levels = np.array([r.history().final_N for r in reps])
-    streams = np.array([r.history().breakpoints[-1] for r in reps])
+    streams = np.array([r.history().end_of_step_s for r in reps])
+    slopes = np.array([r.flow_N_s for r in reps])
+    assert np.std(slopes) / arm.flow_N_s == pytest.approx(0.03, rel=0.1)  # the scatter is the flow's
     assert np.std(levels) / arm.level_N == pytest.approx(0.01, rel=0.1)
     assert abs(np.mean(levels) - arm.level_N) < 4 * 0.01 * arm.level_N / math.sqrt(levels.size)
-    # stream time less ramps ~ M / q0: relative spread ~ sqrt(flow_cv^2 + mass_cv^2)
-    core = arm.stream_s - 0.5 * (arm.open_s + arm.close_s)
-    assert np.std(streams) / core == pytest.approx(math.hypot(0.03, 0.01), rel=0.1)
+    # stream time = level / flow: relative spread ~ sqrt(flow_cv^2 + mass_cv^2)
+    assert np.std(streams) / arm.stream_s == pytest.approx(math.hypot(0.03, 0.01), rel=0.1)
     # a lab repeat stays within the documents' 10 % of the mean
     assert np.all(np.abs(levels / arm.level_N - 1) < 0.1)
 

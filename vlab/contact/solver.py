@@ -298,7 +298,8 @@ class ContactStepSolver:
                 gap = gaps[cc.name] = cc.gaps(u_new, w_new) / cc.w  # mean gap over each hat (mm)
                 act = state.active[cc.name]
                 lam = new_state.lam[cc.name]
-                release = act & (lam < 0.0) & ~held[cc.name]
+                # a node lets go when it pulls: below zero, or below an adhesive surface's strength
+                release = act & (lam < -getattr(cc, "tension_limit", 0.0)) & ~held[cc.name]
                 close = ~act & (gap < -GAP_TOL_MM)
                 new_state.active[cc.name] = (act & ~release) | close
             if new_state.signature() in visited - {state.signature()}:

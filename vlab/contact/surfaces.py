@@ -1,4 +1,5 @@
-"""Frictionless contact: a rigid sphere on biphasic surfaces, and sliding between two bodies.
+"""Frictionless contact: a rigid sphere on biphasic surfaces, sliding between two bodies, and a body
+on a rigid flat base (unilateral or adhesive).
 
 Contact is imposed with Lagrange multipliers on mortar-weighted gaps (hat functions on the surface
 nodes; the exact distance to the sphere, or the normal opening of a flat interface), and the fluid
@@ -237,6 +238,46 @@ class FlatContact:
         return self.G0 @ full
 
 
+class BaseContact:
+    """Frictionless contact of a body's flat bottom with a rigid flat base (the rig's container floor).
+
+    The gap of chain node i is the weighted lift of the surface, g_i = int psi_i u_z dA (mm^3), the
+    base being at the surface's reference height: g >= 0, and the contact pressure lambda_i
+    (MPa, pushing the body up) >= -``tension_limit_MPa``.  With a zero limit the contact is
+    unilateral (the bottom may lift off); a positive limit is an adhesive bond of that tensile
+    strength that lets go where the pull exceeds it and bonds again where the surface comes
+    back down (an oil film's suction, not a glue with memory).  No friction: u_r is free.
+    """
+
+    def __init__(self, name: str, mesh: Mesh, edges: np.ndarray, tension_limit_MPa: float = 0.0):
+        if not (np.isfinite(tension_limit_MPa) and tension_limit_MPa >= 0.0):
+            raise ValueError(f"contact {name}: tension_limit_MPa must be >= 0, got {tension_limit_MPa!r}")
+        self.name = name
+        self.tension_limit = float(tension_limit_MPa)
+        self.quad = SurfaceQuadrature.on(mesh, edges)
+        self.w = self.quad.weights()
+        self.r = mesh.points[self.quad.nodes, 0]
+        q = self.quad
+        hw = q.hat_matrix().tocoo()
+        rows = np.concatenate([hw.row] * 3)
+        cols = np.concatenate([2 * q.q_edge_nodes[hw.col, k] + 1 for k in range(3)])
+        vals = np.concatenate([hw.data * q.q_N[hw.col, k] for k in range(3)])
+        g = sp.coo_array((vals, (rows, cols)), shape=(self.n, 2 * mesh.n_nodes + 1))
+        g.sum_duplicates()
+        self.G0 = g.tocsr()
+
+    @property
+    def n(self) -> int:
+        return self.quad.n
+
+    def gaps(self, u: np.ndarray, w: float) -> np.ndarray:
+        return self.G0 @ np.concatenate([u.ravel(), [w]])
+
+    def force_z_N(self, lam: np.ndarray) -> float:
+        """Upward force of the base on the body (N): int lambda dA with lambda on the hats."""
+        return float(self.w @ lam)
+
+
 @dataclass
 class ContactState:
     """Multipliers and active flags of every contact surface."""
@@ -283,9 +324,10 @@ class InterfaceSet:
     flats: list[FlatContact] = field(default_factory=list)
     drainage: list[DrainageRule] = field(default_factory=list)
     ties: list[PressureTie] = field(default_factory=list)
+    bases: list[BaseContact] = field(default_factory=list)
 
     def all(self) -> list:
-        return [*self.spheres, *self.flats]
+        return [*self.spheres, *self.flats, *self.bases]
 
     def initial_state(self, mesh: Mesh, u: np.ndarray | None = None, w: float = 0.0) -> ContactState:
         """Nodes with a closed (or negative) weighted gap start active."""

@@ -230,8 +230,9 @@ def prediction_table_page(res: StudyFolder):
     pr = res.predictions
     errs = res.record.get("errors", {})
     fig = rp.new_page(
-        "Prediction errors: A, C and D at T1–T5 and V(12 s)",
-        "cells: predicted − measured (relative to measured); nothing fitted to these configurations",
+        "Errors like with like: B's fit residual beside the predictions of A, C and D",
+        "cells: model − measured (per cent of measured; in units of the sensor's accuracy, P ±0.06 kPa, "
+        "V ±0.0074 mm); B: the fit's own residual, A, C, D: nothing fitted; spread over vlab's rules",
     )
     y = rp.CONTENT_TOP
     times = [*COMPARISON_TIMES, "V_end"]
@@ -248,12 +249,22 @@ def prediction_table_page(res: StudyFolder):
             cells = []
             for k in times:
                 r = by.get(k)
-                cells.append("" if r is None else f"{r['error']:+.3g} {unit} ({rp.pct(r['relative_error'])})")
+                acc = (
+                    ""
+                    if r is None or "error_accuracy_units" not in r
+                    else f", {r['error_accuracy_units']:+.2g}x"
+                )
+                cells.append("" if r is None else f"{r['error']:+.3g} ({rp.pct(r['relative_error'])}{acc})")
             e = errs.get(name, {}).get(c, {})
             rel = e.get("max_relative_error")
             cells.append(
                 f"{rp.fmt(e.get('max_abs_error'), 3)} {unit} / "
                 + (f"{100 * rel:.3g} %" if isinstance(rel, (int, float)) else "—")
+                + (
+                    f" / rms {e['rms_error_accuracy_units']:.2g}x; rules ±{rp.fmt(e.get('rules_spread'), 2)}"
+                    if "rms_error_accuracy_units" in e
+                    else ""
+                )
                 if e
                 else "—"
             )
@@ -270,8 +281,8 @@ def prediction_table_page(res: StudyFolder):
                 (rp.MARGIN_L, y, rp.MARGIN_R - rp.MARGIN_L),
                 head,
                 rows,
-                title=f"Configuration {name}",
-                col_widths=[8, 17, 17, 17, 17, 17, 17, 20],
+                title=f"Configuration {name}" + (" (fit residual)" if name == "B" else " (prediction)"),
+                col_widths=[7, 16, 16, 16, 16, 16, 16, 27],
             )
             - 0.03
         )

@@ -66,7 +66,8 @@ def _rig_summary(res: RunFolder, subtitle: str):
         ("meniscus", material_text(men) if men.get("present") else "none"),
         (
             "load",
-            f"{ld.get('model')}: +{rp.fmt(ld.get('level_N'))} N over {rp.fmt(ld.get('ramp_s'))} s, "
+            f"{ld.get('model')}: +{rp.fmt(ld.get('level_N'))} N over "
+            f"{rp.fmt(info.get('load', {}).get('step_end_s', ld.get('ramp_s')))} s, "
             f"record to {rp.fmt(ld.get('t_end_s'))} s; "
             f"preload {rp.fmt(info.get('preload', {}).get('F_N'))} N",
         ),

@@ -196,8 +196,8 @@ def study_pages(res: StudyFolder) -> tuple[list[Callable], dict]:
         load_rows.append(
             (
                 name,
-                f"{ld['model'].replace('_', ' ')}: +{rp.fmt(ld['level_N'])} N over "
-                f"{rp.fmt(ld['ramp_s'])} s, peak {rp.fmt(float(np.max(f)))} N at "
+                f"{ld['model'].replace('_', ' ')}: +{rp.fmt(ld['level_N'])} N, "
+                f"peak {rp.fmt(float(np.max(f)))} N at "
                 f"{rp.fmt(float(t[np.argmax(f)]), 3)} s; preload {rp.fmt(pre)} N",
             )
         )
@@ -255,12 +255,13 @@ def _study_summary(res: StudyFolder, subtitle: str):
             f"{cfg.get('calibration', {}).get('scene', 'B')}",
         ),
         ("measured (B)", f"{len(files)} file(s): " + ", ".join(Path(f).name for f in files)),
-        ("rule", rec.get("rule", {}).get("statement", "—")),
+        ("rule (ours)", rec.get("rule", {}).get("statement", "—")),
         (
             "rule factors",
             f"E x {rp.fmt(rec.get('rule', {}).get('E_factor'))}, "
             f"k x {rp.fmt(rec.get('rule', {}).get('k_factor'))} "
-            f"(reference {rec.get('rule', {}).get('reference_material', '—')})",
+            f"(rule {rec.get('rule', {}).get('rule', '—')}, reference "
+            f"{rec.get('rule', {}).get('reference', rec.get('rule', {}).get('reference_material', '—'))})",
         ),
     ]
     for name, d in rec.get("derived_materials", {}).items():
@@ -269,7 +270,11 @@ def _study_summary(res: StudyFolder, subtitle: str):
                 f"prediction {name}",
                 f"meniscus {d.get('meniscus_material', '?')}: E = "
                 f"{rp.fmt(d.get('E_MPa'))} MPa, k = {rp.fmt(d.get('k_mm4_Ns'))} "
-                "mm^4/(N s)",
+                "mm^4/(N s)"
+                + "".join(
+                    f"; {r}: {rp.fmt(m.get('E_MPa'))} / {rp.fmt(m.get('k_mm4_Ns'))}"
+                    for r, m in d.get("under_rules", {}).items()
+                ),
             )
         )
     timing = rec.get("timing_s", {})
@@ -316,7 +321,7 @@ def _facts_table(fig, rect, facts: list[dict]) -> float:
     return rp.draw_table(
         fig,
         rect,
-        ["the documents' fact (001 §2.5)", "checked on", "value", "documents", "outcome"],
+        ["the documents' fact (001 §2.5, App. A; 000 §4.2)", "checked on", "value", "documents", "outcome"],
         rows,
         title="Facts: holds / fails",
         colours=colours,

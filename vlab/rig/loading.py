@@ -10,9 +10,11 @@ value after the last breakpoint.
 Three models:
 
 * :func:`ramp` -- the idealised linear ramp of the DIANA deck (001 App. F: +1.5 N over 1.72 s);
-* :class:`BalanceArm` -- the rig itself (001 §2.2, §2.4, Fig. 5 and 7): sand streams from a funnel
-  onto the tray of a balance arm; the load rises nearly linearly and "the impulse of the falling
-  sand gives an extra load at the end of load appliance" (the spike at T2 = 1.72 s);
+* :class:`BalanceArm` -- the rig itself (001 §2.2, §2.4, Fig. 5 and 7; 000 §4.1.2): sand streams
+  at a constant rate from a funnel onto the tray of a balance arm, so the stream time follows
+  from the level (0.86, 1.72, 2.58 s at 0.75, 1.5, 2.25 N); the load rises linearly and "the
+  impulse of the falling sand gives an extra load at the end of load appliance" (the peak at the
+  end of the stream, T2 = 1.72 s at 1.5 N);
 * :func:`from_csv` -- a measured force-time record (the documents measured the curves with a force
   transducer halfway along the arm before the tests, 001 §2.4; no trace survives).
 
@@ -36,6 +38,7 @@ from vlab.core.errors import LoadFileError
 from vlab.core.ranges import FINITE, NON_NEGATIVE, POSITIVE
 
 DOCUMENT_LEVELS_N = (0.75, 1.5, 2.25)  # main-load levels tested (001 §2.4, 000 §4.1.3)
+DOCUMENT_COMPARISON_TIMES_S = {"T1": 0.8, "T2": 1.72, "T3": 2.5, "T4": 3.5, "T5": 5.0}  # 001 Fig. 12, 1.5 N
 NEGATIVE_FORCE_TOL_N = 1e-9  # a measured increment down to -this is read as 0
 
 
@@ -58,6 +61,7 @@ class ForceHistory:
     t_peak_s: float
     parameters: tuple[tuple[str, float | int | str], ...]
     profile: Callable[[np.ndarray], np.ndarray] = field(repr=False, compare=False)
+    step_end_s: float | None = None  # the end of the load step (T2): the ramp's end, the stream's end
 
     def __post_init__(self) -> None:
         b = np.asarray(self.breakpoints, float)
@@ -84,8 +88,34 @@ class ForceHistory:
             "final_N": self.final_N,
             "peak_N": self.peak_N,
             "t_peak_s": self.t_peak_s,
+            "step_end_s": self.end_of_step_s,
             "breakpoints_s": list(self.breakpoints),
         }
+
+    @property
+    def end_of_step_s(self) -> float:
+        """The end of the load step: given by the model, else the time of the maximum."""
+        return self.t_peak_s if self.step_end_s is None else self.step_end_s
+
+
+def comparison_times(step_end_s: float = 1.72) -> dict[str, float]:
+    """T1-T5 for a load step that ends at ``step_end_s`` (vlab's reading at other levels).
+
+    The documents define T1-T5 = 0.8, 1.72, 2.5, 3.5, 5 s for the 1.5 N step only (001 Fig. 12;
+    000 §4.2.1: "T2 is defined at the end of the load step"); they compared no other level at
+    fixed times (001 §2.5: only the middle load is compared).  vlab reads them in the step's
+    frame: T2 at the end of the step, T1 at the same fraction of the rise (0.8 / 1.72), T3-T5 the
+    same delays after its end (0.78, 1.78, 3.28 s).  At 1.5 N (step end 1.72 s) these are the
+    documents' times; at 0.75 N (0.86 s) 0.4, 0.86, 1.64, 2.64, 4.14 s; at 2.25 N (2.58 s) 1.2,
+    2.58, 3.36, 4.36, 5.86 s.  Fixed clock times would put T2 (1.72 s) on the decay at 0.75 N and
+    inside the rise at 2.25 N, so no T would be "the end of the load step" there.  An assumption
+    of ours, not the documents'.
+    """
+    end = POSITIVE.check("comparison_times.step_end_s", step_end_s)
+    ref = DOCUMENT_COMPARISON_TIMES_S
+    out = {"T1": ref["T1"] / ref["T2"] * end, "T2": end}
+    out.update({k: end + (t - ref["T2"]) for k, t in ref.items() if k not in ("T1", "T2")})
+    return out
 
 
 # ----------------------------------------------------------------------------- a) linear ramp
@@ -107,6 +137,7 @@ def ramp(level_N: float, ramp_s: float) -> ForceHistory:
         t_peak_s=duration,
         parameters=(("level_N", level), ("ramp_s", duration)),
         profile=partial(_ramp_profile, level, duration),
+        step_end_s=duration,
     )
 
 
@@ -125,46 +156,65 @@ def _smoothstep_integral(x: np.ndarray) -> np.ndarray:
     return xc**3 * (1.0 - 0.5 * xc) + np.maximum(x - 1.0, 0.0)
 
 
+REFERENCE_LEVEL_N = 1.5  # the documents' middle level, the one their figures and models show (001 §2.5)
+REFERENCE_STREAM_S = 1.72  # its load step: "t = 0 to 1.72 s" (001 §2.5.1, §3.1)
+REFERENCE_FLOW_N_S = REFERENCE_LEVEL_N / REFERENCE_STREAM_S  # sand flow as a weight rate at the indenter
+
+
 @dataclass(frozen=True)
 class BalanceArm:
     """Sand streamed from a funnel onto the tray of a balance arm (001 §2.2, §2.4, Fig. 5, 7).
 
     Physics (quasi-static arm: its inertia and elasticity, and the indenter travel, are neglected):
     the tray sits at ``lever_ratio`` times the distance of the loading rod from the pivot, so a
-    force on the tray acts ``lever_ratio`` times on the indenter.  Sand leaves the funnel at a mass
-    flow q(t) and, after falling the height h (fall time sqrt(2h/g)), lands with the speed
-    v = sqrt(2 g h) and comes to rest on the tray (no bounce).  The tray then carries the weight of
-    the sand on it plus the momentum flux of the landing stream::
+    force on the tray acts ``lever_ratio`` times on the indenter.  Sand leaves the funnel at a
+    constant mass flow q0 (000 §4.1.2: "letting sand flow at a constant rate"; granular discharge
+    from an orifice does not depend on the head, Beverloo's law), falls the height h (fall time
+    sqrt(2h/g)), lands with the speed v = sqrt(2 g h) and comes to rest on the tray (no bounce).
+    The tray then carries the weight of the sand on it plus the momentum flux of the landing
+    stream::
 
         dF(t) = lever_ratio * [g m(t) + v w(t)],   m(t) = integral_0^t w,
 
     w(t) being the landing flow: the funnel flow delayed by the fall time.  t = 0 is the landing of
-    the first sand (the start of the main load), so the funnel opens at t = -sqrt(2h/g).  The
-    funnel flow is taken constant while it runs (granular discharge from an orifice does not
-    depend on the head, Beverloo's law) and rises from 0 to its steady rate over ``open_s`` and
-    falls back over ``close_s`` with smoothstep ramps S(x) = 3x^2 - 2x^3 (C1; each ramp passes
-    half the mass a full-rate flow would in that time).  Landing flow::
+    the first sand (the start of the main load), so the funnel gate opens at t = -sqrt(2h/g).  The
+    landing flow rises from 0 to q0 over ``open_s`` and, once the gate closes, falls back to 0
+    over ``close_s`` (smoothstep ramps S(x) = 3x^2 - 2x^3, C1; each ramp passes half the mass a
+    full-rate flow would in that time)::
 
-        w(t) = q0 [S(t / open_s) - S((t - t_close) / close_s)],   t_close = stream_s - close_s.
+        w(t) = q0 [S(t / open_s) - S((t - stream_s) / close_s)].
 
-    Consequences: during the steady stream dF rises exactly linearly with slope
-    lever_ratio g q0, offset above the weight by the momentum term lever_ratio q0 v
-    (:attr:`momentum_force_N`); when the stream ends that term disappears, so dF peaks at the end
-    of the stream and falls to the final weight ``level_N`` when the last sand has landed, at
-    ``stream_s`` -- the documents' extra load at the end of the load application (spike at
-    T2 = 1.72 s).  With the defaults the momentum term is v / (g (stream_s - (open_s+close_s)/2))
-    = 4.7 % of the level and, because the stream tails off over ``close_s``, the peak overshoots
-    the final value by 3.3 %.
+    **Constant flow, so the stream time follows from the level.**  The flow is a property of the
+    funnel, the same at every level; a higher level takes longer to pour (001 App. A explains the
+    flatter 2.25 N response by outflow during the longer rise).  ``flow_N_s`` is the flow as the
+    rate of rise of the weight at the indenter, lever_ratio g q0; its default is the documents'
+    1.5 N step, 1.5 N in 1.72 s.  The stream lasts ``stream_s = level_N / flow_N_s +
+    (open_s - close_s) / 2`` from the first landing to the closing of the gate seen at the tray
+    (0.86, 1.72, 2.58 s at 0.75, 1.5, 2.25 N with the default equal ramps).
 
-    Parameters (defaults: the documents' middle level, +1.5 N with the spike at 1.72 s):
+    **The impulse at the end of the stream.**  While sand lands, the tray carries, besides the
+    sand's weight, the momentum flux q0 v of the stream (:attr:`momentum_force_N` at the
+    indenter, lever_ratio q0 v): during the steady stream dF rises exactly linearly with slope
+    ``flow_N_s``, offset above the weight by that term.  The offset lasts as long as sand lands:
+    the gate closes at ``stream_s - sqrt(2h/g)``, the sand already in the air keeps landing for
+    one fall time, and the landing flow stops over the gate's closing time ``close_s``.  So the
+    load is highest at the end of the stream, ``stream_s`` (to within the closing ramp: the peak
+    is where g w + v dw/dt = 0, a few ms after ``stream_s``), and then falls by the momentum term
+    to the final weight ``level_N`` over ``close_s``: the documents' "extra load at the end of
+    load appliance" and "sudden peak ... at t = 1.72 s" (001 §2.4, §2.5.1), and the maximum
+    pressure at the end of the load step that they calibrated on (000 §4.2.2).  The momentum term
+    is the same force at every level (the flow is), v / (g stream_s) = 4.5 % of 1.5 N with the
+    defaults.
+
+    Parameters (defaults: the documents' middle level, +1.5 N, its stream ending at 1.72 s):
 
     * ``level_N`` -- final increment lever_ratio g M (> 0); the sand mass M follows from it.
       The documents' levels are :data:`DOCUMENT_LEVELS_N` = 0.75, 1.5, 2.25 N.
-    * ``stream_s`` -- from the first landing to the last (the end of the spike), 1.72 s.
+    * ``flow_N_s`` -- the sand flow as a weight rate at the indenter, 1.5 / 1.72 N/s.
     * ``lever_ratio`` -- 2.0, assumed: the documents do not give the arm's proportions (they only
       say the force transducer that measured the curves sat "halfway along the arm", 001 §2.4).
     * ``fall_height_mm`` -- 30 mm, NOT given in the documents (nor is the spike's size: Fig. 7 is
-      not preserved); with it the momentum term is 4.7 % of the level.  0 removes the spike.
+      not preserved).  0 removes the impulse.
     * ``open_s``, ``close_s`` -- 0.05 s each, assumed (a funnel gate operated by hand).
     * ``counterweight_imbalance_N`` -- residual force of the counterweighted, unloaded arm at the
       indenter, 0 by default.  It is constant, so it ADDS TO THE PRELOAD and is not part of dF; it
@@ -173,8 +223,8 @@ class BalanceArm:
     * ``g_m_s2`` -- 9.81 m/s^2.
     """
 
-    level_N: float = 1.5
-    stream_s: float = 1.72
+    level_N: float = REFERENCE_LEVEL_N
+    flow_N_s: float = REFERENCE_FLOW_N_S
     lever_ratio: float = 2.0
     fall_height_mm: float = 30.0
     open_s: float = 0.05
@@ -183,17 +233,27 @@ class BalanceArm:
     g_m_s2: float = 9.81
 
     def __post_init__(self) -> None:
-        for name in ("level_N", "stream_s", "lever_ratio", "open_s", "close_s", "g_m_s2"):
+        for name in ("level_N", "flow_N_s", "lever_ratio", "open_s", "close_s", "g_m_s2"):
             POSITIVE.check(f"BalanceArm.{name}", getattr(self, name))
         NON_NEGATIVE.check("BalanceArm.fall_height_mm", self.fall_height_mm)
         FINITE.check("BalanceArm.counterweight_imbalance_N", self.counterweight_imbalance_N)
-        if self.open_s + self.close_s >= self.stream_s:
+        if self.open_s >= self.stream_s:
             raise ValueError(
-                f"BalanceArm.open_s + close_s must be < stream_s = {self.stream_s} s, "
-                f"got {self.open_s} + {self.close_s} s"
+                f"BalanceArm.open_s must be < the stream time level_N / flow_N_s + (open_s - close_s) / 2"
+                f" = {self.stream_s:g} s, got {self.open_s} s"
             )
 
     # derived quantities (SI inside: kg, m, s)
+    @property
+    def stream_s(self) -> float:
+        """First landing to the gate's closing seen at the tray: level / flow + (open - close) / 2."""
+        return self.level_N / self.flow_N_s + 0.5 * (self.open_s - self.close_s)
+
+    @property
+    def last_landing_s(self) -> float:
+        """When the last sand has landed and the force has its final value: stream_s + close_s."""
+        return self.stream_s + self.close_s
+
     @property
     def sand_mass_kg(self) -> float:
         """Total sand mass M = level_N / (lever_ratio g)."""
@@ -201,8 +261,8 @@ class BalanceArm:
 
     @property
     def flow_kg_s(self) -> float:
-        """Steady mass flow q0 = M / (stream_s - (open_s + close_s) / 2)."""
-        return self.sand_mass_kg / (self.stream_s - 0.5 * (self.open_s + self.close_s))
+        """Steady mass flow q0 = flow_N_s / (lever_ratio g)."""
+        return self.flow_N_s / (self.lever_ratio * self.g_m_s2)
 
     @property
     def landing_speed_m_s(self) -> float:
@@ -211,7 +271,7 @@ class BalanceArm:
 
     @property
     def fall_time_s(self) -> float:
-        """sqrt(2 h / g): the funnel opens this long before t = 0 and closes this long before stream_s."""
+        """sqrt(2 h / g): the gate opens this long before t = 0 and closes this long before stream_s."""
         return math.sqrt(2.0 * self.fall_height_mm * 1e-3 / self.g_m_s2)
 
     @property
@@ -224,16 +284,11 @@ class BalanceArm:
         """Constant residual force of the counterweighted arm at the indenter (adds to the preload)."""
         return self.counterweight_imbalance_N
 
-    @property
-    def t_close_s(self) -> float:
-        """Time at which the landing flow starts to fall (the funnel closing, seen at the tray)."""
-        return self.stream_s - self.close_s
-
     def landing_flow_kg_s(self, t_s: np.ndarray) -> np.ndarray:
         """w(t), the mass flow landing on the tray."""
         t = np.asarray(t_s, dtype=float)
         return self.flow_kg_s * (
-            _smoothstep(t / self.open_s) - _smoothstep((t - self.t_close_s) / self.close_s)
+            _smoothstep(t / self.open_s) - _smoothstep((t - self.stream_s) / self.close_s)
         )
 
     def sand_on_tray_kg(self, t_s: np.ndarray) -> np.ndarray:
@@ -241,7 +296,7 @@ class BalanceArm:
         t = np.asarray(t_s, dtype=float)
         return self.flow_kg_s * (
             self.open_s * _smoothstep_integral(t / self.open_s)
-            - self.close_s * _smoothstep_integral((t - self.t_close_s) / self.close_s)
+            - self.close_s * _smoothstep_integral((t - self.stream_s) / self.close_s)
         )
 
     def force_N(self, t_s: np.ndarray) -> np.ndarray:
@@ -253,22 +308,24 @@ class BalanceArm:
     def _peak_time_s(self) -> float:
         """The maximum of dF: inside the closing ramp, where g w + v dw/dt = 0.
 
-        With s = (t - t_close) / close_s and gc = g close_s this is (s - 1)(2 gc s^2 + (6v - gc) s - gc)
+        With s = (t - stream_s) / close_s and gc = g close_s this is (s - 1)(2 gc s^2 + (6v - gc) s - gc)
         = 0; the root in (0, 1] of the quadratic is taken in its cancellation-free form (s = 1 for
-        v = 0: no spike, the maximum is the final value).
+        v = 0: no impulse, the maximum is the final value).
         """
         gc, v = self.g_m_s2 * self.close_s, self.landing_speed_m_s
         b = 6.0 * v - gc
         s = 2.0 * gc / (b + math.sqrt(b * b + 8.0 * gc * gc))
-        return self.t_close_s + s * self.close_s
+        return self.stream_s + s * self.close_s
 
     def history(self) -> ForceHistory:
-        """The main-load increment; breakpoints: first landing, steady flow, closing, last landing."""
+        """The main-load increment; breakpoints: first landing, steady flow, stream end, last landing."""
         t_peak = self._peak_time_s()
         peak = max(float(self.force_N(t_peak)), self.level_N)
         names = (
             "level_N",
+            "flow_N_s",
             "stream_s",
+            "last_landing_s",
             "lever_ratio",
             "fall_height_mm",
             "open_s",
@@ -284,36 +341,32 @@ class BalanceArm:
         params = tuple((name, float(getattr(self, name))) for name in names)
         return ForceHistory(
             kind="balance_arm",
-            breakpoints=(0.0, self.open_s, self.t_close_s, self.stream_s),
+            breakpoints=(0.0, self.open_s, self.stream_s, self.last_landing_s),
             final_N=self.level_N,
             peak_N=peak,
             t_peak_s=t_peak,
             parameters=params,
             profile=self.force_N,
+            step_end_s=self.stream_s,
         )
 
     def scattered(self, rng: np.random.Generator, flow_cv: float = 0.03, mass_cv: float = 0.01) -> BalanceArm:
-        """A repeat of the test: this arm with the sand flow and the sand mass perturbed.
+        """A repeat of the test: this arm with the sand flow rate and the sand mass perturbed.
 
-        The flow rate q0 and the mass M are multiplied by 1 + flow_cv z1 and 1 + mass_cv z2
+        The flow rate and the mass M are multiplied by 1 + flow_cv z1 and 1 + mass_cv z2
         (z1, z2 standard normal, drawn from ``rng`` in that order, so a seeded generator reproduces
-        the repeat).  The level scales with the mass; the stream time minus its ramps,
-        M / q0, scales with mass / flow; the ramps and everything else are kept.  The documents'
-        repeats agreed within 10 % of their mean (001 §2.5); the default coefficients of variation
-        (1 % weighed sand, 3 % funnel flow) are assumptions.  Both must lie in [0, 0.2] (a
-        non-positive factor would then need a 5-sigma draw).
+        the repeat).  The level scales with the mass, the slope of the rise with the flow, and the
+        stream time follows from both (level / flow); the ramps and everything else are kept.  The
+        documents' repeats agreed within 10 % of their mean (001 §2.5); the default coefficients
+        of variation (1 % weighed sand, 3 % funnel flow) are assumptions.  Both must lie in
+        [0, 0.2] (a non-positive factor would then need a 5-sigma draw).
         """
         for name, cv in (("flow_cv", flow_cv), ("mass_cv", mass_cv)):
             if not (math.isfinite(cv) and 0.0 <= cv <= 0.2):
                 raise ValueError(f"BalanceArm.scattered: {name} must be in [0, 0.2], got {cv!r}")
         z_flow, z_mass = rng.standard_normal(2)
         flow_factor, mass_factor = 1.0 + flow_cv * z_flow, 1.0 + mass_cv * z_mass
-        ramps = 0.5 * (self.open_s + self.close_s)
-        return replace(
-            self,
-            level_N=self.level_N * mass_factor,
-            stream_s=ramps + (self.stream_s - ramps) * mass_factor / flow_factor,
-        )
+        return replace(self, level_N=self.level_N * mass_factor, flow_N_s=self.flow_N_s * flow_factor)
 
 
 # ----------------------------------------------------------------------------- c) measured record

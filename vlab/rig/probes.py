@@ -86,13 +86,20 @@ def contact_probes(
         return lambda x, t: c.force_z_N(x[:nu].reshape(-1, 2), float(x[slices["w"]][0]), x[slices[name]])
 
     f_disc, f_men = force_on("disc"), force_on("meniscus_top")
+    base = rig.interfaces.bases[0] if rig.interfaces.bases else None
+
+    def reaction(x, t):
+        if base is not None:  # the floor is a contact: its reaction is the contact force
+            return base.force_z_N(x[slices[base.name]])
+        return float(np.sum(model.reaction(x, t, rig.bottom_uz)))
+
     disc_c = rig.interfaces.spheres[0]
     return {
         "F_applied_N": lambda x, t: indenter_force(t),
         "F_contact_disc_N": f_disc,
         "F_contact_meniscus_N": f_men,
         # the whole state: a viscoelastic solid's branch displacements (its last entries) carry load too
-        "F_reaction_bottom_N": lambda x, t: float(np.sum(model.reaction(x, t, rig.bottom_uz))),
+        "F_reaction_bottom_N": reaction,
         "meniscus_load_percent": lambda x, t: 100.0 * f_men(x, t) / max(indenter_force(t), 1e-300),
         "contact_radius_mm": lambda x, t: contact_radius(disc_c, x[slices[disc_c.name]]),
         "contact_edge_mm": lambda x, t: contact_edge(disc_c.r, x[slices[disc_c.name]]),

@@ -16,7 +16,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vlab.contact.surfaces import DrainageRule, FlatContact, InterfaceSet, PressureTie, Sphere, SphereContact
+from vlab.contact.surfaces import (
+    BaseContact,
+    DrainageRule,
+    FlatContact,
+    InterfaceSet,
+    PressureTie,
+    Sphere,
+    SphereContact,
+)
 from vlab.physics.laws import modulus_keys
 from vlab.physics.materials import Biphasic, from_parameters
 from vlab.physics.model import BiphasicModel, BoundaryConditions
@@ -26,6 +34,41 @@ from vlab.rig.loading import BalanceArm, ForceHistory
 
 INDENTER_WEIGHT_N = 0.25  # 001 §2.4, Table 2
 MENISCUS_EXTRA_PRELOAD_N = 1.0  # "to ensure all surfaces touch"
+BASES = ("bonded", "sliding", "unilateral", "adhesive")
+RIMS = ("sealed", "draining")
+SEPARATED_FACES = ("draining", "impervious")
+
+
+@dataclass(frozen=True)
+class Support:
+    """How the disc sits on the container floor, and what separated faces do with the fluid.
+
+    * ``base``: ``"bonded"`` -- u_r = u_z = 0 on the disc bottom, the documents' models (001 §3.1,
+      App. F ``TR 1 TR 2``; 000 §4.2.2); ``"sliding"`` -- u_z = 0 only, frictionless radially (the
+      documents' untested assumption, 001 §5.1); ``"unilateral"`` -- frictionless contact with
+      lift-off, a lifted part draining into the bath (000 §4.5: "free to lift slightly from its
+      rigid support ... the fluid can flow freely out"); ``"adhesive"`` -- as unilateral, but the
+      bottom holds on against a pull up to ``tensile_MPa`` (001 §4.1: "held down to the
+      underground due to adhesion").  The floor is impervious wherever the disc touches it.
+    * ``rim``: ``"sealed"`` -- the disc bottom is impervious out to its edge (the documents'
+      models); ``"draining"`` -- an outer ring of width ``rim_width_mm`` of the bottom drains
+      (p = 0), a lifted or thinner edge (001 §5.1, 000 §4.5).
+    * ``separated``: what the meniscus' and the disc's faces do where the two separate:
+      ``"draining"`` (vlab's default: the rig stands under oil, so a gap fills with the bath's
+      oil at p = 0) or ``"impervious"`` (no flow, pressure unknown: DIANA's mixture-mixture
+      contact, 000 §3.2, which the documents' models used).
+    """
+
+    base: str = "bonded"
+    tensile_MPa: float = 0.0
+    rim: str = "sealed"
+    rim_width_mm: float = 2.0
+    separated: str = "draining"
+
+    def __post_init__(self) -> None:
+        for name, allowed in (("base", BASES), ("rim", RIMS), ("separated", SEPARATED_FACES)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"Support.{name} must be one of {allowed}, got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True)
@@ -59,7 +102,7 @@ class RigModel:
     model: BiphasicModel
     interfaces: InterfaceSet
     channels: dict[str, tuple[np.ndarray, np.ndarray]]
-    bottom_uz: np.ndarray
+    bottom_uz: np.ndarray  # empty where the base is a contact (the reaction is then its force)
 
 
 def build_rig_model(
@@ -71,8 +114,10 @@ def build_rig_model(
     refine: int = 0,
     transient: bool = True,
     layers: dict[str, Biphasic] | None = None,
+    support: Support = Support(),
 ) -> RigModel:
-    """The rig's model; ``layers`` gives the materials of the disc's surface layers."""
+    """The rig's model; ``layers`` gives the materials of the disc's surface layers, ``support``
+    the base, the rim and the separated faces."""
     mesh = rig_mesh(geo, refine)
     from vlab.fem.assembly import DofMap
 
@@ -80,10 +125,17 @@ def build_rig_model(
     has_m = geo.meniscus is not None
     bcs = BoundaryConditions()
     bottom = mesh.boundary_nodes("disc_bottom")
-    bcs.fixed_u += [dofs.u(bottom, 0), dofs.u(bottom, 1), dofs.u(mesh.boundary_nodes("disc_axis"), 0)]
+    bcs.fixed_u.append(dofs.u(mesh.boundary_nodes("disc_axis"), 0))
+    if support.base in ("bonded", "sliding"):
+        bcs.fixed_u.append(dofs.u(bottom, 1))
+    if support.base == "bonded":
+        bcs.fixed_u.append(dofs.u(bottom, 0))
     drained = ["disc_outer"] + (["disc_top_outer", "meniscus_inner", "meniscus_outer"] if has_m else [])
     for name in drained:
         bcs.drained_p.append(dofs.p(mesh.boundary_nodes(name)))
+    if support.rim == "draining":
+        rim = bottom[mesh.points[bottom, 0] >= geo.disc_radius_mm - support.rim_width_mm - 1e-9]
+        bcs.drained_p.append(dofs.p(rim))
     materials = {"disc": disc, **(layers or {})}
     if has_m:
         materials["meniscus"] = meniscus
@@ -105,7 +157,15 @@ def build_rig_model(
                 mesh.boundary_nodes("disc_top_meniscus"),
             )
         )
+    if support.base in ("unilateral", "adhesive"):
+        tension = support.tensile_MPa if support.base == "adhesive" else 0.0
+        interfaces.bases.append(BaseContact("base", mesh, mesh.boundary_edges("disc_bottom"), tension))
     fixed = model.constrained
+    for c in interfaces.bases:  # a lifted part of the bottom drains into the bath
+        for i, node in enumerate(c.quad.nodes):
+            p = dofs.p([node])
+            if p.size and not fixed[p[0]]:
+                interfaces.drainage.append(DrainageRule(int(p[0]), c.name, i))
     for c in interfaces.spheres:
         for i, node in enumerate(c.quad.nodes):
             p = dofs.p([node])
@@ -118,6 +178,8 @@ def build_rig_model(
                 continue
             pu, pl = int(pu[0]), int(pl[0])
             interfaces.ties.append(PressureTie(pu, pl, c.name, i))
+            if support.separated == "impervious":
+                continue  # separated faces: no flow, pressure unknown (DIANA, 000 §3.2)
             for p in (pu, pl):
                 if not fixed[p]:
                     interfaces.drainage.append(DrainageRule(p, c.name, i))
@@ -125,7 +187,8 @@ def build_rig_model(
     for name, r in channels_r_mm.items():
         nodes, w = channel_weights(mesh, "disc_bottom", r, channel_diameter_mm)
         chans[name] = (dofs.p(nodes), w)
-    return RigModel(geo, model, interfaces, chans, dofs.u(bottom, 1))
+    bottom_uz = dofs.u(bottom, 1) if support.base in ("bonded", "sliding") else np.zeros(0, dtype=int)
+    return RigModel(geo, model, interfaces, chans, bottom_uz)
 
 
 def layer_parameters(core: dict, e_factor: float, k_factor: float) -> dict:
@@ -166,4 +229,11 @@ def model_for(scene: RigScene, refine: int, transient: bool = True) -> RigModel:
         refine,
         transient,
         layers,
+        support_of(scene.config),
     )
+
+
+def support_of(config: dict) -> Support:
+    """The :class:`Support` of a resolved rig configuration."""
+    d, m = config["disc"], config["meniscus"]
+    return Support(d["base"], d["base_tensile_MPa"], d["rim"], d["rim_width_mm"], m["separated_faces"])

@@ -27,7 +27,7 @@ import numpy as np
 from vlab.contact.solver import ContactStepSolver
 from vlab.io.table import Table
 from vlab.physics.materials import from_parameters
-from vlab.rig import COMPARISON_TIMES, loading
+from vlab.rig import comparison_times, loading
 from vlab.rig import instruments as ins
 from vlab.rig.probes import CONTACT_COLUMNS, contact_probes, contact_radius, hertz_radius_mm, trace_probes
 from vlab.rig.rig_model import (
@@ -97,7 +97,7 @@ def simulate(
     strides = {k: (1 if at_steps else CONTACT_STRIDE) for k in CONTACT_COLUMNS}
     ftimes = field_subset(t_out, cfg["output"]["n_field_times"]) if field_output else None
     adaptive = adaptive_control(
-        solver_cfg, tc, FIRST_STEP_REL, scene.t_end_s, forced=list(COMPARISON_TIMES.values())
+        solver_cfg, tc, FIRST_STEP_REL, scene.t_end_s, forced=list(scene_times(scene).values())
     )
     res = integrate(
         model,
@@ -151,10 +151,16 @@ def _stacked(tables: list[Table]) -> Table:
     return Table(out)
 
 
-def _summary(traces: Table) -> dict:
+def scene_times(scene: RigScene) -> dict[str, float]:
+    """T1-T5 of a scene: the documents' times read in the frame of its nominal load step
+    (:func:`vlab.rig.loading.comparison_times`; 0.8, 1.72, 2.5, 3.5, 5 s at 1.5 N)."""
+    return comparison_times(scene.history.end_of_step_s)
+
+
+def _summary(traces: Table, times: dict[str, float]) -> dict:
     t = traces["t_s"]
     out = {}
-    for name, ti in COMPARISON_TIMES.items():
+    for name, ti in times.items():
         if ti <= t[-1]:
             out[name] = {
                 "t_s": ti,
@@ -242,11 +248,12 @@ def run(cfg: dict, source: str) -> RunResult:
     for r in runs[1:]:
         stats.add(r.stats)
     c = first.table("contact")
-    t2 = COMPARISON_TIMES["T2"]
+    times = scene_times(scene)
+    t2 = times["T2"]
     info = {
         "preload": first.preload,
         "load": scene.history.describe(),
-        "summary": _summary(first.table()),
+        "summary": _summary(first.table(), times),
         "n_dofs": stats.n_dofs,
         "meniscus_load_percent": {
             "at_T2": float(np.interp(t2, c["t_s"], c["meniscus_load_percent"])),

@@ -16,8 +16,11 @@ from vlab.rig import loading
 from vlab.rig.geometry import Meniscus, RigGeometry
 from vlab.rig.library import material_parameters
 from vlab.rig.rig_model import (
+    BASES,
     INDENTER_WEIGHT_N,
     MENISCUS_EXTRA_PRELOAD_N,
+    RIMS,
+    SEPARATED_FACES,
     RigScene,
 )
 from vlab.scenes.common import OUTPUT_SCHEMA, SOLVER_SCHEMA, law_fields
@@ -58,6 +61,19 @@ def schema() -> dict:
             "layer_k_factor": Field(
                 "float", 1.0, lo=0.0, lo_open=True, doc="surface layers' permeability / the core's"
             ),
+            "base": Field(
+                "str",
+                "bonded",
+                choices=BASES,
+                doc="the disc bottom on the container floor: bonded (u_r = u_z = 0, the documents' "
+                "models), sliding (u_z = 0), unilateral (frictionless, lifts off and drains), adhesive "
+                "(unilateral holding on up to base_tensile_MPa); see vlab.rig.rig_model.Support",
+            ),
+            "base_tensile_MPa": Field(
+                "float", 0.0, lo=0.0, doc="adhesive base: tensile strength of the bond (ours, not given)"
+            ),
+            "rim": Field("str", "sealed", choices=RIMS, doc="draining: the bottom's outer ring drains"),
+            "rim_width_mm": Field("float", 2.0, lo=0.0, lo_open=True, doc="width of a draining rim"),
         },
         "meniscus": {
             "present": Field("bool", False),
@@ -73,6 +89,13 @@ def schema() -> dict:
                 doc="default: the indenter sphere's height at r_inner",
             ),
             "outer_height_mm": Field("float", None, lo=0.0, lo_open=True, nullable=True),
+            "separated_faces": Field(
+                "str",
+                "draining",
+                choices=SEPARATED_FACES,
+                doc="meniscus and disc faces where they separate: draining into the bath (vlab) or "
+                "impervious (DIANA's mixture-mixture contact, the documents' models, 000 §3.2)",
+            ),
         },
         "load": {
             "model": Field("str", "balance_arm", choices=("balance_arm", "ramp", "csv")),
@@ -89,7 +112,16 @@ def schema() -> dict:
                 1.72,
                 lo=0.0,
                 lo_open=True,
-                doc="ramp duration (ramp) or stream duration to the end of the spike",
+                doc="ramp duration (load.model = 'ramp'; the balance arm's stream time follows from "
+                "load.flow_N_s and the level)",
+            ),
+            "flow_N_s": Field(
+                "float",
+                loading.REFERENCE_FLOW_N_S,
+                lo=0.0,
+                lo_open=True,
+                doc="balance arm: constant sand flow as a weight rate at the indenter (default the "
+                "1.5 N step's, 1.5 N in 1.72 s)",
             ),
             "t_end_s": Field("float", 12.0, lo=0.0, lo_open=True, doc="end of the record"),
             "csv_file": Field(
@@ -158,6 +190,19 @@ def _material(cfg: dict, section: str, source: str) -> dict:
     return material_parameters(sec["material"], overrides)
 
 
+def balance_arm(ld: dict) -> loading.BalanceArm:
+    """The balance arm of a resolved ``load`` section."""
+    return loading.BalanceArm(
+        level_N=ld["level_N"],
+        flow_N_s=ld["flow_N_s"],
+        lever_ratio=ld["lever_ratio"],
+        fall_height_mm=ld["fall_height_mm"],
+        open_s=ld["open_s"],
+        close_s=ld["close_s"],
+        counterweight_imbalance_N=ld["counterweight_imbalance_N"],
+    )
+
+
 def scene_from_config(cfg: dict, source: str) -> RigScene:
     g = cfg["geometry"]
     men = cfg["meniscus"]
@@ -193,13 +238,6 @@ def scene_from_config(cfg: dict, source: str) -> RigScene:
                 f"{r:g} is outside the allowed range [0, {r_max:g}] (the opening must lie under the disc)",
             )
     ld = cfg["load"]
-    if ld["t_end_s"] < ld["ramp_s"]:
-        raise ConfigError(
-            source,
-            "load.t_end_s",
-            f"{ld['t_end_s']:g} is outside the allowed range "
-            f"[load.ramp_s = {ld['ramp_s']:g}, inf): the record covers the whole load",
-        )
     arm = None
     if ld["model"] == "csv" and not ld["csv_file"]:
         raise ConfigError(source, "load.csv_file", "load.model = 'csv' needs a force history file")
@@ -207,15 +245,7 @@ def scene_from_config(cfg: dict, source: str) -> RigScene:
         if ld["model"] == "ramp":
             hist = loading.ramp(ld["level_N"], ld["ramp_s"])
         elif ld["model"] == "balance_arm":
-            arm = loading.BalanceArm(
-                ld["level_N"],
-                ld["ramp_s"],
-                ld["lever_ratio"],
-                ld["fall_height_mm"],
-                ld["open_s"],
-                ld["close_s"],
-                ld["counterweight_imbalance_N"],
-            )
+            arm = balance_arm(ld)
             hist = arm.history()
         else:
             path = Path(ld["csv_file"])
@@ -226,11 +256,31 @@ def scene_from_config(cfg: dict, source: str) -> RigScene:
         raise ConfigError(source, "load.csv_file", str(exc)) from None
     except ValueError as exc:
         raise ConfigError(source, "load", str(exc)) from None
+    if ld["model"] != "csv" and ld["t_end_s"] < hist.breakpoints[-1]:
+        what = "load.ramp_s" if ld["model"] == "ramp" else "the stream's last landing"
+        raise ConfigError(
+            source,
+            "load.t_end_s",
+            f"{ld['t_end_s']:g} is outside the allowed range "
+            f"[{what} = {hist.breakpoints[-1]:g}, inf): the record covers the whole load",
+        )
     preload = ld["preload_N"]
     if preload is None:
         preload = INDENTER_WEIGHT_N + (MENISCUS_EXTRA_PRELOAD_N if men["present"] else 0.0)
     if arm is not None:
         preload += arm.preload_offset_N
+    d = cfg["disc"]
+    if d["base"] == "adhesive" and d["base_tensile_MPa"] <= 0.0:
+        raise ConfigError(
+            source, "disc.base_tensile_MPa", "an adhesive base needs a tensile strength > 0 MPa"
+        )
+    if d["rim"] == "draining" and d["rim_width_mm"] >= geo.disc_radius_mm:
+        raise ConfigError(
+            source,
+            "disc.rim_width_mm",
+            f"{d['rim_width_mm']:g} is outside the allowed range (0, {geo.disc_radius_mm:g}) "
+            "(the disc radius)",
+        )
     disc = _material(cfg, "disc", source)
     menp = _material(cfg, "meniscus", source) if men["present"] else None
     for name, params in (("disc", disc), ("meniscus", menp)):

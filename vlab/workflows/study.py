@@ -2,10 +2,14 @@
 derive the 10 % and 20 % materials by a stated rule, predict A, C and D, and compare.
 
 The study file (TOML, ``rig_configs/study.toml``) names the calibration (scene, measured
-files, varied parameters, method) and the predictions.  The rule for the other materials
-is the documents' situation (001 §4: only the 15 % material was fitted): the fit's
-correction factors of the 15 % material, E_fit / E_char and k_fit / k_char, are applied to
-the 10 % and 20 % characterisation values.  Outputs, all in the study folder:
+files, varied parameters, method) and the predictions.  The rule for the other materials is
+vlab's own (the documents never fitted them, 001 §4): the 15 % fit's correction factors
+E_fit / E_ref and k_fit / k_ref applied to the 10 % and 20 % characterisation values, with the
+reference a choice (``calibration.rule``: block-cut 15 % disc, cast 15 % disc, or no
+correction; :mod:`vlab.workflows.correction_rules`).  Every prediction is also run under the
+other rules and their spread reported; its errors stand beside B's own fit residual (the same
+measure at the same times) in per cent and in units of the sensors' accuracy.  Outputs, all in
+the study folder:
 
 * ``calibration.json`` / ``calibration_report.txt`` / ``calibration_traces.csv``;
 * ``predictions.csv``: per configuration, channel and comparison time T1-T5 (and V at
@@ -35,6 +39,7 @@ from vlab.rig.measurements import read_measurement
 from vlab.rig.repeats import average_repeats, check_scene
 from vlab.scenes import indentation as rig
 from vlab.workflows.calibration import Calibration, Windows, write_calibration
+from vlab.workflows.correction_rules import RULE_STATEMENT, RULES, accuracy_of, derived_meniscus, rule_factors
 from vlab.workflows.runner import resolve
 
 # the documents' qualitative facts (001 §2.5)
@@ -53,9 +58,18 @@ SCHEMA = {
         "confidence_intervals": Field("bool", True),
         "chi2_map": Field("int", 5, lo=0, hi=25),
         "fit_offsets": Field("bool", False, doc="fit each channel's zero offset (see calibration.Windows)"),
-        "reference_material": Field("str", "PU15", doc="characterisation values the fit corrects"),
+        "reference_material": Field("str", "PU15", doc="the material the fit starts from (the 15 %)"),
+        "rule": Field(
+            "str",
+            "block_cut",
+            choices=tuple(RULES),
+            doc="vlab's correction rule's reference (ours): block_cut 15 % (0.25 MPa), cast 15 % "
+            "(0.13 MPa) or none",
+        ),
     },
-    "prediction": Field("table", {}, doc="name -> {scene, measured, meniscus_material}"),
+    "prediction": Field(
+        "table", {}, doc="name -> {scene, measured, meniscus_material, overrides (dotted key -> value)}"
+    ),
 }
 
 
@@ -112,11 +126,12 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
     else:
         result = cal.two_point()
     t_cal = time.perf_counter() - t_start
-    # ---- the rule: the reference material's correction applied to each characterisation
+    # ---- the rule (ours): the fit's correction applied to each characterisation value
     ref = material_parameters(cal_cfg["reference_material"])
     e_fit = result.values.get("disc.E_MPa", ref["E_MPa"])
     k_fit = result.values.get("disc.k_mm4_Ns", ref["k_mm4_Ns"])
-    f_e, f_k = e_fit / ref["E_MPa"], k_fit / ref["k_mm4_Ns"]
+    rule = cal_cfg["rule"]
+    f_e, f_k = rule_factors(rule, e_fit, k_fit)
     derived = {}
     disc_over = [
         override("disc.material", cal_cfg["reference_material"]),
@@ -126,41 +141,33 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
     rows, trace_rows, summary = [], [], {}
     b_fit = result.fitted
     summary["B"] = {"measured": _key_values(measured_b.data), "predicted": _key_values(b_fit)}
+    rows += _rows("B", "fit residual", measured_b.data, b_fit, {})
     for name, p in cfg["prediction"].items():
         meas, files = _measured(p["measured"], base, source, f"prediction.{name}.measured")
         mat_name = p.get("meniscus_material", cal_cfg["reference_material"])
-        char = material_parameters(mat_name)
-        men = {"E_MPa": char["E_MPa"] * f_e, "k_mm4_Ns": char["k_mm4_Ns"] * f_k, "nu": char["nu"]}
-        derived[name] = {"meniscus_material": mat_name, **men}
-        over = disc_over + [
-            override("meniscus.material", mat_name),
-            override("meniscus.E_MPa", float(men["E_MPa"])),
-            override("meniscus.k_mm4_Ns", float(men["k_mm4_Ns"])),
-            "instruments.noise=false",
-        ]
-        scfg, ssrc = resolve(base / p["scene"], over)
-        scenes[name] = {"config": scfg, "source": p["scene"]}
-        check_scene(meas, scfg, ssrc)
-        pred = rig.simulate(rig.scene_from_config(scfg, ssrc), contact_table=False).traces
+        preds = {}
+        for r in RULES:  # the chosen rule first; the others give the spread
+            men = derived_meniscus(r, mat_name, e_fit, k_fit, cal_cfg["reference_material"])
+            over = (
+                _override_list(p.get("overrides", {}))
+                + disc_over
+                + [
+                    override("meniscus.material", mat_name),
+                    override("meniscus.E_MPa", float(men["E_MPa"])),
+                    override("meniscus.k_mm4_Ns", float(men["k_mm4_Ns"])),
+                    "instruments.noise=false",
+                ]
+            )
+            scfg, ssrc = resolve(base / p["scene"], over)
+            check_scene(meas, scfg, ssrc)
+            if r == rule:
+                scenes[name] = {"config": scfg, "source": p["scene"]}
+                derived[name] = {"meniscus_material": mat_name, "rule": rule, **men}
+            preds[r] = rig.simulate(rig.scene_from_config(scfg, ssrc), contact_table=False).traces
+            derived.setdefault(name, {}).setdefault("under_rules", {})[r] = men
+        pred = preds[rule]
         md = meas.data
-        for label, t in [*COMPARISON_TIMES.items(), ("V_end", V_TIME_S)]:
-            channels = ["V_mm"] if label == "V_end" else [c for c in TRACE_CHANNELS if c != "V_mm"]
-            for c in channels:
-                mv, pv = _at(md, c, t), _at(pred, c, t)
-                sd = _at(md, f"{c}_sd", t) if f"{c}_sd" in md else 0.0
-                rows.append(
-                    {
-                        "configuration": name,
-                        "channel": c,
-                        "time": label,
-                        "t_s": t,
-                        "measured": mv,
-                        "measured_sd": sd,
-                        "predicted": pv,
-                        "error": pv - mv,
-                        "relative_error": (pv - mv) / mv if mv else math.nan,
-                    }
-                )
+        rows += _rows(name, "prediction", md, pred, preds)
         for c in TRACE_CHANNELS:
             trace_rows.append(
                 pd.DataFrame(
@@ -179,7 +186,7 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
             "predicted": _key_values(pred),
             "files": [str(f) for f in files],
         }
-    facts = _facts(summary)
+    facts = _facts(summary) + _level_facts(base, cal_cfg, result, source)
     convergence = _convergence(
         base / cal_cfg["scene"],
         _override_list(cal_cfg["overrides"]) + [override(p, float(v)) for p, v in result.values.items()],
@@ -200,11 +207,13 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
         "versions": versions(),
         "calibration": {**result.as_dict(), "measured_files": [str(f) for f in files_b]},
         "rule": {
-            "reference_material": cal_cfg["reference_material"],
+            "ours": True,
+            "rule": rule,
+            "reference": RULES[rule],
+            "choices": dict(RULES),
             "E_factor": f_e,
             "k_factor": f_k,
-            "statement": "the reference material's fit correction (E_fit/E_char, k_fit/k_char) "
-            "applied to each meniscus material's characterisation values",
+            "statement": RULE_STATEMENT,
         },
         "derived_materials": derived,
         "scenes": scenes,
@@ -216,6 +225,84 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
     write_json(out / "convergence.json", convergence)
     write_json(out / "study.json", rec)
     return rec
+
+
+def _rows(name: str, kind: str, md: pd.DataFrame, pred: pd.DataFrame, preds: dict) -> list[dict]:
+    """The error table's rows of one configuration: model - measured at T1-T5 (P) and 12 s (V), in
+    the channel's unit, in per cent of the measured value and in units of the sensor's accuracy,
+    with the spread of the prediction over the correction rules (``preds``; empty for B's fit)."""
+    rows = []
+    for label, t in [*COMPARISON_TIMES.items(), ("V_end", V_TIME_S)]:
+        channels = ["V_mm"] if label == "V_end" else [c for c in TRACE_CHANNELS if c != "V_mm"]
+        for c in channels:
+            mv, pv = _at(md, c, t), _at(pred, c, t)
+            sd = _at(md, f"{c}_sd", t) if f"{c}_sd" in md else 0.0
+            under = [_at(tr, c, t) for tr in preds.values()] or [pv]
+            rows.append(
+                {
+                    "configuration": name,
+                    "kind": kind,
+                    "channel": c,
+                    "time": label,
+                    "t_s": t,
+                    "measured": mv,
+                    "measured_sd": sd,
+                    "predicted": pv,
+                    "error": pv - mv,
+                    "relative_error": (pv - mv) / mv if mv else math.nan,
+                    "error_percent": 100.0 * (pv - mv) / mv if mv else math.nan,
+                    "error_accuracy_units": (pv - mv) / accuracy_of(c),
+                    "rules_min": min(under),
+                    "rules_max": max(under),
+                }
+            )
+    return rows
+
+
+def _level_facts(base: Path, cal_cfg: dict, result, source: str) -> list[dict]:
+    """The documents' level facts (001 App. A) and B's negative P4 (000 §4.2.1), on B's measured
+    files at 0.75, 1.5 and 2.25 N and on the calibrated model at the same levels."""
+    over = _override_list(cal_cfg["overrides"]) + [override(p, float(v)) for p, v in result.values.items()]
+    peaks, p4 = {}, {}
+    for level, mn in ((0.75, 750), (1.5, 1500), (2.25, 2250)):
+        files = sorted(base.glob(cal_cfg["measured"].replace("1500mN", f"{mn:04d}mN")))
+        if not files:
+            return []
+        md = average_repeats([read_measurement(f) for f in files]).data
+        cfg, src = resolve(
+            base / cal_cfg["scene"], over + [f"load.level_N={level}", "instruments.noise=false"]
+        )
+        tr = rig.simulate(rig.scene_from_config(cfg, src), contact_table=False).traces
+        p1 = md["P1_kPa"].rolling(5, center=True, min_periods=1).mean()
+        peaks[level] = {"measured": float(p1.max()), "predicted": float(np.max(tr["P1_kPa"]))}
+        if level == 1.5:
+            m4 = md["P4_kPa"].rolling(11, center=True, min_periods=1).mean()
+            early = (md["t_s"] > 0.1) & (md["t_s"] < 2.0)
+            zero = float(md.loc[md["t_s"] <= 0.05, "P4_kPa"].mean())
+            p4 = {"measured": float(m4[early].min()) - zero, "predicted": float(np.min(tr["P4_kPa"][:201]))}
+    out = []
+    for which in ("measured", "predicted"):
+        up_low = peaks[1.5][which] / peaks[0.75][which] - 1.0
+        up_high = peaks[2.25][which] / peaks[1.5][which] - 1.0
+        out.append(
+            {
+                "fact": "B: 0.75 N much lower than 1.5 N, 2.25 N only slightly higher (P1 peak, rise in %)",
+                "on": which,
+                "value": [100 * up_low, 100 * up_high],
+                "documents": "much higher / much smaller difference (001 App. A)",
+                "holds": bool(up_low > 1.5 * up_high and 0.0 < up_high < 0.15),
+            }
+        )
+        out.append(
+            {
+                "fact": "B: P4 starts negative (kPa, below its zero)",
+                "on": which,
+                "value": p4[which],
+                "documents": "negative (000 §4.2.1)",
+                "holds": bool(p4[which] < -0.017),
+            }
+        )
+    return out
 
 
 def _convergence(scene: Path, overrides: list[str]) -> dict:
@@ -281,10 +368,16 @@ def _facts(summary: dict) -> list[dict]:
 
 
 def _error_summary(table: pd.DataFrame) -> dict:
+    """Per configuration and channel: the largest error (unit, per cent, accuracy units) and the RMS
+    in accuracy units over the compared times; B's rows are its own fit residual (like with like)."""
     out = {}
     for (cfg_name, ch), g in table.groupby(["configuration", "channel"]):
         out.setdefault(cfg_name, {})[ch] = {
+            "kind": str(g["kind"].iloc[0]),
             "max_abs_error": float(g["error"].abs().max()),
             "max_relative_error": float(g["relative_error"].abs().max()),
+            "max_abs_error_percent": float(g["error_percent"].abs().max()),
+            "rms_error_accuracy_units": float(np.sqrt(np.mean(g["error_accuracy_units"] ** 2))),
+            "rules_spread": float((g["rules_max"] - g["rules_min"]).max()),
         }
     return out

@@ -5,21 +5,28 @@ ships in ``measurements/`` are made here, and say so: every file's header has
 ``synthetic: true`` and a JSON sidecar of the same stem states that the data are synthetic, the
 command that regenerates them, the truth behind them and what the fitted model class lacks.
 
-The truth lies outside the model class that the calibration fits (a homogeneous, isotropic,
-linear elastic solid E with a constant permeability k):
+The truth is the virtual experiments' rig and material (``rig_configs/model_A.toml`` ...
+``model_D.toml`` state the same, and a test keeps them equal) and lies outside the model class that
+the calibration fits (a homogeneous, isotropic, linear elastic solid E with a constant permeability
+k on a bonded base).  Every number below is OUR assumption where the documents give none:
 
-* disc: a two-branch (5-parameter) Prony solid, as the documents recommend (001 §2.3), library
-  entry ``PU15_truth``: E_inf 0.35 MPa, branches 0.15 MPa @ 0.8 s and 0.1 MPa @ 6 s (instantaneous
-  0.6 MPa), nu 0.38, k 25 mm^4/Ns -- near the documents' fitted E 0.4 / k 22.5; with 1 mm surface
-  layers on top and bottom (the documents suspect less permeable surfaces from the casting,
-  001 §5.1, 000 §4.5) whose moduli are x 1.25 and permeability x 0.4 the core's;
-* menisci (no surface layers): ``PU10_truth`` (E_inf 0.11, 0.05 @ 0.8 s, 0.03 @ 6 s, k 120),
-  ``PU15_truth`` (as the disc core), ``PU20_truth`` (E_inf 0.46, 0.2 @ 0.8 s, 0.12 @ 6 s, k 9.5):
-  stiffness ordered 10 < 15 < 20 %, permeability the other way, near PU10_corrected /
-  PU15_fitted / PU20_corrected;
-* load: the balance arm with the end-of-stream sand impulse, and each repeat's run-to-run
-  scatter of the sand flow and mass (:meth:`vlab.rig.loading.BalanceArm.scattered`; the header
-  states the nominal level, the truth in the sidecar the actual one);
+* disc: a two-branch (5-parameter) Prony solid, as the documents recommend (001 §4.2.2, §5.1),
+  library entry ``PU15_truth``: E_inf 0.3 MPa and 0.2 MPa @ 1.7 s (the documents' 3-parameter fit,
+  001 App. C) plus 0.25 MPa @ 10 s (ours), nu 0.38, k 40 mm^4/Ns; with 1.5 mm surface layers on top
+  and bottom (the documents suspect stiffer, less permeable surfaces from the casting, 001 §5.1,
+  000 §4.5) whose moduli are x 2 and permeability x 0.5 the core's;
+* base and rim: the disc sits frictionless on the floor, held down by adhesion up to 0.1 MPa (an
+  oil film's suction: the ambient pressure), so it bends and P4 starts negative in B (001 §4.1,
+  000 §4.2.1); its outer 2 mm ring of the bottom drains (a lifted or thinner edge, 001 §5.1);
+* menisci (no surface layers): ``PU15_truth`` (as the disc core; 000 §4.5 assumes them alike),
+  ``PU10_truth`` and ``PU20_truth``: the 15 % truth scaled by the 10 % and 20 % characterisation
+  values relative to the cast 15 % disc they were made like (001 Table 1, App. C: 0.08 / 0.13 and
+  0.33 / 0.13 for the moduli, 510.2 / 84.1 and 33.2 / 84.1 for k) -- a basis of their own, not
+  vlab's correction rule (:mod:`vlab.workflows.correction_rules`);
+* load: the balance arm at a constant sand flow (the 1.5 N step's rate) with the end-of-stream
+  impulse, and each repeat's run-to-run scatter of the sand flow rate and mass
+  (:meth:`vlab.rig.loading.BalanceArm.scattered`; the header states the nominal level, the truth
+  in the sidecar the actual one);
 * instruments: amplifier noise, band-limited interference, zero offset and drift, 16-bit
   quantisation at 100 Hz (:mod:`vlab.rig.instruments`).
 
@@ -52,6 +59,7 @@ from vlab.rig.measurements import (
 from vlab.rig.rig_model import layer_parameters
 from vlab.scenes import KINDS
 from vlab.scenes import indentation as rig
+from vlab.scenes.indentation_setup import balance_arm
 
 SOURCE = "vlab synthesize"
 DEFAULT_LEVELS_N = loading.DOCUMENT_LEVELS_N  # 0.75, 1.5, 2.25 N
@@ -61,10 +69,14 @@ MAX_REPEATS = 9  # the seed formula keeps one digit for the repeat
 
 TRUTH_DISC = {
     "material": "PU15_truth",
-    "top_layer_mm": 1.0,
-    "bottom_layer_mm": 1.0,
-    "layer_E_factor": 1.25,
-    "layer_k_factor": 0.4,
+    "top_layer_mm": 1.5,
+    "bottom_layer_mm": 1.5,
+    "layer_E_factor": 2.0,
+    "layer_k_factor": 0.5,
+    "base": "adhesive",
+    "base_tensile_MPa": 0.1,
+    "rim": "draining",
+    "rim_width_mm": 2.0,
 }
 TRUTH_MENISCUS = {"PU10": "PU10_truth", "PU15": "PU15_truth", "PU20": "PU20_truth"}
 
@@ -76,14 +88,16 @@ NOTICE = (
 
 MODEL_CLASS_LACKS = [
     "viscoelasticity of the solid: the truth is a two-branch Prony (5-parameter) solid (relaxation times "
-    "0.8 s and 6 s), so V keeps creeping after the pore pressure has gone; the fitted class is linear "
+    "1.7 s and 10 s), so V keeps creeping after the pore pressure has gone; the fitted class is linear "
     "elastic (one E)",
-    "inhomogeneity: the truth disc has 1 mm surface layers on top and bottom, stiffer (x 1.25) and less "
-    "permeable (x 0.4) than the core; the fitted class is homogeneous (one E, one k)",
-    "the meniscus materials are viscoelastic too (their own Prony solids), not the linear elastic "
-    "materials a prediction derives for them",
-    "the actual load of each repeat differs from the nominal level in the header: sand flow and mass "
-    "scatter (BalanceArm.scattered, 3 % flow, 1 % mass) -- the actual level and stream time are in "
+    "inhomogeneity: the truth disc has 1.5 mm surface layers on top and bottom, stiffer (x 2) and less "
+    "permeable (x 0.5) than the core; the fitted class is homogeneous (one E, one k)",
+    "the base: the truth disc slides frictionless on the floor, held down by adhesion up to 0.1 MPa, and "
+    "its outer 2 mm ring drains; the fitted class (the documents' models) is bonded and sealed",
+    "the meniscus materials are viscoelastic too (their own Prony solids, scaled from the 15 % truth by "
+    "the characterisation values), not the linear elastic materials a prediction derives for them",
+    "the actual load of each repeat differs from the nominal level in the header: sand flow rate and mass "
+    "scatter (BalanceArm.scattered, 3 % flow, 1 % mass) -- the actual level and flow are in "
     "'truth.scene.load'",
     "the instruments' errors are not white: per-run zero offset and drift and band-limited interference "
     "besides white noise and 16-bit quantisation",
@@ -104,7 +118,7 @@ def _level_mN(level_N: float) -> int:
     return int(round(level_N * 1000.0))
 
 
-def _scene_raw(configuration: str, level_N: float, ramp_s: float, t_end_s: float, seed: int) -> dict:
+def _scene_raw(configuration: str, level_N: float, flow_N_s: float, t_end_s: float, seed: int) -> dict:
     men = CONFIGURATION_MENISCUS[configuration]
     meniscus = {"present": men != "none"}
     if men != "none":
@@ -116,7 +130,7 @@ def _scene_raw(configuration: str, level_N: float, ramp_s: float, t_end_s: float
         "repeats": 1,
         "disc": dict(TRUTH_DISC),
         "meniscus": meniscus,
-        "load": {"model": "balance_arm", "level_N": level_N, "ramp_s": ramp_s, "t_end_s": t_end_s},
+        "load": {"model": "balance_arm", "level_N": level_N, "flow_N_s": flow_N_s, "t_end_s": t_end_s},
         "instruments": {"noise": True, "rate_Hz": 100.0},
     }
 
@@ -129,22 +143,15 @@ def truth_scene(
     seed = file_seed(configuration, level_N, repeat)
     source = f"{SOURCE} [{file_stem(configuration, level_N, repeat)}]"
     schema = KINDS["indentation_rig"].schema()
-    nominal = validate(_scene_raw(configuration, level_N, 1.72, t_end_s, seed), schema, source)
-    ld = nominal["load"]
-    arm = loading.BalanceArm(
-        ld["level_N"],
-        ld["ramp_s"],
-        ld["lever_ratio"],
-        ld["fall_height_mm"],
-        ld["open_s"],
-        ld["close_s"],
-        ld["counterweight_imbalance_N"],
+    nominal = validate(
+        _scene_raw(configuration, level_N, loading.REFERENCE_FLOW_N_S, t_end_s, seed), schema, source
     )
+    ld = nominal["load"]
+    arm = balance_arm(ld)
     actual = arm.scattered(np.random.default_rng([seed, 1]), ld["flow_cv"], ld["mass_cv"])
-    cfg = validate(_scene_raw(configuration, actual.level_N, actual.stream_s, t_end_s, seed), schema, source)
-    ramps = 0.5 * (arm.open_s + arm.close_s)
+    cfg = validate(_scene_raw(configuration, actual.level_N, actual.flow_N_s, t_end_s, seed), schema, source)
     mass_factor = actual.level_N / arm.level_N
-    flow_factor = mass_factor * (arm.stream_s - ramps) / (actual.stream_s - ramps)
+    flow_factor = actual.flow_N_s / arm.flow_N_s
     scatter = {
         "rng": f"numpy.random.default_rng([{seed}, 1]); BalanceArm.scattered(rng, flow_cv="
         f"{ld['flow_cv']}, mass_cv={ld['mass_cv']})",
