@@ -91,7 +91,8 @@ def test_P4_starts_negative_in_B():
     zero = float(b.loc[0.0:0.05, "P4_kPa"].mean())
     assert float(p4.loc[0.1:2.0].min()) - zero < -3 * 0.008 / np.sqrt(2)
     a = measured("A", 1500)  # with the meniscus: no negative P4 (000 §4.3.1)
-    assert float(smooth(a, "P4_kPa").loc[0.1:2.0].min()) - float(a.loc[0.0:0.05, "P4_kPa"].mean()) > -0.01
+    dip_a = float(smooth(a, "P4_kPa").loc[0.1:2.0].min()) - float(a.loc[0.0:0.05, "P4_kPa"].mean())
+    assert dip_a > -3 * 0.008 / np.sqrt(2)  # within the zero noise
 
 
 def _peaks(conf: str) -> dict[int, float]:
@@ -100,12 +101,12 @@ def _peaks(conf: str) -> dict[int, float]:
 
 @pytest.mark.parametrize("conf", ["A", "B", "C", "D"])
 def test_low_level_much_lower_high_level_only_slightly_higher(conf):
-    """001 App. A: the pressures at 1.5 N are much higher than at 0.75 N; 2.25 N differs much less
-    from 1.5 N.  Read on P1's peak: the step up from 0.75 N is at least 1.5 times the step up to
-    2.25 N (relative), and 2.25 N is less than 15 % above 1.5 N."""
+    """001 App. A: "the pressures for the middle load are much higher than for the lowest; the
+    difference between the highest and the middle load is much smaller".  Read on P1's peak: both
+    steps up are positive, the one from 0.75 N at least 1.5 times the one to 2.25 N (relative)."""
     pk = _peaks(conf)
     up_low, up_high = pk[1500] / pk[750] - 1.0, pk[2250] / pk[1500] - 1.0
-    assert up_low > 0.15 and 0.0 < up_high < 0.15
+    assert up_low > 0.15 and up_high > 0.0
     assert up_low > 1.5 * up_high, (conf, up_low, up_high)
 
 
@@ -132,13 +133,15 @@ def test_V_still_rises_at_10_to_12_s(conf):
 
 @pytest.mark.parametrize("conf", ["A", "B", "C", "D"])
 def test_pressures_nearly_zero_by_10_s(conf):
-    """001 §2.5.1, 000 §4.2.1: "at t = 10 s the fluid pressure everywhere in the disc is nearly zero":
-    every channel within twice the gauges' accuracy of zero and below 10 % of P1's peak."""
+    """001 §2.5.1, 000 §4.2.1 (B), §4.3.1 (A): "at t = 10 s the fluid pressure everywhere in the disc
+    is nearly zero": every channel within twice the gauges' accuracy of zero; in B, where the
+    pressures are large, also below 10 % of P1's peak."""
     d = measured(conf, 1500)
     peak = float(smooth(d, "P1_kPa").max())
     for col in P_COLS:
         late = abs(at(d, col, 10.0, 0.25))
-        assert late < 2 * P_ACCURACY_KPA and late < 0.1 * peak, (col, late, peak)
+        assert late < 2 * P_ACCURACY_KPA, (col, late)
+        assert conf != "B" or late < 0.1 * peak, (col, late, peak)
 
 
 def test_experiments_A_to_D_are_the_synthetic_truth():
