@@ -26,10 +26,10 @@ def main() -> None:
     meas = average_repeats([read_measurement(ROOT / "measurements" / f"B_1500mN_r{i}.csv") for i in (1, 2)])
     t0 = time.perf_counter()
     cal = Calibration(
-        ROOT / "rig_configs" / "model_B.toml",
+        ROOT / "rig_configs" / "model_F.toml",  # the documents' model class, with the rig's load
         meas,
         ["disc.E_MPa", "disc.k_mm4_Ns"],
-        base_overrides=['disc.material="PU15"'],
+        base_overrides=['disc.material="PU15"', 'load.model="balance_arm"'],
     )
     res = cal.fit(starts=1, workers=args.workers)
     wall = time.perf_counter() - t0

@@ -323,8 +323,13 @@ class ContactStepSolver:
         if not np.all(np.isfinite(x_k)):
             raise StepFailure(f"non-finite solution at t = {t:.6g} s")
         if any(h.any() for h in held.values()):
+            limit = {cc.name: getattr(cc, "tension_limit", 0.0) for cc in contacts}  # an adhesive's pull
             tension = (
-                max(float(np.max(-state.lam[name][h], initial=0.0)) for name, h in held.items() if h.any())
+                max(
+                    float(np.max(-state.lam[name][h] - limit[name], initial=0.0))
+                    for name, h in held.items()
+                    if h.any()
+                )
                 / force_scale
             )
             if tension > HELD_TENSION_TOL:
