@@ -143,9 +143,14 @@ def test_levels_of_the_virtual_experiment_show_the_documents_level_facts():
         return float(np.sum(p > 0.9 * p.max())) * 0.01
 
     assert time_near_peak(runs[2.25]) > 1.2 * time_near_peak(runs[1.5])
-    # before the lowest level's stream ends the three runs are one and the same test
-    early = runs[0.75]["t_s"] < 0.8
-    # (to the time-stepping error, ~0.4 % of the peak: the steps differ after different breakpoints)
+    # before the lowest level's stream ends the runs are one and the same test: with accuracy-driven
+    # steps (the default fixed schedule differs between levels early in the rise, by ~2 % of the
+    # 0.75 N peak, because its steps are laid out between different breakpoints)
+    acc = {
+        lv: traces("model_B.toml", f"load.level_N={lv}", "solver.tolerance=1e-3").traces
+        for lv in (0.75, 2.25)
+    }
+    early = acc[0.75]["t_s"] < 0.8
     np.testing.assert_allclose(
-        runs[2.25]["P1_kPa"][early], runs[0.75]["P1_kPa"][early], rtol=0, atol=0.01 * pk[0.75]
+        acc[2.25]["P1_kPa"][early], acc[0.75]["P1_kPa"][early], rtol=0, atol=1e-3 * pk[0.75]
     )

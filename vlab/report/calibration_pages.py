@@ -292,8 +292,8 @@ def prediction_table_page(res: StudyFolder):
 def prediction_bars_page(res: StudyFolder):
     pr = res.predictions
     fig = rp.new_page(
-        "Prediction errors: relative errors",
-        "(predicted − measured) / measured for P1–P4 at T1–T5 and V at 12 s; shaded: ±15 %, "
+        "Prediction errors: relative errors, beside B's fit residual",
+        "(model − measured) / measured for P1–P4 at T1–T5 and V at 12 s; shaded: ±15 %, "
         "the documents' agreement of G with A for P1–P3 (001 §3.3)",
     )
     names = ordered(pr["configuration"].unique())
@@ -329,6 +329,8 @@ def prediction_bars_page(res: StudyFolder):
         ax.axhline(0, color="k", lw=0.6)
         ax.set_xticks(ticks, labels, rotation=90, fontsize=6.5)
         ax.set_ylabel("relative error (%)")
-        ax.set_title(f"{name}: prediction − measurement")
+        ax.set_title(
+            f"{name}: fit residual (like with like)" if name == "B" else f"{name}: prediction − measurement"
+        )
         ax.legend(fontsize=6.5, ncol=2)
     return fig

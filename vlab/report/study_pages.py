@@ -153,6 +153,8 @@ def _bar_values(res: StudyFolder, traces: dict[str, dict]) -> dict[str, dict]:
     pr = res.predictions
     if pr is not None and {"configuration", "channel", "time", "measured", "predicted"} <= set(pr.columns):
         for name, g in pr.groupby("configuration", sort=False):
+            if str(name) in out:  # B's fit residual rows: its bars come from the calibration traces
+                continue
             meas, model, sd = {}, {}, {}
             for _, row in g.iterrows():
                 meas.setdefault(row["channel"], {})[row["time"]] = float(row["measured"])
