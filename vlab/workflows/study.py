@@ -286,11 +286,11 @@ def _level_facts(base: Path, cal_cfg: dict, result, source: str) -> list[dict]:
         up_high = peaks[2.25][which] / peaks[1.5][which] - 1.0
         out.append(
             {
-                "fact": "B: 0.75 N much lower than 1.5 N, 2.25 N only slightly higher (P1 peak, rise in %)",
+                "fact": "B: P1's peak rises much more from 0.75 to 1.5 N than from 1.5 to 2.25 N (rises in %)",
                 "on": which,
                 "value": [100 * up_low, 100 * up_high],
                 "documents": "much higher / much smaller difference (001 App. A)",
-                "holds": bool(up_low > 1.5 * up_high and 0.0 < up_high < 0.15),
+                "holds": bool(up_low > 0.15 and up_high > 0.0 and up_low > 1.5 * up_high),
             }
         )
         out.append(
