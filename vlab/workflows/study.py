@@ -286,7 +286,7 @@ def _level_facts(base: Path, cal_cfg: dict, result, source: str) -> list[dict]:
         up_high = peaks[2.25][which] / peaks[1.5][which] - 1.0
         out.append(
             {
-                "fact": "B: P1's peak rises much more from 0.75 to 1.5 N than from 1.5 to 2.25 N (rises in %)",
+                "fact": "B: P1's peak rises much more from 0.75 to 1.5 N than to 2.25 N (rises in %)",
                 "on": which,
                 "value": [100 * up_low, 100 * up_high],
                 "documents": "much higher / much smaller difference (001 App. A)",
