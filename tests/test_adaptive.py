@@ -34,8 +34,10 @@ def test_time_error_follows_the_tolerance(integrator, order):
 @pytest.mark.slow
 def test_rig_steps_land_on_the_comparison_times():
     cfg, src = resolve(ROOT / "rig_configs" / "model_F.toml", ["solver.tolerance=1e-3"])
-    r = rig.simulate(rig.scene_from_config(cfg, src))
-    for ti in rig.COMPARISON_TIMES_S:
+    scene = rig.scene_from_config(cfg, src)
+    r = rig.simulate(scene)
+    assert rig.scene_times(scene)["T2"] == 1.72
+    for ti in rig.scene_times(scene).values():
         assert np.min(np.abs(r.step_times - ti)) < 1e-9
     t = r.traces["t_s"].to_numpy()
     # and the answer agrees with the fixed schedule's
