@@ -28,6 +28,7 @@ def synthetic_b(tmp: str, noise: bool) -> Path:
     """A B measurement made by the fitted model class itself (elastic E, constant k)."""
     over = (
         SHORT
+        + ['disc.material="PU15"']
         + [f"{k}={v!r}" for k, v in TRUTH.items()]
         + [f"instruments.noise={str(noise).lower()}", "seed=11"]
     )

@@ -309,7 +309,8 @@ class ContactStepSolver:
                 gap = gaps[cc.name] = cc.gaps(u_new, w_new) / cc.w  # mean gap over each hat (mm)
                 act = state.active[cc.name]
                 lam = new_state.lam[cc.name]
-                release = act & (lam < 0.0) & ~held[cc.name]
+                # a node lets go when it pulls: below zero, or below an adhesive surface's strength
+                release = act & (lam < -getattr(cc, "tension_limit", 0.0)) & ~held[cc.name]
                 close = ~act & (gap < -GAP_TOL_MM)
                 new_state.active[cc.name] = (act & ~release) | close
             if new_state.signature() in visited - {state.signature()}:
@@ -333,8 +334,13 @@ class ContactStepSolver:
         if not np.all(np.isfinite(x_k)):
             raise StepFailure(f"non-finite solution at t = {t:.6g} s")
         if any(h.any() for h in held.values()):
+            limit = {cc.name: getattr(cc, "tension_limit", 0.0) for cc in contacts}  # an adhesive's pull
             tension = (
-                max(float(np.max(-state.lam[name][h], initial=0.0)) for name, h in held.items() if h.any())
+                max(
+                    float(np.max(-state.lam[name][h] - limit[name], initial=0.0))
+                    for name, h in held.items()
+                    if h.any()
+                )
                 / force_scale
             )
             if tension > HELD_TENSION_TOL:
