@@ -60,3 +60,16 @@ def test_benchmark_scripts_import(script):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     assert callable(getattr(module, "main", None))
+
+
+def test_speed_measures_a_whole_command_in_a_fresh_process():
+    """The speed part's probe: the exit status of the command, a wall time that includes the
+    interpreter's start (more than its own CPU time for a --help), a peak memory read."""
+    from vlab.workflows.bench.goals import _measure
+
+    m = _measure(["--help"], 1)
+    assert m["exit"] == 0 and m["error"] == ""
+    assert 0 < m["cpu_s"] <= m["wall_s"] * 1.5  # one process: CPU cannot exceed the wall by much
+    assert 10 < m["max_rss_MB"] < 500
+    bad = _measure(["run", "no_such_scene.toml"], 1)
+    assert bad["exit"] == 2

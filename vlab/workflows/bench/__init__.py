@@ -67,7 +67,8 @@ def needed_scene_files(parts: tuple[str, ...], quick: bool = False) -> list[str]
             "model_F.toml",
         ],
         "skips": ["model_F.toml", "model_G.toml", "verification/unconfined_relaxation.toml"],
-        "speed": ["model_B.toml", "model_G.toml"] + ([] if quick else ["study.toml"]),
+        "speed": ["model_B.toml", "model_F.toml", "verification/confined_creep.toml"]
+        + ([] if quick else ["study.toml"]),
     }
     return list(dict.fromkeys(f for part in PARTS if part in parts for f in need[part]))
 

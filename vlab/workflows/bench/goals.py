@@ -1,86 +1,170 @@
-"""Speed and memory goals, measured in fresh processes (whole commands)."""
+"""Speed and memory goals of the speed issue, measured as a user meets them: whole commands in
+fresh processes (interpreter start, imports, work, exit), the median wall time of several runs
+and the peak memory of the slowest.
+
+Besides the whole-command times two ratios are measured, because the machine's load scales
+them less than the wall times: the cost of trace sensitivities (CPU time of a run with
+``--sensitivities`` for n parameters over a plain run of the same scene, start-up included in
+both; expectation 1 + 0.3 n) and a calibration's cost in *forward-solve equivalents* (its CPU
+time beyond start-up, process-pool workers included, over that of one plain run of the same
+scene; goal 8).
+"""
 
 from __future__ import annotations
 
 import json
 import os
+import statistics
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pandas as pd
 
 from vlab.workflows.bench.common import CONFIGS
 
-# Peak memory from /proc/self/status VmHWM (this process's own address space): on Linux
+# Peak memory from /proc/self/status VmHWM (the process's own address space): on Linux
 # getrusage's ru_maxrss also counts the parent's memory at the fork before exec, which made
-# every job look as big as the benchmark process itself (930 MB instead of 160 MB).
+# every job look as big as the benchmark process itself (930 MB instead of 160 MB).  The
+# script is what the ``vlab`` entry point runs; the wall time is taken outside the process.
 SPEED_SCRIPT = """
-import resource, sys, time, json
-t0 = time.perf_counter()
+import json, resource, sys
 from vlab.cli import main
-rc = main(sys.argv[1:])
-wall = time.perf_counter() - t0
+try:
+    rc = main(sys.argv[1:])
+except SystemExit as exc:  # --help exits through argparse
+    rc = exc.code or 0
 try:
     with open("/proc/self/status") as f:
         mb = next(int(l.split()[1]) for l in f if l.startswith("VmHWM")) / 1024
 except (OSError, StopIteration):
     mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-print(json.dumps({"rc": rc, "wall_s": wall, "max_rss_MB": mb}))
+who = (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)  # pool workers count too
+cpu = sum(r.ru_utime + r.ru_stime for r in map(resource.getrusage, who))
+print(json.dumps({"rc": rc, "max_rss_MB": mb, "cpu_s": cpu}))
 """
 
+HELP_COMMANDS = ("run", "calibrate", "study", "sweep", "report", "bench", "synthesize", "characterise")
+SENSITIVITY_PARAMETERS = "disc.E_MPa,disc.k_mm4_Ns"
+CALIBRATION_SET = ['disc.material="PU15"', 'load.model="balance_arm"']  # the README's calibration
 
-def speed(out_dir: Path, quick: bool = False, configs: Path = CONFIGS) -> pd.DataFrame:
-    jobs = [
-        (
-            "virtual experiment (model B)",
-            ["run", str(configs / "model_B.toml"), "--out", str(out_dir / "B")],
-            1.0,
-            300,
-        ),
-        (
-            "virtual experiment (model G)",
-            ["run", str(configs / "model_G.toml"), "--out", str(out_dir / "G")],
-            3.0,
-            300,
-        ),
-    ]
-    if not quick:
-        jobs.append(
-            (
-                "study (calibration, 3 predictions)",
-                ["study", str(configs / "study.toml"), "--out", str(out_dir / "study")],
-                180.0,
-                1024,
-            )
-        )
-    rows = []
-    for name, argv, goal_s, goal_mb in jobs:
+
+def _measure(argv: list[str], repeats: int) -> dict:
+    """Median wall time (s) of ``repeats`` fresh processes running ``vlab argv``; the largest
+    peak memory (MB) and the median CPU time (s); the last exit status and error text."""
+    walls, cpus, mbs, rec, err = [], [], [], {"rc": None}, ""
+    for _ in range(repeats):
+        t0 = time.perf_counter()
         r = subprocess.run(
             [sys.executable, "-c", SPEED_SCRIPT, *argv],
             capture_output=True,
             text=True,
             env={**os.environ, "PYTHONHASHSEED": "0"},
         )
+        walls.append(time.perf_counter() - t0)
         try:
             rec = json.loads(r.stdout.strip().splitlines()[-1])
         except (IndexError, json.JSONDecodeError):
-            rec = {
-                "rc": r.returncode,
-                "wall_s": float("nan"),
-                "max_rss_MB": float("nan"),
-                "error": r.stderr[-500:],
-            }
-        rows.append(
-            {
-                "job": name,
-                "wall_s": rec["wall_s"],
-                "goal_s": goal_s,
-                "meets_time": rec["wall_s"] <= goal_s,
-                "max_rss_MB": rec["max_rss_MB"],
-                "goal_MB": goal_mb,
-                "meets_memory": rec["max_rss_MB"] <= goal_mb,
-                "exit": rec["rc"],
-            }
+            rec, err = {"rc": r.returncode}, r.stderr[-300:]
+            break
+        cpus.append(rec["cpu_s"])
+        mbs.append(rec["max_rss_MB"])
+    nan = float("nan")
+    return {
+        "wall_s": statistics.median(walls) if not err else nan,
+        "cpu_s": statistics.median(cpus) if cpus and not err else nan,
+        "max_rss_MB": max(mbs) if mbs and not err else nan,
+        "exit": rec["rc"],
+        "error": err,
+    }
+
+
+def _row(job: str, m: dict, goal_s: float | None = None, goal_mb: float | None = None, **extra) -> dict:
+    return {
+        "job": job,
+        "wall_s": m["wall_s"],
+        "goal_s": goal_s,
+        "meets_time": None if goal_s is None else bool(m["wall_s"] <= goal_s),
+        "cpu_s": m["cpu_s"],
+        "max_rss_MB": m["max_rss_MB"],
+        "goal_MB": goal_mb,
+        "meets_memory": None if goal_mb is None else bool(m["max_rss_MB"] <= goal_mb),
+        "exit": m["exit"],
+        **extra,
+    }
+
+
+def speed(out_dir: Path, quick: bool = False, configs: Path = CONFIGS) -> pd.DataFrame:
+    """One row per goal (whole process: median of 3 runs, 1 in quick mode and for the study)."""
+    n = 1 if quick else 3
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = [_row("vlab --help", _measure(["--help"], n), 0.25)]
+    helps = [_measure([c, "--help"], n) for c in HELP_COMMANDS]
+    slowest = max(helps, key=lambda m: m["wall_s"])
+    rows.append(_row("every vlab COMMAND --help (slowest)", slowest, 0.25))
+    scenes = {
+        "F": configs / "model_F.toml",
+        "B": configs / "model_B.toml",
+        "verification": configs / "verification" / "confined_creep.toml",
+    }
+    goals = {"F": 1.0, "B": 1.2, "verification": 0.7}
+    for name, path in scenes.items():
+        folder = out_dir / f"run_{name}"
+        m = _measure(["run", str(path), "--out", str(folder)], n)
+        rows.append(_row(f"vlab run {path.name}", m, goals[name]))
+    # the README's calibration scene: plain, with sensitivities, and the calibration itself
+    over = [a for s in CALIBRATION_SET for a in ("--set", s)]
+    plain = _measure(["run", str(scenes["F"]), "--out", str(out_dir / "run_F_cal"), *over], n)
+    sens = _measure(
+        [
+            "run",
+            str(scenes["F"]),
+            "--out",
+            str(out_dir / "run_F_sens"),
+            *over,
+            "--sensitivities",
+            SENSITIVITY_PARAMETERS,
+        ],
+        n,
+    )
+    rows.append(
+        _row(
+            "vlab run (calibration scene) --sensitivities E, k",
+            sens,
+            ratio_to_plain=sens["cpu_s"] / plain["cpu_s"],
+            expected_ratio=1 + 0.3 * 2,
         )
+    )
+    start_cpu = rows[0]["cpu_s"]  # interpreter and vlab.cli
+    meas = configs.parent / "measurements"
+    files = [meas / "B_1500mN_r1.csv", meas / "B_1500mN_r2.csv"]
+    if all(f.exists() for f in files):
+        folder = out_dir / "calibrate"
+        argv = ["calibrate", "--scene", str(scenes["F"]), "--measured", ",".join(map(str, files))]
+        argv += ["--vary", SENSITIVITY_PARAMETERS, *over, "--out", str(folder)]
+        m = _measure(argv, n)
+        extra = {}
+        if (folder / "calibration.json").exists():
+            rec = json.loads((folder / "calibration.json").read_text())
+            extra = {
+                "forward_solves": rec["forward_solves"],
+                "solve_equivalents": (m["cpu_s"] - start_cpu) / (plain["cpu_s"] - start_cpu),
+                "goal_equivalents": 8,
+            }
+        rows.append(_row("vlab calibrate E, k on B (two repeats)", m, 5.0, **extra))
+    if not quick:
+        study = out_dir / "study"
+        rows.append(
+            _row(
+                "vlab study study.toml",
+                _measure(["study", str(configs / "study.toml"), "--out", str(study)], 1),
+                30.0,
+                600,
+            )
+        )
+        report = ["report", str(study), "--out", str(out_dir / "study.pdf")]
+        rows.append(_row("vlab report (study)", _measure(report, 1), 15.0))
+    report = ["report", str(out_dir / "run_B"), "--out", str(out_dir / "run_B.pdf")]
+    rows.append(_row("vlab report (run of B)", _measure(report, n), 5.0))
     return pd.DataFrame(rows)
