@@ -39,7 +39,7 @@ from vlab.core.errors import LoadFileError
 from vlab.core.ranges import FINITE, NON_NEGATIVE, POSITIVE
 from vlab.io.config import MAX_CSV_BYTES, display_path, read_text_file
 
-DOCUMENT_LEVELS_N = (0.75, 1.5, 2.25)  # main-load levels tested (001 §2.4, 000 §4.1.3)
+DOCUMENT_LEVELS_N = (0.75, 1.5, 2.25)  # main-load levels tested (001 App. A)
 DOCUMENT_COMPARISON_TIMES_S = {"T1": 0.8, "T2": 1.72, "T3": 2.5, "T4": 3.5, "T5": 5.0}  # 001 Fig. 12, 1.5 N
 NEGATIVE_FORCE_TOL_N = 1e-9  # a measured increment down to -this is read as 0
 
