@@ -18,7 +18,11 @@ from vlab.workflows.runner import execute, resolve
 pytestmark = pytest.mark.slow  # every test here runs full rig solves or fits
 
 ROOT = Path(__file__).resolve().parents[1]
-MODEL_B = ROOT / "rig_configs" / "model_B.toml"
+# the README's calibration scene: B's configuration with the documents' model class (model F's
+# elastic bonded disc) under the rig's balance-arm load; model_B itself is the virtual experiment
+CAL_SCENE = ROOT / "rig_configs" / "model_F.toml"
+CLASS = ['disc.material="PU15"', 'load.model="balance_arm"']
+CLASS_ARGS = [a for s in CLASS for a in ("--set", s)]
 SHORT = ["load.t_end_s=5.0"]  # a shorter record keeps each forward solve ~0.3 s
 TRUTH = {"disc.E_MPa": 0.4, "disc.k_mm4_Ns": 22.5}
 
@@ -28,11 +32,11 @@ def synthetic_b(tmp: str, noise: bool) -> Path:
     """A B measurement made by the fitted model class itself (elastic E, constant k)."""
     over = (
         SHORT
-        + ['disc.material="PU15"']
+        + CLASS
         + [f"{k}={v!r}" for k, v in TRUTH.items()]
         + [f"instruments.noise={str(noise).lower()}", "seed=11"]
     )
-    cfg, src = resolve(MODEL_B, over)
+    cfg, src = resolve(CAL_SCENE, over)
     out = execute(cfg, src)
     m = out.tables["measured"] if noise else out.traces
     data = m[["t_s", "P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa", "V_mm"]]
@@ -54,11 +58,11 @@ def synthetic_b(tmp: str, noise: bool) -> Path:
 
 def _calibration(path: Path, offsets: bool = False) -> Calibration:
     return Calibration(
-        MODEL_B,
+        CAL_SCENE,
         read_measurement(path),
         ["disc.E_MPa", "disc.k_mm4_Ns"],
         Windows(t_max_s=5.0, offsets=offsets),
-        SHORT + ['disc.material="PU15"'],
+        SHORT + CLASS,
     )
 
 
@@ -147,7 +151,7 @@ def test_two_point_reproduces_its_targets(tmpdir_module):
 
 
 def test_vary_specification():
-    cfg, _ = resolve(MODEL_B, ['disc.material="PU15"'])
+    cfg, _ = resolve(CAL_SCENE, CLASS)
     e, k = parse_vary(["disc.E_MPa", "disc.k_mm4_Ns=50:10:200"], cfg)
     assert (e.initial, e.lower, e.upper, e.log) == (0.25, 0.025, 2.5, False)
     assert (k.initial, k.lower, k.upper, k.log) == (50.0, 10.0, 200.0, True)
@@ -159,7 +163,7 @@ def test_cli_calibrate_and_bad_inputs(tmpdir_module, tmp_path, capsys):
     argv = [
         "calibrate",
         "--scene",
-        str(MODEL_B),
+        str(CAL_SCENE),
         "--measured",
         str(good),
         "--vary",
@@ -170,6 +174,7 @@ def test_cli_calibrate_and_bad_inputs(tmpdir_module, tmp_path, capsys):
         str(out),
         "--set",
         "load.t_end_s=5.0",
+        *CLASS_ARGS,
     ]
     assert main(argv) == 0
     rec = json.loads((out / "calibration.json").read_text())
@@ -206,13 +211,14 @@ def test_cli_calibrate_and_bad_inputs(tmpdir_module, tmp_path, capsys):
             [
                 "calibrate",
                 "--scene",
-                str(MODEL_B),
+                str(CAL_SCENE),
                 "--measured",
                 str(broken),
                 "--vary",
                 "disc.E_MPa",
                 "--out",
                 str(bad_out),
+                *CLASS_ARGS,
             ]
         )
         == 2
@@ -223,7 +229,7 @@ def test_cli_calibrate_and_bad_inputs(tmpdir_module, tmp_path, capsys):
             [
                 "calibrate",
                 "--scene",
-                str(MODEL_B),
+                str(CAL_SCENE),
                 "--measured",
                 str(good),
                 "--vary",
@@ -232,6 +238,7 @@ def test_cli_calibrate_and_bad_inputs(tmpdir_module, tmp_path, capsys):
                 str(bad_out),
                 "--set",
                 "load.t_end_s=5.0",
+                *CLASS_ARGS,
             ]
         )
         == 2

@@ -530,7 +530,7 @@ STUDY_PAGES = [
         "chi-square χ²",
     ),
     (
-        "Prediction errors: A, C and D at T1–T5 and V(12 s)",
+        "Errors like with like: B's fit residual beside the predictions of A, C and D",
         "Configuration A",
         "Configuration C",
         "Configuration D",
@@ -613,7 +613,7 @@ def test_a_page_that_cannot_be_drawn_spoils_no_other(tmp_path: Path):
     texts = _pages(pdf)
     assert len(texts) == len(STUDY_PAGES) - 1
     assert "Page 13: could not be drawn" in texts[12]
-    assert "Prediction errors" in texts[13]
+    assert "Errors like with like" in texts[13]
 
 
 # ------------------------------------------------------------------------------- CLI and errors

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 from test_report import write_fake_study
 
+from vlab.io.folders import seal
 from vlab.report.build import build_report
 from vlab.workflows.runner import resolve
 
@@ -56,6 +57,7 @@ def test_an_older_study_finds_its_scene_files_in_the_study_folder(tmp_path: Path
     _study_elsewhere(tmp_path / "study")
     for file in [*SCENES.values(), "rig_base.toml"]:  # the scenes extend rig_base.toml
         shutil.copy(ROOT / "rig_configs" / file, tmp_path / "study" / file)
+    seal(tmp_path / "study", "study.json")  # files of the study's own: its record lists them
     geo, load = _geometry_and_load(build_report(tmp_path / "study", tmp_path / "study.pdf"))
     assert "default geometry" not in geo + load
     assert "meniscus elements" in geo

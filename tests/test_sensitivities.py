@@ -89,13 +89,15 @@ def test_verification_sensitivities_match_finite_differences(scene, params, extr
 @pytest.mark.parametrize(
     "model,params,extra",
     [
-        ("model_B.toml", ["disc.E_MPa", "disc.k_mm4_Ns", "disc.nu"], []),
+        # B's experiment (adhesive sliding base, draining rim, the balance arm) with an elastic disc
+        ("model_B.toml", ["disc.E_MPa", "disc.k_mm4_Ns", "disc.nu"], ['disc.material="PU15"']),
         ("model_G.toml", ["disc.E_MPa", "meniscus.E_MPa", "meniscus.k_mm4_Ns", "meniscus.nu"], []),
         ("model_J.toml", ["disc.E0_MPa", "disc.E1_MPa", "disc.tau1_s", "disc.k_mm4_Ns"], []),
         (
             "model_B.toml",
             ["disc.layer_E_factor", "disc.layer_k_factor", "disc.E_MPa"],
             [
+                'disc.material="PU15"',
                 "disc.top_layer_mm=1.0",
                 "disc.bottom_layer_mm=1.0",
                 "disc.layer_E_factor=0.7",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import ROOT
 
@@ -105,10 +106,9 @@ def test_errors_like_with_like(study):
     keys = {tuple(x) for x in b[["channel", "time"]].to_numpy()}
     for name in "ACD":
         assert {tuple(x) for x in pr[pr["configuration"] == name][["channel", "time"]].to_numpy()} == keys
-    p = pr[pr["channel"] != "V_mm"]
-    assert (p["error_accuracy_units"] - p["error"] / 0.06).abs().max() < 1e-9
-    v = pr[pr["channel"] == "V_mm"]
-    assert (v["error_accuracy_units"] - v["error"] / 0.0074).abs().max() < 1e-9
+    # the CSV keeps 10 significant digits: both columns agree to that (relative 1e-9 each)
+    for rows, acc in ((pr[pr["channel"] != "V_mm"], 0.06), (pr[pr["channel"] == "V_mm"], 0.0074)):
+        np.testing.assert_allclose(rows["error_accuracy_units"], rows["error"] / acc, rtol=2e-9, atol=1e-12)
     c = pr[pr["configuration"] == "C"]
     assert (c["rules_max"] - c["rules_min"]).max() > 0  # the rules disagree on C
     assert (c["rules_min"] <= c["predicted"] + 1e-12).all() and (

@@ -13,6 +13,7 @@ from vlab.cli import main
 from vlab.core.errors import ConfigError
 from vlab.workflows.characterise import _truth_section
 from vlab.workflows.study import run_study
+from vlab.workflows.synthetic import TRUTH_DISC
 
 STUDY = """
 description = "two-point calibration started from the characterised truth"
@@ -42,13 +43,10 @@ def test_a_measurement_without_a_truth_cannot_start_a_characterised_calibration(
 
 def test_the_truth_disc_is_read_from_the_sidecar():
     sec = _truth_section(ROOT / "measurements" / "B_1500mN_r1.csv", "disc", "study.toml")
-    assert sec == {
-        "material": "PU15_truth",
-        "top_layer_mm": 1.0,
-        "bottom_layer_mm": 1.0,
-        "layer_E_factor": 1.25,
-        "layer_k_factor": 0.4,
-    }
+    # the shipped files were made from the synthetic truth; a characterisation disc keeps its
+    # material and layers (the base and rim belong to the rig, not to the specimen)
+    keys = ("material", "top_layer_mm", "bottom_layer_mm", "layer_E_factor", "layer_k_factor")
+    assert sec == {k: TRUTH_DISC[k] for k in keys}
     assert _truth_section(ROOT / "measurements" / "C_1500mN_r1.csv", "meniscus", "s") == {
         "material": "PU10_truth"
     }
@@ -64,15 +62,17 @@ def test_study_starts_from_the_characterised_truth_and_reports_it(tmp_path: Path
     ch = rec["characterisation"]
     assert set(ch["materials"]) == {"disc", "A", "C"}
     disc = ch["materials"]["disc"]
-    assert disc["disc"]["material"] == "PU15_truth" and disc["disc"]["top_layer_mm"] == 1.0
+    assert disc["disc"]["material"] == "PU15_truth"
+    assert disc["disc"]["top_layer_mm"] == TRUTH_DISC["top_layer_mm"]
     # the calibration started there: the scene B it fitted carries the characterised values
     b = rec["scenes"]["B"]["config"]["disc"]
     assert (b["E_MPa"], b["k_mm4_Ns"]) == (disc["E_MPa"], disc["k_mm4_Ns"])
     # the layered two-branch disc reads the long-time moduli of core and layers, between their
     # Reuss and Voigt averages through the thickness, and more than its series k (the clamped rim)
     own = disc["own_values"]
-    e_core, e_layer = own["equilibrium_E_MPa"], 1.25 * own["equilibrium_E_MPa"]
-    reuss, voigt = 10.0 / (8.0 / e_core + 2.0 / e_layer), 0.8 * e_core + 0.2 * e_layer
+    e_core, e_layer = own["equilibrium_E_MPa"], TRUTH_DISC["layer_E_factor"] * own["equilibrium_E_MPa"]
+    h, t = 10.0, TRUTH_DISC["top_layer_mm"] + TRUTH_DISC["bottom_layer_mm"]  # mm: disc, layers
+    reuss, voigt = h / ((h - t) / e_core + t / e_layer), ((h - t) * e_core + t * e_layer) / h
     assert reuss < disc["E_MPa"] < voigt
     assert disc["k_mm4_Ns"] > own["series_k0_mm4_Ns"]
     # the rule: each meniscus' characterised values times the disc's correction

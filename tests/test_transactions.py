@@ -156,6 +156,18 @@ def _wait_for(predicate, timeout_s: float = 120.0) -> None:
         time.sleep(0.05)
 
 
+def _in_main(p: subprocess.Popen) -> bool:
+    """vlab's main has started: it catches SIGTERM (Python alone does not; Linux's /proc says
+    which signals a process catches).  Where /proc is missing, wait a few seconds instead."""
+    try:
+        with open(f"/proc/{p.pid}/status") as f:
+            caught = int(next(x.split()[1] for x in f if x.startswith("SigCgt:")), 16)
+    except OSError:
+        time.sleep(3.0)
+        return True
+    return bool(caught >> (signal.SIGTERM - 1) & 1)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("sig,status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_an_interrupted_run_writes_nothing(here: Path, sig, status):
@@ -163,7 +175,8 @@ def test_an_interrupted_run_writes_nothing(here: Path, sig, status):
     kept = _files(here / "kept")
     for out in ("new", "kept"):
         p = _vlab(["run", "scene.toml", "--out", out, "--set", "solver.time_refine=5"], here)
-        time.sleep(3.0)  # in the solve (it takes ~30 s)
+        _wait_for(lambda p=p: _in_main(p))  # a loaded machine can take seconds to import
+        time.sleep(1.0)  # in the solve (it takes ~30 s)
         assert p.poll() is None
         p.send_signal(sig)
         _, err = p.communicate(timeout=60)
@@ -246,9 +259,12 @@ def test_a_short_record_is_fitted_only_inside_an_explicit_window(tmp_path: Path)
     (tmp_path / "cut.csv").write_text("\n".join(keep) + "\n")
     meas = read_measurement(tmp_path / "cut.csv")
     scene = ROOT / "rig_configs" / "model_B.toml"
+    elastic = ['disc.material="PU15"']  # the fitted model class (B's own disc is the truth's)
     with pytest.raises(ConfigError, match="ends at 4.99 s"):
-        Calibration(scene, meas, ["disc.E_MPa"])
-    cal = Calibration(scene, meas, ["disc.E_MPa"], Windows(t_min_s=0.0, t_max_s=4.9), explicit_window=True)
+        Calibration(scene, meas, ["disc.E_MPa"], Windows(), elastic)
+    cal = Calibration(
+        scene, meas, ["disc.E_MPa"], Windows(t_min_s=0.0, t_max_s=4.9), elastic, explicit_window=True
+    )
     assert cal.data["t_s"].max() <= 4.9 and cal.forward.n_solves == 0  # nothing solved yet
 
 

@@ -18,7 +18,7 @@ MODEL_B = Path(__file__).resolve().parents[1] / "rig_configs" / "model_B.toml"
 
 @pytest.fixture(scope="module")
 def cfg() -> dict:
-    return resolve(MODEL_B, ["disc.E_MPa=0.3"])[0]
+    return resolve(MODEL_B, ['disc.material="PU15"', "disc.E_MPa=0.3"])[0]  # an elastic disc
 
 
 def test_scene_value_reads_the_scene_then_the_library(cfg):

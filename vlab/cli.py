@@ -317,21 +317,25 @@ def _add_characterise(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_characterise(args: argparse.Namespace) -> int:
-    from vlab.io.output import check_writable
-    from vlab.workflows.characterise import characterise, configs_for, write_characterisation
+    from vlab.io.config import display_path
+    from vlab.io.folders import OutputFolder, seal
+    from vlab.workflows.characterise import RECORD, characterise, configs_for, write_characterisation
 
     disc = {"material": args.material} if args.material else {}
     configs_for(disc, args.overrides)  # every check before anything is made or written
-    out = check_writable(args.out or Path("runs") / f"characterise_{args.material or 'material'}")
+    out = args.out or Path("runs") / f"characterise_{args.material or 'material'}"
+    target = OutputFolder(out)
     ch = characterise(disc, args.overrides)
-    record = write_characterisation(out, ch)
-    from vlab.report.build import build_report
+    from vlab.report.build import build_report_into
 
-    pdf = build_report(out, out / "characterisation.pdf")
+    with target.writing() as stage:  # the tests' folders, the record and the page: one transaction
+        write_characterisation(stage, ch)
+        build_report_into(stage, "characterisation.pdf")
+        seal(stage, RECORD)
     r = ch.record
     print(
         f"{r['label']}: E = {r['E_MPa']:.4g} MPa, k = {r['k_mm4_Ns']:.4g} +- {r['k_sd_mm4_Ns']:.2g} mm^4/Ns "
-        f"({ch.wall_s:.1f} s) -> {record}, {pdf}"
+        f"({ch.wall_s:.1f} s) -> {display_path(out / RECORD)}, {display_path(out / 'characterisation.pdf')}"
     )
     return 0
 

@@ -2,7 +2,8 @@
 
 A command's result folder is written as one transaction (:class:`OutputFolder`): every file goes
 into a fresh hidden sibling folder, the record (``run.json``, ``study.json``,
-``calibration.json``, ``sweep.json``, ``bench.json``: :data:`RECORDS`) last, listing every file
+``calibration.json``, ``sweep.json``, ``bench.json``, ``characterisation.json``:
+:data:`RECORDS`) last, listing every file
 with its size and sha256 (:func:`write_record`); then the sibling is swapped in for the folder
 with one rename (an atomic exchange where the system has one) and the old folder removed.  A
 failure or an interruption before the swap removes the sibling: the folder is as it was, and no
@@ -37,7 +38,7 @@ from vlab.core.errors import ConfigError, OutputError
 from vlab.io.config import display_path, read_text_file
 from vlab.io.output import DIR_MODE, atomic_write, write_json
 
-RECORDS = ("run.json", "study.json", "calibration.json", "sweep.json", "bench.json")
+RECORDS = ("run.json", "study.json", "calibration.json", "sweep.json", "bench.json", "characterisation.json")
 MAX_RECORD_BYTES = 256 << 20  # a record's JSON (a sweep's lists every part: ~150 bytes each)
 _STAGE = ".vlab-"  # hidden siblings: .<name>.vlab-<token>.tmp (staging), .<name>.vlab-old-<token>
 

@@ -62,16 +62,25 @@ def build_report(source_dir: Path | str, out_pdf: Path | str) -> Path:
             f"{display_path(out_pdf)}: inside the folder {display_path(source_dir)}, whose files its "
             "record lists; write the report elsewhere"
         )
+    pages, meta = _pages_of(source_dir)  # the folder read and checked before the file is begun
+    return write_output_file(out_pdf, lambda tmp: _save(tmp, pages, meta))
+
+
+def build_report_into(folder: Path | str, name: str) -> Path:
+    """The report of a folder being written (the staging folder of a transaction) as one of
+    its own files, ``name``; the caller lists it in the folder's record afterwards."""
+    folder = Path(folder)
+    pages, meta = _pages_of(folder)
+    return write_output_file(folder / name, lambda tmp: _save(tmp, pages, meta))
+
+
+def _pages_of(source_dir: Path) -> tuple[list[Callable], dict]:
     kind = source_kind(source_dir)
     if kind == "study":
-        res = read_study(source_dir)
-        pages, meta = study_pages(res)
-    elif kind == "characterisation":
-        pages, meta = characterisation_pages(source_dir)
-    else:
-        res = read_run(source_dir)
-        pages, meta = run_pages(res)
-    return write_output_file(out_pdf, lambda tmp: _save(tmp, pages, meta))
+        return study_pages(read_study(source_dir))
+    if kind == "characterisation":
+        return characterisation_pages(source_dir)
+    return run_pages(read_run(source_dir))
 
 
 def default_output(source_dir: Path | str) -> Path:

@@ -281,12 +281,9 @@ def _head_readings(res: RunFolder, rd, subtitle: str):
 
 def characterisation_pages(folder: Path) -> tuple[list[Callable], dict]:
     """The page of a ``vlab characterise`` folder: the record and the two tests' readings."""
-    import json
+    from vlab.io.folders import verify_folder
 
-    try:
-        rec = json.loads((folder / RECORD).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise folder_error(folder, f"{RECORD} cannot be read as JSON ({exc})") from None
+    rec = verify_folder(folder, RECORD)  # the record, and the folder's files as it lists them
     if not isinstance(rec, dict) or "E_MPa" not in rec or "k_mm4_Ns" not in rec:
         raise folder_error(folder, f"{RECORD} has no E_MPa / k_mm4_Ns: not a vlab characterisation")
     steps, perm = _readings(folder / "unconfined_steps"), _readings(folder / "falling_head")

@@ -18,14 +18,14 @@ readings.csv, run.json).  The PDF page is drawn by the report layer (``vlab repo
 from __future__ import annotations
 
 import json
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from vlab.core.errors import ConfigError
 from vlab.io.config import apply_overrides, parse_override, validate
-from vlab.io.output import check_writable, config_hash, versions, write_json
+from vlab.io.folders import write_record
+from vlab.io.output import config_hash, recorded_command, versions
 from vlab.rig.library import library
 from vlab.scenes import KINDS, RunResult
 from vlab.scenes import falling_head as fh
@@ -160,22 +160,25 @@ def characterise(disc: dict, overrides: list[str] | tuple = (), label: str | Non
     return Characterisation(cfgs, results, record, time.perf_counter() - t0)
 
 
-def write_characterisation(out_dir: Path | str, ch: Characterisation) -> Path:
-    """Each test's run folder, then the record (last, so a complete record means a complete folder)."""
-    out = check_writable(Path(out_dir))
+def write_characterisation(folder: Path | str, ch: Characterisation) -> Path:
+    """Each test's run folder, then the record listing the files (last, so a complete record
+    means a complete folder), into ``folder``: the staging folder of an
+    :class:`~vlab.io.folders.OutputFolder`, which puts the whole folder in place at once."""
+    out = Path(folder)
     for kind in TESTS:
-        sub = check_writable(out / kind)
+        sub = out / kind
+        sub.mkdir()
         write_results(
             sub, ch.configs[kind], f"{SOURCE} ({kind})", ch.results[kind], ch.results[kind].stats.wall_s
         )
     rec = {
         **ch.record,
-        "command": sys.argv,
+        "command": recorded_command(),
         "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
         "versions": versions(),
         "wall_s": ch.wall_s,
     }
-    write_json(out / RECORD, rec)
+    write_record(out, RECORD, rec)
     return out / RECORD
 
 

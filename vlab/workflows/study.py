@@ -172,8 +172,8 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
     for name, p in cfg["prediction"].items():
         meas, files = _measured(p["measured"], base, source, f"prediction.{name}.measured")
         mat_name = p.get("meniscus_material", cal_cfg["reference_material"])
-        preds = {}
-        for r in RULES:  # the chosen rule first; the others give the spread
+        preds, under = {}, {}
+        for r in RULES:  # the chosen rule predicts; the others give the spread
             men = derived_meniscus(
                 r, mat_name, e_fit, k_fit, cal_cfg["reference_material"], char_of.get(name)
             )
@@ -193,7 +193,8 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
                 scenes[name] = {"config": scfg, "source": p["scene"]}
                 derived[name] = {"meniscus_material": mat_name, "rule": rule, **men}
             preds[r] = rig.simulate(rig.scene_from_config(scfg, ssrc), contact_table=False).traces
-            derived.setdefault(name, {}).setdefault("under_rules", {})[r] = men
+            under[r] = men
+        derived[name]["under_rules"] = under
         pred = preds[rule]
         md = meas.data
         rows += _rows(name, "prediction", md, pred, preds)
