@@ -175,6 +175,9 @@ def test_cli_calibrate_and_bad_inputs(tmpdir_module, tmp_path, capsys):
         "--set",
         "load.t_end_s=5.0",
         *CLASS_ARGS,
+        *[a for k, v in TRUTH.items() for a in ("--set", f"{k}={v!r}")],  # start at the truth
+        "--window",
+        "0:5",  # the shortened scene ends before the default window (12 s): say so
     ]
     assert main(argv) == 0
     rec = json.loads((out / "calibration.json").read_text())

@@ -558,7 +558,7 @@ def test_study_report_pages_and_text(study_pdf):
     # the prediction table's cells are the data's errors
     pr = pd.read_csv(pdf.parent / "fake_study" / "predictions.csv")
     row = pr[(pr["configuration"] == "C") & (pr["channel"] == "P1_kPa") & (pr["time"] == "T2")].iloc[0]
-    assert f"{row['error']:+.3g} kPa" in texts[13]
+    assert f"{row['error']:+.3g} (" in texts[13]  # the cell: error (per cent, accuracy units)
 
 
 def test_study_facts_hold_or_fail_from_the_data(study_pdf):

@@ -116,4 +116,4 @@ def test_errors_like_with_like(study):
     ).all()
     assert rec["errors"]["B"]["P1_kPa"]["kind"] == "fit residual"
     facts = {f["fact"] for f in rec["facts"]}
-    assert any("0.75 N" in f for f in facts) and any("P4 starts negative" in f for f in facts)
+    assert any("from 0.75 to 1.5 N" in f for f in facts) and any("P4 starts negative" in f for f in facts)

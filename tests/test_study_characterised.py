@@ -78,8 +78,9 @@ def test_study_starts_from_the_characterised_truth_and_reports_it(tmp_path: Path
     # the rule: each meniscus' characterised values times the disc's correction
     f_e = rec["rule"]["E_factor"]
     assert f_e == pytest.approx(rec["calibration"]["values"]["disc.E_MPa"] / disc["E_MPa"])
-    for name in ("A", "C"):
-        assert rec["derived_materials"][name]["E_MPa"] == pytest.approx(ch["materials"][name]["E_MPa"] * f_e)
+    # ... the 15 % meniscus (A) is the fitted disc material itself (000 §4.5's assumption)
+    assert rec["derived_materials"]["C"]["E_MPa"] == pytest.approx(ch["materials"]["C"]["E_MPa"] * f_e)
+    assert rec["derived_materials"]["A"]["E_MPa"] == rec["calibration"]["values"]["disc.E_MPa"]
     assert json.loads((out / "study.json").read_text())["characterisation"]["documents_pair"]["fitted"] == {
         "E_MPa": 0.4,
         "k_mm4_Ns": 22.5,

@@ -174,9 +174,9 @@ def test_an_interrupted_run_writes_nothing(here: Path, sig, status):
     assert main(["run", "scene.toml", "--out", "kept", "--set", "output.n_times=20"]) == 0
     kept = _files(here / "kept")
     for out in ("new", "kept"):
-        p = _vlab(["run", "scene.toml", "--out", out, "--set", "solver.time_refine=5"], here)
+        p = _vlab(["run", "scene.toml", "--out", out, "--set", "solver.time_refine=8"], here)
         _wait_for(lambda p=p: _in_main(p))  # a loaded machine can take seconds to import
-        time.sleep(1.0)  # in the solve (it takes ~30 s)
+        time.sleep(1.0)  # in the solve (it takes ~20 s on 2 cores)
         assert p.poll() is None
         p.send_signal(sig)
         _, err = p.communicate(timeout=60)
