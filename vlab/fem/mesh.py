@@ -107,7 +107,17 @@ class BoundaryLayer:
         return np.concatenate([[0.0], np.cumsum(h)])
 
 
-def _positions(spec, n: int, refine_factor: int) -> np.ndarray:
+def _scaled(n: int, level: int) -> int:
+    """n * 2**level elements; a coarsening must divide n."""
+    if level >= 0:
+        return n * 2**level
+    d = 2**-level
+    if n % d:
+        raise MeshError(f"{n} elements cannot be coarsened {d} times (mesh level {level})")
+    return n // d
+
+
+def _positions(spec, n: int, refine_factor: float) -> np.ndarray:
     if isinstance(spec, BoundaryLayer):
         return spec.positions(n, refine_factor)
     return graded(n, float(spec))
@@ -134,29 +144,55 @@ class Block:
     names: dict[str, str] = field(default_factory=dict)
     body: str = "body"
     region: str = "default"
-    refine_factor: int = 1
+    refine_factor: float = 1
+    refine_factor_y: float | None = None  # when the block was refined along one direction only
 
-    def refined(self, level: int) -> Block:
-        """The same block with 2**level times as many elements per direction."""
-        f = 2**level
+    def refined(self, level: int, axes: str = "xy") -> Block:
+        """The same block with 2**level times as many elements along each of ``axes`` ("xy", "x"
+        or "y"). A negative level coarsens: each count must divide by 2**-level."""
+        if level >= 0 and axes == "xy":
+            f = 2**level
+            return Block(
+                self.corners,
+                self.nx * f,
+                self.ny * f,
+                self.grade_x,
+                self.grade_y,
+                self.curves,
+                self.names,
+                self.body,
+                self.region,
+                self.refine_factor * f,
+                None if self.refine_factor_y is None else self.refine_factor_y * f,
+            )
+        if axes not in ("xy", "x", "y"):
+            raise MeshError(f"refinement axes must be 'xy', 'x' or 'y', got {axes!r}")
+        f = 2.0**level
+        fx, fy = self.refine_factor, self.factor_y
         return Block(
             self.corners,
-            self.nx * f,
-            self.ny * f,
+            _scaled(self.nx, level) if "x" in axes else self.nx,
+            _scaled(self.ny, level) if "y" in axes else self.ny,
             self.grade_x,
             self.grade_y,
             self.curves,
             self.names,
             self.body,
             self.region,
-            self.refine_factor * f,
+            fx * f if "x" in axes else fx,
+            fy * f if "y" in axes else fy,
         )
+
+    @property
+    def factor_y(self) -> float:
+        """The refinement factor along y (that along x unless set)."""
+        return self.refine_factor if self.refine_factor_y is None else self.refine_factor_y
 
     def points(self) -> np.ndarray:
         """Node coordinates on the (2 nx + 1) x (2 ny + 1) logical grid, shape (i, j, 2)."""
         p = np.asarray(self.corners, float)
         s = _with_midpoints(_positions(self.grade_x, self.nx, self.refine_factor))
-        t = _with_midpoints(_positions(self.grade_y, self.ny, self.refine_factor))
+        t = _with_midpoints(_positions(self.grade_y, self.ny, self.factor_y))
         line = Line()
         cb = self.curves.get("bottom", line)(p[0], p[1], s)
         ct = self.curves.get("top", line)(p[3], p[2], s)
