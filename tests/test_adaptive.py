@@ -1,4 +1,4 @@
-"""Accuracy-driven time stepping (solver.tolerance): the error follows the tolerance."""
+"""Local error step control (solver.local_tolerance): the time error follows the local tolerance."""
 
 from __future__ import annotations
 
@@ -21,7 +21,9 @@ def test_time_error_follows_the_tolerance(integrator, order):
     errs, steps = [], []
     for tol in (1e-3, 1e-5):
         out = run_scene(
-            "unconfined_relaxation.toml", f'solver.time_integration="{integrator}"', f"solver.tolerance={tol}"
+            "unconfined_relaxation.toml",
+            f'solver.time_integration="{integrator}"',
+            f"solver.local_tolerance={tol}",
         )[1]
         errs.append(np.max(np.abs(out.traces["F_N"].to_numpy() - ref)) / np.abs(ref).max())
         steps.append(out.stats.steps)
@@ -33,9 +35,9 @@ def test_time_error_follows_the_tolerance(integrator, order):
 
 @pytest.mark.slow
 def test_rig_steps_land_on_the_comparison_times():
-    cfg, src = resolve(ROOT / "rig_configs" / "model_F.toml", ["solver.tolerance=1e-3"])
+    cfg, src = resolve(ROOT / "rig_configs" / "model_F.toml", ["solver.local_tolerance=1e-3"])
     r = rig.simulate(rig.scene_from_config(cfg, src))
-    for ti in rig.COMPARISON_TIMES_S:
+    for ti in rig.COMPARISON_TIMES.values():
         assert np.min(np.abs(r.step_times - ti)) < 1e-9
     t = r.traces["t_s"].to_numpy()
     # and the answer agrees with the fixed schedule's

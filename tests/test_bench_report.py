@@ -38,6 +38,8 @@ def _earlier_results(out: Path) -> None:
             "wall_s": float(rng.uniform(0.1, 3.0)),
             "error": float(10 ** rng.uniform(-5, -2)),
             "default": mode == "default" and r == 0 and ti == "bdf2",
+            "estimated_error": float(10 ** rng.uniform(-5, -2)) if mode == "tolerance" else None,
+            "choice": "bdf2 L1 r2 (300 steps)" if mode == "tolerance" else "",
         }
         for case in ("confined_creep", "model_F")
         for r in (0, 1)
@@ -82,10 +84,11 @@ def test_bench_command_draws_the_pdfs_from_the_record(tmp_path: Path, monkeypatc
     with pymupdf.open(out / "bench_report.pdf") as doc:
         texts = [p.get_text() for p in doc]
         assert doc.metadata["title"] == "vlab benchmarks"
-    assert len(texts) == 3
+    assert len(texts) == 4
     assert "Run time against error" in texts[0] and "Pareto front" in texts[0]
     assert "Pareto front and defaults" in texts[1] and "confined_creep" in texts[1]
-    assert "Stability stress tests" in texts[2] and "F(0+) 1.2 N" in texts[2]
+    assert "Tolerance mode" in texts[2] and "bdf2 L1 r2 (300 steps)" in texts[2]
+    assert "Stability stress tests" in texts[3] and "F(0+) 1.2 N" in texts[3]
     with pymupdf.open(out / "pareto.pdf") as doc:
         assert doc.page_count == 1 and "model_F" in doc[0].get_text()
 

@@ -150,7 +150,8 @@ def test_outputs_inside_cut_back_adaptive_steps_follow_the_substeps():
     into many substeps; output times inside such a step are interpolated between its substeps
     (they were extrapolated from its last two, 17 % off), and agree with an unhindered run."""
     cfg, source = resolve(
-        VERIFICATION / "confined_ramp_creep.toml", ['solver.time_integration="bdf2"', "solver.tolerance=1e-3"]
+        VERIFICATION / "confined_ramp_creep.toml",
+        ['solver.time_integration="bdf2"', "solver.local_tolerance=1e-3"],
     )
     sc = scene_from_config(cfg, source)
     model, probes = build_model(sc, 0)

@@ -27,10 +27,10 @@ _V = ROOT / "rig_configs" / "verification"
 SCENES: dict[str, tuple[Path, list[str]]] = {
     **{name: (ROOT / "rig_configs" / f"{name}.toml", []) for name in RIG},
     **{name: (_V / f"{name}.toml", []) for name in VERIFICATION},
-    "model_F_adaptive": (ROOT / "rig_configs" / "model_F.toml", ["solver.tolerance=1e-2"]),
+    "model_F_adaptive": (ROOT / "rig_configs" / "model_F.toml", ["solver.local_tolerance=1e-2"]),
     "confined_creep_adaptive": (
         _V / "confined_creep.toml",
-        ["solver.tolerance=1e-3", 'solver.time_integration="bdf2"'],
+        ["solver.local_tolerance=1e-3", 'solver.time_integration="bdf2"'],
     ),
     "confined_creep_newton": (
         _V / "confined_creep.toml",
@@ -44,7 +44,7 @@ SCENES: dict[str, tuple[Path, list[str]]] = {
             "material.E1_MPa=0.2",
             "material.tau1_s=50.0",
             'solver.time_integration="bdf2"',
-            "solver.tolerance=1e-3",
+            "solver.local_tolerance=1e-3",
         ],
     ),
 }

@@ -23,6 +23,9 @@ from vlab.report import layout as rp
 
 MAX_TABLE_ROWS = 35  # what one page holds
 PARETO_COLUMNS = ["case", "refine", "integrator", "mode", "setting", "steps", "wall_s", "error", "default"]
+TOLERANCE_COLUMNS = [
+    *("case", "integrator", "setting", "wall_s", "error", "estimated_error", "choice", "front_ratio")
+]
 STRESS_COLUMNS = ["case", "outcome", "passes", "detail", "wall_s"]
 
 
@@ -48,6 +51,12 @@ def pareto_figure(df: pd.DataFrame) -> Figure:
                 alpha=0.7,
                 label=f"{ti}, {mode}",
             )
+        if "estimated_error" in g:  # a run to a tolerance: its estimate joined to the error reached
+            t = g[(g["mode"] == "tolerance") & pd.to_numeric(g["estimated_error"], errors="coerce").notna()]
+            for _, r in t.iterrows():
+                est = float(r["estimated_error"])
+                ax.plot([r["wall_s"]] * 2, [est, r["error"]], color=colors[r["integrator"]], lw=0.8)
+                ax.scatter([r["wall_s"]], [est], marker="_", color=colors[r["integrator"]], s=60)
         front = g[g["pareto"]].sort_values("wall_s")
         ax.plot(front["wall_s"], front["error"], "k-", lw=1, label="Pareto front")
         d = g[g["default"]]
@@ -62,7 +71,10 @@ def pareto_figure(df: pd.DataFrame) -> Figure:
         ax.axis("off")
     handles, labels = axes.ravel()[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower right", fontsize=7)
-    fig.suptitle("Run time against error (markers: mesh level / step count / tolerance variants)")
+    fig.suptitle(
+        "Run time against error (markers: mesh level / step count / tolerance variants; "
+        "a tolerance run's estimate is the dash its line ends at)"
+    )
     fig.tight_layout()
     return fig
 
@@ -102,8 +114,12 @@ def write_bench_report(out_dir: Path | str, record: Mapping) -> list[Path]:
         ):
             if fig is not None:
                 pdf.savefig(fig)
-                front = results["pareto"][results["pareto"]["pareto"] | results["pareto"]["default"]]
+                par = results["pareto"]
+                front = par[par["pareto"] | par["default"]]
                 _table_page(pdf, "Pareto front and defaults", front[PARETO_COLUMNS])
+                tol = par[par["mode"] == "tolerance"].reindex(columns=TOLERANCE_COLUMNS)
+                if len(tol):
+                    _table_page(pdf, "Tolerance mode: error reached, estimate, choice, time / front's", tol)
             if "stress" in results:
                 _table_page(pdf, "Stability stress tests", results["stress"][STRESS_COLUMNS])
             if "skips" in results:

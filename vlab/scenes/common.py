@@ -111,8 +111,32 @@ SOLVER_SCHEMA = {
         lo_open=True,
         hi_open=True,
         nullable=True,
-        doc="accuracy-driven stepping: local error allowed per step, relative to "
-        "the largest displacement and pressure (off when not given)",
+        doc="accuracy on request: the largest error over the whole history of every trace, relative "
+        "to the trace's largest magnitude; the mesh level, steps and integrator are chosen to meet "
+        "it at the least cost (off when not given; README, 'Accuracy on request')",
+    ),
+    "choose_integrator": Field(
+        "bool",
+        True,
+        doc="with a tolerance: the integrator is chosen too (the cheaper one); false keeps time_integration",
+    ),
+    "budget_s": Field(
+        "float",
+        1800.0,
+        lo=0.0,
+        lo_open=True,
+        doc="with a tolerance: the largest predicted cost (s); a tolerance needing more stops before solving",
+    ),
+    "local_tolerance": Field(
+        "float",
+        None,
+        lo=0.0,
+        hi=1.0,
+        lo_open=True,
+        hi_open=True,
+        nullable=True,
+        doc="step-size control by the local error per step, relative to the largest displacement "
+        "and pressure (bounds no whole-history error; off when not given)",
     ),
 }
 

@@ -29,22 +29,28 @@ from vlab.io.table import Table
 from vlab.physics.materials import from_parameters
 from vlab.rig import COMPARISON_TIMES, loading
 from vlab.rig import instruments as ins
+from vlab.rig.geometry import rig_mesh
 from vlab.rig.probes import CONTACT_COLUMNS, contact_probes, contact_radius, hertz_radius_mm, trace_probes
 from vlab.rig.rig_model import (
     RigScene,
     model_for,
 )
+from vlab.scenes.accuracy import TimeFamily, mesh_levels, run_to_tolerance
 from vlab.scenes.common import RunResult, field_subset
 from vlab.scenes.indentation_setup import scene_from_config, schema  # noqa: F401 (the kind's API)
 from vlab.scenes.registry import SceneKind, register
+from vlab.solve.accuracy import CostModel
 from vlab.solve.integrate import integrate
 from vlab.solve.integrators import INTEGRATORS
 from vlab.solve.linear import SolverSettings
-from vlab.solve.schedules import adaptive_control, make_schedule
+from vlab.solve.schedules import Schedule, adaptive_control, make_schedule
 from vlab.solve.stats import SolverStats
 
 FIRST_STEP_REL = 1e-2  # first step after a load change, fraction of the disc's H^2 / (H_A k)
 CONTACT_STRIDE = 10  # the contact table is kept at every 10th sample (10 Hz at 100 Hz)
+# the cost of a run from its counts (process seconds on the 2-core reference machine, fitted to
+# members of models F and G at mesh levels -1 to 1: within a factor 2.5, the meniscus' fill-in)
+COST = CostModel(run=0.15, step=5e-5, solve=7.4e-7, factorization=1.6e-7, dof=0.0)
 
 
 def simulate(
@@ -55,11 +61,46 @@ def simulate(
     contact_table: bool = True,
 ) -> RunResult:
     """Preload equilibrium, then the main load to t_end; traces at the acquisition's sample
-    times (or, with ``at_steps``, at the solver's step times, where no value is interpolated)."""
+    times (or, with ``at_steps``, at the solver's step times, where no value is interpolated).
+    With ``solver.tolerance`` the mesh level, steps and integrator are chosen to meet it
+    (:func:`vlab.scenes.accuracy.run_to_tolerance`; steps land on T1-T5)."""
+    history = history or scene.history
+    solver_cfg = scene.config["solver"]
+    if solver_cfg["tolerance"] is None:
+        return _march(scene, history, field_output, at_steps, contact_table)
+    if at_steps:
+        raise ValueError("traces at the step times are not comparable between the runs of a tolerance")
+    tc = from_parameters(scene.disc_params).characteristic_time_s(scene.geometry.disc_height_mm)
+    forced = tuple(t for t in COMPARISON_TIMES.values() if 0.0 < t < scene.t_end_s)
+    return run_to_tolerance(
+        scene.config,
+        scene.source,
+        lambda level, sched, integrator: _march(
+            scene, history, field_output, False, contact_table, level, sched, integrator
+        ),
+        TimeFamily([_StepHistory(history)], scene.t_end_s, tc, FIRST_STEP_REL, forced),
+        levels=mesh_levels(lambda level: rig_mesh(scene.geometry, level)),
+        growth=4.0,
+        cost=COST,
+    )
+
+
+def _march(
+    scene: RigScene,
+    history: loading.ForceHistory,
+    field_output: bool,
+    at_steps: bool,
+    contact_table: bool,
+    refine: int | None = None,
+    schedule: Schedule | None = None,
+    integrator: str | None = None,
+) -> RunResult:
+    """One run of the main load at mesh level ``refine`` over ``schedule`` with ``integrator``
+    (default: the scene's settings and schedule)."""
     cfg = scene.config
     solver_cfg = cfg["solver"]
-    history = history or scene.history
-    refine = solver_cfg["refine"]
+    refine = solver_cfg["refine"] if refine is None else refine
+    integrator = integrator or solver_cfg["time_integration"]
     stats = SolverStats()
     rig = model_for(scene, refine)
     model = rig.model
@@ -88,7 +129,11 @@ def simulate(
     x0 = np.concatenate([x_pre, step.extra()])
     tc = from_parameters(scene.disc_params).characteristic_time_s(scene.geometry.disc_height_mm)
     hist_bp = _StepHistory(history)
-    schedule = make_schedule([hist_bp], scene.t_end_s, tc, solver_cfg, FIRST_STEP_REL, source=scene.source)
+    fixed = schedule is not None
+    if not fixed:
+        schedule = make_schedule(
+            [hist_bp], scene.t_end_s, tc, solver_cfg, FIRST_STEP_REL, source=scene.source
+        )
     t_out = schedule.times if at_steps else ins.sample_times(scene.t_end_s, cfg["instruments"]["rate_Hz"])
     slices = step.extra_slices()
     probes = trace_probes(rig, slices, w_pre, history)
@@ -96,13 +141,15 @@ def simulate(
         probes.update({k: p for k, p in contact_probes(rig, slices, step.indenter_force).items()})
     strides = {k: (1 if at_steps else CONTACT_STRIDE) for k in CONTACT_COLUMNS}
     ftimes = field_subset(t_out, cfg["output"]["n_field_times"]) if field_output else None
-    adaptive = adaptive_control(
-        solver_cfg, tc, FIRST_STEP_REL, scene.t_end_s, forced=list(COMPARISON_TIMES.values())
-    )
+    adaptive = None
+    if not fixed:
+        adaptive = adaptive_control(
+            solver_cfg, tc, FIRST_STEP_REL, scene.t_end_s, forced=list(COMPARISON_TIMES.values())
+        )
     res = integrate(
         model,
         schedule,
-        INTEGRATORS[solver_cfg["time_integration"]],
+        INTEGRATORS[integrator],
         probes,
         t_out,
         x0=x0,
@@ -244,6 +291,7 @@ def run(cfg: dict, source: str) -> RunResult:
     c = first.table("contact")
     t2 = COMPARISON_TIMES["T2"]
     info = {
+        **({"accuracy": first.info["accuracy"]} if "accuracy" in first.info else {}),
         "preload": first.preload,
         "load": scene.history.describe(),
         "summary": _summary(first.table()),

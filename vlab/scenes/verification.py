@@ -33,6 +33,7 @@ from vlab.physics.model import (
     PrescribedDisplacement,
     pressure_load,
 )
+from vlab.scenes.accuracy import TimeFamily, mesh_levels, run_to_tolerance
 from vlab.scenes.common import (
     OUTPUT_SCHEMA,
     SOLVER_SCHEMA,
@@ -43,6 +44,7 @@ from vlab.scenes.common import (
     material_schema,
 )
 from vlab.scenes.registry import SceneKind, register
+from vlab.solve.accuracy import CostModel
 from vlab.solve.integrate import drained_solve, integrate
 from vlab.solve.integrators import INTEGRATORS
 from vlab.solve.linear import SolverSettings
@@ -60,6 +62,9 @@ UNCONFINED_GRADING = BoundaryLayer(first=0.002, growth=1.2, at="end")
 STEP_FIRST_REL = 1e-5
 # first output time after a load change, as a fraction of the characteristic time
 OUTPUT_FIRST_REL = 1e-4
+# the cost of a run from its counts (process seconds on the 2-core reference machine, fitted to
+# members of the creep and relaxation scenes at mesh levels -2 to 4: within 40 %)
+COST = CostModel(run=0.03, step=2.3e-5, solve=1.1e-7, factorization=2.2e-8, dof=1.4e-5)
 
 _LOAD = {
     "control": Field(
@@ -157,7 +162,8 @@ def scene_from_config(cfg: dict, source: str) -> CompressionScene:
     )
 
 
-def mesh_for(scene: CompressionScene, refine: int) -> Mesh:
+def mesh_for(scene: CompressionScene, refine: int, axes: str = "xy") -> Mesh:
+    """The specimen's mesh at level ``refine`` along ``axes`` (x = r, y = z)."""
     a, h = scene.radius_mm, scene.height_mm
     names = {"bottom": "bottom", "right": "outer", "top": "top", "left": "axis"}
     if scene.confined:
@@ -166,14 +172,22 @@ def mesh_for(scene: CompressionScene, refine: int) -> Mesh:
         )
     else:
         blk = Block(((0, 0), (a, 0), (a, h), (0, h)), UNCONFINED_NR, 1, UNCONFINED_GRADING, 1.0, names=names)
-    return build_mesh([blk.refined(refine)])
+    return build_mesh([blk.refined(refine, axes)])
+
+
+def varying_axis(scene: CompressionScene) -> str:
+    """The one direction the solution varies in: z for confined compression (u_r = 0, every
+    field uniform in r), r for unconfined compression between frictionless platens (u_z linear
+    in z, u_r and p uniform in z): one element along the other direction is exact, so the
+    tolerance mode refines only this one (tests/test_accuracy.py checks it)."""
+    return "y" if scene.confined else "x"
 
 
 def build_model(
-    scene: CompressionScene, refine: int = 0, transient: bool = True
+    scene: CompressionScene, refine: int = 0, transient: bool = True, axes: str = "xy"
 ) -> tuple[BiphasicModel, dict]:
     """The discrete model and its probes (functions of the state and time)."""
-    mesh = mesh_for(scene, refine)
+    mesh = mesh_for(scene, refine, axes)
     dofs_probe = {}
     dofs = DofMap.for_mesh(mesh)
     bottom, top = mesh.boundary_nodes("bottom"), mesh.boundary_nodes("top")
@@ -231,22 +245,50 @@ def run(cfg: dict, source: str) -> RunResult:
     solver_cfg = cfg["solver"]
     if cfg["output"]["equilibrium_only"]:
         return _equilibrium(scene, solver_cfg["refine"])
-    model, probes = build_model(scene, solver_cfg["refine"])
     tc = scene.characteristic_time_s
     history = load_history(scene.ramp_s, scene.hold_s)
+    if solver_cfg["tolerance"] is not None:
+        return _to_tolerance(scene, cfg, source, history)
     schedule = make_schedule([history], scene.t_end, tc, solver_cfg, STEP_FIRST_REL, source=source)
+    control = adaptive_control(solver_cfg, tc, STEP_FIRST_REL, scene.t_end)
+    return _solve(scene, cfg, solver_cfg["refine"], "xy", schedule, solver_cfg["time_integration"], control)
+
+
+def _to_tolerance(scene: CompressionScene, cfg: dict, source: str, history) -> RunResult:
+    """The run to ``solver.tolerance``: members of the family refined along the varying axis."""
+    axis = varying_axis(scene)
+
+    return run_to_tolerance(
+        cfg,
+        source,
+        lambda level, sched, integrator: _solve(scene, cfg, level, axis, sched, integrator),
+        TimeFamily([history], scene.t_end, scene.characteristic_time_s, STEP_FIRST_REL),
+        levels=mesh_levels(lambda level: mesh_for(scene, level, axis)),
+        growth=2.0,
+        cost=COST,
+    )
+
+
+def _solve(
+    scene: CompressionScene, cfg: dict, refine: int, axes: str, schedule, integrator: str, control=None
+) -> RunResult:
+    """One time march of the scene at mesh level ``refine`` (along ``axes``) over ``schedule``."""
+    solver_cfg = cfg["solver"]
+    model, probes = build_model(scene, refine, axes=axes)
+    tc = scene.characteristic_time_s
+    history = load_history(scene.ramp_s, scene.hold_s)
     t_out = output_times(history.breakpoints(), scene.t_end, cfg["output"]["n_times"], OUTPUT_FIRST_REL * tc)
     ftimes = field_subset(t_out, cfg["output"]["n_field_times"]) if cfg["output"]["fields"] else None
     stats = SolverStats()
     res = integrate(
         model,
         schedule,
-        INTEGRATORS[solver_cfg["time_integration"]],
+        INTEGRATORS[integrator],
         probes,
         t_out,
         field_times=ftimes,
         stats=stats,
-        adaptive=adaptive_control(solver_cfg, tc, STEP_FIRST_REL, scene.t_end),
+        adaptive=control,
         settings=SolverSettings.from_config(solver_cfg),
     )
     traces = Table({"t_s": res.t, **res.values})
@@ -255,14 +297,14 @@ def run(cfg: dict, source: str) -> RunResult:
         "n_elements": model.mesh.n_cells,
         "n_dofs": model.dofs.n,
         "steps": stats.steps,
-        "distinct_step_sizes": schedule.distinct_dts() if solver_cfg.get("tolerance") is None else None,
+        "distinct_step_sizes": schedule.distinct_dts() if control is None else None,
     }
     fields = None
     if ftimes is not None:
         from vlab.fem.fields import FieldSeries
 
         fields = FieldSeries.from_states(model, res.fields)
-    return RunResult(traces, stats, info, fields=fields)
+    return RunResult(traces, stats, info, fields=fields, step_times=res.step_times)
 
 
 def _equilibrium(scene: CompressionScene, refine: int) -> RunResult:
@@ -335,13 +377,23 @@ def analytic_scales(cfg: dict) -> dict[str, float]:
     return {"F_N": m["E_MPa"] * ld["target"] * np.pi * a**2, "ur_edge_mm": m["nu"] * ld["target"] * a}
 
 
-def analytic_errors(cfg: dict, traces) -> dict[str, float]:
+def analytic_errors(cfg: dict, traces, peak: bool = False) -> dict[str, float]:
     """Max error over the whole history of each trace, relative to its equilibrium scale
-    (:func:`analytic_scales`)."""
+    (:func:`analytic_scales`), or with ``peak`` to the largest magnitude of the analytical trace
+    over the history (the norm of ``solver.tolerance``), for every trace it gives."""
     ref = analytic_reference(cfg, np.asarray(traces["t_s"], float))
+    if peak:
+        scales = {
+            k: float(np.max(np.abs(getattr(ref, k))))
+            for k in traces.columns
+            if k != "t_s" and hasattr(ref, k)
+        }
+    else:
+        scales = analytic_scales(cfg)
     return {
         k: float(np.max(np.abs(np.asarray(traces[k], float) - getattr(ref, k))) / s)
-        for k, s in analytic_scales(cfg).items()
+        for k, s in scales.items()
+        if s > 0
     }
 
 

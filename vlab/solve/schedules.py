@@ -147,6 +147,20 @@ def steps_per_level(solver_cfg: dict) -> int:
     return int(spl) if spl else STEPS_PER_LEVEL[solver_cfg["time_integration"]]
 
 
+def load_segments(
+    histories: list[PiecewiseLinear], t_end: float, t_start: float = 0.0
+) -> tuple[list[float], list[float], set[int]]:
+    """The load breakpoints, the jumps and the indices of the segments over which a load changes."""
+    bps = sorted({b for h in histories for b in h.breakpoints()})
+    jumps = sorted({j for h in histories for j in h.jumps()})
+    ramp_segments = set()
+    pts = sorted({t for t in bps if t_start <= t <= t_end} | {t_start, t_end})
+    for i, (a, b) in enumerate(zip(pts[:-1], pts[1:])):
+        if any(abs(h(b, left=True) - h(a)) > 1e-15 for h in histories):
+            ramp_segments.add(i)
+    return bps, jumps, ramp_segments
+
+
 def make_schedule(
     histories: list[PiecewiseLinear],
     t_end: float,
@@ -159,13 +173,7 @@ def make_schedule(
     source: str = "",
 ) -> Schedule:
     """Steps restarting their growth at every load breakpoint; ramps get a minimum step count."""
-    bps = sorted({b for h in histories for b in h.breakpoints()})
-    jumps = sorted({j for h in histories for j in h.jumps()})
-    ramp_segments = set()
-    pts = sorted({t for t in bps if t_start <= t <= t_end} | {t_start, t_end})
-    for i, (a, b) in enumerate(zip(pts[:-1], pts[1:])):
-        if any(abs(h(b, left=True) - h(a)) > 1e-15 for h in histories):
-            ramp_segments.add(i)
+    bps, jumps, ramp_segments = load_segments(histories, t_end, t_start)
     explicit = solver_cfg.get("step_times_s")
     if explicit:
         try:
@@ -218,8 +226,8 @@ def explicit_schedule(
 def adaptive_control(
     solver_cfg: dict, t_char: float, default_first_rel: float, run_s: float, forced: list[float] | None = None
 ):
-    """The accuracy-driven step control asked for by ``solver.tolerance`` (None if not)."""
-    tol = solver_cfg.get("tolerance")
+    """The local error step control asked for by ``solver.local_tolerance`` (None if not)."""
+    tol = solver_cfg.get("local_tolerance")
     if tol is None:
         return None
     from vlab.solve.adaptive import AdaptiveStepping

@@ -1,4 +1,6 @@
-"""Run time against error: mesh levels x step counts x integrators x the accuracy-driven mode."""
+"""Run time against error: mesh levels x step counts x integrators, and the tolerance mode (whose
+mesh level, steps and integrator are its own choice: run once per scene and configured integrator,
+with its estimate and its choice recorded beside the error it reached)."""
 
 from __future__ import annotations
 
@@ -16,6 +18,20 @@ def _sweep_settings(steps: tuple[int, ...], tols: tuple[float, ...]) -> list[tup
     out = [("steps", f"solver.steps_per_level={s}", s) for s in steps]
     out += [("tolerance", f"solver.tolerance={tol}", tol) for tol in tols]
     return out + [("default", None, None)]
+
+
+def _tolerance_columns(out) -> dict:
+    """What a run to a tolerance chose and estimated (empty for the other modes)."""
+    acc = out.info.get("accuracy")
+    if acc is None:
+        return {"estimated_error": None, "choice": "", "members": None, "cpu_s": None}
+    ch = acc["choice"]
+    return {
+        "estimated_error": max(acc["estimated_error"].values()),
+        "choice": f"{ch['integrator']} L{ch['mesh_level']} r{ch['time_level']} ({ch['steps']} steps)",
+        "members": acc["cost"]["members"],
+        "cpu_s": acc["cost"]["cpu_s"],
+    }
 
 
 def _point(
@@ -45,6 +61,7 @@ def _point(
         "wall_s": wall,
         "error": error(cfg, out.traces),
         "default": mode == "default" and is_default,
+        **_tolerance_columns(out),
     }
 
 
@@ -66,13 +83,14 @@ def pareto(quick: bool = False, repeat: int = 1, configs: Path = CONFIGS) -> pd.
     integrators = ("backward_euler", "bdf2")
     verification = configs / "verification"
     scenes = _pareto_scenes(quick)
-    tols = (1e-3,) if quick else (1e-2, 1e-3, 1e-4)
+    tols = (1e-3,) if quick else (1e-2, 1e-3, 1e-4, 1e-5)
     for scene in scenes:
         default_ti = cfg_default_integrator(scene, configs)
         for refine in (0, 1) if quick else (0, 1, 2):
             for ti in integrators:
                 steps = (16, 128) if ti == "backward_euler" else (2, 8)
-                for setting in _sweep_settings(steps, tols):
+                # a tolerance chooses the mesh level itself: once, from the scene's settings
+                for setting in _sweep_settings(steps, tols if refine == 0 else ()):
                     rows.append(
                         _point(
                             verification / scene,
@@ -94,7 +112,8 @@ def pareto(quick: bool = False, repeat: int = 1, configs: Path = CONFIGS) -> pd.
         ref = ref_out.traces
         for refine in (0, 1):
             for ti in integrators:
-                for setting in _sweep_settings((4,) if quick else (2, 8), tols[:2]):
+                rig_tols = () if refine else ((1e-2,) if quick else (1e-2, 3e-3))
+                for setting in _sweep_settings((4,) if quick else (2, 8), rig_tols):
                     rows.append(
                         _point(
                             configs / model,
@@ -113,15 +132,21 @@ def pareto(quick: bool = False, repeat: int = 1, configs: Path = CONFIGS) -> pd.
 
 def mark_pareto(df: pd.DataFrame) -> pd.DataFrame:
     """Add a ``pareto`` column: per case, True where no other point is at once faster and more
-    accurate (walking the points by wall time, a point is on the front if it beats every faster one)."""
+    accurate (walking the points by wall time, a point is on the front if it beats every faster one);
+    and ``front_ratio``: the point's wall time over that of the fastest point at least as accurate
+    (1 on the front; "near the front" is below 2)."""
     df = df.copy()
     df["pareto"] = False
+    df["front_ratio"] = 1.0
     for _, g in df.groupby("case"):
         best = np.inf
         for idx, r in g.sort_values("wall_s", kind="stable").iterrows():
             if r["error"] < best:
                 df.loc[idx, "pareto"] = True
                 best = r["error"]
+        for idx, r in g.iterrows():
+            better = g[g["error"] <= r["error"]]
+            df.loc[idx, "front_ratio"] = r["wall_s"] / better["wall_s"].min()
     return df
 
 
