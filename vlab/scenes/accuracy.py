@@ -1,7 +1,7 @@
 """A run to a tolerance (``solver.tolerance``) for any scene kind.
 
 The family's members are the scene's own fixed-schedule runs at a mesh level and a time level of
-:func:`vlab.solve.accuracy.family_schedule`; :mod:`vlab.solve.accuracy` estimates their errors and
+:func:`vlab.solve.schedules.family_schedule`; :mod:`vlab.solve.accuracy` estimates their errors and
 chooses which to make and which to deliver.  This module builds the family from a scene's parts
 and turns the outcome into the scene's :class:`~vlab.scenes.common.RunResult`, with run.json's
 ``accuracy`` record: the norm, the estimated error per channel (and its space and time parts),
@@ -24,12 +24,10 @@ from vlab.solve.accuracy import (
     Member,
     Sample,
     ToleranceUnreachable,
-    base_offset,
-    family_schedule,
     solve_to_tolerance,
 )
 from vlab.solve.integrators import INTEGRATORS
-from vlab.solve.schedules import Schedule, steps_per_level
+from vlab.solve.schedules import Schedule, base_offset, family_schedule, steps_per_level
 from vlab.solve.stats import SolverStats
 
 NORM = "max over the output times of |error| / max over the output times of |trace|, per channel"

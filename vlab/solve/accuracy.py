@@ -1,45 +1,17 @@
 """Accuracy on request: whole-history error estimates of a run's traces in space and time, and
-the mesh level, steps and integrator that meet a tolerance at the least cost.
+the mesh level, steps and integrator that meet a tolerance at the least cost
+(docs/theory/accuracy.md derives and motivates all of it).
 
-**The norm.**  For a trace channel c the error is ``max_t |y_c(t) - y*_c(t)| / max_t |y_c(t)|``
-over the run's output times (y* the exact solution of the continuous problem): the largest error
-over the whole history relative to the channel's largest magnitude.  ``solver.tolerance = tol``
-asks for that error to be at most tol in every channel.
-
-**The family.**  A run is a member ``(integrator, level, r)`` of a family of discretisations:
-mesh level ``level`` (each level halves the element size along the scene's refined axes) and
-time level ``r`` (the steps of a base schedule, one step per doubling of the step size, split into
-``2 ** (r + log2 spl)`` equal parts, spl the scene's steps per doubling: r = 0 is the scene's
-default step density, every r + 1 halves every step).  Members of one mesh level share the mesh,
-members of one time level share the step times exactly.
-
-**The estimator: Richardson extrapolation in space and in time.**  With the error expanded as
-e(level, r) ~ e_s(level) + e_t(r), e_s ~ h^q and e_t ~ dt^p, the differences between a member
-and its neighbours one level coarser in space (same steps) and one level coarser in time (same
-mesh) estimate the two parts at every output time::
-
-    e_s ~ -(y(L, r) - y(L - 1, r)) / (2^q - 1),    e_t ~ -(y(L, r) - y(L, r - 1)) / (2^p - 1)
-
-q and p are the observed orders per channel when a second coarser neighbour exists (log2 of the
-ratio of successive differences), kept between half the scheme's order and its order (Q2/Q1
-elements: 2; backward Euler 1, BDF2 2); else the scheme's.  Why this estimator: the contract is
-about the whole history of traces, which local (per-step) error control does not bound (the local
-errors of many steps add up and decay at rates the controller does not see), and which residual
-or recovery-based spatial estimators bound only in energy norms of the fields, not in the traces
-at gauges; a Richardson difference measures exactly the quantity the contract names, for any
-trace, scene or solver path (contact included), at the cost of runs that are cheaper than the one
-delivered (a coarser mesh: 1/2 to 1/4 of the unknowns; half the steps).
-
-**The choice.**  The estimates of the runs made so far give per channel models
-e_s(L) = E_s 2^(-q (L - L0)) and e_t(r) = E_t 2^(-p (r - r0)) per integrator.  The planner picks
-the member whose predicted ``max_c (e_s,c + e_t,c)`` is below ``TARGET`` times the tolerance and
-whose runs still to be made (the member and its coarser neighbours) cost least, makes the
-cheapest of them, re-plans, and delivers a member once its own estimate (the sum of the parts'
-maxima, a bound) is at most the tolerance.  Costs are predicted from counts (steps, solves,
-factorisations, unknowns) with fixed constants, so the choices are reproducible: they do not
-depend on the machine's speed.  A tolerance no member within the limits (mesh level, unknowns,
-steps, predicted cost) can meet stops after the pilot runs, before any large solve, with one line
-saying what it would need.
+The norm: per trace channel, ``max_t |y(t) - y*(t)| / max_t |y(t)|`` over the output times.
+The family: members ``(integrator, level, r)``: mesh level (each halves the element size) and
+time level (every step of a base schedule split into ``2 ** (r + log2 spl)``; r = 0 the scene's
+default density, r + 1 halves every step).  The estimator: Richardson extrapolation from the
+member one mesh level coarser on the same steps and the one with half the steps on the same mesh,
+orders observed from a second coarser neighbour.  The planner: per-channel error models from the
+estimates made so far; the member predicted to meet ``TARGET`` tol whose runs still to be made
+cost least (a cost model from counts, so the choices are reproducible); delivery once a member's
+own estimate is at most the tolerance; a refusal with what it would need when no member within
+the limits can.
 """
 
 from __future__ import annotations
@@ -50,8 +22,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
-from vlab.solve.schedules import RAMP_MIN_STEPS, Schedule, build_schedule, largest_step, load_segments
 
 TARGET = 0.6  # plans aim at this fraction of the tolerance (the estimate of the member decides)
 ORDER_FLOOR = 0.5  # observed orders are kept at or above this fraction of the scheme's order
@@ -64,47 +34,6 @@ ROUND_OFF = 1e-13  # differences below this fraction of a channel's scale are ro
 
 class ToleranceUnreachable(ValueError):
     """The tolerance cannot be met within the limits; the message says what it would need."""
-
-
-# ----------------------------------------------------------------------------- the time family
-
-
-def family_schedule(
-    histories: list,
-    t_end: float,
-    t_char: float,
-    solver_cfg: dict,
-    default_first_rel: float,
-    spl: int,
-    r: int,
-    forced: list[float] | None = None,
-    t_start: float = 0.0,
-) -> Schedule:
-    """The member r of the time family: the base schedule (one step per doubling, first step and
-    largest step ``spl`` times the scene's) with every step split into 2^(r + log2 spl) parts."""
-    k = r + base_offset(spl)
-    if k < 0:
-        raise ValueError(f"time level {r} is coarser than the family's base (at least {-base_offset(spl)})")
-    bps, jumps, ramps = load_segments(histories, t_end, t_start)
-    rel = solver_cfg.get("first_step_rel") or default_first_rel
-    return build_schedule(
-        bps,
-        jumps,
-        t_end,
-        spl * rel * t_char,
-        1,
-        ramp_segments=ramps,
-        ramp_min_steps=max(1, RAMP_MIN_STEPS // spl),
-        dt_max=spl * largest_step(solver_cfg, t_char, t_end - t_start),
-        substeps=2**k,
-        forced=forced,
-        t_start=t_start,
-    )
-
-
-def base_offset(spl: int) -> int:
-    """log2 of the steps per doubling (rounded down): the time level of the base schedule is minus it."""
-    return max(0, int(math.floor(math.log2(max(1, spl)) + 1e-9)))
 
 
 # ----------------------------------------------------------------------------- members and samples
@@ -446,7 +375,7 @@ def needs(fam: Family, mdl: Models, tol: float) -> str:
         return "finer meshes and steps than the pilot runs can predict"
     goal = 0.5 * TARGET * tol
     level = next((lv for lv in range(fam.levels[0], 80) if max(mdl.space_error(lv).values()) <= goal), 80)
-    ref = max(fam.samples.values(), key=lambda s: s.member.level)
+    ref = max(fam.samples.values(), key=lambda s: (s.member.level, s.member.r))
     n = ref.n_dofs * fam.growth ** (level - ref.member.level)
     out = []
     for i in mdl.time:
@@ -455,7 +384,7 @@ def needs(fam: Family, mdl: Models, tol: float) -> str:
             400,
         )
         steps = fam.steps(Member(i, level, r))
-        w = fam.cost(steps, steps, 30, n)
+        w = fam.cost(steps, steps * ref.solves / max(ref.steps, 1), ref.factorizations, n)
         out.append(
             (
                 w,

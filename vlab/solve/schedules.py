@@ -8,6 +8,7 @@ through log time.  :func:`schedule_for` turns a scene's ``[solver]`` settings in
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -234,3 +235,47 @@ def adaptive_control(
 
     rel = solver_cfg.get("first_step_rel") or default_first_rel
     return AdaptiveStepping(tol, rel * t_char, largest_step(solver_cfg, t_char, run_s), forced)
+
+
+# ----------------------------------------------------------------------------- the time family of
+# a run to a tolerance (vlab.solve.accuracy)
+
+
+def family_schedule(
+    histories: list,
+    t_end: float,
+    t_char: float,
+    solver_cfg: dict,
+    default_first_rel: float,
+    spl: int,
+    r: int,
+    forced: list[float] | None = None,
+    t_start: float = 0.0,
+) -> Schedule:
+    """The member r of the time family: the base schedule (one step per doubling; first step,
+    largest step and ramp steps those of the scene's schedule with 2^k = 2^floor(log2 spl) steps
+    per doubling, times 2^k) with every step split into 2^(r + k) parts."""
+    base = base_offset(spl)
+    if r + base < 0:
+        raise ValueError(f"time level {r} is coarser than the family's base (at least {-base})")
+    bps, jumps, ramps = load_segments(histories, t_end, t_start)
+    rel = solver_cfg.get("first_step_rel") or default_first_rel
+    f = 2**base
+    return build_schedule(
+        bps,
+        jumps,
+        t_end,
+        f * rel * t_char,
+        1,
+        ramp_segments=ramps,
+        ramp_min_steps=max(1, RAMP_MIN_STEPS // f),
+        dt_max=f * largest_step(solver_cfg, t_char, t_end - t_start),
+        substeps=2 ** (r + base),
+        forced=forced,
+        t_start=t_start,
+    )
+
+
+def base_offset(spl: int) -> int:
+    """log2 of the steps per doubling (rounded down): the time level of the base schedule is minus it."""
+    return max(0, int(math.floor(math.log2(max(1, spl)) + 1e-9)))
