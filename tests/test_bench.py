@@ -33,7 +33,8 @@ def test_pareto_front_is_exactly_the_non_dominated_points():
     assert "pareto" not in df  # the input is left alone
 
 
-def test_rig_error_is_relative_to_p1_peak_and_final_v():
+def test_rig_error_is_relative_to_each_channels_peak():
+    """The norm of solver.tolerance: max over time of |error| / max over time of |reference|."""
     t = np.linspace(0.0, 12.0, 50)
     ref = pd.DataFrame(
         {
@@ -44,7 +45,7 @@ def test_rig_error_is_relative_to_p1_peak_and_final_v():
     )
     assert rig_error(ref, ref) == 0.0
     off = ref.copy()
-    off["P3_kPa"] += 0.04  # 1 % of the P1 peak (4 kPa)
+    off["P3_kPa"] += 0.02  # 1 % of the P3 peak (2 kPa)
     assert np.isclose(rig_error(off, ref), 0.01)
     off = ref.copy()
     off["V_mm"] *= 1.02

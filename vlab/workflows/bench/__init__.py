@@ -6,8 +6,10 @@ study) and writes, in DIR:
 
 * ``pareto.csv``: wall time against error for the verification scenes
   (error against the analytical solutions) and for models F and G (error against a heavily
-  refined reference run), over mesh levels x step counts x integrators and the
-  accuracy-driven mode; the Pareto front and the default settings marked;
+  refined reference run), the error in the norm of ``solver.tolerance`` (max over time of |error|
+  / max |trace|, worst channel), over mesh levels x step counts x integrators and the tolerance
+  mode (with its estimate and its choice); the Pareto front, each point's time over the front's at
+  its error (``front_ratio``) and the default settings marked;
 * ``stress.csv``: the stability stress tests and their outcomes;
 * ``skips.csv``: each skip measured on and off in the same run;
 * ``speed.csv``: the speed and memory goals of the issue, measured in fresh processes;

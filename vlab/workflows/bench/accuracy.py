@@ -24,13 +24,14 @@ def _tolerance_columns(out) -> dict:
     """What a run to a tolerance chose and estimated (empty for the other modes)."""
     acc = out.info.get("accuracy")
     if acc is None:
-        return {"estimated_error": None, "choice": "", "members": None, "cpu_s": None}
+        return {"estimated_error": None, "choice": "", "members": None, "cpu_s": None, "predicted_s": None}
     ch = acc["choice"]
     return {
         "estimated_error": max(acc["estimated_error"].values()),
         "choice": f"{ch['integrator']} L{ch['mesh_level']} r{ch['time_level']} ({ch['steps']} steps)",
         "members": acc["cost"]["members"],
         "cpu_s": acc["cost"]["cpu_s"],
+        "predicted_s": acc["cost"]["predicted_s"],
     }
 
 

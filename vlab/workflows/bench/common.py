@@ -19,13 +19,14 @@ def progress(msg: str) -> None:
 
 
 def verification_error(cfg: dict, traces: pd.DataFrame) -> float:
-    """Max error over the history against the analytical solution, relative to the equilibrium."""
-    return max(analytic_errors(cfg, traces).values())
+    """Max error over the history against the analytical solution, each trace relative to its
+    largest magnitude, worst trace (the norm of ``solver.tolerance``)."""
+    return max(analytic_errors(cfg, traces, peak=True).values())
 
 
 def rig_error(traces: pd.DataFrame, ref: pd.DataFrame) -> float:
-    """Max error of P1-P4 (relative to the reference's P1 peak) and V (to its final value)."""
-    p_scale = ref["P1_kPa"].abs().max()
-    e = [np.max(np.abs(traces[c] - ref[c])) / p_scale for c in P_CHANNELS]
-    e.append(np.max(np.abs(traces["V_mm"] - ref["V_mm"])) / abs(ref["V_mm"].iloc[-1]))
-    return float(max(e))
+    """Max error over the history of P1-P4 and V against the reference, each relative to the
+    reference's largest magnitude of that channel, worst channel (the norm of ``solver.tolerance``)."""
+    return float(
+        max(np.max(np.abs(traces[c] - ref[c])) / np.max(np.abs(ref[c])) for c in (*P_CHANNELS, "V_mm"))
+    )
