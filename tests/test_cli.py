@@ -23,7 +23,7 @@ def test_run_writes_traces_and_record(tmp_out: Path):
     assert np.all(np.diff(tr["t_s"]) > 0) and np.isfinite(tr.to_numpy()).all()
     rec = json.loads((tmp_out / "run.json").read_text())
     assert rec["config"]["output"]["n_times"] == 50  # the resolved configuration, overrides applied
-    assert rec["config"]["solver"]["time_integration"] == "backward_euler"
+    assert rec["config"]["solver"]["time_integration"] == "bdf2"  # the file's setting
     for key in ("numpy", "scipy", "pandas", "meshio", "vlab", "python"):
         assert key in rec["versions"]
     assert "seed" in rec
@@ -40,8 +40,10 @@ def test_unconfined_columns(tmp_out: Path):
 
 
 def test_factorisations_match_distinct_step_sizes(tmp_out: Path):
-    """An unchanged matrix is factorised once: one LU per distinct step size, plus the t = 0+ one."""
-    assert main(["run", str(CONFINED), "--out", str(tmp_out)]) == 0
+    """An unchanged matrix is factorised once: one LU per distinct step size, plus the t = 0+ one
+    (backward Euler: its matrix depends on the step size alone)."""
+    be = 'solver.time_integration="backward_euler"'
+    assert main(["run", str(CONFINED), "--out", str(tmp_out), "--set", be]) == 0
     rec = json.loads((tmp_out / "run.json").read_text())
     assert rec["solver"]["factorizations"] == rec["info"]["distinct_step_sizes"] + 1
     assert rec["solver"]["factorizations"] < rec["solver"]["steps"] / 10
