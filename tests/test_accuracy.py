@@ -196,8 +196,8 @@ def test_one_element_across_the_constant_direction_is_exact(name):
     hist = load_history(sc.ramp_s, sc.hold_s)
     sched = make_schedule([hist], sc.t_end, sc.characteristic_time_s, cfg["solver"], ver.STEP_FIRST_REL)
     other = "x" if ver.varying_axis(sc) == "y" else "y"
-    base = ver._solve(sc, cfg, 0, "xy", sched, "bdf2").table()
-    more = ver._solve(sc, cfg, 2, other, sched, "bdf2").table()
+    base = ver._solve(sc, cfg, "", 0, "xy", sched, "bdf2").table()
+    more = ver._solve(sc, cfg, "", 2, other, sched, "bdf2").table()
     for c in base.columns:
         scale = max(np.max(np.abs(base[c])), 1e-300)
         assert np.max(np.abs(more[c] - base[c])) / scale < 1e-9, c

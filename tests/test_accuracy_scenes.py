@@ -15,7 +15,6 @@ from conftest import ROOT, VERIFICATION
 
 from tests.rig_reference import reference
 from vlab.core.errors import ConfigError
-from vlab.rig import COMPARISON_TIMES
 from vlab.scenes import indentation as rig
 from vlab.scenes.verification import analytic_errors
 from vlab.workflows.runner import execute, resolve
@@ -139,11 +138,12 @@ def test_rig_meets_the_tolerance_against_the_stored_reference(model, tol):
     cfg, src = resolve(
         ROOT / "rig_configs" / f"{model}.toml", ["instruments.noise=false", f"solver.tolerance={tol}"]
     )
-    out = rig.simulate(rig.scene_from_config(cfg, src), contact_table=False)
+    scene = rig.scene_from_config(cfg, src)
+    out = rig.simulate(scene, contact_table=False)
     tr = out.table()
     assert np.allclose(tr["t_s"], ref["t_s"])
     actual = {c: float(np.max(np.abs(tr[c] - ref[c])) / np.max(np.abs(ref[c]))) for c in ref if c != "t_s"}
     acc = out.info["accuracy"]
     check_contract(actual, acc, tol)
-    for t in COMPARISON_TIMES.values():  # every member's steps land on T1-T5
+    for t in rig.scene_times(scene).values():  # every member's steps land on the scene's T1-T5
         assert np.min(np.abs(out.step_times - t)) < 1e-9

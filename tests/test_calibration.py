@@ -28,6 +28,7 @@ def synthetic_b(tmp: str, noise: bool) -> Path:
     """A B measurement made by the fitted model class itself (elastic E, constant k)."""
     over = (
         SHORT
+        + ['disc.material="PU15"']
         + [f"{k}={v!r}" for k, v in TRUTH.items()]
         + [f"instruments.noise={str(noise).lower()}", "seed=11"]
     )
@@ -100,6 +101,36 @@ def test_truth_within_three_standard_errors_with_the_rig_noise(tmpdir_module):
     assert abs(res.offsets["V_mm"]) < 0.01  # mm: the LVDT's zero, not a trend
 
 
+def test_profile_interval_ends_are_lmfits(tmpdir_module):
+    """The interval ends found by Newton's method on the profile are those of lmfit's own
+    ``conf_interval`` (same F-test level, brute-force stepping and interpolation) to 2 % of the
+    half-width, and the chi-square of the profile at each end is the level's (an independent
+    check: refit the other parameter with the end held)."""
+    import lmfit
+    from scipy.stats import f as f_dist
+
+    cal = _calibration(synthetic_b(tmpdir_module, noise=True), offsets=True)
+    res = cal.fit(starts=1, ci=True, workers=2)
+    other = Calibration(*cal.spec)
+    mini = other.minimizer(res.values)
+    best = mini.minimize(method="leastsq", ftol=1e-6, xtol=1e-6)
+    theirs = lmfit.conf_interval(mini, best, p_names=["disc__E_MPa"], sigmas=(1,))["disc__E_MPa"]
+    ours = res.ci["disc.E_MPa"]
+    half = ours[2][1] - ours[0][1]
+    assert ours[0][1] < res.values["disc.E_MPa"] < ours[2][1]
+    for (_, mine), (_, lm) in zip(ours, theirs):
+        assert abs(mine - lm) < 0.02 * half, (mine, lm)
+    level = best.chisqr * (1.0 + f_dist.ppf(ours[0][0], 1, best.nfree) / best.nfree)
+    for _, end in (ours[0], ours[2]):
+        params = best.params.copy()
+        params["disc__E_MPa"].set(value=end, vary=False)
+        prof = lmfit.Minimizer(other.residual, params, Dfun=other.jacobian).minimize(
+            method="leastsq", ftol=1e-6, xtol=1e-6
+        )
+        # the search stops within 1e-3 of the rise; the independent refit adds its own tolerance
+        assert abs(prof.chisqr - level) < 5e-3 * (level - best.chisqr), (prof.chisqr, level)
+
+
 def test_two_point_reproduces_its_targets(tmpdir_module):
     cal = _calibration(synthetic_b(tmpdir_module, noise=False))
     res = cal.two_point()
@@ -142,7 +173,10 @@ def test_cli_calibrate_and_bad_inputs(tmpdir_module, tmp_path, capsys):
     ]
     assert main(argv) == 0
     rec = json.loads((out / "calibration.json").read_text())
-    assert rec["method"] == "two-point" and rec["forward_solves"] > 2
+    # the scene's own material is the truth: the equations hold at the start (one solve, with
+    # their Jacobian from the sensitivities), plus one solve of the fitted traces
+    assert rec["method"] == "two-point" and rec["forward_solves"] == 2
+    assert rec["values"]["disc.E_MPa"] == pytest.approx(0.4, rel=1e-9)
     assert (out / "calibration_report.txt").read_text().startswith("[[Calibration]]")
     capsys.readouterr()
     # a scene that does not match the file's configuration (a meniscus where B has none)

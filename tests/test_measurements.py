@@ -275,21 +275,21 @@ def test_average_interpolates_differing_time_bases():
 
 
 def test_check_scene(tmp_path: Path):
-    m = read_measurement(_write_text(tmp_path / "b.csv", _good_text()))
+    m = read_measurement(_write_text(tmp_path / "b.csv", _good_text()))  # a record of 0.02 s
     cfg, src = resolve(RIG_CONFIGS / "model_B.toml")
-    check_scene(m, cfg, src)
+    check_scene(m, cfg, src, until_s=0.02)  # an explicit window inside the record
     cfg, src = resolve(RIG_CONFIGS / "model_A.toml")
     with pytest.raises(ConfigError) as err:
-        check_scene(m, cfg, src)
+        check_scene(m, cfg, src, until_s=0.02)
     assert err.value.key == "meniscus.present"
     assert "b.csv" in str(err.value) and "model_A.toml" in str(err.value)
     for key, value in (("load.level_N", 0.75), ("instruments.rate_Hz", 200.0)):
         cfg, src = resolve(RIG_CONFIGS / "model_B.toml", [f"{key}={value}"])
         with pytest.raises(ConfigError) as err:
-            check_scene(m, cfg, src)
+            check_scene(m, cfg, src, until_s=0.02)
         assert err.value.key == key and "b.csv" in str(err.value)
     cfg, src = resolve(RIG_CONFIGS / "model_B.toml", ["load.level_N=1.5000000000001"])
-    check_scene(m, cfg, src)  # within the relative 1e-9
+    check_scene(m, cfg, src, until_s=0.02)  # within the relative 1e-9
 
 
 # ----------------------------------------------------------------------------- weights
@@ -374,7 +374,8 @@ def test_generator_is_reproducible_and_physical(tmp_path: Path):
     side = json.loads(a[0].with_suffix(".json").read_text())
     assert side["regenerate"].endswith("--configurations B --levels 1.5 --repeats 1 --t-end 2.0")
     d = m.data.set_index(m.data["t_s"].round(2))
-    end = side["truth"]["scene"]["load"]["ramp_s"]
+    ld = side["truth"]["scene"]["load"]
+    end = ld["level_N"] / ld["flow_N_s"]  # the end of the stream (equal gate ramps)
     late = d.loc[end - 0.1 : end]
     assert late["P1_kPa"].mean() > 1.0 and late["P1_kPa"].mean() > 5 * late["P4_kPa"].mean()
     windows = [d.loc[t0 : t0 + 0.1, "V_mm"].mean() for t0 in np.arange(0.0, end - 0.1, 0.2)]

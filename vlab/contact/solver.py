@@ -31,6 +31,8 @@ FORCE_TOL = 1e-7  # force residual of the chord iteration, relative to the inden
 # broken by holding the cycling nodes closed; the step is accepted only if their tension stays
 # below this fraction of the indenter force (far below the discretisation error, ~1e-3).
 HELD_TENSION_TOL = 1e-4
+SENSITIVITY_ITERATIONS = 30  # passes of the sensitivities' fixed-point iteration on the curvature terms
+SENSITIVITY_TOL = 1e-5  # its convergence, relative to the largest sensitivity (tests ask 1e-4 of FD)
 
 ConstraintId = tuple  # ("c", contact, node) | ("d", p_dof) | ("t", p_upper, p_lower)
 
@@ -85,6 +87,7 @@ class ContactStepSolver:
         self._u_pos = self.pos[np.where(col == model.dofs.n_u, n, col)]  # (u-dofs, w) -> unknowns
         self._mapped = {c.name: self._rows(c.G0) for c in interfaces.all()}
         self._row_cache: dict[ConstraintId, sp.csr_array] = {}
+        self._kg_patterns: dict[str, tuple] = {}
         self._bases: dict[tuple, _Base] = {}
         self.state = state or interfaces.initial_state(model.mesh)
         self.w = 0.0
@@ -183,7 +186,8 @@ class ContactStepSolver:
         y_rhs: np.ndarray,
         d: dict[ConstraintId, float],
     ) -> tuple[np.ndarray, dict[ConstraintId, float]]:
-        """Solve the saddle system for the constraint set ``ids`` with offsets d (C y = d)."""
+        """Solve the saddle system for the constraint set ``ids`` with offsets d (C y = d); with a
+        (n_y, m) right-hand side the offsets are (m,) arrays and so are the multipliers."""
         bkey = (("drained",) if self.drained else self._linear.key(c, dt), fluid)
         base = self._bases.get(bkey)
         in_s = set(ids)
@@ -201,7 +205,12 @@ class ContactStepSolver:
         def build():
             return self._matrix(c, dt, self._stack(base.ids))
 
-        r = np.concatenate([y_rhs, [-d.get(cid, 0.0) if cid in in_s else 0.0 for cid in base.ids]])
+        cols_shape = y_rhs.shape[1:]
+        rows = np.zeros((len(base.ids), *cols_shape))
+        for cid, v in d.items():  # C y = d: the base's rows of this set carry -d (others 0)
+            if cid in in_s and cid in base.index:
+                rows[base.index[cid]] = -v
+        r = np.concatenate([y_rhs, rows])
         if not removed and not added:
             z = self.cache.solve(factor_key, build, r)
             nu = np.zeros(0)
@@ -226,7 +235,9 @@ class ContactStepSolver:
                     return self._solve_set(c, dt, fluid, ids, y_rhs, d)
                 base.bordered[bk] = upd
             z_r = self.cache.solve(factor_key, build, r)
-            s = np.array([-d.get(cid, 0.0) for cid in added] + [0.0] * len(removed))
+            s = np.zeros((len(added) + len(removed), *cols_shape))
+            for k, cid in enumerate(added):
+                s[k] = -d.get(cid, 0.0)
             z, nu = base.bordered[bk].solve(z_r, s)
         mult = {cid: z[self.n_y + base.index[cid]] for cid in ids if cid in base.index}
         for k, cid in enumerate(added):
@@ -298,7 +309,8 @@ class ContactStepSolver:
                 gap = gaps[cc.name] = cc.gaps(u_new, w_new) / cc.w  # mean gap over each hat (mm)
                 act = state.active[cc.name]
                 lam = new_state.lam[cc.name]
-                release = act & (lam < 0.0) & ~held[cc.name]
+                # a node lets go when it pulls: below zero, or below an adhesive surface's strength
+                release = act & (lam < -getattr(cc, "tension_limit", 0.0)) & ~held[cc.name]
                 close = ~act & (gap < -GAP_TOL_MM)
                 new_state.active[cc.name] = (act & ~release) | close
             if new_state.signature() in visited - {state.signature()}:
@@ -322,8 +334,13 @@ class ContactStepSolver:
         if not np.all(np.isfinite(x_k)):
             raise StepFailure(f"non-finite solution at t = {t:.6g} s")
         if any(h.any() for h in held.values()):
+            limit = {cc.name: getattr(cc, "tension_limit", 0.0) for cc in contacts}  # an adhesive's pull
             tension = (
-                max(float(np.max(-state.lam[name][h], initial=0.0)) for name, h in held.items() if h.any())
+                max(
+                    float(np.max(-state.lam[name][h] - limit[name], initial=0.0))
+                    for name, h in held.items()
+                    if h.any()
+                )
                 / force_scale
             )
             if tension > HELD_TENSION_TOL:
@@ -338,6 +355,85 @@ class ContactStepSolver:
         self.state, self.w, self._x_last = state, w, x_k
         self.stats.contact_s += time.perf_counter() - t_start
         return np.concatenate([x_k, self.extra()])
+
+    # ------------------------------------------------------------------ sensitivities
+    def solve_sensitivity(
+        self, c: float, dt: float | None, rhs: np.ndarray, undrained: bool = False
+    ) -> np.ndarray:
+        """The sensitivities (model dofs, w, contact pressures) x m of the step just solved.
+
+        Differentiated at the converged active set: the exact tangent has the current constraint
+        gradients G(x) and the sphere's geometric stiffness; it is solved with the factorised
+        chord matrix (reference gradients G0) by a fixed-point iteration on the difference, which
+        contracts by about |x|/R per pass (a few back-substitutions)."""
+        if undrained:
+            raise SolverError("a load jump on a contact problem is not supported")
+        fluid = not self.drained
+        ids = self._ids(self.state, fluid)
+        n, nu = self.model.dofs.n, self.model.dofs.n_u
+        x, w = self._x_last, self.w
+        u = x[:nu].reshape(-1, 2)
+        spheres = [cc for cc in self.interfaces.spheres if self.state.active[cc.name].any()]
+        kg = sp.csr_array((self.n_y, self.n_y))
+        dG = {}
+        for cc in spheres:
+            kg = kg + self._geometric_stiffness(cc, u, w)
+            act = np.nonzero(self.state.active[cc.name])[0]
+            g = (self._rows(cc.gradient(u, w)) - self._mapped[cc.name])[act]
+            dG[cc.name] = (act, g, g.T.tocsr())
+        contacts = self.interfaces.all()
+        slices = self.extra_slices()
+        m = rhs.shape[1]
+        r = np.vstack([rhs[self.free], np.zeros((1, m))])
+        z_y = np.zeros((self.n_y, m))
+        z_l = {name: np.zeros((act.size, m)) for name, (act, _, _) in dG.items()}
+        for _ in range(SENSITIVITY_ITERATIONS):
+            y_rhs = r + kg @ z_y
+            d = {}
+            for name, (act, g, gt) in dG.items():
+                y_rhs = y_rhs + gt @ z_l[name]
+                off = -(g @ z_y)
+                d.update({("c", name, int(i)): off[k] for k, i in enumerate(act)})
+            y_new, mult = self._solve_set(c, dt, fluid, ids, y_rhs, d)
+            step = np.abs(y_new - z_y).max()
+            z_y = y_new
+            z_l = {
+                name: np.array([mult[("c", name, int(i))] for i in act]).reshape(act.size, m)
+                for name, (act, _, _) in dG.items()
+            }
+            if step <= SENSITIVITY_TOL * max(np.abs(z_y).max(), 1e-300):
+                break
+        else:
+            raise SolverError(
+                f"the sensitivity iteration did not converge in {SENSITIVITY_ITERATIONS} passes"
+            )
+        out = np.zeros((n + 1 + sum(cc.n for cc in contacts), m))
+        out[self.free] = z_y[:-1]
+        out[n] = z_y[-1]
+        for cc in contacts:
+            act = np.nonzero(self.state.active[cc.name])[0]
+            if act.size:
+                out[slices[cc.name].start + act] = np.array(
+                    [mult[("c", cc.name, int(i))] for i in act]
+                ).reshape(act.size, m)
+        return out
+
+    def _geometric_stiffness(self, cc, u: np.ndarray, w: float) -> sp.csr_array:
+        """A sphere contact's geometric stiffness over the unknowns; its sparsity pattern (the
+        entries on prescribed dofs dropped, duplicates summed) is worked out once per surface."""
+        pattern = self._kg_patterns.get(cc.name)
+        if pattern is None:
+            rows, cols = (self._u_pos[a.ravel()] for a in cc.geometric_stiffness_pattern())
+            keep = np.nonzero((rows >= 0) & (cols >= 0))[0]
+            r, c = rows[keep], cols[keep]
+            key = r * self.n_y + c
+            uniq, slot_of = np.unique(key, return_inverse=True)  # CSR order: by row, then column
+            indptr = np.searchsorted(uniq // self.n_y, np.arange(self.n_y + 1))
+            pattern = self._kg_patterns[cc.name] = (keep, slot_of, uniq % self.n_y, indptr)
+        keep, slot_of, indices, indptr = pattern
+        vals = cc.geometric_stiffness_values(u, w, self.state.lam[cc.name]).ravel()[keep]
+        data = np.bincount(slot_of, weights=vals, minlength=indices.size)
+        return sp.csr_array((data, indices, indptr), shape=(self.n_y, self.n_y))
 
     def _correction(self, x: np.ndarray, w: float, state: ContactState) -> np.ndarray:
         """(G(x) - G0)^T lambda over the unknowns: the chord iteration's force-direction term."""

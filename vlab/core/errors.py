@@ -16,9 +16,29 @@ class ConfigError(ValueError):
         what = f"{key}: " if key else ""
         super().__init__(f"{where}{what}{message}")
 
+    def __reduce__(self):  # survives a process pool (the default pickles only the message)
+        return type(self), (self.source, self.key, self.message)
+
 
 class OutputError(OSError):
     """The output folder cannot be created or written."""
+
+
+class InputFileError(ValueError):
+    """An input file that vlab will not read: not a regular file (a FIFO, a device, a folder),
+    larger than its stated limit, or not text; the message names the file, never its content."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM arrived (``signum``); ``note`` says what was kept, if anything (a sweep
+    keeps its finished runs), else nothing was written."""
+
+    def __init__(self, signum: int, note: str = ""):
+        self.signum, self.note = signum, note
+        super().__init__(note or f"signal {signum}")
+
+    def __reduce__(self):
+        return type(self), (self.signum, self.note)
 
 
 class MeasurementFileError(ValueError):
@@ -48,6 +68,9 @@ class ParameterError(MaterialError):
         self.key = key
         super().__init__(message)
 
+    def __reduce__(self):
+        return type(self), (self.key, self.args[0])
+
 
 class MaterialLookupError(KeyError):
     """A material name the library does not have."""
@@ -62,6 +85,9 @@ class GeometryError(ValueError):
     def __init__(self, key: str, message: str):
         self.key = key
         super().__init__(message)
+
+    def __reduce__(self):
+        return type(self), (self.key, self.args[0])
 
 
 class MeshError(ValueError):
@@ -94,9 +120,12 @@ class ScenePathError(KeyError, ValueError):
             message = f"unknown scene path {path!r}; allowed {self.where}: {self.allowed}"
         super().__init__(message)
 
+    def __reduce__(self):
+        return type(self), (self.path, self.problem, self.level, self.keys)
+
     def __str__(self) -> str:
         return str(self.args[0])
 
 
 # what the command line reports as bad input (exit status 2)
-INPUT_ERRORS = (ConfigError, OutputError, MeasurementFileError, LoadFileError)
+INPUT_ERRORS = (ConfigError, OutputError, MeasurementFileError, LoadFileError, InputFileError)

@@ -86,14 +86,35 @@ def contact_probes(
         return lambda x, t: c.force_z_N(x[:nu].reshape(-1, 2), float(x[slices["w"]][0]), x[slices[name]])
 
     f_disc, f_men = force_on("disc"), force_on("meniscus_top")
+    base = rig.interfaces.bases[0] if rig.interfaces.bases else None
+
+    def reaction(x, t):
+        if base is not None:  # the floor is a contact: its reaction is the contact force
+            return base.force_z_N(x[slices[base.name]])
+        return float(np.sum(model.reaction(x, t, rig.bottom_uz)))
+
     disc_c = rig.interfaces.spheres[0]
     return {
         "F_applied_N": lambda x, t: indenter_force(t),
         "F_contact_disc_N": f_disc,
         "F_contact_meniscus_N": f_men,
         # the whole state: a viscoelastic solid's branch displacements (its last entries) carry load too
-        "F_reaction_bottom_N": lambda x, t: float(np.sum(model.reaction(x, t, rig.bottom_uz))),
+        "F_reaction_bottom_N": reaction,
         "meniscus_load_percent": lambda x, t: 100.0 * f_men(x, t) / max(indenter_force(t), 1e-300),
         "contact_radius_mm": lambda x, t: contact_radius(disc_c, x[slices[disc_c.name]]),
         "contact_edge_mm": lambda x, t: contact_edge(disc_c.r, x[slices[disc_c.name]]),
     }
+
+
+def trace_sensitivity_probes(rig: RigModel, slices: dict[str, slice], s_w_start: np.ndarray) -> dict:
+    """The sensitivities of :func:`trace_probes`: a gauge's pressure is linear in the state; the
+    travel subtracts the start's travel, whose sensitivity to parameter j is ``s_w_start[j]``;
+    the applied force does not depend on material parameters."""
+    probes = {"F_N": lambda x, s, t, j: 0.0}
+    for inst in INSTRUMENTS.values():
+        if inst.quantity == "indenter_travel":
+            probes[inst.column] = lambda x, s, t, j: float(s[slices["w"]][0] - s_w_start[j])
+        elif inst.quantity == "pore_pressure":
+            dofs, w = rig.channels[inst.name]
+            probes[inst.column] = (lambda d, ww: lambda x, s, t, j: 1000.0 * float(ww @ s[d]))(dofs, w)
+    return probes

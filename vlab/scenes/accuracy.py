@@ -88,6 +88,9 @@ def run_to_tolerance(
     tolerance; return it with the ``accuracy`` record (and the effort of all members in its stats)."""
     solver_cfg = cfg["solver"]
     tol = solver_cfg["tolerance"]
+    for key in ("step_times_s", "local_tolerance"):
+        if solver_cfg.get(key) is not None:
+            raise ConfigError(source, f"solver.{key}", "excludes solver.tolerance (which chooses the steps)")
     configured = solver_cfg["time_integration"]
     integrators = [configured]
     if solver_cfg["choose_integrator"]:

@@ -19,6 +19,7 @@ Outputs (t = 0 at the start of the main load):
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 
@@ -27,23 +28,33 @@ import numpy as np
 from vlab.contact.solver import ContactStepSolver
 from vlab.io.table import Table
 from vlab.physics.materials import from_parameters
-from vlab.rig import COMPARISON_TIMES, loading
+from vlab.rig import comparison_times, loading
 from vlab.rig import instruments as ins
 from vlab.rig.geometry import rig_mesh
-from vlab.rig.probes import CONTACT_COLUMNS, contact_probes, contact_radius, hertz_radius_mm, trace_probes
+from vlab.rig.probes import (
+    CONTACT_COLUMNS,
+    contact_probes,
+    contact_radius,
+    hertz_radius_mm,
+    trace_probes,
+    trace_sensitivity_probes,
+)
 from vlab.rig.rig_model import (
     RigScene,
     model_for,
+    region_materials,
 )
 from vlab.scenes.accuracy import TimeFamily, mesh_levels, run_to_tolerance
-from vlab.scenes.common import RunResult, field_subset
+from vlab.scenes.common import Estimate, RunResult, dofs_at, field_subset, peak_memory
 from vlab.scenes.indentation_setup import scene_from_config, schema  # noqa: F401 (the kind's API)
 from vlab.scenes.registry import SceneKind, register
+from vlab.scenes.sensitivities import check_parameters, derivatives, sensitivity_table
 from vlab.solve.accuracy import CostModel
 from vlab.solve.integrate import integrate
 from vlab.solve.integrators import INTEGRATORS
 from vlab.solve.linear import SolverSettings
 from vlab.solve.schedules import Schedule, adaptive_control, make_schedule
+from vlab.solve.sensitivity import StepSensitivity
 from vlab.solve.stats import SolverStats
 
 FIRST_STEP_REL = 1e-2  # first step after a load change, fraction of the disc's H^2 / (H_A k)
@@ -59,26 +70,30 @@ def simulate(
     field_output: bool = False,
     at_steps: bool = False,
     contact_table: bool = True,
+    sensitivities: list[str] | None = None,
 ) -> RunResult:
     """Preload equilibrium, then the main load to t_end; traces at the acquisition's sample
     times (or, with ``at_steps``, at the solver's step times, where no value is interpolated).
     With ``solver.tolerance`` the mesh level, steps and integrator are chosen to meet it
-    (:func:`vlab.scenes.accuracy.run_to_tolerance`; steps land on T1-T5)."""
+    (:func:`vlab.scenes.accuracy.run_to_tolerance`; steps land on the scene's T1-T5).
+
+    ``sensitivities`` (default: the scene's ``output.sensitivities``) are material parameter
+    paths whose trace sensitivities are computed along the solve, the preload's included
+    (table ``sensitivities``)."""
     history = history or scene.history
     solver_cfg = scene.config["solver"]
     if solver_cfg["tolerance"] is None:
-        return _march(scene, history, field_output, at_steps, contact_table)
+        return _march(scene, history, field_output, at_steps, contact_table, sensitivities)
     if at_steps:
         raise ValueError("traces at the step times are not comparable between the runs of a tolerance")
-    tc = from_parameters(scene.disc_params).characteristic_time_s(scene.geometry.disc_height_mm)
-    forced = tuple(t for t in COMPARISON_TIMES.values() if 0.0 < t < scene.t_end_s)
+    forced = tuple(t for t in scene_times(scene).values() if 0.0 < t < scene.t_end_s)
     return run_to_tolerance(
         scene.config,
         scene.source,
         lambda level, sched, integrator: _march(
-            scene, history, field_output, False, contact_table, level, sched, integrator
+            scene, history, field_output, False, contact_table, sensitivities, level, sched, integrator
         ),
-        TimeFamily([_StepHistory(history)], scene.t_end_s, tc, FIRST_STEP_REL, forced),
+        TimeFamily([_StepHistory(history)], scene.t_end_s, _tc(scene), FIRST_STEP_REL, forced),
         levels=mesh_levels(lambda level: rig_mesh(scene.geometry, level)),
         growth=4.0,
         cost=COST,
@@ -91,6 +106,7 @@ def _march(
     field_output: bool,
     at_steps: bool,
     contact_table: bool,
+    sensitivities: list[str] | None,
     refine: int | None = None,
     schedule: Schedule | None = None,
     integrator: str | None = None,
@@ -110,6 +126,15 @@ def _march(
     disc_c = rig.interfaces.spheres[0]
     x_pre = pre.solve(0.0, np.zeros(n), 0.0)[:n]
     w_pre = pre.w
+    paths = check_rig_parameters(scene) if sensitivities is None else list(sensitivities)
+    sens = s0 = None
+    if paths:
+        derivs = derivatives(
+            model, cfg, paths, lambda c: region_materials(scene_from_config(c, scene.source))
+        )
+        sens = StepSensitivity(model, derivs)
+        rhs = np.vstack([sens.drained_rhs(x_pre), np.zeros((n - model.dofs.n_u, len(paths)))])
+        s0 = pre.solve_sensitivity(0.0, None, rhs)
     preload = {
         "F_N": scene.preload_N,
         "w_mm": w_pre,
@@ -127,13 +152,12 @@ def _march(
     )
     step.start_from(x_pre, w=w_pre)
     x0 = np.concatenate([x_pre, step.extra()])
-    tc = from_parameters(scene.disc_params).characteristic_time_s(scene.geometry.disc_height_mm)
-    hist_bp = _StepHistory(history)
+    if s0 is not None:
+        s0 = np.vstack([s0[:n], s0[n:]])  # (model dofs, w, contact pressures) x parameters, as x0
     fixed = schedule is not None
+    tc = _tc(scene)
     if not fixed:
-        schedule = make_schedule(
-            [hist_bp], scene.t_end_s, tc, solver_cfg, FIRST_STEP_REL, source=scene.source
-        )
+        schedule = _schedule(scene, history)[1]
     t_out = schedule.times if at_steps else ins.sample_times(scene.t_end_s, cfg["instruments"]["rate_Hz"])
     slices = step.extra_slices()
     probes = trace_probes(rig, slices, w_pre, history)
@@ -144,7 +168,7 @@ def _march(
     adaptive = None
     if not fixed:
         adaptive = adaptive_control(
-            solver_cfg, tc, FIRST_STEP_REL, scene.t_end_s, forced=list(COMPARISON_TIMES.values())
+            solver_cfg, tc, FIRST_STEP_REL, scene.t_end_s, forced=list(scene_times(scene).values())
         )
     res = integrate(
         model,
@@ -158,6 +182,9 @@ def _march(
         stats=stats,
         strides=strides,
         adaptive=adaptive,
+        sensitivity=sens,
+        sensitivity_probes=trace_sensitivity_probes(rig, slices, s0[n]) if paths else None,
+        s0=s0,
     )
     v = res.values
     traces = Table({"t_s": res.t, "F_N": v["F_N"], **{c: v[c] for c in ins.trace_columns()}})
@@ -171,7 +198,43 @@ def _march(
         from vlab.fem.fields import FieldSeries
 
         fields = FieldSeries.from_states(model, [(t, x[:n]) for t, x in res.fields])
-    return RunResult(traces, stats, {"preload": preload}, {"contact": contact}, fields, res.step_times)
+    tables = {"contact": contact}
+    if paths:
+        tables["sensitivities"] = sensitivity_table(res.t, res.sensitivities, paths)
+    return RunResult(traces, stats, {"preload": preload}, tables, fields, res.step_times)
+
+
+def check_rig_parameters(scene: RigScene) -> list[str]:
+    """The scene's ``output.sensitivities``: material parameters of the disc (or, with a meniscus,
+    of the meniscus) and the disc's layer factors."""
+    sections = ("disc", "meniscus") if scene.meniscus_params else ("disc",)
+    return check_parameters(
+        scene.config, scene.source, sections, ("disc.layer_E_factor", "disc.layer_k_factor")
+    )
+
+
+def _schedule(scene: RigScene, history: loading.ForceHistory):
+    """(the disc's characteristic time, the main load's step schedule)."""
+    tc = _tc(scene)
+    schedule = make_schedule(
+        [_StepHistory(history)],
+        scene.t_end_s,
+        tc,
+        scene.config["solver"],
+        FIRST_STEP_REL,
+        source=scene.source,
+    )
+    return tc, schedule
+
+
+def _tc(scene: RigScene) -> float:
+    """The disc's characteristic time H^2 / (H_A k)."""
+    return from_parameters(scene.disc_params).characteristic_time_s(scene.geometry.disc_height_mm)
+
+
+def step_times(scene: RigScene) -> np.ndarray:
+    """The main load's step times of a scene's fixed schedule (nothing is solved)."""
+    return _schedule(scene, scene.history)[1].times
 
 
 class _StepHistory:
@@ -198,10 +261,16 @@ def _stacked(tables: list[Table]) -> Table:
     return Table(out)
 
 
-def _summary(traces: Table) -> dict:
+def scene_times(scene: RigScene) -> dict[str, float]:
+    """T1-T5 of a scene: the documents' times read in the frame of its nominal load step
+    (:func:`vlab.rig.loading.comparison_times`; 0.8, 1.72, 2.5, 3.5, 5 s at 1.5 N)."""
+    return comparison_times(scene.history.end_of_step_s)
+
+
+def _summary(traces: Table, times: dict[str, float]) -> dict:
     t = traces["t_s"]
     out = {}
-    for name, ti in COMPARISON_TIMES.items():
+    for name, ti in times.items():
         if ti <= t[-1]:
             out[name] = {
                 "t_s": ti,
@@ -271,7 +340,9 @@ def run(cfg: dict, source: str) -> RunResult:
         if cfg["repeats"] > 1 and scene.arm is not None:
             load_rng = np.random.default_rng([cfg["seed"], k, 1])
             hist = scene.arm.scattered(load_rng, cfg["load"]["flow_cv"], cfg["load"]["mass_cv"]).history()
-        r = simulate(scene, hist, field_output=cfg["output"]["fields"] and k == 0)
+        r = simulate(
+            scene, hist, field_output=cfg["output"]["fields"] and k == 0, sensitivities=None if k == 0 else []
+        )
         runs.append(r)
         noise_rng = np.random.default_rng([cfg["seed"], k]) if k else rng
         measured.append(
@@ -289,12 +360,13 @@ def run(cfg: dict, source: str) -> RunResult:
     for r in runs[1:]:
         stats.add(r.stats)
     c = first.table("contact")
-    t2 = COMPARISON_TIMES["T2"]
+    times = scene_times(scene)
+    t2 = times["T2"]
     info = {
         **({"accuracy": first.info["accuracy"]} if "accuracy" in first.info else {}),
         "preload": first.preload,
         "load": scene.history.describe(),
-        "summary": _summary(first.table()),
+        "summary": _summary(first.table(), times),
         "n_dofs": stats.n_dofs,
         "meniscus_load_percent": {
             "at_T2": float(np.interp(t2, c["t_s"], c["meniscus_load_percent"])),
@@ -309,10 +381,48 @@ def run(cfg: dict, source: str) -> RunResult:
         "repeats": cfg["repeats"],
     }
     tables = {"measured": measured[0], "contact": c}
+    if "sensitivities" in first.table_names:
+        tables["sensitivities"] = first.table("sensitivities")
     if cfg["repeats"] > 1:
         tables["traces_repeats"] = _stacked([r.table() for r in runs])
         tables["measured_repeats"] = _stacked(measured)
-    return RunResult(first.table(), stats, info, tables, first.fields)
+    return RunResult(first.table(), stats, info, tables, first.fields, first.step_times)
 
 
-register(SceneKind("indentation_rig", schema, run, "rig", "the indentation rig: a virtual experiment"))
+def estimate(cfg: dict, source: str) -> Estimate:
+    """The unknowns, time steps, samples and peak memory a run needs (the scene built, nothing
+    solved)."""
+    scene = scene_from_config(cfg, source)
+    solver_cfg = cfg["solver"]
+    dofs = dofs_at(rig_mesh(scene.geometry, 0), solver_cfg["refine"])
+    if cfg["output"]["equilibrium_only"]:
+        return Estimate(dofs, 0, 1, peak_memory(dofs, 1, LU_BYTES, BYTES_PER_SAMPLE))
+    repeats = cfg["repeats"]
+    steps = None
+    if solver_cfg.get("tolerance") is None:
+        tc = from_parameters(scene.disc_params).characteristic_time_s(scene.geometry.disc_height_mm)
+        hist = _StepHistory(scene.history)
+        schedule = make_schedule([hist], scene.t_end_s, tc, solver_cfg, FIRST_STEP_REL, source=scene.source)
+        steps = schedule.n_steps * repeats
+    samples = (math.floor(scene.t_end_s * cfg["instruments"]["rate_Hz"] + 1e-9) + 1) * repeats
+    return Estimate(
+        dofs,
+        steps,
+        samples,
+        peak_memory(dofs, samples, LU_BYTES, BYTES_PER_SAMPLE),
+        step_keys=("solver.time_refine", "solver.steps_per_level", "solver.dt_max_rel", "load.t_end_s"),
+        sample_keys=("load.t_end_s", "instruments.rate_Hz", "repeats"),
+    )
+
+
+# peak memory fitted to model_B's measured peaks (/usr/bin/time, 100 Hz, 12 s): 2353 unknowns
+# (refine 0) 132 MB, 9313 (1) 430 MB, 37057 (2) 2154 MB, 148k (3) more than 9.3 GB (still growing
+# after 20 minutes; the fit says 13.7 GiB); per output sample (all tables and their CSV text) about
+# 1000 bytes (120001 samples at 10 kHz: 252 MB against 132 MB at 100 Hz), taken as 1500
+LU_BYTES = (1541.0, 1.34)
+BYTES_PER_SAMPLE = 1500.0
+
+
+register(
+    SceneKind("indentation_rig", schema, run, "rig", "the indentation rig: a virtual experiment", estimate)
+)

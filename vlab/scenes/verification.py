@@ -24,7 +24,6 @@ from vlab.fem.assembly import DofMap
 from vlab.fem.mesh import Block, BoundaryLayer, Mesh, build_mesh
 from vlab.io.config import Field
 from vlab.io.table import Table
-from vlab.physics import analytic
 from vlab.physics.materials import Biphasic
 from vlab.physics.model import (
     BiphasicModel,
@@ -37,18 +36,29 @@ from vlab.scenes.accuracy import TimeFamily, mesh_levels, run_to_tolerance
 from vlab.scenes.common import (
     OUTPUT_SCHEMA,
     SOLVER_SCHEMA,
+    Estimate,
     RunResult,
+    dofs_at,
     field_subset,
     load_history,
     material_from_config,
     material_schema,
+    peak_memory,
 )
 from vlab.scenes.registry import SceneKind, register
+from vlab.scenes.sensitivities import check_parameters, derivatives, sensitivity_table
+from vlab.scenes.verification_analytic import (  # noqa: F401 (re-exported: the kind's API)
+    analytic_errors,
+    analytic_reference,
+    analytic_scales,
+    moduli,
+)
 from vlab.solve.accuracy import CostModel
 from vlab.solve.integrate import drained_solve, integrate
 from vlab.solve.integrators import INTEGRATORS
 from vlab.solve.linear import SolverSettings
 from vlab.solve.schedules import adaptive_control, make_schedule, output_times
+from vlab.solve.sensitivity import StepSensitivity
 from vlab.solve.stats import SolverStats
 
 # base element counts at refine = 0 (doubled per level), with a boundary layer of small
@@ -93,7 +103,17 @@ def _schema(kind: str) -> dict:
         },
         "material": dict(material_schema()),
         "load": dict(_LOAD),
-        "output": dict(OUTPUT_SCHEMA),
+        "output": {
+            **OUTPUT_SCHEMA,
+            "times_s": Field(
+                "floats",
+                None,
+                lo=0.0,
+                nullable=True,
+                doc="explicit output times (increasing, within the run), replacing the "
+                "n_times log-spaced ones",
+            ),
+        },
         "solver": dict(SOLVER_SCHEMA),
     }
 
@@ -188,14 +208,12 @@ def build_model(
 ) -> tuple[BiphasicModel, dict]:
     """The discrete model and its probes (functions of the state and time)."""
     mesh = mesh_for(scene, refine, axes)
-    dofs_probe = {}
     dofs = DofMap.for_mesh(mesh)
     bottom, top = mesh.boundary_nodes("bottom"), mesh.boundary_nodes("top")
     axis, outer = mesh.boundary_nodes("axis"), mesh.boundary_nodes("outer")
     history = load_history(scene.ramp_s, scene.hold_s)
     bcs = BoundaryConditions()
     bcs.fixed_u += [dofs.u(bottom, 1), dofs.u(axis, 0)]
-    area = np.pi * scene.radius_mm**2
     if scene.confined:
         bcs.fixed_u.append(dofs.u(outer, 0))
         bcs.drained_p.append(dofs.p(top))
@@ -215,29 +233,51 @@ def build_model(
         bcs.drained_p.append(dofs.p(outer))
     model = BiphasicModel(mesh, {"default": scene.material}, bcs, transient=transient)
 
+    return model, _probes(scene, model)[0]
+
+
+def _probes(scene: CompressionScene, model: BiphasicModel, derivs: list | None = None) -> tuple[dict, dict]:
+    """The traces' probes (functions of the state and time) and, for the parameters of ``derivs``
+    (:class:`~vlab.physics.sensitivity.ModelDerivative`), their sensitivities (functions of the
+    state, its sensitivity, the time and the parameter's index)."""
+    mesh, dofs = model.mesh, model.dofs
     pts = mesh.points
+    top, bottom = mesh.boundary_nodes("top"), mesh.boundary_nodes("bottom")
     i_top_axis = int(top[np.argmin(pts[top, 0])])
     i_bottom_axis = int(bottom[np.argmin(pts[bottom, 0])])
     i_rim = int(top[np.argmax(pts[top, 0])])
     pb = int(dofs.p([i_bottom_axis])[0])
     uz_top = 2 * i_top_axis + 1
     top_z = dofs.u(top, 1)
+    area = np.pi * scene.radius_mm**2
+    history = load_history(scene.ramp_s, scene.hold_s)
+    derivs = derivs or []
 
     def compressive_force(x: np.ndarray, t: float) -> float:
         return -float(np.sum(model.reaction(x, t, top_z)))
 
+    def compressive_force_s(x: np.ndarray, s: np.ndarray, t: float, j: int) -> float:
+        return -float(np.sum(model.reaction_derivative(x, s, derivs[j], top_z)))
+
+    probes = {"u_top_mm": lambda x, t: -x[uz_top]}
+    sens = {"u_top_mm": lambda x, s, t, j: -s[uz_top]}
     if scene.confined:
-        dofs_probe["u_top_mm"] = lambda x, t: -x[uz_top]
-        dofs_probe["p_bottom_MPa"] = lambda x, t: x[pb]
+        probes["p_bottom_MPa"] = lambda x, t: x[pb]
+        sens["p_bottom_MPa"] = lambda x, s, t, j: s[pb]
         if scene.control == "stress":
-            dofs_probe["sigma_top_MPa"] = lambda x, t: scene.target * history(t)
+            probes["sigma_top_MPa"] = lambda x, t: scene.target * history(t)
+            sens["sigma_top_MPa"] = lambda x, s, t, j: 0.0
         else:
-            dofs_probe["sigma_top_MPa"] = lambda x, t: compressive_force(x, t) / area
+            probes["sigma_top_MPa"] = lambda x, t: compressive_force(x, t) / area
+            sens["sigma_top_MPa"] = lambda x, s, t, j: compressive_force_s(x, s, t, j) / area
+        order = ("u_top_mm", "p_bottom_MPa", "sigma_top_MPa")
     else:
-        dofs_probe["F_N"] = compressive_force
-        dofs_probe["u_top_mm"] = lambda x, t: -x[uz_top]
-        dofs_probe["ur_edge_mm"] = lambda x, t: x[2 * i_rim]
-    return model, dofs_probe
+        probes["F_N"] = compressive_force
+        sens["F_N"] = compressive_force_s
+        probes["ur_edge_mm"] = lambda x, t: x[2 * i_rim]
+        sens["ur_edge_mm"] = lambda x, s, t, j: s[2 * i_rim]
+        order = ("F_N", "u_top_mm", "ur_edge_mm")
+    return {k: probes[k] for k in order}, {k: sens[k] for k in order}
 
 
 def run(cfg: dict, source: str) -> RunResult:
@@ -251,7 +291,9 @@ def run(cfg: dict, source: str) -> RunResult:
         return _to_tolerance(scene, cfg, source, history)
     schedule = make_schedule([history], scene.t_end, tc, solver_cfg, STEP_FIRST_REL, source=source)
     control = adaptive_control(solver_cfg, tc, STEP_FIRST_REL, scene.t_end)
-    return _solve(scene, cfg, solver_cfg["refine"], "xy", schedule, solver_cfg["time_integration"], control)
+    return _solve(
+        scene, cfg, source, solver_cfg["refine"], "xy", schedule, solver_cfg["time_integration"], control
+    )
 
 
 def _to_tolerance(scene: CompressionScene, cfg: dict, source: str, history) -> RunResult:
@@ -261,7 +303,7 @@ def _to_tolerance(scene: CompressionScene, cfg: dict, source: str, history) -> R
     return run_to_tolerance(
         cfg,
         source,
-        lambda level, sched, integrator: _solve(scene, cfg, level, axis, sched, integrator),
+        lambda level, sched, integrator: _solve(scene, cfg, source, level, axis, sched, integrator),
         TimeFamily([history], scene.t_end, scene.characteristic_time_s, STEP_FIRST_REL),
         levels=mesh_levels(lambda level: mesh_for(scene, level, axis)),
         growth=2.0,
@@ -270,7 +312,14 @@ def _to_tolerance(scene: CompressionScene, cfg: dict, source: str, history) -> R
 
 
 def _solve(
-    scene: CompressionScene, cfg: dict, refine: int, axes: str, schedule, integrator: str, control=None
+    scene: CompressionScene,
+    cfg: dict,
+    source: str,
+    refine: int,
+    axes: str,
+    schedule,
+    integrator: str,
+    control=None,
 ) -> RunResult:
     """One time march of the scene at mesh level ``refine`` (along ``axes``) over ``schedule``."""
     solver_cfg = cfg["solver"]
@@ -278,8 +327,21 @@ def _solve(
     tc = scene.characteristic_time_s
     history = load_history(scene.ramp_s, scene.hold_s)
     t_out = output_times(history.breakpoints(), scene.t_end, cfg["output"]["n_times"], OUTPUT_FIRST_REL * tc)
+    if cfg["output"]["times_s"] is not None:
+        t_out = np.asarray(cfg["output"]["times_s"], float)
+        if t_out.size < 1 or np.any(np.diff(t_out) <= 0) or t_out[-1] > scene.t_end * (1 + 1e-12):
+            raise ConfigError(
+                source, "output.times_s", f"expected increasing times in [0, {scene.t_end:g}] s"
+            )
     ftimes = field_subset(t_out, cfg["output"]["n_field_times"]) if cfg["output"]["fields"] else None
     stats = SolverStats()
+    paths = check_parameters(cfg, source, ("material",))
+    sens = sprobes = None
+    if paths:
+        derivs = derivatives(
+            model, cfg, paths, lambda c: {"default": material_from_config(c["material"], source)}
+        )
+        sens, sprobes = StepSensitivity(model, derivs), _probes(scene, model, derivs)[1]
     res = integrate(
         model,
         schedule,
@@ -290,8 +352,11 @@ def _solve(
         stats=stats,
         adaptive=control,
         settings=SolverSettings.from_config(solver_cfg),
+        sensitivity=sens,
+        sensitivity_probes=sprobes,
     )
     traces = Table({"t_s": res.t, **res.values})
+    tables = {"sensitivities": sensitivity_table(res.t, res.sensitivities, paths)} if paths else {}
     info = {
         "characteristic_time_s": tc,
         "n_elements": model.mesh.n_cells,
@@ -304,7 +369,7 @@ def _solve(
         from vlab.fem.fields import FieldSeries
 
         fields = FieldSeries.from_states(model, res.fields)
-    return RunResult(traces, stats, info, fields=fields, step_times=res.step_times)
+    return RunResult(traces, stats, info, tables, fields=fields, step_times=res.step_times)
 
 
 def _equilibrium(scene: CompressionScene, refine: int) -> RunResult:
@@ -323,78 +388,34 @@ def _equilibrium(scene: CompressionScene, refine: int) -> RunResult:
 # ------------------------------------------------------------------ analytical references
 
 
-def moduli(cfg: dict) -> tuple[float, float, float]:
-    """(H_A, mu, k) of an elastic verification scene's material."""
-    m = cfg["material"]
-    e = analytic.elastic_moduli(m["E_MPa"], m["nu"])
-    return e.HA_MPa, e.mu_MPa, m["k_mm4_Ns"]
-
-
-def analytic_reference(cfg: dict, t: np.ndarray):
-    """The analytical solution of a verification scene at times t."""
-    ha, _, k = moduli(cfg)
-    sp, ld, m = cfg["specimen"], cfg["load"], cfg["material"]
-    if cfg["kind"] == "confined_compression":
-        if ld["control"] == "stress":
-            return analytic.confined_creep(
-                t,
-                height_mm=sp["height_mm"],
-                HA_MPa=ha,
-                k_mm4_Ns=k,
-                stress_MPa=ld["target"],
-                ramp_s=ld["ramp_s"],
-            )
-        return analytic.confined_relaxation(
-            t, height_mm=sp["height_mm"], HA_MPa=ha, k_mm4_Ns=k, strain=ld["target"], ramp_s=ld["ramp_s"]
-        )
-    return analytic.unconfined_relaxation(
-        t,
-        radius_mm=sp["radius_mm"],
-        height_mm=sp["height_mm"],
-        E_MPa=m["E_MPa"],
-        nu=m["nu"],
-        k_mm4_Ns=k,
-        strain=ld["target"],
-        ramp_s=ld["ramp_s"],
+def estimate(cfg: dict, source: str) -> Estimate:
+    """The unknowns, time steps and output rows a run needs (nothing solved)."""
+    scene = scene_from_config(cfg, source)
+    solver_cfg = cfg["solver"]
+    dofs = dofs_at(mesh_for(scene, 0), solver_cfg["refine"])
+    if cfg["output"]["equilibrium_only"]:
+        return Estimate(dofs, 0, 1, peak_memory(dofs, 1, LU_BYTES, BYTES_PER_SAMPLE))
+    steps = None
+    if solver_cfg.get("tolerance") is None:
+        history = load_history(scene.ramp_s, scene.hold_s)
+        tc = scene.characteristic_time_s
+        steps = make_schedule([history], scene.t_end, tc, solver_cfg, STEP_FIRST_REL, source=source).n_steps
+    samples = cfg["output"]["n_times"]
+    return Estimate(
+        dofs,
+        steps,
+        samples,
+        peak_memory(dofs, samples, LU_BYTES, BYTES_PER_SAMPLE),
+        step_keys=("solver.time_refine", "solver.steps_per_level", "solver.dt_max_rel"),
+        sample_keys=("output.n_times",),
     )
 
 
-def analytic_scales(cfg: dict) -> dict[str, float]:
-    """Each checked trace's equilibrium scale.
-
-    Confined creep: u_top by the equilibrium settlement, p_bottom by the applied stress;
-    confined relaxation: sigma_top and p_bottom by the equilibrium stress H_A eps;
-    unconfined: F by the equilibrium force E eps pi a^2, ur_edge by nu eps a.
-    """
-    ha, _, _ = moduli(cfg)
-    sp, ld, m = cfg["specimen"], cfg["load"], cfg["material"]
-    if cfg["kind"] == "confined_compression":
-        if ld["control"] == "stress":
-            return {"u_top_mm": ld["target"] * sp["height_mm"] / ha, "p_bottom_MPa": ld["target"]}
-        s_eq = ha * ld["target"]
-        return {"sigma_top_MPa": s_eq, "p_bottom_MPa": s_eq}
-    a = sp["radius_mm"]
-    return {"F_N": m["E_MPa"] * ld["target"] * np.pi * a**2, "ur_edge_mm": m["nu"] * ld["target"] * a}
-
-
-def analytic_errors(cfg: dict, traces, peak: bool = False) -> dict[str, float]:
-    """Max error over the whole history of each trace, relative to its equilibrium scale
-    (:func:`analytic_scales`), or with ``peak`` to the largest magnitude of the analytical trace
-    over the history (the norm of ``solver.tolerance``), for every trace it gives."""
-    ref = analytic_reference(cfg, np.asarray(traces["t_s"], float))
-    if peak:
-        scales = {
-            k: float(np.max(np.abs(getattr(ref, k))))
-            for k in traces.columns
-            if k != "t_s" and hasattr(ref, k)
-        }
-    else:
-        scales = analytic_scales(cfg)
-    return {
-        k: float(np.max(np.abs(np.asarray(traces[k], float) - getattr(ref, k))) / s)
-        for k, s in scales.items()
-        if s > 0
-    }
+# peak memory fitted to the confined creep scene's measured peaks (/usr/bin/time; estimated
+# unknowns): 680 (refine 0) 77 MB, 10880 (2) 186 MB, 174080 (4) more than 3.6 GB (still growing
+# after 20 minutes); the output is a few hundred rows of a few values
+LU_BYTES = (1028.0, 1.247)
+BYTES_PER_SAMPLE = 1000.0
 
 
 register(
@@ -404,6 +425,7 @@ register(
         run,
         "verification",
         "confined compression (Terzaghi) creep or relaxation",
+        estimate,
     )
 )
 register(
@@ -413,5 +435,6 @@ register(
         run,
         "verification",
         "unconfined compression relaxation (Armstrong et al. 1984)",
+        estimate,
     )
 )
