@@ -132,7 +132,11 @@ CASES = [
         + ["--set", "instruments.rate_Hz=1e4"],
         "o",
     ),
-    ("run-steps-budget", ["run", CREEP, "--out", "o", "--set", "solver.time_refine=10"], "o"),
+    (  # 1352 steps x 2^10: over the budget of 1e6
+        "run-steps-budget",
+        ["run", CREEP, "--out", "o", "--set", "solver.time_refine=10", "--set", "solver.steps_per_level=128"],
+        "o",
+    ),
     ("run-value-range", ["run", CREEP, "--out", "o", "--set", "material.nu=0.7"], "o"),
     (
         "run-bad-inline-table",

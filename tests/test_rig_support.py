@@ -143,11 +143,11 @@ def test_levels_of_the_virtual_experiment_show_the_documents_level_facts():
         return float(np.sum(p > 0.9 * p.max())) * 0.01
 
     assert time_near_peak(runs[2.25]) > 1.2 * time_near_peak(runs[1.5])
-    # before the lowest level's stream ends the runs are one and the same test: with accuracy-driven
-    # steps (the default fixed schedule differs between levels early in the rise, by ~2 % of the
-    # 0.75 N peak, because its steps are laid out between different breakpoints)
+    # before the lowest level's stream ends the runs are one and the same test: with local error
+    # control of the steps (the default fixed schedule differs between levels early in the rise, by
+    # ~2 % of the 0.75 N peak, because its steps are laid out between different breakpoints)
     acc = {
-        lv: traces("model_B.toml", f"load.level_N={lv}", "solver.tolerance=1e-3").traces
+        lv: traces("model_B.toml", f"load.level_N={lv}", "solver.local_tolerance=1e-3").traces
         for lv in (0.75, 2.25)
     }
     early = acc[0.75]["t_s"] < 0.8

@@ -24,7 +24,6 @@ from vlab.fem.assembly import DofMap
 from vlab.fem.mesh import Block, BoundaryLayer, Mesh, build_mesh
 from vlab.io.config import Field
 from vlab.io.table import Table
-from vlab.physics import analytic
 from vlab.physics.materials import Biphasic
 from vlab.physics.model import (
     BiphasicModel,
@@ -33,6 +32,7 @@ from vlab.physics.model import (
     PrescribedDisplacement,
     pressure_load,
 )
+from vlab.scenes.accuracy import TimeFamily, mesh_levels, run_to_tolerance
 from vlab.scenes.common import (
     OUTPUT_SCHEMA,
     SOLVER_SCHEMA,
@@ -47,6 +47,13 @@ from vlab.scenes.common import (
 )
 from vlab.scenes.registry import SceneKind, register
 from vlab.scenes.sensitivities import check_parameters, derivatives, sensitivity_table
+from vlab.scenes.verification_analytic import (  # noqa: F401 (re-exported: the kind's API)
+    analytic_errors,
+    analytic_reference,
+    analytic_scales,
+    moduli,
+)
+from vlab.solve.accuracy import CostModel
 from vlab.solve.integrate import drained_solve, integrate
 from vlab.solve.integrators import INTEGRATORS
 from vlab.solve.linear import SolverSettings
@@ -65,6 +72,9 @@ UNCONFINED_GRADING = BoundaryLayer(first=0.002, growth=1.2, at="end")
 STEP_FIRST_REL = 1e-5
 # first output time after a load change, as a fraction of the characteristic time
 OUTPUT_FIRST_REL = 1e-4
+# the cost of a run from its counts (process seconds on the 2-core reference machine, fitted to
+# members of the creep and relaxation scenes at mesh levels -2 to 4: within 40 %)
+COST = CostModel(run=0.03, step=2.3e-5, solve=1.1e-7, factorization=2.2e-8, dof=1.4e-5)
 
 _LOAD = {
     "control": Field(
@@ -172,7 +182,8 @@ def scene_from_config(cfg: dict, source: str) -> CompressionScene:
     )
 
 
-def mesh_for(scene: CompressionScene, refine: int) -> Mesh:
+def mesh_for(scene: CompressionScene, refine: int, axes: str = "xy") -> Mesh:
+    """The specimen's mesh at level ``refine`` along ``axes`` (x = r, y = z)."""
     a, h = scene.radius_mm, scene.height_mm
     names = {"bottom": "bottom", "right": "outer", "top": "top", "left": "axis"}
     if scene.confined:
@@ -181,14 +192,22 @@ def mesh_for(scene: CompressionScene, refine: int) -> Mesh:
         )
     else:
         blk = Block(((0, 0), (a, 0), (a, h), (0, h)), UNCONFINED_NR, 1, UNCONFINED_GRADING, 1.0, names=names)
-    return build_mesh([blk.refined(refine)])
+    return build_mesh([blk.refined(refine, axes)])
+
+
+def varying_axis(scene: CompressionScene) -> str:
+    """The one direction the solution varies in: z for confined compression (u_r = 0, every
+    field uniform in r), r for unconfined compression between frictionless platens (u_z linear
+    in z, u_r and p uniform in z): one element along the other direction is exact, so the
+    tolerance mode refines only this one (tests/test_accuracy.py checks it)."""
+    return "y" if scene.confined else "x"
 
 
 def build_model(
-    scene: CompressionScene, refine: int = 0, transient: bool = True
+    scene: CompressionScene, refine: int = 0, transient: bool = True, axes: str = "xy"
 ) -> tuple[BiphasicModel, dict]:
     """The discrete model and its probes (functions of the state and time)."""
-    mesh = mesh_for(scene, refine)
+    mesh = mesh_for(scene, refine, axes)
     dofs = DofMap.for_mesh(mesh)
     bottom, top = mesh.boundary_nodes("bottom"), mesh.boundary_nodes("top")
     axis, outer = mesh.boundary_nodes("axis"), mesh.boundary_nodes("outer")
@@ -266,10 +285,47 @@ def run(cfg: dict, source: str) -> RunResult:
     solver_cfg = cfg["solver"]
     if cfg["output"]["equilibrium_only"]:
         return _equilibrium(scene, solver_cfg["refine"])
-    model, probes = build_model(scene, solver_cfg["refine"])
     tc = scene.characteristic_time_s
     history = load_history(scene.ramp_s, scene.hold_s)
+    if solver_cfg["tolerance"] is not None:
+        return _to_tolerance(scene, cfg, source, history)
     schedule = make_schedule([history], scene.t_end, tc, solver_cfg, STEP_FIRST_REL, source=source)
+    control = adaptive_control(solver_cfg, tc, STEP_FIRST_REL, scene.t_end)
+    return _solve(
+        scene, cfg, source, solver_cfg["refine"], "xy", schedule, solver_cfg["time_integration"], control
+    )
+
+
+def _to_tolerance(scene: CompressionScene, cfg: dict, source: str, history) -> RunResult:
+    """The run to ``solver.tolerance``: members of the family refined along the varying axis."""
+    axis = varying_axis(scene)
+
+    return run_to_tolerance(
+        cfg,
+        source,
+        lambda level, sched, integrator: _solve(scene, cfg, source, level, axis, sched, integrator),
+        TimeFamily([history], scene.t_end, scene.characteristic_time_s, STEP_FIRST_REL),
+        levels=mesh_levels(lambda level: mesh_for(scene, level, axis)),
+        growth=2.0,
+        cost=COST,
+    )
+
+
+def _solve(
+    scene: CompressionScene,
+    cfg: dict,
+    source: str,
+    refine: int,
+    axes: str,
+    schedule,
+    integrator: str,
+    control=None,
+) -> RunResult:
+    """One time march of the scene at mesh level ``refine`` (along ``axes``) over ``schedule``."""
+    solver_cfg = cfg["solver"]
+    model, probes = build_model(scene, refine, axes=axes)
+    tc = scene.characteristic_time_s
+    history = load_history(scene.ramp_s, scene.hold_s)
     t_out = output_times(history.breakpoints(), scene.t_end, cfg["output"]["n_times"], OUTPUT_FIRST_REL * tc)
     if cfg["output"]["times_s"] is not None:
         t_out = np.asarray(cfg["output"]["times_s"], float)
@@ -289,12 +345,12 @@ def run(cfg: dict, source: str) -> RunResult:
     res = integrate(
         model,
         schedule,
-        INTEGRATORS[solver_cfg["time_integration"]],
+        INTEGRATORS[integrator],
         probes,
         t_out,
         field_times=ftimes,
         stats=stats,
-        adaptive=adaptive_control(solver_cfg, tc, STEP_FIRST_REL, scene.t_end),
+        adaptive=control,
         settings=SolverSettings.from_config(solver_cfg),
         sensitivity=sens,
         sensitivity_probes=sprobes,
@@ -306,7 +362,7 @@ def run(cfg: dict, source: str) -> RunResult:
         "n_elements": model.mesh.n_cells,
         "n_dofs": model.dofs.n,
         "steps": stats.steps,
-        "distinct_step_sizes": schedule.distinct_dts() if solver_cfg.get("tolerance") is None else None,
+        "distinct_step_sizes": schedule.distinct_dts() if control is None else None,
     }
     fields = None
     if ftimes is not None:
@@ -330,70 +386,6 @@ def _equilibrium(scene: CompressionScene, refine: int) -> RunResult:
 
 
 # ------------------------------------------------------------------ analytical references
-
-
-def moduli(cfg: dict) -> tuple[float, float, float]:
-    """(H_A, mu, k) of an elastic verification scene's material."""
-    m = cfg["material"]
-    e = analytic.elastic_moduli(m["E_MPa"], m["nu"])
-    return e.HA_MPa, e.mu_MPa, m["k_mm4_Ns"]
-
-
-def analytic_reference(cfg: dict, t: np.ndarray):
-    """The analytical solution of a verification scene at times t."""
-    ha, _, k = moduli(cfg)
-    sp, ld, m = cfg["specimen"], cfg["load"], cfg["material"]
-    if cfg["kind"] == "confined_compression":
-        if ld["control"] == "stress":
-            return analytic.confined_creep(
-                t,
-                height_mm=sp["height_mm"],
-                HA_MPa=ha,
-                k_mm4_Ns=k,
-                stress_MPa=ld["target"],
-                ramp_s=ld["ramp_s"],
-            )
-        return analytic.confined_relaxation(
-            t, height_mm=sp["height_mm"], HA_MPa=ha, k_mm4_Ns=k, strain=ld["target"], ramp_s=ld["ramp_s"]
-        )
-    return analytic.unconfined_relaxation(
-        t,
-        radius_mm=sp["radius_mm"],
-        height_mm=sp["height_mm"],
-        E_MPa=m["E_MPa"],
-        nu=m["nu"],
-        k_mm4_Ns=k,
-        strain=ld["target"],
-        ramp_s=ld["ramp_s"],
-    )
-
-
-def analytic_scales(cfg: dict) -> dict[str, float]:
-    """Each checked trace's equilibrium scale.
-
-    Confined creep: u_top by the equilibrium settlement, p_bottom by the applied stress;
-    confined relaxation: sigma_top and p_bottom by the equilibrium stress H_A eps;
-    unconfined: F by the equilibrium force E eps pi a^2, ur_edge by nu eps a.
-    """
-    ha, _, _ = moduli(cfg)
-    sp, ld, m = cfg["specimen"], cfg["load"], cfg["material"]
-    if cfg["kind"] == "confined_compression":
-        if ld["control"] == "stress":
-            return {"u_top_mm": ld["target"] * sp["height_mm"] / ha, "p_bottom_MPa": ld["target"]}
-        s_eq = ha * ld["target"]
-        return {"sigma_top_MPa": s_eq, "p_bottom_MPa": s_eq}
-    a = sp["radius_mm"]
-    return {"F_N": m["E_MPa"] * ld["target"] * np.pi * a**2, "ur_edge_mm": m["nu"] * ld["target"] * a}
-
-
-def analytic_errors(cfg: dict, traces) -> dict[str, float]:
-    """Max error over the whole history of each trace, relative to its equilibrium scale
-    (:func:`analytic_scales`)."""
-    ref = analytic_reference(cfg, np.asarray(traces["t_s"], float))
-    return {
-        k: float(np.max(np.abs(np.asarray(traces[k], float) - getattr(ref, k))) / s)
-        for k, s in analytic_scales(cfg).items()
-    }
 
 
 def estimate(cfg: dict, source: str) -> Estimate:

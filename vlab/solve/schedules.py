@@ -8,6 +8,7 @@ through log time.  :func:`schedule_for` turns a scene's ``[solver]`` settings in
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -147,6 +148,20 @@ def steps_per_level(solver_cfg: dict) -> int:
     return int(spl) if spl else STEPS_PER_LEVEL[solver_cfg["time_integration"]]
 
 
+def load_segments(
+    histories: list[PiecewiseLinear], t_end: float, t_start: float = 0.0
+) -> tuple[list[float], list[float], set[int]]:
+    """The load breakpoints, the jumps and the indices of the segments over which a load changes."""
+    bps = sorted({b for h in histories for b in h.breakpoints()})
+    jumps = sorted({j for h in histories for j in h.jumps()})
+    ramp_segments = set()
+    pts = sorted({t for t in bps if t_start <= t <= t_end} | {t_start, t_end})
+    for i, (a, b) in enumerate(zip(pts[:-1], pts[1:])):
+        if any(abs(h(b, left=True) - h(a)) > 1e-15 for h in histories):
+            ramp_segments.add(i)
+    return bps, jumps, ramp_segments
+
+
 def make_schedule(
     histories: list[PiecewiseLinear],
     t_end: float,
@@ -159,13 +174,7 @@ def make_schedule(
     source: str = "",
 ) -> Schedule:
     """Steps restarting their growth at every load breakpoint; ramps get a minimum step count."""
-    bps = sorted({b for h in histories for b in h.breakpoints()})
-    jumps = sorted({j for h in histories for j in h.jumps()})
-    ramp_segments = set()
-    pts = sorted({t for t in bps if t_start <= t <= t_end} | {t_start, t_end})
-    for i, (a, b) in enumerate(zip(pts[:-1], pts[1:])):
-        if any(abs(h(b, left=True) - h(a)) > 1e-15 for h in histories):
-            ramp_segments.add(i)
+    bps, jumps, ramp_segments = load_segments(histories, t_end, t_start)
     explicit = solver_cfg.get("step_times_s")
     if explicit:
         try:
@@ -218,11 +227,55 @@ def explicit_schedule(
 def adaptive_control(
     solver_cfg: dict, t_char: float, default_first_rel: float, run_s: float, forced: list[float] | None = None
 ):
-    """The accuracy-driven step control asked for by ``solver.tolerance`` (None if not)."""
-    tol = solver_cfg.get("tolerance")
+    """The local error step control asked for by ``solver.local_tolerance`` (None if not)."""
+    tol = solver_cfg.get("local_tolerance")
     if tol is None:
         return None
     from vlab.solve.adaptive import AdaptiveStepping
 
     rel = solver_cfg.get("first_step_rel") or default_first_rel
     return AdaptiveStepping(tol, rel * t_char, largest_step(solver_cfg, t_char, run_s), forced)
+
+
+# ----------------------------------------------------------------------------- the time family of
+# a run to a tolerance (vlab.solve.accuracy)
+
+
+def family_schedule(
+    histories: list,
+    t_end: float,
+    t_char: float,
+    solver_cfg: dict,
+    default_first_rel: float,
+    spl: int,
+    r: int,
+    forced: list[float] | None = None,
+    t_start: float = 0.0,
+) -> Schedule:
+    """The member r of the time family: the base schedule (one step per doubling; first step,
+    largest step and ramp steps those of the scene's schedule with 2^k = 2^floor(log2 spl) steps
+    per doubling, times 2^k) with every step split into 2^(r + k) parts."""
+    base = base_offset(spl)
+    if r + base < 0:
+        raise ValueError(f"time level {r} is coarser than the family's base (at least {-base})")
+    bps, jumps, ramps = load_segments(histories, t_end, t_start)
+    rel = solver_cfg.get("first_step_rel") or default_first_rel
+    f = 2**base
+    return build_schedule(
+        bps,
+        jumps,
+        t_end,
+        f * rel * t_char,
+        1,
+        ramp_segments=ramps,
+        ramp_min_steps=max(1, RAMP_MIN_STEPS // f),
+        dt_max=f * largest_step(solver_cfg, t_char, t_end - t_start),
+        substeps=2 ** (r + base),
+        forced=forced,
+        t_start=t_start,
+    )
+
+
+def base_offset(spl: int) -> int:
+    """log2 of the steps per doubling (rounded down): the time level of the base schedule is minus it."""
+    return max(0, int(math.floor(math.log2(max(1, spl)) + 1e-9)))

@@ -137,7 +137,8 @@ class ForwardModel:
         cfg, source = resolve(self.scene_path, self.base)
         if cfg["kind"] != "indentation_rig":
             raise CalibrationError(f"{scene_path}: calibration needs an indentation_rig scene")
-        self.frozen = cfg["solver"].get("tolerance") is None and cfg["solver"].get("step_times_s") is None
+        unfrozen_by = ("tolerance", "local_tolerance", "step_times_s")  # steps chosen per run, or given
+        self.frozen = all(cfg["solver"].get(k) is None for k in unfrozen_by)
         self.step_override: str | None = None
         self._cache: dict[tuple, tuple[pd.DataFrame, dict | None]] = {}
         if self.frozen:
