@@ -561,6 +561,7 @@ def test_study_report_pages_and_text(study_pdf):
     assert f"{row['error']:+.3g} (" in texts[13]  # the cell: error (per cent, accuracy units)
 
 
+@pytest.mark.slow  # the study PDF fixture takes ~6 s
 def test_study_facts_hold_or_fail_from_the_data(study_pdf):
     pdf, rec = study_pdf
     with pymupdf.open(pdf) as doc:

@@ -73,10 +73,11 @@ def check_against_finite_differences(scene, params, extra=()):
                 'solver.time_integration="bdf2"',
             ],
         ),
-        (
+        pytest.param(  # Newton's steps: ~8 s, the slow tier
             "confined_creep.toml",
             ["material.k_mm4_Ns", "material.M", "material.E_MPa"],
             ['material.permeability="exponential"', "material.M=5.0", 'solver.time_integration="bdf2"'],
+            marks=pytest.mark.slow,
         ),
     ],
     ids=["creep-jump", "relaxation-bdf2", "unconfined", "maxwell", "newton"],
