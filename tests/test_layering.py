@@ -9,7 +9,7 @@ from pathlib import Path
 import vlab
 
 PACKAGE = Path(vlab.__file__).resolve().parent
-TOP_LEVEL = {"__init__": "core", "__main__": "cli", "cli": "cli", "api": "cli"}
+TOP_LEVEL = {"__init__": "core", "__main__": "cli", "cli": "cli", "cli_args": "cli"}
 
 
 def layer_of(module: str) -> str:

@@ -283,11 +283,13 @@ def test_check_scene(tmp_path: Path):
         check_scene(m, cfg, src, until_s=0.02)
     assert err.value.key == "meniscus.present"
     assert "b.csv" in str(err.value) and "model_A.toml" in str(err.value)
-    for key, value in (("load.level_N", 0.75), ("instruments.rate_Hz", 200.0)):
-        cfg, src = resolve(RIG_CONFIGS / "model_B.toml", [f"{key}={value}"])
-        with pytest.raises(ConfigError) as err:
-            check_scene(m, cfg, src, until_s=0.02)
-        assert err.value.key == key and "b.csv" in str(err.value)
+    cfg, src = resolve(RIG_CONFIGS / "model_B.toml", ["load.level_N=0.75"])
+    with pytest.raises(ConfigError) as err:
+        check_scene(m, cfg, src, until_s=0.02)
+    assert err.value.key == "load.level_N" and "b.csv" in str(err.value)
+    # another sampling rate is accepted: the fit compares the record at the model's output times
+    cfg, src = resolve(RIG_CONFIGS / "model_B.toml", ["instruments.rate_Hz=200.0"])
+    check_scene(m, cfg, src, until_s=0.02)
     cfg, src = resolve(RIG_CONFIGS / "model_B.toml", ["load.level_N=1.5000000000001"])
     check_scene(m, cfg, src, until_s=0.02)  # within the relative 1e-9
 

@@ -1,81 +1,30 @@
-"""Command-line interface: a thin layer over :mod:`vlab.workflows.runner` and friends.
+"""Command-line interface: a thin layer over the Python API (:mod:`vlab.api`) and the workflows.
 
 Errors a user can fix (command-line values, configuration, input files, output folder) print one
 line naming the file, the key and the allowed range, and exit with status 2; every command-line
 value is checked before any work.  A solve that stops prints one line and exits with status 1.
 SIGINT and SIGTERM print one line and exit with 130 and 143: nothing is written (a sweep keeps
-its finished runs and resumes).  On a terminal, long solves show a progress bar (tqdm).
+its finished runs and resumes).  On a terminal, long solves show a progress bar (tqdm);
+otherwise each stage of a long command (a fit, a prediction, a sweep's run, a benchmark part)
+prints one line with its elapsed time on standard error.  ``run`` and ``calibrate`` are
+:func:`vlab.api.load_scene` / :meth:`vlab.api.Scene.run` and :func:`vlab.api.calibrate`.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 import signal
 import sys
 import threading
 from pathlib import Path
 
+from vlab.cli_args import UsageError, _int_in, _names, _Parser, _positive_float, _window
 from vlab.core.errors import INPUT_ERRORS, ConfigError, Interrupted, SolverError
 
 EXIT_USAGE = 2
 EXIT_SOLVER = 1  # the input was valid but the solver stopped (a step failed after its cut-backs)
 MAX_STARTS = 16  # --starts (as the study file's calibration.starts)
 MAX_MAP = 25  # --map N: N x N forward solves (as the study file's calibration.chi2_map)
-
-
-class UsageError(Exception):
-    """A command-line value that argparse or a check here refuses (one line, exit status 2)."""
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse with its errors as one line (no usage block), raised to :func:`main`."""
-
-    def error(self, message: str):
-        raise UsageError(f"{self.prog}: {message}")
-
-
-def _int_in(lo: int, hi: int, zero: bool = False):
-    """An argparse type: an integer in [lo, hi] (or 0 with ``zero``)."""
-
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            v = None
-        if v is None or not (lo <= v <= hi or (zero and v == 0)):
-            allowed = f"0 or an integer in [{lo}, {hi}]" if zero else f"an integer in [{lo}, {hi}]"
-            raise argparse.ArgumentTypeError(f"{text!r} is not allowed; expected {allowed}")
-        return v
-
-    return parse
-
-
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = math.nan
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"{text!r} is not allowed; expected a finite number > 0")
-    return v
-
-
-def _window(text: str) -> tuple[float, float]:
-    try:
-        t0, t1 = (float(v) for v in text.split(":"))
-    except ValueError:
-        t0 = t1 = math.nan
-    if not (math.isfinite(t0) and math.isfinite(t1) and 0 <= t0 < t1):
-        raise argparse.ArgumentTypeError(f"{text!r} is not allowed; expected T0:T1 in seconds, 0 <= T0 < T1")
-    return t0, t1
-
-
-def _names(text: str) -> tuple[str, ...]:
-    items = tuple(x.strip() for x in text.split(",") if x.strip())
-    if not items:
-        raise argparse.ArgumentTypeError(f"{text!r} is not allowed; expected a comma-separated list")
-    return items
 
 
 def _add_run(sub: argparse._SubParsersAction) -> None:
@@ -97,23 +46,24 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
         help="material parameters whose trace sensitivities are computed along the solve "
         "(sensitivities.csv), e.g. disc.E_MPa,disc.k_mm4_Ns",
     )
+    p.add_argument("--plot", action="store_true", help="also draw the traces into traces.png")
     p.set_defaults(func=_cmd_run)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from vlab.workflows.runner import run_scene
+    from vlab.api import load_scene
 
     out = args.out or Path("runs") / args.scene.stem
-    overrides = list(args.overrides)
+    sens = None
     if args.sensitivities is not None:
-        paths = [p.strip() for p in args.sensitivities.split(",") if p.strip()]
-        overrides.append("output.sensitivities=[" + ", ".join(f'"{p}"' for p in paths) + "]")
-    result = run_scene(args.scene, out, overrides)
-    s = result.stats
-    print(
-        f"{args.scene}: {s.steps} steps, {s.factorizations} factorisations, "
-        f"{s.wall_s:.3f} s solver wall time -> {out}/traces.csv, {out}/run.json"
+        sens = [p.strip() for p in args.sensitivities.split(",") if p.strip()]
+    result = load_scene(args.scene, args.overrides).run(out, plot=args.plot, sensitivities=sens)
+    print(f"{args.scene}:")
+    print(result.summary(), end="")
+    files = ", ".join(
+        f"{out}/{n}" for n in ("traces.csv", *(["traces.png"] if args.plot else []), "run.json")
     )
+    print(f"-> {files}")
     return 0
 
 
@@ -214,60 +164,93 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="fit each channel's zero offset as a nuisance parameter (sensor zero drift)",
     )
+    p.add_argument(
+        "--columns",
+        default=None,
+        help="read --measured as plain CSV: vlab name=file column, e.g. t=time,P1=p1,V=lvdt "
+        "(configuration and level from the scene)",
+    )
+    p.add_argument("--units", default=None, help="plain CSV units, e.g. P=Pa,V=um,t=ms or kPa,mm")
     p.add_argument("--out", type=Path, default=None, help="output folder (default: runs/calibration)")
     p.set_defaults(func=_cmd_calibrate)
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from vlab.core.errors import CalibrationError
-    from vlab.io.folders import OutputFolder
-    from vlab.rig import TRACE_CHANNELS
-    from vlab.workflows.calibration import Windows
+    from vlab.api import calibrate
 
-    channels = args.channels or Windows.channels
-    bad = [c for c in channels if c not in TRACE_CHANNELS]
-    if bad:
-        raise ConfigError(
-            "--channels", ",".join(bad), f"unknown channel; allowed: {', '.join(TRACE_CHANNELS)}"
-        )
-    if args.method == "two-point":
-        extra = [
-            o for o, on in (("--starts", args.starts != 1), ("--ci", args.ci), ("--map", args.map)) if on
-        ]
-        extra += [o for o, on in (("--channels", args.channels), ("--offsets", args.offsets)) if on]
-        if extra:
-            raise ConfigError(
-                "--method",
-                "two-point",
-                f"{', '.join(extra)} apply to --method full only (two-point matches V(12 s) and P1(T2))",
-            )
-    if args.map and len(args.vary) < 2:
-        raise ConfigError("--map", str(args.map), "a chi-square map needs two --vary parameters")
     out = args.out or Path("runs") / "calibration"
-    target = OutputFolder(out)  # checked before anything is read or solved; nothing made yet
-
-    from vlab.rig.measurements import read_measurement
-    from vlab.rig.repeats import average_repeats
-    from vlab.workflows.calibration import Calibration, write_calibration
-
-    meas = average_repeats([read_measurement(Path(f)) for f in args.measured])
-    t0, t1 = args.window or (Windows.t_min_s, Windows.t_max_s)
-    try:
-        cal = Calibration(
-            args.scene,
-            meas,
-            list(args.vary),
-            Windows(channels, t0, t1, args.offsets),
-            args.overrides,
-            explicit_window=args.window is not None,
-        )
-        res = cal.two_point() if args.method == "two-point" else cal.fit(args.starts, args.ci, args.map)
-    except CalibrationError as exc:
-        raise ConfigError(str(args.scene), "--vary", str(exc)) from None
-    with target.writing() as stage:
-        text = write_calibration(stage, cal, res)
-    print(text, end="")
+    columns = _pairs(args.columns, "--columns") if args.columns else None
+    units = _pairs(args.units, "--units") if args.units else None
+    fit = calibrate(
+        args.scene,
+        list(args.measured),
+        list(args.vary),
+        method=args.method,
+        overrides=args.overrides,
+        channels=args.channels,
+        window=args.window,
+        starts=args.starts,
+        ci=args.ci,
+        chi2_map=args.map,
+        offsets=args.offsets,
+        columns=columns,
+        units=units,
+        out=out,
+    )
+    print(fit.report(), end="")
     print(f"-> {out}/calibration.json, {out}/calibration_report.txt, {out}/calibration_traces.csv")
+    return 0
+
+
+def _pairs(text: str, option: str) -> dict[str, str]:
+    from vlab.core.errors import MeasurementFileError
+    from vlab.rig.imports import parse_pairs
+
+    try:
+        return parse_pairs(text, option)
+    except MeasurementFileError as exc:
+        raise ConfigError(option, text, str(exc)) from None
+
+
+def _add_import(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "import", help="convert a plain CSV from another acquisition into vlab's measurement format"
+    )
+    p.add_argument("csv", type=Path, help="the CSV: a header row of column names, then numbers")
+    p.add_argument("--configuration", required=True, choices=("A", "B", "C", "D"), help="the experiment")
+    p.add_argument("--level", type=_positive_float, required=True, metavar="N", help="main-load level, N")
+    p.add_argument("--columns", default=None, help="vlab name=file column, e.g. t=time,P1=p1,V=lvdt")
+    p.add_argument("--units", default=None, help="the file's units, e.g. P=Pa,V=um,t=ms or kPa,mm")
+    p.add_argument("--rate", type=_positive_float, default=None, metavar="HZ", help="resample to HZ")
+    p.add_argument("--t0", type=float, default=0.0, metavar="S", help="the main load's start in the file, s")
+    p.add_argument("--repeat", type=_int_in(1, 999), default=1)
+    p.add_argument("--description", default="", help="free text kept in the header")
+    p.add_argument("--out", type=Path, required=True, help="the measurement file to write")
+    p.set_defaults(func=_cmd_import)
+
+
+def _cmd_import(args: argparse.Namespace) -> int:
+    from vlab.api import import_csv
+    from vlab.io.folders import check_output_file
+
+    check_output_file(args.out)
+    m = import_csv(
+        args.csv,
+        args.out,
+        configuration=args.configuration,
+        level_N=args.level,
+        columns=_pairs(args.columns, "--columns") if args.columns else None,
+        units=_pairs(args.units, "--units") if args.units else None,
+        rate_Hz=args.rate,
+        t0_s=args.t0,
+        repeat=args.repeat,
+        description=args.description,
+    )
+    chans = ", ".join(c for c in m.data.columns if c != "t_s")
+    print(
+        f"{args.csv}: {len(m.data)} samples at {m.meta['rate_Hz']:g} Hz, {chans}, configuration "
+        f"{args.configuration}, {args.level:g} N -> {args.out}"
+    )
     return 0
 
 
@@ -439,46 +422,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_synthesize(sub)
     _add_characterise(sub)
     _add_report(sub)
+    _add_import(sub)
     return parser
 
 
 def _on_sigterm(signum, frame):  # noqa: ARG001
     raise Interrupted(signum)
-
-
-class _ProgressBar:
-    """The solver's progress (:mod:`vlab.core.progress`) as one tqdm bar on the terminal: the
-    simulated time of the current solve, shown once a solve has run for a second."""
-
-    def __init__(self):
-        self.bar = None
-        self.last = 0.0
-        self.solves = 0
-
-    def __call__(self, t: float, t_end: float) -> None:
-        from tqdm import tqdm
-
-        if self.bar is None:
-            self.bar = tqdm(
-                total=t_end,
-                desc="solve",
-                file=sys.stderr,
-                delay=1.0,
-                leave=False,
-                bar_format="{desc}: {percentage:3.0f}%|{bar}| t = {n:.4g} of {total:.4g} s "
-                "[{elapsed}<{remaining}]",
-            )
-        if t < self.last or t_end != self.bar.total:  # a new solve
-            self.solves += 1
-            self.bar.reset(total=t_end)
-            self.bar.set_description(f"solve {self.solves + 1}", refresh=False)
-            self.last = 0.0
-        self.bar.update(max(0.0, t - self.last))
-        self.last = t
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -495,10 +444,12 @@ def main(argv: list[str] | None = None) -> int:
             from vlab.io.output import command
 
             stack.enter_context(command(argv))
-            if sys.stderr.isatty():
-                bar = _ProgressBar()
+            if sys.stderr.isatty():  # a bar on a terminal, else one line per stage
+                bar = progress.TerminalBar()
                 stack.callback(bar.close)
-                stack.enter_context(progress.reporting(bar))
+                stack.enter_context(progress.reporting(bar, bar))
+            else:
+                stack.enter_context(progress.reporting(None, progress.StageLines()))
             args = build_parser().parse_args(argv)
             return args.func(args)
     except UsageError as exc:

@@ -29,7 +29,8 @@ Header keys (:data:`HEADER_KEYS`; unknown or repeated keys are errors):
   (a comma-separated list of the averaged repeats) and ``n_repeats`` instead; exactly one of
   ``repeat`` / ``repeats`` is required;
 * ``units`` (required) -- ``volts`` (what the acquisition stores: columns
-  ``t_s, P1_V, P2_V, P3_V, P4_V, V_V``) or ``engineering`` (``t_s, P1_kPa, ..., P4_kPa, V_mm``);
+  ``t_s, P1_V, P2_V, P3_V, P4_V, V_V``) or ``engineering`` (``t_s`` and some or all of
+  ``P1_kPa, ..., P4_kPa, V_mm``: a record from another acquisition may lack channels);
   ``F_N`` (the main-load increment, N) is optional in both; engineering files with ``repeats``
   may carry ``<column>_sd`` columns (the scatter over the repeats);
 * ``rate_Hz`` (required, > 0) -- the sampling rate;
@@ -263,10 +264,10 @@ def _columns_allowed(meta: dict) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(required, optional) columns of a file with this header."""
     if meta["units"] == "volts":
         return volts_columns(), (FORCE_COLUMN,)
-    optional: tuple[str, ...] = (FORCE_COLUMN,)
+    optional: tuple[str, ...] = (*engineering_columns()[1:], FORCE_COLUMN)
     if "repeats" in meta:
         optional += tuple(c + SD_SUFFIX for c in value_columns())
-    return engineering_columns(), optional
+    return ("t_s",), optional
 
 
 def _parse(text: str, label: str) -> tuple[dict, pd.DataFrame]:
@@ -310,6 +311,13 @@ def _parse(text: str, label: str) -> tuple[dict, pd.DataFrame]:
     if dup:
         raise _fail(label, f"line {header_line}: column {dup[0]!r} given twice")
     missing = [c for c in required if c not in header]
+    channels = engineering_columns()[1:]
+    if meta["units"] == "engineering" and not missing and not any(c in header for c in channels):
+        raise _fail(
+            label,
+            f"line {header_line}: no channel column (units = engineering needs t_s and some of "
+            f"{', '.join(channels)}; found {', '.join(header)})",
+        )
     if missing:
         raise _fail(
             label,

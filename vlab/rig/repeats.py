@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -124,9 +125,11 @@ def material_family(name: str) -> str:
 def check_scene(measurement: Measurement, cfg: dict, source: str, until_s: float | None = None) -> None:
     """Raise :class:`vlab.core.errors.ConfigError` if a resolved rig scene does not match the file:
     the kind, the configuration (meniscus presence and the meniscus material's concentration,
-    001 Table 2), ``load.level_N`` (relative 1e-9), ``instruments.rate_Hz``, and the record's
-    length: it must reach the scene's ``load.t_end_s`` (or ``until_s``, the end of an explicit
-    fit window), within half a sample."""
+    001 Table 2), ``load.level_N`` (relative 1e-9) and the record's length: it must reach the
+    scene's ``load.t_end_s`` (or ``until_s``, the end of an explicit fit window), within half a
+    sample.  A record at another sampling rate than the scene's ``instruments.rate_Hz`` is
+    accepted: the calibration compares it at the model's output times
+    (:func:`resample_to_scene`)."""
     label, meta = measurement.label, measurement.meta
     if cfg.get("kind") != "indentation_rig":
         raise ConfigError(
@@ -153,7 +156,7 @@ def check_scene(measurement: Measurement, cfg: dict, source: str, until_s: float
             f"{label} needs (configuration {meta['configuration']}, meniscus {meta['meniscus']}); "
             f"allowed: a {meta['meniscus']}* material of the library",
         )
-    for key, file_key in (("load.level_N", "level_N"), ("instruments.rate_Hz", "rate_Hz")):
+    for key, file_key in (("load.level_N", "level_N"),):
         section, name = key.split(".")
         v = float(cfg[section][name])
         if not _same(v, float(meta[file_key])):
@@ -176,3 +179,26 @@ def check_scene(measurement: Measurement, cfg: dict, source: str, until_s: float
             f"{until_s:g}",
             f"the window ends after the measurement {label} ({t[-1]:g} s); allowed: an end <= {t[-1]:g} s",
         )
+
+
+def resample_to_scene(measurement: Measurement, cfg: dict) -> tuple[pd.DataFrame, str | None]:
+    """The measured data at the scene's output times (multiples of ``1 / instruments.rate_Hz``
+    inside the record, linear interpolation) when the record's rate differs from the scene's;
+    (data, a sentence stating both rates) -- or (the data as they are, None) at the same rate."""
+    rate_m = float(measurement.meta["rate_Hz"])
+    rate_s = float(cfg["instruments"]["rate_Hz"])
+    if _same(rate_m, rate_s):
+        return measurement.data, None
+    data = measurement.data
+    t = data["t_s"].to_numpy()
+    eps = 1e-9 * max(1.0, abs(float(t[-1])))
+    k0, k1 = math.ceil((t[0] - eps) * rate_s), math.floor((t[-1] + eps) * rate_s)
+    grid = np.arange(k0, k1 + 1) / rate_s
+    out = pd.DataFrame(
+        {"t_s": grid, **{c: np.interp(grid, t, data[c].to_numpy()) for c in data if c != "t_s"}}
+    )
+    note = (
+        f"measured at {rate_m:g} Hz, compared at the model's {rate_s:g} Hz output times "
+        "(linear interpolation)"
+    )
+    return out, note

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from vlab.core import progress
 from vlab.core.errors import ConfigError
 from vlab.io.config import Field, display_path, override, read_toml, validate
 from vlab.io.folders import OutputFolder, write_record
@@ -111,7 +112,8 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
 
         globbed = {n: sorted(base.glob(p["measured"])) for n, p in cfg["prediction"].items()}
         pred_files = {n: f for n, f in globbed.items() if f}  # no files: _measured says so below
-        char = characterise_truths(files_b, pred_files, source)
+        with progress.stage("study: virtual characterisation of the materials"):
+            char = characterise_truths(files_b, pred_files, source)
         d = char["materials"]["disc"]
         start = [override("disc.E_MPa", float(d["E_MPa"])), override("disc.k_mm4_Ns", float(d["k_mm4_Ns"]))]
     cal = Calibration(
@@ -163,7 +165,8 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
         scfg, ssrc = resolve(base / p["scene"], over)
         scenes[name] = {"config": scfg, "source": p["scene"]}
         check_scene(meas, scfg, ssrc)
-        pred = rig.simulate(rig.scene_from_config(scfg, ssrc), contact_table=False).traces
+        with progress.stage(f"study: prediction of {name}"):
+            pred = rig.simulate(rig.scene_from_config(scfg, ssrc), contact_table=False).traces
         md = meas.data
         for label, t in [*COMPARISON_TIMES.items(), ("V_end", V_TIME_S)]:
             channels = ["V_mm"] if label == "V_end" else [c for c in TRACE_CHANNELS if c != "V_mm"]

@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from vlab.core.errors import ConfigError
+from vlab.core.progress import stage as progress_stage
 from vlab.io.config import validate
 from vlab.io.folders import FilesInto
 from vlab.io.output import config_hash, versions, write_json
@@ -228,7 +229,8 @@ def generate(
         for conf in confs:
             for level in lv:
                 for rep in range(1, repeats + 1):
-                    names.append(_one(stage, out_dir, conf, level, rep, repeats, t_end_s, vers).name)
+                    with progress_stage(f"synthesize: {conf} at {level:g} N, repeat {rep}"):
+                        names.append(_one(stage, out_dir, conf, level, rep, repeats, t_end_s, vers).name)
                     if progress is not None:
                         progress(Path(out_dir) / names[-1])
     return [Path(out_dir) / n for n in names]

@@ -31,6 +31,7 @@ from pathlib import Path
 import pandas as pd
 
 from vlab.core.errors import ConfigError
+from vlab.core.progress import stage
 from vlab.io.output import check_writable, versions, write_csv, write_json
 from vlab.workflows.bench.accuracy import _pareto_scenes, mark_pareto, pareto
 from vlab.workflows.bench.common import CONFIGS, progress, rig_error, verification_error
@@ -122,7 +123,8 @@ def run_bench(
     for name in runners:
         if name in parts:
             try:  # each part is written when it is done; a failing part does not lose the others
-                results[name] = runners[name]()
+                with stage(f"bench: part {name}"):
+                    results[name] = runners[name]()
                 write_csv(out / f"{name}.csv", results[name].fillna(""))
             except Exception as exc:
                 failures[name] = f"{type(exc).__name__}: {exc}"

@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import root
 
+from vlab.core import progress
 from vlab.core.errors import CalibrationError
 from vlab.rig import COMPARISON_TIMES, V_TIME_S
 from vlab.rig.measurements import Measurement
@@ -119,7 +120,8 @@ def fit(
     t0 = time.perf_counter()
     workers = workers or min(os.cpu_count() or 1, MAX_WORKERS)
     guesses = spread_starts(cal.varied, starts)
-    outs = pmap(_task_fit, [(cal.spec, g) for g in guesses], workers)
+    with progress.stage(f"calibration: least-squares fit from {len(guesses)} start(s)"):
+        outs = pmap(_task_fit, [(cal.spec, g) for g in guesses], workers)
     runs = [o[0] for o in outs]
     solves = sum(o[2] for o in outs)
     best, res, steps, entry = min(((o[0], o[1], o[3], o[4]) for o in outs), key=lambda o: o[0].chisqr)
@@ -134,7 +136,8 @@ def fit(
     intervals: dict = {}
     if ci and res.errorbars:
         tasks = [(cal.spec, res, v.name, side) for v in cal.varied for side in (-1, 1)]
-        outs = pmap(_task_profile_bound, tasks, workers)
+        with progress.stage(f"calibration: profile-likelihood intervals of {len(cal.varied)} parameter(s)"):
+            outs = pmap(_task_profile_bound, tasks, workers)
         for i, v in enumerate(cal.varied):
             (lo, n_lo), (hi, n_hi) = outs[2 * i], outs[2 * i + 1]
             solves += n_lo + n_hi
@@ -167,7 +170,8 @@ def fit(
     }
     cmap = None
     if chi2_map and len(cal.varied) >= 2:
-        cmap, n = cal.chi2_map(values, chi2_map, workers)
+        with progress.stage(f"calibration: chi-square map on {chi2_map} x {chi2_map} points"):
+            cmap, n = cal.chi2_map(values, chi2_map, workers)
         solves += n
     robust = cal.robust_stderr(values)
     fitted = cal.forward.traces(values)
@@ -175,7 +179,7 @@ def fit(
     return CalibrationResult(
         "full",
         str(cal.scene_path),
-        _label(cal.measured),
+        _label(cal.measured, cal.rate_note),
         tuple(cal.varied),
         values,
         stderr,
@@ -230,6 +234,9 @@ def two_point(cal: Calibration, e_path: str | None = None, k_path: str | None = 
     if len(cal.varied) != 2:
         raise CalibrationError("two-point needs exactly two varied parameters (a modulus and a permeability)")
     data = cal.measured.data
+    lacking = [c for c in ("V_mm", "P1_kPa") if c not in data]
+    if lacking:
+        raise CalibrationError(f"two-point needs V_mm and P1_kPa; the measurement lacks {', '.join(lacking)}")
     t_end = float(data["t_s"].iloc[-1])
     t_v = min(V_TIME_S, t_end)
     t_2 = COMPARISON_TIMES["T2"]
@@ -264,7 +271,7 @@ def two_point(cal: Calibration, e_path: str | None = None, k_path: str | None = 
     return CalibrationResult(
         "two-point",
         str(cal.scene_path),
-        _label(cal.measured),
+        _label(cal.measured, cal.rate_note),
         tuple(cal.varied),
         values,
         {p: None for p in values},
@@ -305,11 +312,14 @@ def spread_starts(varied: list[Varied], n: int) -> list[dict[str, float]]:
     return out[:n]
 
 
-def _label(m: Measurement) -> str:
-    """The measured file, or the files behind an average of repeats."""
+def _label(m: Measurement, note: str | None = None) -> str:
+    """The measured file, or the files behind an average of repeats (with how its rate was
+    matched to the model's, if it differs)."""
     if m.path is not None:
-        return str(m.path)
-    return " + ".join(str(s) for s in getattr(m, "sources", ())) or "(averaged repeats)"
+        text = str(m.path)
+    else:
+        text = " + ".join(str(s) for s in getattr(m, "sources", ())) or "(averaged repeats)"
+    return f"{text} ({note})" if note else text
 
 
 # ----------------------------------------------------------------------------- worker tasks

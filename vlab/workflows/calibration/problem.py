@@ -7,7 +7,7 @@ their windows, each channel's weight and the weighted residuals that lmfit minim
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -21,7 +21,7 @@ from vlab.rig import TRACE_CHANNELS, V_TIME_S
 from vlab.rig.instruments import sensor_sd
 from vlab.rig.library import scene_value
 from vlab.rig.measurements import Measurement
-from vlab.rig.repeats import check_scene
+from vlab.rig.repeats import check_scene, resample_to_scene
 from vlab.scenes import indentation as rig
 from vlab.scenes.sensitivities import LOG_SUFFIXES, log_scaled
 from vlab.workflows.calibration import statistics
@@ -229,6 +229,21 @@ class Windows:
         return (t >= self.t_min_s) & (t <= self.t_max_s)
 
 
+def _present_channels(windows: Windows, data: pd.DataFrame, label: str) -> Windows:
+    """The windows with the channels the record has: all of the default channels that it has,
+    or every channel asked for (a channel asked for and missing is an error)."""
+    missing = [c for c in windows.channels if c not in data]
+    if not missing:
+        return windows
+    if tuple(windows.channels) != TRACE_CHANNELS:
+        raise ConfigError(
+            "--channels",
+            ",".join(missing),
+            f"not in the measurement {label}; it has {', '.join(c for c in TRACE_CHANNELS if c in data)}",
+        )
+    return replace(windows, channels=tuple(c for c in TRACE_CHANNELS if c in data))
+
+
 class Calibration:
     """A calibration problem: forward model, measured data, weights and varied parameters."""
 
@@ -267,7 +282,8 @@ class Calibration:
                 f"{t_end:g} s ends before the fit window [{windows.t_min_s:g}, {windows.t_max_s:g}] s: "
                 f"give --window T0:T1 inside [0, {t_end:g}] s",
             )
-        data = measured.data
+        data, self.rate_note = resample_to_scene(measured, cfg)
+        windows = _present_channels(windows, data, measured.label)
         mask = windows.mask(data["t_s"].to_numpy())
         if mask.sum() < 2:
             raise CalibrationError(

@@ -272,6 +272,10 @@ def run_sweep(
                     if res.get("wall_s") is not None:
                         run_walls.append(res["wall_s"])
                     bar.update(1)
+                    solve_progress.finished(
+                        f"sweep: run {counts['executed']} of {len(tasks)} ({run.run_id}, {res['status']})",
+                        res.get("wall_s") or 0.0,
+                    )
                     if counts["failed"]:
                         bar.set_postfix(failed=counts["failed"], refresh=False)
         except Exception:
