@@ -283,20 +283,32 @@ def sweep(
     path: str | Path,
     out: str | Path | None = None,
     *,
-    overrides: Sequence[str] = (),
     workers: int | None = None,
     scheduler: str | None = None,
     retry_failed: bool = True,
 ) -> SweepRun:
     """Run a sweep file into ``out`` (default ``runs/<sweep name>``), resuming what an earlier
-    run left there, as ``vlab sweep``.  ``overrides`` are ``--set`` items added to every run."""
-    from vlab.workflows.sweep import load_sweep, run_sweep
+    run left there, as ``vlab sweep``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The sweep file (:mod:`vlab.workflows.sweep.spec` documents the format).
+    out : str or Path, optional
+        The sweep's folder.
+    workers : int, optional
+        Local worker processes (1: serially, in this process; default: the file's, else the CPUs).
+    scheduler : str, optional
+        A Dask scheduler address.
+    retry_failed : bool
+        Rerun the runs that failed before.
+
+    Returns
+    -------
+    SweepRun
+    """
+    from vlab.workflows.sweep import run_sweep
 
     out = Path(out) if out is not None else Path("runs") / Path(path).stem
-    spec = load_sweep(path)
-    if overrides:
-        from dataclasses import replace
-
-        spec = replace(spec, fixed=(*spec.fixed, *overrides))
-    res = run_sweep(spec, out, workers=workers, scheduler=scheduler, retry_failed=retry_failed)
+    res = run_sweep(path, out, workers=workers, scheduler=scheduler, retry_failed=retry_failed)
     return SweepRun(out, res)

@@ -230,7 +230,7 @@ def read_plain_csv(
             label,
             f"t0_s: {t0_s!r} leaves fewer than {MIN_ROWS} rows; allowed: a time before the record's end",
         )
-    own_rate = 1.0 / float(np.median(np.diff(t[keep])))
+    own_rate = float(f"{1.0 / float(np.median(np.diff(t[keep]))):.9g}")  # 1000, not 999.9999999999991
     rate = own_rate if rate_Hz is None else _check_number(label, "rate_Hz", rate_Hz, 0.0, MAX_RATE_HZ)
     if rate > MAX_RATE_HZ:
         raise _fail(
@@ -275,4 +275,4 @@ def import_csv(path: str | Path, out: str | Path, **kwargs) -> Measurement:
     format to ``out`` (atomically); return the measurement as written."""
     m = read_plain_csv(path, **kwargs)
     write_measurement(out, m.meta, m.data)
-    return m
+    return Measurement(m.meta, m.data, Path(out), m.data)

@@ -90,10 +90,11 @@ def write_calibration(out: Path, cal: Calibration, res: CalibrationResult) -> st
     return the report text."""
     text = report(res)
     write_text(out / "calibration_report.txt", text)
-    fitted = res.fitted.rename(columns={c: f"{c}_model" for c in TRACE_CHANNELS}).drop(columns="t_s")
+    chans = [c for c in TRACE_CHANNELS if c in cal.data]  # a record may lack channels
+    fitted = res.fitted[chans].rename(columns={c: f"{c}_model" for c in chans})
     write_csv(
         out / "calibration_traces.csv",
-        pd.concat([cal.data[["t_s", *TRACE_CHANNELS]].reset_index(drop=True), fitted], axis=1),
+        pd.concat([cal.data[["t_s", *chans]].reset_index(drop=True), fitted], axis=1),
     )
     rec = {**res.as_dict(), "command": recorded_command()}
     write_record(out, "calibration.json", rec, ["calibration_report.txt", "calibration_traces.csv"])
