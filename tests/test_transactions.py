@@ -184,8 +184,9 @@ def test_an_interrupted_sweep_keeps_its_finished_runs_and_resumes(here: Path):
     p.send_signal(signal.SIGTERM)
     _, err = p.communicate(timeout=60)
     assert p.returncode == 143, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and "interrupted" in lines[0] and "resume" in lines[0], err
+    *stages, last = err.strip().splitlines()  # not a terminal: one line per finished run, then
+    assert all(line.startswith("vlab: sweep: run ") for line in stages), err  # the one error line
+    assert "interrupted" in last and "resume" in last, err
     rec = verify_folder(here / "s", "sweep.json")
     assert rec["status"] == "interrupted"
     done = rec["counts"]["executed"]
