@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from vlab.core import progress
 from vlab.core.errors import ConfigError
 from vlab.io.config import Field, display_path, override, read_toml, validate
 from vlab.io.folders import OutputFolder, write_record
@@ -126,7 +127,8 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
 
         globbed = {n: sorted(base.glob(p["measured"])) for n, p in cfg["prediction"].items()}
         pred_files = {n: f for n, f in globbed.items() if f}  # no files: _measured says so below
-        char = characterise_truths(files_b, pred_files, source)
+        with progress.stage("study: virtual characterisation of the materials"):
+            char = characterise_truths(files_b, pred_files, source)
         d = char["materials"]["disc"]
         start = [override("disc.E_MPa", float(d["E_MPa"])), override("disc.k_mm4_Ns", float(d["k_mm4_Ns"]))]
     cal = Calibration(
@@ -192,7 +194,8 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
             if r == rule:
                 scenes[name] = {"config": scfg, "source": p["scene"]}
                 derived[name] = {"meniscus_material": mat_name, "rule": rule, **men}
-            preds[r] = rig.simulate(rig.scene_from_config(scfg, ssrc), contact_table=False).traces
+            with progress.stage(f"study: prediction of {name} (rule {r})"):
+                preds[r] = rig.simulate(rig.scene_from_config(scfg, ssrc), contact_table=False).traces
             under[r] = men
         derived[name]["under_rules"] = under
         pred = preds[rule]
