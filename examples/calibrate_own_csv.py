@@ -17,14 +17,15 @@ from pathlib import Path
 import vlab
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENE = ROOT / "rig_configs" / "model_B.toml"
+SCENE = ROOT / "rig_configs" / "model_F.toml"  # B's configuration, the documents' model class
+CLASS = {"disc.material": "PU15", "load.model": "balance_arm"}  # elastic PU15 disc, the rig's arm
 T_END_S = 3.0
 TRUTH = {"disc.E_MPa": 0.30, "disc.k_mm4_Ns": 9.0}
 
 
 def make_plain_csv(path: Path) -> None:
     """Step 1 (stands in for your acquisition): a noisy record at 250 Hz, written as a plain CSV."""
-    truth = vlab.load_scene(SCENE, {**TRUTH, "load.t_end_s": T_END_S, "instruments.rate_Hz": 250.0})
+    truth = vlab.load_scene(SCENE, {**CLASS, **TRUTH, "load.t_end_s": T_END_S, "instruments.rate_Hz": 250.0})
     m = truth.run().measured
     plain = {
         "time_ms": 1e3 * m["t_s"],
@@ -49,7 +50,7 @@ def main(out: Path) -> dict:
     )
     print(f"{len(measured.data)} samples at {measured.meta['rate_Hz']:g} Hz: {measured.meta['description']}")
     # Step 3: fit E and k of the disc (start: the library's PU15 values)
-    scene = vlab.load_scene(SCENE, {"load.t_end_s": T_END_S})
+    scene = vlab.load_scene(SCENE, {**CLASS, "load.t_end_s": T_END_S})
     fit = vlab.calibrate(scene, measured, vary=["disc.E_MPa", "disc.k_mm4_Ns"], window=(0.0, T_END_S))
     print(fit.report())
     fit.params.pretty_print()  # lmfit Parameters, in the scene's units
