@@ -24,3 +24,13 @@ def run_scene(name: str, *overrides: str):
 @pytest.fixture
 def tmp_out(tmp_path: Path) -> Path:
     return tmp_path / "out"
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests marked ``reference`` (minutes each) run only when asked for: ``-m reference``."""
+    if "reference" in (config.getoption("-m") or ""):
+        return
+    skip = pytest.mark.skip(reason="a fine-tolerance rig reference check: run with -m reference")
+    for item in items:
+        if item.get_closest_marker("reference") is not None:
+            item.add_marker(skip)

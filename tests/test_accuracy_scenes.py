@@ -130,9 +130,21 @@ def test_backward_euler_kept_refuses_what_it_cannot_reach():
 # ----------------------------------------------------------------------------- the rig
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("model", ["model_F", "model_G", "model_A"])
-@pytest.mark.parametrize("tol", [1e-2, 3e-3])
+# CPU time of each case on 2 cores: F and G at 1e-2 about 5 s (run with the slow tier); F at 3e-3
+# 40 s, A (the layered viscoelastic truth with its meniscus) at 1e-2 260 s: those run on request,
+# `pytest -m reference` (the default run leaves them out, pyproject.toml)
+RIG_CASES = [
+    pytest.param(
+        model,
+        tol,
+        marks=[pytest.mark.slow] + ([] if tol == 1e-2 and model != "model_A" else [pytest.mark.reference]),
+    )
+    for model in ("model_F", "model_G", "model_A")
+    for tol in (1e-2, 3e-3)
+]
+
+
+@pytest.mark.parametrize("model,tol", RIG_CASES)
 def test_rig_meets_the_tolerance_against_the_stored_reference(model, tol):
     ref = reference.load(model)
     cfg, src = resolve(
