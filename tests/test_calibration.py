@@ -84,12 +84,18 @@ def test_recovers_the_truth_from_noise_free_traces(tmpdir_module):
     assert res.n_solves > 10
 
 
-def test_truth_within_three_standard_errors_with_the_rig_noise(tmpdir_module):
+@pytest.fixture(scope="module")
+def noisy_fit(tmpdir_module):
+    """The fit of the noisy record with offsets, profile intervals and a 3 x 3 chi-square map."""
+    cal = _calibration(synthetic_b(tmpdir_module, noise=True), offsets=True)
+    return cal, cal.fit(starts=1, ci=True, chi2_map=3, workers=2)
+
+
+def test_truth_within_three_standard_errors_with_the_rig_noise(noisy_fit):
     """The rig's sensor errors are correlated (zero offset, drift, band-limited interference):
     with the offsets fitted and the autocorrelation-robust errors the truth lies within 3 SE;
     the white-noise errors alone would be several times too small."""
-    cal = _calibration(synthetic_b(tmpdir_module, noise=True), offsets=True)
-    res = cal.fit(starts=1, ci=True, chi2_map=3, workers=2)
+    cal, res = noisy_fit
     print(report(res))
     for path, truth in TRUTH.items():
         se = res.stderr_robust[path]
@@ -105,7 +111,7 @@ def test_truth_within_three_standard_errors_with_the_rig_noise(tmpdir_module):
     assert abs(res.offsets["V_mm"]) < 0.01  # mm: the LVDT's zero, not a trend
 
 
-def test_profile_interval_ends_are_lmfits(tmpdir_module):
+def test_profile_interval_ends_are_lmfits(noisy_fit):
     """The interval ends found by Newton's method on the profile are those of lmfit's own
     ``conf_interval`` (same F-test level, brute-force stepping and interpolation) to 2 % of the
     half-width, and the chi-square of the profile at each end is the level's (an independent
@@ -113,8 +119,7 @@ def test_profile_interval_ends_are_lmfits(tmpdir_module):
     import lmfit
     from scipy.stats import f as f_dist
 
-    cal = _calibration(synthetic_b(tmpdir_module, noise=True), offsets=True)
-    res = cal.fit(starts=1, ci=True, workers=2)
+    cal, res = noisy_fit
     other = Calibration(*cal.spec)
     mini = other.minimizer(res.values)
     best = mini.minimize(method="leastsq", ftol=1e-6, xtol=1e-6)
@@ -242,6 +247,8 @@ def test_cli_calibrate_and_bad_inputs(tmpdir_module, tmp_path, capsys):
                 "--set",
                 "load.t_end_s=5.0",
                 *CLASS_ARGS,
+                "--window",
+                "0:5",
             ]
         )
         == 2

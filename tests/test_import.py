@@ -148,7 +148,7 @@ def test_bad_rows_are_named(tmp_path, capsys):
 def test_calibrate_a_plain_csv_at_another_rate_api_equals_cli(tmp_path, capsys):
     """A 250 Hz record of three channels in Pa and um, fitted through the API and the command line:
     the same values, and the report states the rates."""
-    scene_path = "rig_configs/model_B.toml"
+    scene_path = "rig_configs/model_F.toml"  # B's configuration with the documents' elastic disc
     truth = vlab.load_scene(
         scene_path, {"load.t_end_s": 2.0, "instruments.rate_Hz": 250.0, "disc.E_MPa": 0.3}
     )
