@@ -169,6 +169,33 @@ class Prony(ViscoelasticSolid):
         return tuple(zip(self.branch_E_MPa, self.branch_tau_s))
 
 
+@SOLIDS.register("prony2")
+@dataclass(frozen=True)
+class Prony2(ViscoelasticSolid):
+    """The two-branch (5-parameter) Prony solid with scalar parameters, so that every one of them
+    can be varied and differentiated (``prony``'s branch lists cannot): E_inf plus branches
+    (E1, tau1) and (E2, tau2); with E2 = 0 it is ``maxwell``."""
+
+    PARAMS = (
+        Prony.PARAMS[0],
+        Maxwell.PARAMS[1],
+        Maxwell.PARAMS[2],
+        Param("E2_MPa", "MPa", "prony2: second branch modulus", modulus=True),
+        Param("tau2_s", "s", "prony2: second branch relaxation time"),
+        NU,
+    )
+    E_inf_MPa: float
+    E1_MPa: float
+    tau1_s: float
+    E2_MPa: float
+    tau2_s: float
+    nu: float
+
+    @property
+    def chain(self) -> tuple[tuple[float, float], ...]:
+        return ((self.E1_MPa, self.tau1_s), (self.E2_MPa, self.tau2_s))
+
+
 AXES = {"r": 0, "z": 1, "theta": 2}  # Voigt positions of the normal components
 
 
