@@ -114,6 +114,10 @@ def _key_values(df: pd.DataFrame) -> dict[str, float]:
 
 
 def run_study(path: Path | str, out_dir: Path | str) -> dict:
+    if "classes" in read_toml(Path(path)):  # candidate classes: the model-selection study
+        from vlab.workflows.selection.study import run_selection
+
+        return run_selection(path, out_dir)
     t_start = time.perf_counter()
     cfg, source = load_study(path)
     base = Path(path).parent

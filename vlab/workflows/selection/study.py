@@ -1,0 +1,300 @@
+"""The model-selection study: which class, calibrated on B, predicts the meniscus configurations?
+
+A study file with ``[classes.NAME]`` tables (``rig_configs/study_classes.toml``; ``vlab study``
+runs it) names the calibration scene and B's files at every level (``[selection]``), the
+candidate classes (:mod:`.classes`) and the predictions (``[prediction.NAME]``, as the study's).
+Each class is fitted on B jointly over the levels (:mod:`.joint`), ranked by AIC, BIC (effective
+sample size, :mod:`.criteria`) and the leave-one-level-out predictive check, and predicts every
+configuration with its 95 % band and the rules' spread (:mod:`.predict`).  The class picked is
+the best by ``selection.criterion`` (default ``predictive``).  The classes run on a process pool.
+
+Outputs: ``study.json`` (the record: classes, fits, ranking, the pick and why, coverage, timing),
+``ranking.csv``, ``bands.csv`` (every class's prediction and bands per configuration, channel and
+measured sample), ``coverage.csv``, ``predictions.csv`` (errors at T1-T5 and V at 12 s per class,
+beside B's own residual) and ``fits.csv`` (every class's fitted B traces at each level).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from vlab.core.errors import ConfigError
+from vlab.io.config import Field, display_path, override, read_toml, validate
+from vlab.io.folders import OutputFolder, write_record
+from vlab.io.output import config_hash, recorded_command, versions, write_csv
+from vlab.rig import TRACE_CHANNELS
+from vlab.rig.measurements import read_measurement
+from vlab.rig.repeats import average_repeats
+from vlab.workflows.correction_rules import RULE_STATEMENT, RULES
+from vlab.workflows.pool import pmap
+from vlab.workflows.selection import criteria as crit
+from vlab.workflows.selection.classes import ModelClass, parse_classes
+from vlab.workflows.selection.joint import JointFit
+from vlab.workflows.selection.predict import band_frame, coverage, predict
+
+CRITERIA = ("predictive", "aic", "bic")
+SCHEMA = {
+    "description": Field("str", ""),
+    "selection": {
+        "scene": Field("str", doc="the calibration scene (B's rig)"),
+        "overrides": Field("table", {}, doc="dotted key -> value for every scene of the study"),
+        "measured": Field("str", doc="glob of B's files at every level (grouped by level, repeats averaged)"),
+        "criterion": Field("str", "predictive", choices=CRITERIA, doc="the criterion that picks the class"),
+        "loo": Field("str", "linearised", choices=("linearised", "refit"), doc="leave-one-level-out method"),
+        "rule": Field("str", "block_cut", choices=tuple(RULES), doc="the correction rule drawn (ours)"),
+        "reference_material": Field("str", "PU15"),
+        "fit_offsets": Field("bool", False, doc="fit each channel's zero offset per level"),
+        "rel_se_bound": Field("float", crit.REL_SE_BOUND, lo=0.0, lo_open=True),
+        "corr_bound": Field("float", crit.CORR_BOUND, lo=0.0, hi=1.0, lo_open=True),
+        "workers": Field("int", 0, lo=0, hi=16, doc="processes (0: the machine's cores, at most 4)"),
+    },
+    "classes": Field("table", doc="name -> {preset, description, overrides, vary}"),
+    "prediction": Field("table", {}, doc="name -> {scene, measured, overrides}"),
+}
+
+
+def by_level(files: list[Path]) -> dict[float, object]:
+    """Measurement files grouped by their level, each group's repeats averaged."""
+    groups: dict[float, list] = {}
+    for f in files:
+        m = read_measurement(f)
+        groups.setdefault(float(m.meta["level_N"]), []).append(m)
+    return {lv: average_repeats(ms) for lv, ms in sorted(groups.items())}
+
+
+def run_class(args) -> dict:
+    """Fit one class on B's levels, rank it and predict every configuration (a worker task)."""
+    cls, sel, scene, measured_b, predictions = args
+    t0 = time.perf_counter()
+    base = [override(k, v) for k, v in {**sel["overrides"], **cls.overrides}.items()]
+    joint = JointFit(scene, measured_b, list(cls.vary), base, sel["fit_offsets"])
+    values = joint.fit()
+    stats = joint.statistics(values, sel["rel_se_bound"], sel["corr_bound"])
+    fits = []
+    for lv, cal in joint.cals.items():
+        tr = cal.forward.traces(values)
+        fits.append(
+            pd.DataFrame(
+                {"class": cls.name, "level_N": lv, "t_s": tr["t_s"], **{c: tr[c] for c in TRACE_CHANNELS}}
+            )
+        )
+    n_fit = joint.n_solves()
+    loo = joint.leave_one_out(values, sel["loo"])
+    cov = np.asarray(stats["covariance_robust_z"])
+    bands, errors, preds = [], [], {}
+    for name, (pscene, meas, pover) in predictions.items():
+        over = base + [override(k, v) for k, v in pover.items()]
+        main = predict(pscene, over, meas, joint.varied, values, sel["rule"], sel["reference_material"], cov)
+        under = {sel["rule"]: main}
+        if main["config"]["meniscus"]["present"] and not main["config"]["meniscus"]["material"].startswith(
+            sel["reference_material"]
+        ):
+            for r in RULES:
+                if r != sel["rule"]:
+                    under[r] = predict(pscene, over, meas, joint.varied, values, r, sel["reference_material"])
+        bands.append(band_frame(cls.name, name, meas.data, main, under))
+        preds[name] = {"level_N": float(meas.meta["level_N"]), "rules": list(under)}
+        errors.append((name, meas.data, main, under))
+    return {
+        "class": cls,
+        "values": values,
+        "statistics": stats,
+        "loo": loo,
+        "fits": pd.concat(fits, ignore_index=True),
+        "bands": pd.concat(bands, ignore_index=True) if bands else pd.DataFrame(),
+        "errors": errors,
+        "predictions": preds,
+        "forward_solves": {
+            "fit": n_fit,
+            "total": joint.n_solves() + sum(len(p["rules"]) for p in preds.values()),
+        },
+        "wall_s": time.perf_counter() - t0,
+    }
+
+
+def criterion_value(entry: dict, criterion: str) -> float:
+    if criterion == "predictive":
+        return float(entry["loo"]["error"])
+    return float(entry["statistics"]["effective"][criterion])
+
+
+def rank(entries: list[dict], criterion: str) -> tuple[pd.DataFrame, str, str]:
+    """The ranking table, the class picked and why."""
+    rows = []
+    for e in entries:
+        s = e["statistics"]
+        flagged = {p: w for p, w in s["flags"].items() if w}
+        rows.append(
+            {
+                "class": e["class"].name,
+                "n_parameters": s["n_varied"],
+                "chisqr": s["chisqr"],
+                "redchi": s["redchi"],
+                "n_data": s["n_data"],
+                "n_eff": s["n_eff"],
+                "aic": s["effective"]["aic"],
+                "bic": s["effective"]["bic"],
+                "aic_white": s["white"]["aic"],
+                "bic_white": s["white"]["bic"],
+                "predictive_error": e["loo"]["error"],
+                "flagged": "; ".join(f"{p}: {', '.join(w)}" for p, w in flagged.items()),
+                "n_flagged": len(flagged),
+            }
+        )
+    table = pd.DataFrame(rows)
+    col = {"predictive": "predictive_error", "aic": "aic", "bic": "bic"}[criterion]
+    table = table.sort_values(col, kind="stable").reset_index(drop=True)
+    best = table.iloc[0]
+    why = f"lowest {criterion} ({col} {best[col]:.4g}"
+    if len(table) > 1:
+        why += f"; next {table.iloc[1]['class']} {table.iloc[1][col]:.4g}"
+    why += ")"
+    if best["n_flagged"]:
+        why += f"; its parameters flagged as not identified: {best['flagged']}"
+    return table, str(best["class"]), why
+
+
+def _error_rows(cls: str, errors: list) -> list[dict]:
+    from vlab.workflows.study import _rows
+
+    out = []
+    for name, md, _main, under in errors:
+        tr = {r: pd.DataFrame({"t_s": u["t_s"], **u["traces"]}) for r, u in under.items()}
+        first = next(iter(tr.values()))
+        out += [{"class": cls, **r} for r in _rows(name, "prediction", md, first, tr)]
+    return out
+
+
+def run_selection(path: Path | str, out_dir: Path | str) -> dict:
+    t_start = time.perf_counter()
+    source = str(path)
+    cfg = validate(read_toml(Path(path)), SCHEMA, source)
+    classes: list[ModelClass] = parse_classes(cfg["classes"], source)
+    base = Path(path).parent
+    target = OutputFolder(out_dir)
+    sel = cfg["selection"]
+    files_b = sorted(base.glob(sel["measured"]))
+    if not files_b:
+        raise ConfigError(
+            source, "selection.measured", f"no measured file matches {sel['measured']!r} (in {base})"
+        )
+    measured_b = by_level(files_b)
+    predictions, pred_files = {}, {}
+    for name, p in cfg["prediction"].items():
+        for key in ("scene", "measured"):
+            if key not in p:
+                raise ConfigError(source, f"prediction.{name}.{key}", "missing required key")
+        files = sorted(base.glob(p["measured"]))
+        if not files:
+            raise ConfigError(
+                source, f"prediction.{name}.measured", f"no measured file matches {p['measured']!r}"
+            )
+        groups = by_level(files)
+        if len(groups) != 1:
+            raise ConfigError(source, f"prediction.{name}.measured", "expected the files of one level")
+        predictions[name] = (base / p["scene"], next(iter(groups.values())), dict(p.get("overrides", {})))
+        pred_files[name] = [display_path(f) for f in files]
+    workers = sel["workers"] or min(os.cpu_count() or 1, 4)
+    tasks = [(c, sel, base / sel["scene"], measured_b, predictions) for c in classes]
+    entries = pmap(run_class, tasks, workers)
+    table, pick, why = rank(entries, sel["criterion"])
+    bands = pd.concat([e["bands"] for e in entries], ignore_index=True)
+    cover = coverage(bands) if not bands.empty else pd.DataFrame()
+    errors = pd.DataFrame([r for e in entries for r in _error_rows(e["class"].name, e["errors"])])
+    fits = pd.concat([e["fits"] for e in entries], ignore_index=True)
+    chosen = next(e for e in entries if e["class"].name == pick)
+    rec = {
+        "vlab_study": 1,
+        "kind": "selection",
+        "source": display_path(source),
+        "command": recorded_command(),
+        "config": cfg,
+        "config_hash": config_hash(cfg),
+        "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+        "versions": versions(),
+        "synthetic_measurements": any(m.meta.get("synthetic") for m in measured_b.values()),
+        "measured_files": {"B": [display_path(f) for f in files_b], **pred_files},
+        "levels_N": list(measured_b),
+        "calibration": {"class": pick, "values": chosen["values"], **_fit_summary(chosen)},
+        "selection": {
+            "criterion": sel["criterion"],
+            "pick": pick,
+            "why": why,
+            "ranking": table.to_dict(orient="records"),
+            "effective_n": crit.__doc__.strip().split("\n\n")[1],
+            "band": "95 %: robust (Newey-West) covariance through the trace sensitivities; the rules' "
+            "spread separately (vlab.workflows.selection.predict)",
+            "rule": {"ours": True, "rule": sel["rule"], "statement": RULE_STATEMENT},
+            "summary": summary_sentence(pick, cover, errors),
+        },
+        "classes": {
+            e["class"].name: {
+                **e["class"].as_dict(),
+                **_fit_summary(e),
+                "leave_one_out": e["loo"],
+                "forward_solves": e["forward_solves"],
+                "wall_s": e["wall_s"],
+            }
+            for e in entries
+        },
+        "coverage": cover.to_dict(orient="records"),
+        "timing_s": {"total": time.perf_counter() - t_start},
+    }
+    with target.writing() as out:
+        write_csv(out / "ranking.csv", table)
+        write_csv(out / "bands.csv", bands)
+        write_csv(out / "coverage.csv", cover)
+        write_csv(out / "predictions.csv", errors.fillna(0.0))
+        write_csv(out / "fits.csv", fits)
+        rec = write_record(out, "study.json", rec)
+    return rec
+
+
+def _fit_summary(e: dict) -> dict:
+    s = e["statistics"]
+    keep = (
+        "values",
+        "stderr_robust",
+        "relative_stderr_robust",
+        "correlation_robust",
+        "flags",
+        "chisqr",
+        "redchi",
+        "n_data",
+        "n_eff",
+        "white",
+        "effective",
+        "chisqr_by_level",
+        "covariance_robust_z",
+        "log_scale",
+    )
+    return {k: s[k] for k in keep}
+
+
+def summary_sentence(pick: str, cover: pd.DataFrame, errors: pd.DataFrame) -> str:
+    """Which class predicts within the sensors' accuracy (|error| <= 1 accuracy unit at every
+    compared time), if any, and where the picked one fails."""
+    if errors.empty:
+        return f"{pick} is picked; no configuration was predicted."
+    within = [
+        c for c, g in errors.groupby("class", sort=False) if (g["error_accuracy_units"].abs() <= 1).all()
+    ]
+    g = errors[(errors["class"] == pick) & (errors["error_accuracy_units"].abs() > 1)]
+    fails = ", ".join(
+        f"{conf} {ch.split('_')[0]} at {', '.join(sorted(set(gg['time'])))}"
+        for (conf, ch), gg in g.groupby(["configuration", "channel"])
+    )
+    head = (
+        f"{', '.join(within)} predict{'s' if len(within) == 1 else ''} every compared value within "
+        "the sensors' accuracy"
+        if within
+        else "No class predicts every compared value within the sensors' accuracy"
+    )
+    cov = cover[cover["class"] == pick]["coverage"] if not cover.empty else pd.Series(dtype=float)
+    tail = f"; {pick}'s 95 % bands cover {100 * cov.mean():.0f} % of the measured samples" if len(cov) else ""
+    return f"{head}; {pick} (picked) misses it at {fails or 'no compared time'}{tail}."
