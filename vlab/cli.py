@@ -282,6 +282,12 @@ def _cmd_study(args: argparse.Namespace) -> int:
     from vlab.workflows.study import run_study
 
     rec = run_study(args.study, args.out)
+    if rec.get("kind") == "selection":  # candidate classes (vlab.workflows.selection)
+        sel = rec["selection"]
+        print(f"{args.study}: picked {sel['pick']} by {sel['criterion']}: {sel['why']}")
+        print(f"  {sel['summary']}")
+        print(f"study {rec['timing_s']['total']:.1f} s -> {args.out}/study.json")
+        return 0
     cal = rec["calibration"]
     print(
         f"{args.study}: calibrated {', '.join(f'{k} = {v:.4g}' for k, v in cal['values'].items())} "

@@ -38,6 +38,7 @@ from vlab.report.characterisation_pages import (
 )
 from vlab.report.readers import RunFolder, folder_error, read_run, read_study, source_kind
 from vlab.report.rig_pages import rig_pages
+from vlab.report.selection_pages import selection_pages
 from vlab.report.study_pages import study_pages
 from vlab.report.verification_pages import verification_pages
 from vlab.scenes import KINDS
@@ -50,6 +51,7 @@ PAGE_SETS.add("rig", rig_pages)
 PAGE_SETS.add("verification", verification_pages)
 PAGE_SETS.add("unconfined_steps", unconfined_steps_pages)
 PAGE_SETS.add("falling_head", falling_head_pages)
+PAGE_SETS.add("selection", selection_pages)  # a study folder with candidate classes
 
 
 def build_report(source_dir: Path | str, out_pdf: Path | str) -> Path:
@@ -65,7 +67,7 @@ def build_report(source_dir: Path | str, out_pdf: Path | str) -> Path:
     kind = source_kind(source_dir)
     if kind == "study":
         res = read_study(source_dir)
-        pages, meta = study_pages(res)
+        pages, meta = (PAGE_SETS["selection"] if "selection" in res.record else study_pages)(res)
     elif kind == "characterisation":
         pages, meta = characterisation_pages(source_dir)
     else:

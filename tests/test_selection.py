@@ -1,0 +1,84 @@
+"""The model-selection study (issue 14) on SYNTHETIC data of the tests' own making: noise-free data
+from a class member fitted back; noisy data from a maxwell truth at three levels select maxwell,
+whose bands cover the noise-free truth in A, C and D while the elastic class's do not.  Reduced
+scenes (4 s records at 25 Hz) keep them affordable."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from tests.selection_data import CONFIGS, scene_overrides, write_files
+from vlab.rig.measurements import read_measurement
+from vlab.workflows.selection.classes import presets
+from vlab.workflows.selection.joint import JointFit
+from vlab.workflows.selection.study import run_selection
+
+REDUCED = {"load.t_end_s": 4.0, "instruments.rate_Hz": 25.0}
+LEVELS = (0.75, 1.5, 2.25)
+MAXWELL_TRUTH = {"disc.E0_MPa": 0.35, "disc.E1_MPa": 0.25, "disc.tau1_s": 1.2, "disc.k_mm4_Ns": 30.0}
+
+
+def _truth(cls: str, values: dict) -> list[str]:
+    return scene_overrides({**presets()[cls].overrides, **values})
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "cls, values, levels",
+    [
+        ("elastic", {"disc.E_MPa": 0.45, "disc.k_mm4_Ns": 20.0}, (0.75, 1.5)),
+        ("maxwell", MAXWELL_TRUTH, (0.75, 2.25)),
+    ],
+)
+def test_noise_free_data_are_fitted_back(tmp_path, cls, values, levels):
+    truth = _truth(cls, values)
+    reduced = scene_overrides(REDUCED)
+    meas = {
+        lv: read_measurement(write_files(tmp_path, "B", lv, truth, reduced, 1, False)[0]) for lv in levels
+    }
+    joint = JointFit(CONFIGS / "model_B.toml", meas, list(presets()[cls].vary), reduced + truth)
+    fitted = joint.fit()
+    flags = joint.statistics(fitted)["flags"]
+    for path, v in values.items():
+        if not flags[path]:
+            assert fitted[path] == pytest.approx(v, rel=1e-5), path
+    assert not all(flags.values())
+
+
+@pytest.mark.slow
+def test_selection_picks_maxwell_and_its_bands_cover_the_truth(tmp_path):
+    truth = _truth("maxwell", MAXWELL_TRUTH)
+    reduced = scene_overrides(REDUCED)
+    noise_free = {}
+    for i, lv in enumerate(LEVELS):
+        write_files(tmp_path, "B", lv, truth, reduced, 7100 + i, True)
+    for i, conf in enumerate("ACD"):
+        noise_free[conf] = write_files(tmp_path, conf, 1.5, truth, reduced, 7200 + i, True)[1]
+    study = tmp_path / "study.toml"
+    over = ", ".join(f'"{k}" = {v!r}' for k, v in REDUCED.items())
+    study.write_text(
+        f'[selection]\nscene = "{CONFIGS / "model_B.toml"}"\nmeasured = "B_*.csv"\noverrides = {{ {over} }}\n'
+        "[classes.elastic]\n[classes.maxwell]\n"
+        + "".join(
+            f'[prediction.{c}]\nscene = "{CONFIGS / f"model_{c}.toml"}"\nmeasured = "{c}_*.csv"\n'
+            for c in "ACD"
+        )
+    )
+    rec = run_selection(study, tmp_path / "out")
+    assert rec["selection"]["pick"] == "maxwell", rec["selection"]["why"]
+    bands = pd.read_csv(tmp_path / "out" / "bands.csv")
+    cover = {}
+    for (cls, conf), g in bands.groupby(["class", "configuration"]):
+        inside = []
+        for ch, gc in g.groupby("channel"):
+            y = np.interp(gc["t_s"], noise_free[conf]["t_s"], noise_free[conf][ch])
+            inside.append((y >= gc["band_lo"]) & (y <= gc["band_hi"]))
+        cover[cls, conf] = float(np.mean(np.concatenate(inside)))
+    print(json.dumps({f"{k[0]} {k[1]}": v for k, v in cover.items()}))
+    for conf in "ACD":
+        assert cover["maxwell", conf] >= 0.9, (conf, cover)
+    assert np.mean([cover["elastic", c] for c in "ACD"]) < np.mean([cover["maxwell", c] for c in "ACD"]) - 0.3

@@ -1,0 +1,109 @@
+"""Units of the model-selection study: the effective sample size and the criteria against hand
+computation and lmfit, the identifiability flags, the class tables (quick tier: no solve)."""
+
+from __future__ import annotations
+
+import lmfit
+import numpy as np
+import pytest
+
+from vlab.core.errors import ConfigError
+from vlab.workflows.selection import criteria as crit
+from vlab.workflows.selection.classes import parse_classes, presets
+from vlab.workflows.selection.predict import meniscus_parameters, meniscus_template
+
+
+def test_lag1_autocorrelation_and_effective_n_by_hand():
+    r = np.array([1.0, 2.0, 3.0, 4.0])  # deviations -1.5 -0.5 0.5 1.5: (0.75 - 0.25 + 0.75) / 5
+    assert crit.lag1_autocorrelation(r) == pytest.approx(0.25, abs=1e-15)
+    assert crit.effective_n(r) == pytest.approx(4 * 0.75 / 1.25, abs=1e-12)
+    alternating = np.array([1.0, -1.0] * 10)  # rho1 < 0 counts as white
+    assert crit.effective_n(alternating) == 20
+    assert crit.effective_n(np.ones(7)) == 7  # a constant series has no autocorrelation
+
+
+def test_effective_n_of_ar1_noise():
+    rng = np.random.default_rng(1401)
+    n, rho = 40000, 0.8
+    e = rng.standard_normal(n)
+    x = np.empty(n)
+    x[0] = e[0]
+    for i in range(1, n):
+        x[i] = rho * x[i - 1] + np.sqrt(1 - rho**2) * e[i]
+    assert crit.effective_n(x) == pytest.approx(n * (1 - rho) / (1 + rho), rel=0.05)
+    white = rng.standard_normal(n)
+    assert crit.effective_n(white) == pytest.approx(n, rel=0.03)
+    assert crit.effective_n_total({"a": x, "b": white}) == pytest.approx(
+        crit.effective_n(x) + crit.effective_n(white)
+    )
+
+
+def test_criteria_with_all_samples_are_lmfits():
+    rng = np.random.default_rng(1402)
+    t = np.linspace(0, 1, 300)
+    y = 2.0 * np.exp(-t / 0.3) + 0.05 * rng.standard_normal(t.size)
+    ps = lmfit.Parameters()
+    ps.add("a", 1.0)
+    ps.add("tau", 0.5, min=0.01)
+    res = lmfit.minimize(lambda p: (p["a"] * np.exp(-t / p["tau"]) - y) / 0.05, ps)
+    c = crit.criteria(res.chisqr, res.ndata, res.nvarys)
+    assert c["aic"] == pytest.approx(res.aic, rel=1e-12)
+    assert c["bic"] == pytest.approx(res.bic, rel=1e-12)
+    ce = crit.criteria(res.chisqr, res.ndata, res.nvarys, n_eff=75.0)  # by hand
+    neg2 = 75.0 * np.log(res.chisqr / res.ndata)
+    assert ce["aic"] == pytest.approx(neg2 + 2 * 2, rel=1e-12)
+    assert ce["bic"] == pytest.approx(neg2 + np.log(75.0) * 2, rel=1e-12)
+
+
+def test_identifiability_flags():
+    rel = np.array([0.01, 0.8, 0.02])
+    corr = np.array([[1.0, 0.2, 0.995], [0.2, 1.0, 0.1], [0.995, 0.1, 1.0]])
+    flags = crit.identifiability(["a", "b", "c"], rel, corr)
+    assert flags["a"] and "|correlation| with c" in flags["a"][0]
+    assert flags["b"] and "relative standard error" in flags["b"][0]
+    assert flags["c"] and "|correlation| with a" in flags["c"][0]
+    assert not any(crit.identifiability(["a", "b"], np.array([0.1, 0.2]), np.eye(2)).values())
+    assert crit.relative_se(np.array([0.01, 0.02]), [True, False], np.array([1.3, 0.5])) == pytest.approx(
+        [0.01 * np.log(10), 0.04]
+    )
+
+
+def test_class_tables():
+    assert set(presets()) == {"elastic", "maxwell", "prony2", "layered", "layered_maxwell"}
+    cls = parse_classes(
+        {
+            "elastic": {},
+            "mx_bonded": {"preset": "maxwell", "overrides": {"disc.base": "bonded"}},
+            "mine": {"overrides": {"disc.material": "PU15"}, "vary": ["disc.E_MPa=0.3:0.1:1"]},
+        },
+        "s.toml",
+    )
+    assert [c.name for c in cls] == ["elastic", "mx_bonded", "mine"]
+    assert cls[1].overrides["disc.base"] == "bonded" and cls[1].vary == presets()["maxwell"].vary
+    assert cls[2].paths == ["disc.E_MPa"]
+    for bad, key in (
+        ({"x": {"preset": "nope"}}, "classes.x.preset"),
+        ({"x": {"vary": ["disc.E_MPa"]}}, "classes.x.overrides"),
+        ({"elastic": {"bounds": 1}}, "classes.elastic.bounds"),
+        ({"elastic": {"vary": []}}, "classes.elastic.vary"),
+    ):
+        with pytest.raises(ConfigError) as exc:
+            parse_classes(bad, "s.toml")
+        assert exc.value.key == key
+
+
+def test_meniscus_by_the_rule():
+    core = {"solid": "maxwell", "E0_MPa": 0.4, "E1_MPa": 0.2, "tau1_s": 1.5, "nu": 0.38, "k_mm4_Ns": 20.0}
+    same, d = meniscus_parameters(core, "PU15", "block_cut")
+    assert same == {k: v for k, v in core.items() if k != "solid"} and set(d.values()) == {1.0}
+    men, d = meniscus_parameters(core, "PU10", "block_cut")  # PU10 0.08 / PU15 0.25, 510.2 / 84.1
+    assert men["E0_MPa"] == pytest.approx(0.4 * 0.08 / 0.25) and men["E1_MPa"] == pytest.approx(0.2 * 0.32)
+    assert men["k_mm4_Ns"] == pytest.approx(20.0 * 510.2 / 84.1) and men["tau1_s"] == 1.5
+    assert d["E0_MPa"] == pytest.approx(0.32) and d["k_mm4_Ns"] == 1.0
+    none, d = meniscus_parameters(core, "PU20", "none")  # the characterisation: E_inf 0.33, k 33.2
+    assert none["E0_MPa"] == pytest.approx(0.33) and none["k_mm4_Ns"] == pytest.approx(33.2)
+    assert not any(d.values())
+    assert (
+        meniscus_template("PU15_maxwell", "PU10") == "PU10_maxwell"
+        and meniscus_template("PU15", "PU20") == "PU20"
+    )
