@@ -9,15 +9,17 @@ import json
 
 import numpy as np
 import pandas as pd
+import pymupdf
 import pytest
 
 from tests.selection_data import CONFIGS, scene_overrides, write_files
+from vlab.cli import main
 from vlab.rig.measurements import read_measurement
 from vlab.workflows.selection.classes import presets
 from vlab.workflows.selection.joint import JointFit
 from vlab.workflows.selection.study import run_selection
 
-REDUCED = {"load.t_end_s": 4.0, "instruments.rate_Hz": 25.0}
+REDUCED = {"load.t_end_s": 4.0, "instruments.rate_Hz": 25.0, "solver.steps_per_level": 2}
 LEVELS = (0.75, 1.5, 2.25)
 MAXWELL_TRUTH = {"disc.E0_MPa": 0.35, "disc.E1_MPa": 0.25, "disc.tau1_s": 1.2, "disc.k_mm4_Ns": 30.0}
 
@@ -82,3 +84,10 @@ def test_selection_picks_maxwell_and_its_bands_cover_the_truth(tmp_path):
     for conf in "ACD":
         assert cover["maxwell", conf] >= 0.9, (conf, cover)
     assert np.mean([cover["elastic", c] for c in "ACD"]) < np.mean([cover["maxwell", c] for c in "ACD"]) - 0.3
+    # the report: ranking, one page per configuration, coverage; every page drawn
+    pdf = tmp_path / "selection.pdf"
+    assert main(["report", str(tmp_path / "out"), "--out", str(pdf)]) == 0
+    with pymupdf.open(pdf) as doc:
+        texts = [p.get_text() for p in doc]
+    assert len(texts) == 5 and not any("could not be drawn" in t for t in texts)
+    assert "maxwell" in texts[0] and "Configuration C" in texts[2] and "Coverage" in texts[4]

@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import lmfit
 import numpy as np
 
 from vlab.rig import TRACE_CHANNELS, V_TIME_S, comparison_times
@@ -32,8 +31,10 @@ from vlab.workflows.runner import resolve
 from vlab.workflows.selection import criteria as crit
 
 APPROACH_TOL = 1e-3
-FIT_TOL = 1e-8  # MINPACK ftol/xtol of the polish: noise-free data come back to ~1e-7
-REFREEZE = 3  # polishes at most, each on the steps of the point the last one reached
+FIT_TOL = 1e-10  # of the polish: noise-free data come back to ~1e-8
+REFREEZE = 2  # polishes: on the approached point's steps, then on those of the point reached
+LM_LAMBDA0, LM_LAMBDA_MIN, LM_LAMBDA_MAX = 1e-3, 1e-9, 1e8
+LM_MAX_ITERATIONS = 50
 
 
 def level_key(level: float) -> str:
@@ -61,22 +62,46 @@ class JointFit:
         self.varied = self.cals[self.levels[0]].varied
 
     # ------------------------------------------------------------------ the problem
-    def residual(self, params: lmfit.Parameters, levels=None) -> np.ndarray:
-        return np.concatenate([self.cals[lv].residual(params) for lv in levels or self.levels])
-
-    def jacobian(self, params: lmfit.Parameters, levels=None) -> np.ndarray:
-        return np.concatenate([self.cals[lv].jacobian(params) for lv in levels or self.levels])
-
-    def values_of(self, params: lmfit.Parameters) -> dict[str, float]:
-        return self.cals[self.levels[0]].values_of(params)
-
     def z_of(self, values: dict[str, float]) -> np.ndarray:
         return np.array([v.to_param(values[v.path]) for v in self.varied])
 
-    def _minimize(self, start: dict[str, float], levels, tol: float):
-        ps = self.cals[self.levels[0]].parameters(start)
-        m = lmfit.Minimizer(lambda p: self.residual(p, levels), ps, Dfun=lambda p: self.jacobian(p, levels))
-        return m.minimize(method="leastsq", ftol=tol, xtol=tol)
+    def values_at(self, z: np.ndarray) -> dict[str, float]:
+        return {v.path: float(v.from_param(zi)) for v, zi in zip(self.varied, z)}
+
+    def _rj(self, z: np.ndarray, levels) -> tuple[np.ndarray, np.ndarray]:
+        """Weighted residual and its Jacobian at z (one solve per level)."""
+        values = self.values_at(z)
+        res, jac = self.series(values, levels)
+        return np.concatenate(list(res.values())), np.concatenate(list(jac.values()))
+
+    def _minimize(self, values: dict[str, float], levels, tol: float) -> dict[str, float]:
+        """Levenberg--Marquardt in the fit scale, within the bounds (clipped), with one solve per
+        trial point (residual and Jacobian together).  Stops when the Gauss--Newton model predicts a
+        relative decrease of chi-square below ``tol``, or the step is below ``tol`` of z (MINPACK's
+        ftol and xtol, tested before the trial is solved rather than after)."""
+        lo = np.array([v.to_param(v.lower) for v in self.varied])
+        hi = np.array([v.to_param(v.upper) for v in self.varied])
+        z = np.clip(self.z_of(values), lo, hi)
+        r, j = self._rj(z, levels)
+        chi, lam = float(r @ r), LM_LAMBDA0
+        for _ in range(LM_MAX_ITERATIONS):
+            a, g = j.T @ j, j.T @ r
+            scale = np.diag(a).copy()
+            scale[scale <= 0] = 1.0
+            while True:
+                dz = np.clip(z - np.linalg.solve(a + lam * np.diag(scale), g), lo, hi) - z
+                predicted = chi - float(np.sum((r + j @ dz) ** 2))
+                if predicted <= tol * chi or np.all(np.abs(dz) <= tol * (np.abs(z) + tol)):
+                    return self.values_at(z)
+                rn, jn = self._rj(z + dz, levels)
+                chin = float(rn @ rn)
+                if chin < chi:
+                    break
+                lam *= 10.0
+                if lam > LM_LAMBDA_MAX:
+                    return self.values_at(z)
+            z, r, j, chi, lam = z + dz, rn, jn, chin, max(lam / 10.0, LM_LAMBDA_MIN)
+        return self.values_at(z)
 
     def fit(self, start: dict[str, float] | None = None, levels=None) -> dict[str, float]:
         """The optimum over ``levels`` (default all) from ``start`` (default the class's initial
@@ -85,14 +110,12 @@ class JointFit:
         values = dict(start or {v.path: v.initial for v in self.varied})
         for lv in levels:
             self.cals[lv].forward.freeze_at(values)
-        res = self._minimize(values, levels, APPROACH_TOL)
-        for _ in range(REFREEZE):  # the steps of the point reached, until they no longer change
-            values = self.values_of(res.params)
-            if not any([self.cals[lv].forward.freeze_at(values) for lv in levels]) and _ > 0:
+        values = self._minimize(values, levels, APPROACH_TOL)
+        for k in range(REFREEZE):  # the steps of the point reached, until they no longer change
+            if not any([self.cals[lv].forward.freeze_at(values) for lv in levels]) and k > 0:
                 break
-            res = self._minimize(values, levels, FIT_TOL)
-        self.last = res
-        return self.values_of(res.params)
+            values = self._minimize(values, levels, FIT_TOL)
+        return values
 
     def n_solves(self) -> int:
         return sum(c.forward.n_solves for c in self.cals.values())

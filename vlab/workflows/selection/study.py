@@ -48,7 +48,13 @@ SCHEMA = {
         "loo": Field("str", "linearised", choices=("linearised", "refit"), doc="leave-one-level-out method"),
         "rule": Field("str", "block_cut", choices=tuple(RULES), doc="the correction rule drawn (ours)"),
         "reference_material": Field("str", "PU15"),
-        "fit_offsets": Field("bool", False, doc="fit each channel's zero offset per level"),
+        "fit_offsets": Field(
+            "bool",
+            True,
+            doc="fit each channel's zero offset per level (default: the sensors' zero errors are "
+            "constant over a record, which the robust covariance's lag window cannot see; without "
+            "them a right class's bands miss its own truth)",
+        ),
         "rel_se_bound": Field("float", crit.REL_SE_BOUND, lo=0.0, lo_open=True),
         "corr_bound": Field("float", crit.CORR_BOUND, lo=0.0, hi=1.0, lo_open=True),
         "workers": Field("int", 0, lo=0, hi=16, doc="processes (0: the machine's cores, at most 4)"),
