@@ -283,10 +283,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
 
     rec = run_study(args.study, args.out)
     if rec.get("kind") == "selection":  # candidate classes (vlab.workflows.selection)
-        sel = rec["selection"]
-        print(f"{args.study}: picked {sel['pick']} by {sel['criterion']}: {sel['why']}")
-        print(f"  {sel['summary']}")
-        print(f"study {rec['timing_s']['total']:.1f} s -> {args.out}/study.json")
+        sel, t = rec["selection"], rec["timing_s"]["total"]
+        print(f"{args.study}: picked {sel['pick']} ({sel['why']}). {sel['summary']} {t:.1f} s -> {args.out}")
         return 0
     cal = rec["calibration"]
     print(

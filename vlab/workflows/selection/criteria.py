@@ -23,6 +23,12 @@ import numpy as np
 
 from vlab.workflows.calibration.statistics import CHISQR_FLOOR
 
+EFFECTIVE_N_STATEMENT = (
+    "ours: each series (one channel at one load level) counts as its AR(1) effective sample size "
+    "n (1 - rho1) / (1 + rho1), rho1 the lag-1 autocorrelation of its weighted residuals (clipped to "
+    "[0, 1)), summed over the series; -2 log L = n_eff log(chi2 / n), AIC = -2 log L + 2 k, "
+    "BIC = -2 log L + k log(n_eff)"
+)
 REL_SE_BOUND = 0.5  # a parameter whose robust standard error exceeds half its value is flagged
 CORR_BOUND = 0.99  # and one correlated beyond this with another
 

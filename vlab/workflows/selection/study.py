@@ -232,7 +232,7 @@ def run_selection(path: Path | str, out_dir: Path | str) -> dict:
             "pick": pick,
             "why": why,
             "ranking": table.to_dict(orient="records"),
-            "effective_n": crit.__doc__.strip().split("\n\n")[1],
+            "effective_n": crit.EFFECTIVE_N_STATEMENT,
             "band": "95 %: robust (Newey-West) covariance through the trace sensitivities; the rules' "
             "spread separately (vlab.workflows.selection.predict)",
             "rule": {"ours": True, "rule": sel["rule"], "statement": RULE_STATEMENT},
@@ -301,6 +301,13 @@ def summary_sentence(pick: str, cover: pd.DataFrame, errors: pd.DataFrame) -> st
         if within
         else "No class predicts every compared value within the sensors' accuracy"
     )
-    cov = cover[cover["class"] == pick]["coverage"] if not cover.empty else pd.Series(dtype=float)
-    tail = f"; {pick}'s 95 % bands cover {100 * cov.mean():.0f} % of the measured samples" if len(cov) else ""
-    return f"{head}; {pick} (picked) misses it at {fails or 'no compared time'}{tail}."
+    where = f"{pick} (picked) misses it at {fails}" if fails else f"{pick} (picked) misses it nowhere"
+    cov = cover[cover["class"] == pick] if not cover.empty else pd.DataFrame()
+    tail = ""
+    if len(cov):
+        tail = (
+            f"; {pick}'s 95 % bands (the parameters' uncertainty only) hold "
+            f"{100 * cov['coverage'].mean():.0f} % of the measured samples, "
+            f"{100 * cov['coverage_with_accuracy'].mean():.0f} % within the sensors' accuracy of the band"
+        )
+    return f"{head}; {where}{tail}."
