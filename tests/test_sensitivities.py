@@ -73,13 +73,32 @@ def check_against_finite_differences(scene, params, extra=()):
                 'solver.time_integration="bdf2"',
             ],
         ),
+        pytest.param(
+            "unconfined_relaxation.toml",
+            [
+                "material.E_inf_MPa",
+                "material.E1_MPa",
+                "material.tau1_s",
+                "material.E2_MPa",
+                "material.tau2_s",
+            ],
+            [
+                'material.solid="prony2"',
+                "material.E_inf_MPa=0.3",
+                "material.E1_MPa=0.2",
+                "material.tau1_s=20.0",
+                "material.E2_MPa=0.1",
+                "material.tau2_s=60.0",
+            ],
+            marks=pytest.mark.slow,  # 11 solves, the second branch's long time: ~30 s
+        ),
         (
             "confined_creep.toml",
             ["material.k_mm4_Ns", "material.M", "material.E_MPa"],
             ['material.permeability="exponential"', "material.M=5.0", 'solver.time_integration="bdf2"'],
         ),
     ],
-    ids=["creep-jump", "relaxation-bdf2", "unconfined", "maxwell", "newton"],
+    ids=["creep-jump", "relaxation-bdf2", "unconfined", "maxwell", "prony2", "newton"],
 )
 def test_verification_sensitivities_match_finite_differences(scene, params, extra):
     check_against_finite_differences(VERIFICATION / scene, params, extra)
