@@ -107,3 +107,20 @@ def test_meniscus_by_the_rule():
         meniscus_template("PU15_maxwell", "PU10") == "PU10_maxwell"
         and meniscus_template("PU15", "PU20") == "PU20"
     )
+
+
+def test_a_bad_selection_study_is_refused_before_solving(tmp_path):
+    from vlab.workflows.study import run_study
+
+    def refused(text: str) -> ConfigError:
+        f = tmp_path / "s.toml"
+        f.write_text(text, encoding="utf-8")
+        with pytest.raises(ConfigError) as exc:
+            run_study(f, tmp_path / "out")
+        assert not (tmp_path / "out").exists()
+        return exc.value
+
+    head = '[selection]\nscene = "model_B.toml"\nmeasured = "B_*.csv"\n'
+    assert refused(head + 'criterion = "best"\n[classes.elastic]\n').key == "selection.criterion"
+    assert refused(head + '[classes.x]\npreset = "nope"\n').key == "classes.x.preset"
+    assert refused(head + "[classes.elastic]\n").key == "selection.measured"  # no file matches
