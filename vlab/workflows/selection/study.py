@@ -36,6 +36,7 @@ from vlab.workflows.selection import criteria as crit
 from vlab.workflows.selection.classes import ModelClass, parse_classes
 from vlab.workflows.selection.joint import JointFit
 from vlab.workflows.selection.predict import band_frame, coverage, predict
+from vlab.workflows.study import _rows
 
 CRITERIA = ("predictive", "aic", "bic")
 SCHEMA = {
@@ -89,6 +90,12 @@ def run_class(args) -> dict:
                 {"class": cls.name, "level_N": lv, "t_s": tr["t_s"], **{c: tr[c] for c in TRACE_CHANNELS}}
             )
         )
+    b_rows = []  # B's own fit residual at the predictions' level, beside them (like with like)
+    levels = {float(m.meta["level_N"]) for _, m, _ in predictions.values()}
+    for lv, cal in joint.cals.items():
+        if lv in levels:
+            tr = cal.forward.traces(values)
+            b_rows += [{"class": cls.name, **r} for r in _rows("B", "fit residual", cal.data, tr, {})]
     n_fit = joint.n_solves()
     loo = joint.leave_one_out(values, sel["loo"])
     cov = np.asarray(stats["covariance_robust_z"])
@@ -114,6 +121,7 @@ def run_class(args) -> dict:
         "fits": pd.concat(fits, ignore_index=True),
         "bands": pd.concat(bands, ignore_index=True) if bands else pd.DataFrame(),
         "errors": errors,
+        "b_rows": b_rows,
         "predictions": preds,
         "forward_solves": {
             "fit": n_fit,
@@ -166,8 +174,6 @@ def rank(entries: list[dict], criterion: str) -> tuple[pd.DataFrame, str, str]:
 
 
 def _error_rows(cls: str, errors: list) -> list[dict]:
-    from vlab.workflows.study import _rows
-
     out = []
     for name, md, _main, under in errors:
         tr = {r: pd.DataFrame({"t_s": u["t_s"], **u["traces"]}) for r, u in under.items()}
@@ -211,7 +217,9 @@ def run_selection(path: Path | str, out_dir: Path | str) -> dict:
     table, pick, why = rank(entries, sel["criterion"])
     bands = pd.concat([e["bands"] for e in entries], ignore_index=True)
     cover = coverage(bands) if not bands.empty else pd.DataFrame()
-    errors = pd.DataFrame([r for e in entries for r in _error_rows(e["class"].name, e["errors"])])
+    errors = pd.DataFrame(
+        [r for e in entries for r in e["b_rows"] + _error_rows(e["class"].name, e["errors"])]
+    )
     fits = pd.concat([e["fits"] for e in entries], ignore_index=True)
     chosen = next(e for e in entries if e["class"].name == pick)
     rec = {
@@ -287,6 +295,7 @@ def summary_sentence(pick: str, cover: pd.DataFrame, errors: pd.DataFrame) -> st
     compared time), if any, and where the picked one fails."""
     if errors.empty:
         return f"{pick} is picked; no configuration was predicted."
+    errors = errors[errors["kind"] == "prediction"]
     within = [
         c for c, g in errors.groupby("class", sort=False) if (g["error_accuracy_units"].abs() <= 1).all()
     ]
