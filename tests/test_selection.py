@@ -89,5 +89,10 @@ def test_selection_picks_maxwell_and_its_bands_cover_the_truth(tmp_path):
     assert main(["report", str(tmp_path / "out"), "--out", str(pdf)]) == 0
     with pymupdf.open(pdf) as doc:
         texts = [p.get_text() for p in doc]
-    assert len(texts) == 5 and not any("could not be drawn" in t for t in texts)
-    assert "maxwell" in texts[0] and "Configuration C" in texts[2] and "Coverage" in texts[4]
+    assert len(texts) == 6 and not any("could not be drawn" in t for t in texts)
+    assert (
+        "maxwell" in texts[0]
+        and "identifiability" in texts[1]
+        and "Configuration C" in texts[3]
+        and "Coverage" in texts[5]
+    )

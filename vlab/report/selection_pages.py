@@ -26,7 +26,7 @@ def selection_pages(res: StudyFolder) -> tuple[list[Callable], dict]:
     bands = _csv(res, "bands.csv")
     cover = _csv(res, "coverage.csv")
     classes = list(rec["classes"])
-    pages = [lambda: _ranking_page(rec)]
+    pages = [lambda: _ranking_page(rec), lambda: _values_page(rec)]
     confs = ordered(bands["configuration"].unique()) if not bands.empty else []
     pages += [(lambda c=c: _band_page(rec, bands, c, classes)) for c in confs]
     pages.append(lambda: _coverage_page(rec, cover))
@@ -82,13 +82,6 @@ def _ranking_page(rec: dict):
         rows,
         title="Ranking (AIC, BIC with the effective sample size; predictive: leave one level out)",
     )
-    items = []
-    for name, c in rec["classes"].items():
-        for p, v in c["values"].items():
-            items.append((f"{name}: {p}", f"{v:.5g} +- {c['stderr_robust'][p]:.2g} (robust)"))
-    y = rp.kv_table(
-        fig, (rp.MARGIN_L, y - 0.02, 0.6), items, title="Fitted values", header=("parameter", "value")
-    )
     rp.note(
         fig,
         rp.MARGIN_L,
@@ -97,6 +90,35 @@ def _ranking_page(rec: dict):
         "P1-P4 at T1-T5 and V at 12 s in units of the sensors' accuracy, averaged over the levels "
         f"({rec['config']['selection']['loo']}). Bands: {sel['band']}. {sel['rule']['statement']}.",
         width=160,
+    )
+    return fig
+
+
+def _values_page(rec: dict):
+    fig = rp.new_page(
+        "Model classes: fitted values and identifiability",
+        "robust (Newey-West) standard errors; a parameter is flagged when its relative standard error "
+        "or its correlation with another exceeds the study's bounds",
+    )
+    rows = []
+    for name, c in rec["classes"].items():
+        for p, v in c["values"].items():
+            flags = c["flags"].get(p) or []
+            rows.append(
+                [
+                    name,
+                    p,
+                    rp.fmt(v, 5),
+                    rp.fmt(c["stderr_robust"][p], 2),
+                    f"{100 * c['relative_stderr_robust'][p]:.3g} %",
+                    rp.wrap("; ".join(flags) or "identified", 70),
+                ]
+            )
+    rp.draw_table(
+        fig,
+        (rp.MARGIN_L, rp.CONTENT_TOP, rp.MARGIN_R - rp.MARGIN_L),
+        ["class", "parameter", "value", "robust SE", "relative SE", "identifiability"],
+        rows,
     )
     return fig
 
@@ -138,30 +160,26 @@ def _coverage_page(rec: dict, cover: pd.DataFrame):
         "fraction of the measured samples (repeats averaged) inside each class's 95 % band, inside the "
         "band widened by the sensor's accuracy, and inside the rules' spread",
     )
-    rows = [
-        [
-            r["class"],
-            r["configuration"],
-            r["channel"],
-            rp.pct(r["coverage"]),
-            rp.pct(r["coverage_with_accuracy"]),
-            rp.pct(r["coverage_rules"]),
-            rp.fmt(r["band_half_width_mean"]),
-        ]
-        for r in (cover.to_dict(orient="records") if not cover.empty else [])
-    ]
+    rows = []
+    if not cover.empty:
+        for (cls, conf), g in cover.groupby(["class", "configuration"], sort=False):
+            by = {r["channel"]: r for r in g.to_dict(orient="records")}
+            rows.append(
+                [cls, conf]
+                + [
+                    " / ".join(
+                        f"{100 * by[c][k]:.0f} %"
+                        for k in ("coverage", "coverage_with_accuracy", "coverage_rules")
+                    )
+                    if c in by
+                    else "-"
+                    for c in TRACE_CHANNELS
+                ]
+            )
     rp.draw_table(
         fig,
         (rp.MARGIN_L, rp.CONTENT_TOP, rp.MARGIN_R - rp.MARGIN_L),
-        [
-            "class",
-            "configuration",
-            "channel",
-            "in band",
-            "in band +- accuracy",
-            "in rules' spread",
-            "mean half width",
-        ],
+        ["class", "configuration", *(f"{c}: band / +-accuracy / rules" for c in TRACE_CHANNELS)],
         rows,
     )
     return fig
