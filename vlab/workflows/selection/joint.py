@@ -31,7 +31,7 @@ from vlab.workflows.runner import resolve
 from vlab.workflows.selection import criteria as crit
 
 APPROACH_TOL = 1e-3
-FIT_TOL = 1e-10  # of the polish: noise-free data come back to ~1e-8
+FIT_TOL = 1e-8  # of the polish, relative (1e-10 ran into the iteration cap on noisy data)
 REFREEZE = 2  # polishes: on the approached point's steps, then on those of the point reached
 LM_LAMBDA0, LM_LAMBDA_MIN, LM_LAMBDA_MAX = 1e-3, 1e-9, 1e8
 LM_MAX_ITERATIONS = 50
