@@ -265,6 +265,10 @@ def _cmd_study(args: argparse.Namespace) -> int:
     from vlab.workflows.study import run_study
 
     rec = run_study(args.study, args.out)
+    if rec.get("kind") == "selection":  # candidate classes (vlab.workflows.selection)
+        sel, t = rec["selection"], rec["timing_s"]["total"]
+        print(f"{args.study}: picked {sel['pick']} ({sel['why']}). {sel['summary']} {t:.1f} s -> {args.out}")
+        return 0
     cal = rec["calibration"]
     print(
         f"{args.study}: calibrated {', '.join(f'{k} = {v:.4g}' for k, v in cal['values'].items())} "
