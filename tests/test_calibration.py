@@ -111,13 +111,41 @@ def test_truth_within_three_standard_errors_with_the_rig_noise(noisy_fit):
     assert abs(res.offsets["V_mm"]) < 0.01  # mm: the LVDT's zero, not a trend
 
 
-def test_profile_interval_ends_are_lmfits(noisy_fit):
-    """The interval ends found by Newton's method on the profile are those of lmfit's own
-    ``conf_interval`` (same F-test level, brute-force stepping and interpolation) to 2 % of the
-    half-width, and the chi-square of the profile at each end is the level's (an independent
-    check: refit the other parameter with the end held)."""
+def _refit_at(cal: Calibration, res, name: str, value: float):
+    """The profile at one value of ``name``: the other parameters refitted with it held."""
     import lmfit
+
+    mini = cal.minimizer(res.values)
+    best = mini.minimize(method="leastsq", ftol=1e-6, xtol=1e-6)
+    params = best.params.copy()
+    params[name].set(value=value, vary=False)
+    prof = lmfit.Minimizer(cal.residual, params, Dfun=cal.jacobian).minimize(
+        method="leastsq", ftol=1e-6, xtol=1e-6
+    )
+    return best, prof
+
+
+def test_profile_interval_ends_lie_on_the_level(noisy_fit):
+    """At each end of E's interval the profile chi-square (k refitted with E held, independently
+    of the search) is the 1-sigma F-test level of lmfit's conf_interval."""
     from scipy.stats import f as f_dist
+
+    cal, res = noisy_fit
+    other = Calibration(*cal.spec)
+    ours = res.ci["disc.E_MPa"]
+    assert ours[0][1] < res.values["disc.E_MPa"] < ours[2][1]
+    for _, end in (ours[0], ours[2]):
+        best, prof = _refit_at(other, res, "disc__E_MPa", end)
+        level = best.chisqr * (1.0 + f_dist.ppf(ours[0][0], 1, best.nfree) / best.nfree)
+        # the search stops within 1e-3 of the rise; the independent refit adds its own tolerance
+        assert abs(prof.chisqr - level) < 5e-3 * (level - best.chisqr), (prof.chisqr, level)
+
+
+@pytest.mark.reference  # lmfit's brute-force profile: ~40 more solves, run with -m reference
+def test_profile_interval_ends_are_lmfits(noisy_fit):
+    """The ends found by Newton's method on the profile are those of lmfit's own conf_interval
+    (same F-test level, stepping and interpolation) to 2 % of the half-width."""
+    import lmfit
 
     cal, res = noisy_fit
     other = Calibration(*cal.spec)
@@ -126,18 +154,8 @@ def test_profile_interval_ends_are_lmfits(noisy_fit):
     theirs = lmfit.conf_interval(mini, best, p_names=["disc__E_MPa"], sigmas=(1,))["disc__E_MPa"]
     ours = res.ci["disc.E_MPa"]
     half = ours[2][1] - ours[0][1]
-    assert ours[0][1] < res.values["disc.E_MPa"] < ours[2][1]
     for (_, mine), (_, lm) in zip(ours, theirs):
         assert abs(mine - lm) < 0.02 * half, (mine, lm)
-    level = best.chisqr * (1.0 + f_dist.ppf(ours[0][0], 1, best.nfree) / best.nfree)
-    for _, end in (ours[0], ours[2]):
-        params = best.params.copy()
-        params["disc__E_MPa"].set(value=end, vary=False)
-        prof = lmfit.Minimizer(other.residual, params, Dfun=other.jacobian).minimize(
-            method="leastsq", ftol=1e-6, xtol=1e-6
-        )
-        # the search stops within 1e-3 of the rise; the independent refit adds its own tolerance
-        assert abs(prof.chisqr - level) < 5e-3 * (level - best.chisqr), (prof.chisqr, level)
 
 
 def test_two_point_reproduces_its_targets(tmpdir_module):

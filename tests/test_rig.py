@@ -342,9 +342,13 @@ def test_malformed_force_csv(tmp_path, capsys):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["model_F.toml", "model_G.toml"])
 def test_mesh_convergence_default_within_one_percent(name):
-    """V(12 s) and P1-P4 at T2 of the default mesh are within 1 % of the twice-refined mesh."""
+    """V(12 s) and P1-P4 at T2 of the default mesh and steps are within 1 % of the twice-refined
+    mesh with fine steps (the stored reference of tests/rig_reference, made by that solve)."""
+    from tests.rig_reference import reference
+
     s0 = summary(name)
-    s2 = summary(name, "solver.refine=2")
+    ref = reference.load(name.removesuffix(".toml"))
+    t = np.asarray(ref["t_s"], float)
     for k in ("P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa"):
-        assert s0["T2"][k] == pytest.approx(s2["T2"][k], rel=0.01), k
-    assert s0["V_end"] == pytest.approx(s2["V_end"], rel=0.01)
+        assert s0["T2"][k] == pytest.approx(float(np.interp(1.72, t, ref[k])), rel=0.01), k
+    assert s0["V_end"] == pytest.approx(float(ref["V_mm"][-1]), rel=0.01)
