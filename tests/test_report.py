@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -602,6 +603,23 @@ def test_pdf_is_vector(study_pdf):
     with pymupdf.open(pdf) as doc:
         assert all(not page.get_images() for page in doc), "a page embeds raster images"
         assert all(page.get_drawings() for page in doc)
+
+
+@pytest.mark.slow
+def test_a_parameter_without_an_interval_is_reported_with_its_reason(tmp_path: Path):
+    """The profile search may find no end (a bound, no convergence): the page says why, and the
+    other parameters' intervals are drawn as usual."""
+    rec = write_fake_study(tmp_path / "noci", convergence=False, sweep=False)
+    ci = rec["calibration"]["confidence_intervals"]
+    first = next(iter(ci))
+    ci[first] = "no interval: the profile stays below the 1-sigma level up to the bound 4.5"
+    (tmp_path / "noci" / "study.json").write_text(json.dumps(rec))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no page may fail
+        pdf = build_report(tmp_path / "noci", tmp_path / "noci.pdf")
+    text = " ".join(" ".join(_pages(pdf)).split())
+    assert f"{first}: no interval: the profile stays below the 1-sigma level up to the bound 4.5" in text
+    assert "Profile-likelihood confidence intervals" in text and len(ci) > 1
 
 
 @pytest.mark.slow

@@ -72,7 +72,10 @@ def calibration_page(res: StudyFolder):
     ci = cal.get("confidence_intervals") or {}
     if ci and "error" not in ci:
         crows, levels = [], []
+        missing = {p: why for p, why in ci.items() if isinstance(why, str)}  # no interval, and why
         for p, pts in ci.items():  # lmfit's order: lower limits (widest first), best, upper limits
+            if p in missing:
+                continue
             half = len(pts) // 2
             levels = levels or [float(s) for s, _ in pts[half + 1 :]]
             crows.append(
@@ -95,8 +98,11 @@ def calibration_page(res: StudyFolder):
                 (rp.MARGIN_L, y - 0.03, left_w),
                 head,
                 crows,
-                title="Profile-likelihood confidence intervals (lmfit conf_interval)",
+                title="Profile-likelihood confidence intervals (lmfit's definition)",
             )
+        for p, why in missing.items():
+            fig.text(rp.MARGIN_L, y - 0.02, f"{p}: {why}", fontsize=7)
+            y -= 0.025
     elif "error" in ci:
         y = rp.note(fig, rp.MARGIN_L, y - 0.03, f"Profile-likelihood confidence intervals: {ci['error']}")
     else:

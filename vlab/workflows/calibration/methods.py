@@ -37,7 +37,8 @@ from vlab.workflows.pool import pmap
 FIT_TOL = 1e-6  # MINPACK's ftol and xtol: relative changes far below a standard error (~1e-3)
 APPROACH_TOL = 1e-4  # the approach on the start's steps stops earlier: the polish refines it
 CI_PROBABILITY = 0.6826894921370859  # profile-likelihood intervals at 1 sigma, erf(1 / sqrt 2)
-PROFILE_ITERATIONS = 12  # refits of one end of a profile interval
+PROFILE_ITERATIONS = 20  # refits of one end of a profile interval (Newton: 2-4; a jump: ~10)
+PROFILE_XTOL = 1e-2  # a bracket this narrow (in standard errors) ends the search at a jump
 PROFILE_TOL = 1e-3  # the end's chi-square within this fraction of the interval's chi-square rise
 MAX_WORKERS = 4
 
@@ -360,8 +361,9 @@ def _task_profile_bound(args) -> tuple[float | str, int]:
     params[name].vary = False
     lo, hi = params[name].min, params[name].max
     z_best = res.params[name].value
-    z = z_best + side * (res.params[name].stderr or 1e-3 * max(abs(z_best), 1.0))
-    inside = z_best  # a point known to lie inside the interval (the profile below target)
+    se = res.params[name].stderr or 1e-3 * max(abs(z_best), 1.0)
+    z = z_best + side * se
+    inside, outside = z_best, None  # the profile below the level at inside, above it at outside
     for _ in range(PROFILE_ITERATIONS):
         z = min(max(z, lo), hi)
         params[name].value = z
@@ -387,11 +389,20 @@ def _task_profile_bound(args) -> tuple[float | str, int]:
                 return f"no interval: the profile stays below the 1-sigma level up to the bound {z:g}", (
                     cal.forward.n_solves
                 )
+        else:
+            outside = z
+        if outside is not None and abs(outside - inside) <= PROFILE_XTOL * se:
+            # the profile jumps across the level here (a contact node switching, a refit's
+            # branch): the end is the jump, known to a hundredth of a standard error
+            return 0.5 * (inside + outside), cal.forward.n_solves
         newton = z - g / slope if slope * side > 0 else None
-        # stay between the last point known inside and, once overshot, the outside point
-        if newton is None or (g > 0 and not min(inside, z) < newton < max(inside, z)):
-            newton = 0.5 * (inside + z)
-        z = newton
+        if outside is None:  # not yet past the level: Newton outwards, or double the step
+            ok = newton is not None and (newton - z) * side > 0
+            z = newton if ok else z + (z - z_best)
+        else:  # bracketed: Newton inside the bracket's middle 80 %, else bisect
+            a, b = sorted((inside, outside))
+            ok = newton is not None and a + 0.1 * (b - a) < newton < b - 0.1 * (b - a)
+            z = newton if ok else 0.5 * (a + b)
     return f"no interval: the profile search did not converge in {PROFILE_ITERATIONS} refits", (
         cal.forward.n_solves
     )
