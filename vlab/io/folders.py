@@ -317,38 +317,9 @@ class OutputFolder:
             self.target = target
             _writable_dir(_existing_ancestor(target, self.label), self.label)
 
-    @contextmanager
-    def writing(self) -> Iterator[Path]:
+    def writing(self):
         """The staging folder to write into; swapped in for the folder at the end of the block."""
-        made: list[Path] = []
-        stage = None
-        try:
-            try:
-                made = _make_parents(self.target.parent)
-                stage = Path(
-                    tempfile.mkdtemp(
-                        prefix=f".{self.target.name}{_STAGE}", suffix=".tmp", dir=self.target.parent
-                    )
-                )
-                os.chmod(stage, DIR_MODE)
-            except OSError as exc:
-                raise OutputError(
-                    f"{self.label}: the output folder cannot be written ({exc.strerror or exc})"
-                ) from None
-            yield stage
-            with held_signals():
-                try:
-                    _swap_in(stage, self.target)
-                except OSError as exc:
-                    raise OutputError(
-                        f"{self.label}: the results could not be put in place ({exc.strerror or exc})"
-                    ) from None
-        except BaseException:
-            with held_signals():
-                if stage is not None:
-                    shutil.rmtree(stage, ignore_errors=True)
-                _remove_made(made)
-            raise
+        return _staged(self.target, self.label, _swap_in, "the results could not be put in place")
 
 
 class FilesInto:
@@ -375,43 +346,49 @@ class FilesInto:
             self.target = target
             _writable_dir(_existing_ancestor(target, self.label), self.label)
 
-    @contextmanager
-    def writing(self) -> Iterator[Path]:
+    def writing(self):
         """The staging folder to write the files into; moved in at the end of the block."""
-        made: list[Path] = []
-        stage = None
+        return _staged(self.target, self.label, _move_files_in, "the files could not be put in place")
+
+
+def _move_files_in(stage: Path, target: Path) -> None:
+    """A new folder is the staging folder renamed; an existing one receives its files."""
+    if not os.path.lexists(target):
+        os.rename(stage, target)
+        return
+    for name in sorted(os.listdir(stage)):
+        os.replace(stage / name, target / name)
+    os.rmdir(stage)
+
+
+@contextmanager
+def _staged(target: Path, label: str, finish: Callable[[Path, Path], None], failed: str) -> Iterator[Path]:
+    """A hidden staging sibling of ``target`` to write into; ``finish(stage, target)`` puts it
+    in place with SIGINT and SIGTERM held.  Any failure or interruption before that removes the
+    staging folder and the parents made for it."""
+    made: list[Path] = []
+    stage = None
+    try:
         try:
+            made = _make_parents(target.parent)
+            stage = Path(tempfile.mkdtemp(prefix=f".{target.name}{_STAGE}", suffix=".tmp", dir=target.parent))
+            os.chmod(stage, DIR_MODE)
+        except OSError as exc:
+            raise OutputError(
+                f"{label}: the output folder cannot be written ({exc.strerror or exc})"
+            ) from None
+        yield stage
+        with held_signals():
             try:
-                made = _make_parents(self.target.parent)
-                stage = Path(
-                    tempfile.mkdtemp(
-                        prefix=f".{self.target.name}{_STAGE}", suffix=".tmp", dir=self.target.parent
-                    )
-                )
-                os.chmod(stage, DIR_MODE)
+                finish(stage, target)
             except OSError as exc:
-                raise OutputError(
-                    f"{self.label}: the output folder cannot be written ({exc.strerror or exc})"
-                ) from None
-            yield stage
-            with held_signals():
-                try:
-                    if not os.path.lexists(self.target):
-                        os.rename(stage, self.target)
-                    else:
-                        for name in sorted(os.listdir(stage)):
-                            os.replace(stage / name, self.target / name)
-                        os.rmdir(stage)
-                except OSError as exc:
-                    raise OutputError(
-                        f"{self.label}: the files could not be put in place ({exc.strerror or exc})"
-                    ) from None
-        except BaseException:
-            with held_signals():
-                if stage is not None:
-                    shutil.rmtree(stage, ignore_errors=True)
-                _remove_made(made)
-            raise
+                raise OutputError(f"{label}: {failed} ({exc.strerror or exc})") from None
+    except BaseException:
+        with held_signals():
+            if stage is not None:
+                shutil.rmtree(stage, ignore_errors=True)
+            _remove_made(made)
+        raise
 
 
 def check_output_file(path: Path | str) -> Path:
