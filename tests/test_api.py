@@ -166,3 +166,12 @@ def test_synthesize_prints_its_stages_in_a_log(tmp_path):
     ]
     out = subprocess.run(argv, capture_output=True, text=True, check=True, cwd=ROOT)
     assert re.search(r"^vlab: synthesize: B at 1.5 N, repeat 1: \d+\.\d s", out.stderr, re.M), out.stderr
+
+
+def test_the_package_exports_exactly_the_api_layers_names():
+    """vlab.API (the lazy re-exports) and vlab.api.__all__ name the same objects."""
+    import vlab.api
+
+    assert sorted(vlab.API) == sorted(vlab.api.__all__)
+    for name in vlab.API:
+        assert getattr(vlab, name) is getattr(vlab.api, name)

@@ -3,12 +3,12 @@ above ``report``; it imports from every layer below it, and the command line imp
 
     import vlab
 
-    scene = vlab.load_scene("rig_configs/model_B.toml", overrides={"disc.E_MPa": 0.45})
+    scene = vlab.load_scene("rig_configs/model_F.toml", overrides={"disc.E_MPa": 0.45})
     result = scene.run()              # a Result
     result.traces                     # a pandas DataFrame: t_s, F_N, P1_kPa .. P4_kPa, V_mm
     print(result.summary())           # what vlab run prints
     fig = result.plot()               # a matplotlib Figure
-    result.save("runs/model_B")       # the folder vlab run --out writes
+    result.save("runs/model_F")       # the folder vlab run --out writes
     fit = vlab.calibrate(scene, "measurements/B_1500mN_r1.csv", vary=["disc.E_MPa", "disc.k_mm4_Ns"])
     print(fit.report())
     fit.params                        # lmfit Parameters
@@ -25,7 +25,7 @@ file, the key and the allowed range.
 from vlab.api.scenes import Result, Scene, import_csv, load_scene, read_csv_trace, read_measurement
 from vlab.api.workflows import CalibrationFit, StudyResult, SweepRun, calibrate, run_study, sweep
 
-__all__ = [
+__all__ = [  # the same names as vlab.API (tests/test_api.py holds them equal)
     "CalibrationFit",
     "Result",
     "Scene",
