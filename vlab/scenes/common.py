@@ -17,13 +17,16 @@ from vlab.solve.integrators import INTEGRATORS
 from vlab.solve.stats import SolverStats
 
 
-def law_fields() -> dict[str, Field]:
+def law_fields(choice_defaults: bool = True) -> dict[str, Field]:
     """A nullable schema field for every parameter of every registered material law (the laws'
-    own declarations: ranges, docs, choices), for scene sections that name their laws."""
+    own declarations: ranges, docs, choices), for scene sections that name their laws; without
+    ``choice_defaults`` a choice is left empty too (a named library material fills it)."""
     out = {}
     for name, p in all_params().items():
-        if p.kind == "choice":
+        if p.kind == "choice" and choice_defaults:
             out[name] = Field("str", p.default, choices=p.choices, doc=p.doc, nullable=True)
+        elif p.kind == "choice":
+            out[name] = Field("str", None, choices=p.choices, nullable=True, doc=p.describe())
         else:
             r = p.range
             out[name] = Field(

@@ -24,6 +24,7 @@ from vlab.physics.laws import PERMEABILITIES, SOLIDS, all_params
 from vlab.physics.materials import Biphasic, check_keys, from_parameters, law_names, parameter_keys
 from vlab.rig.library import material_parameters
 from vlab.rig.rig_model import layer_parameters
+from vlab.scenes.common import law_fields
 
 GEOMETRY_TOL_MM = 1e-9
 LAYER_KEYS = ("top_layer_mm", "bottom_layer_mm", "layer_E_factor", "layer_k_factor")
@@ -31,22 +32,7 @@ LAYER_KEYS = ("top_layer_mm", "bottom_layer_mm", "layer_E_factor", "layer_k_fact
 
 def disc_schema() -> dict:
     """The ``[disc]`` section: size, material by name and/or laws, surface layers."""
-    params = {}
-    for name, p in all_params().items():
-        if p.kind == "choice":
-            params[name] = Field("str", None, choices=p.choices, nullable=True, doc=p.describe())
-        else:
-            r = p.range
-            params[name] = Field(
-                p.kind,
-                None,
-                lo=r.lo,
-                hi=r.hi,
-                lo_open=r.lo_open,
-                hi_open=r.hi_open,
-                nullable=True,
-                doc=p.describe(),
-            )
+    params = law_fields(choice_defaults=False)
     return {
         "radius_mm": Field("float", 26.0, lo=0.0, lo_open=True, doc="disc radius (001: 52 mm discs)"),
         "height_mm": Field("float", 10.0, lo=0.0, lo_open=True, doc="disc thickness L"),
