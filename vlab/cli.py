@@ -27,18 +27,16 @@ MAX_STARTS = 16  # --starts (as the study file's calibration.starts)
 MAX_MAP = 25  # --map N: N x N forward solves (as the study file's calibration.chi2_map)
 
 
+def _add_set(p: argparse.ArgumentParser, help: str) -> None:
+    """The repeatable ``--set KEY=VALUE`` of the commands that take scene overrides."""
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=help)
+
+
 def _add_run(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run a scene file (a virtual experiment or a verification case)")
     p.add_argument("scene", type=Path, help="scene TOML file")
     p.add_argument("--out", type=Path, default=None, help="output folder (default: runs/<scene name>)")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a scene key by its dotted path, e.g. --set material.E_MPa=0.4",
-    )
+    _add_set(p, "override a scene key by its dotted path, e.g. --set material.E_MPa=0.4")
     p.add_argument(
         "--sensitivities",
         default=None,
@@ -127,14 +125,7 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
         help="dotted scene paths, each optionally PATH=initial:lower:upper[:log|:lin]",
     )
     p.add_argument("--method", choices=("full", "two-point"), default="full")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="scene overrides applied before calibrating",
-    )
+    _add_set(p, "scene overrides applied before calibrating")
     p.add_argument(
         "--channels",
         default=None,
@@ -289,14 +280,7 @@ def _add_characterise(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--material", default=None, help="a library material, e.g. PU15 (or give disc.* with --set)"
     )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a test's key: disc.* (both), steps.* (step test), permeameter.*, solver.*",
-    )
+    _add_set(p, "override a test's key: disc.* (both), steps.* (step test), permeameter.*, solver.*")
     p.add_argument(
         "--out", type=Path, default=None, help="output folder (default: runs/characterise_<material>)"
     )
