@@ -124,3 +124,28 @@ def test_a_bad_selection_study_is_refused_before_solving(tmp_path):
     assert refused(head + 'criterion = "best"\n[classes.elastic]\n').key == "selection.criterion"
     assert refused(head + '[classes.x]\npreset = "nope"\n').key == "classes.x.preset"
     assert refused(head + "[classes.elastic]\n").key == "selection.measured"  # no file matches
+
+
+def test_the_fit_stops_within_a_fraction_of_a_standard_error():
+    """On a linear least-squares problem the Gauss--Newton step from z is exactly the way to the
+    optimum: within ``step_se`` standard errors of it the stopping rule holds, outside it does not,
+    and a bound that holds the step back counts the step as clipped."""
+    from vlab.workflows.calibration.levenberg import gauss_newton_within
+
+    rng = np.random.default_rng(1402)
+    x = np.column_stack([np.ones(200), np.linspace(0, 1, 200)])
+    y = x @ np.array([1.0, 2.0]) + 0.1 * rng.standard_normal(200)
+    best = np.linalg.lstsq(x, y, rcond=None)[0]
+    chi = float(np.sum((y - x @ best) ** 2))
+    se = np.sqrt(np.diag(np.linalg.inv(x.T @ x)) * chi / 198)
+    lo, hi = np.full(2, -10.0), np.full(2, 10.0)
+
+    def within(z, step_se, lo=lo, hi=hi):
+        r = x @ z - y
+        return gauss_newton_within(x.T @ x, x.T @ r, float(r @ r), 200, z, lo, hi, step_se)
+
+    assert within(best, 1e-9)
+    off = best + np.array([0.5, 0.0]) * se
+    assert not within(off, 0.1) and within(off, 1.0)
+    # the same point against a lower bound just above the optimum: the clipped step is tiny
+    assert within(off, 0.1, lo=np.array([best[0] + 0.49 * se[0], -10.0]))

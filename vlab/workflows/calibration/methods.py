@@ -1,7 +1,9 @@
 """The methods that solve a :class:`~.problem.Calibration`.
 
-* :func:`fit` -- method ``full``: lmfit's Levenberg--Marquardt from one or more spread
-  starting points (multi-start), with the residuals' Jacobian from the trace sensitivities;
+* :func:`fit` -- method ``full``: Levenberg--Marquardt from one or more spread starting points
+  (multi-start), with the residuals' Jacobian from the trace sensitivities: vlab's
+  (:mod:`.levenberg`) approaches on coarsened steps and polishes on the scene's own to a tenth
+  of a standard error, and lmfit's ``leastsq`` takes the last step and gives the result;
   optionally profile-likelihood confidence intervals (lmfit's definition, each end found by
   Newton's method on the profile) and a chi-square map over the two main parameters, which
   shows how identifiable they are; the starts, the interval ends and the map's points are
@@ -30,12 +32,21 @@ from vlab.core import progress
 from vlab.core.errors import CalibrationError
 from vlab.rig import COMPARISON_TIMES, V_TIME_S
 from vlab.rig.measurements import Measurement
+from vlab.workflows.calibration import levenberg
 from vlab.workflows.calibration.problem import Calibration, ForwardModel, Varied
 from vlab.workflows.calibration.statistics import information_criteria
 from vlab.workflows.pool import pmap
 
-FIT_TOL = 1e-6  # MINPACK's ftol and xtol: relative changes far below a standard error (~1e-3)
-APPROACH_TOL = 1e-4  # the approach on the start's steps stops earlier: the polish refines it
+# A fit approaches the optimum on coarsened steps to within APPROACH_SE standard errors, polishes
+# on the scene's steps to within FIT_SE (vlab.workflows.calibration.levenberg: the Gauss--Newton
+# step against the standard errors, or MINPACK's ftol and xtol at the *_TOL), and ends with lmfit's
+# leastsq from there, whose result (values, errors, correlations) is the one reported: at
+# RESULT_TOL it stops after one trial point, the polish having left less than 0.1 SE to go.
+FIT_TOL = 1e-6  # relative changes far below a standard error (~1e-3); lmfit's alone when the
+# steps are not frozen
+APPROACH_TOL = 1e-4
+APPROACH_SE, FIT_SE = 1.0, 0.1
+RESULT_TOL = 1e-4
 CI_PROBABILITY = 0.6826894921370859  # profile-likelihood intervals at 1 sigma, erf(1 / sqrt 2)
 PROFILE_ITERATIONS = 20  # refits of one end of a profile interval (Newton: 2-4; a jump: ~10)
 PROFILE_XTOL = 1e-2  # a bracket this narrow (in standard errors) ends the search at a jump
@@ -327,17 +338,34 @@ def _label(m: Measurement, note: str | None = None) -> str:
 # Each rebuilds the problem from its spec (a forked or spawned worker shares no state).
 
 
+def _approach(cal: Calibration, start: dict[str, float], tol: float, step_se: float) -> dict[str, float]:
+    """Levenberg--Marquardt (:func:`.levenberg.minimize`) from ``start`` to within ``step_se``
+    standard errors of the optimum, on the forward model's current steps."""
+    lo = np.array([v.to_param(v.lower) for v in cal.varied])
+    hi = np.array([v.to_param(v.upper) for v in cal.varied])
+
+    def rj(z):
+        values = {v.path: float(v.from_param(zi)) for v, zi in zip(cal.varied, z)}
+        res, jac = cal.channel_residuals(values), cal.channel_jacobians(values)
+        chans = cal.windows.channels
+        return np.concatenate([res[c] for c in chans]), np.concatenate([jac[c] for c in chans])
+
+    z0 = np.array([v.to_param(start.get(v.path, v.initial)) for v in cal.varied])
+    z, _ = levenberg.minimize(rj, z0, lo, hi, tol, step_se)
+    return {v.path: float(v.from_param(zi)) for v, zi in zip(cal.varied, z)}
+
+
 def _task_fit(args) -> tuple:
     spec, start = args
     cal = Calibration(*spec)
-    nfev = 0
-    if cal.forward.frozen:  # approach loosely on the start's steps; the polish below is tight
-        cal.forward.freeze_at({**{v.path: v.initial for v in cal.varied}, **start})
-        res = cal.minimizer(start).minimize(method="leastsq", ftol=APPROACH_TOL, xtol=APPROACH_TOL)
-        nfev += int(res.nfev)
-        start = cal.values_of(res.params)
+    nfev, tol = 0, FIT_TOL
+    if cal.forward.frozen:  # approach on the start's steps, coarsened, to within 1 SE; then polish
+        cal.forward.freeze_at({**{v.path: v.initial for v in cal.varied}, **start}, coarse=True)
+        start = _approach(cal, start, APPROACH_TOL, APPROACH_SE)
         cal.forward.freeze_at(start)  # the scene's own steps at the approached optimum
-    res = cal.minimizer(start).minimize(method="leastsq", ftol=FIT_TOL, xtol=FIT_TOL)
+        start = _approach(cal, start, FIT_TOL, FIT_SE)
+        nfev, tol = cal.forward.n_solves, RESULT_TOL
+    res = cal.minimizer(start).minimize(method="leastsq", ftol=tol, xtol=tol)
     nfev += int(res.nfev)
     values = cal.values_of(res.params)
     found = StartResult(args[1], values, float(res.chisqr), nfev)

@@ -24,11 +24,16 @@ from vlab.rig.measurements import Measurement
 from vlab.rig.repeats import check_scene, resample_to_scene
 from vlab.scenes import indentation as rig
 from vlab.scenes.sensitivities import LOG_SUFFIXES, log_scaled
+from vlab.solve.schedules import steps_per_level
 from vlab.workflows.calibration import statistics
 from vlab.workflows.runner import resolve
 
 if TYPE_CHECKING:
     from vlab.workflows.calibration.methods import CalibrationResult
+
+
+# steps per doubling of the step size in a fit's approach (ForwardModel.freeze_at(coarse=True))
+COARSE_STEPS_PER_LEVEL = 2
 
 
 @dataclass(frozen=True)
@@ -147,12 +152,19 @@ class ForwardModel:
             else:
                 self.freeze_at({v.path: float(v.initial) for v in self.varied})
 
-    def freeze_at(self, values: dict[str, float]) -> bool:
+    def freeze_at(self, values: dict[str, float], coarse: bool = False) -> bool:
         """Freeze the steps to the scene's schedule at ``values``; True if that changed them (the
-        cache of solves is then dropped)."""
+        cache of solves is then dropped).  ``coarse``: the same schedule with
+        :data:`COARSE_STEPS_PER_LEVEL` steps per doubling (if the scene has more), for a fit's
+        approach: a quarter of BDF2's default steps, whose optimum lies a few standard errors
+        from the scene's own, which the polish on the scene's steps then reaches."""
         if not self.frozen:
             return False
         at = self.base + [override(p, float(v)) for p, v in values.items()]
+        if coarse:
+            cfg = resolve(self.scene_path, at)[0]
+            if steps_per_level(cfg["solver"]) > COARSE_STEPS_PER_LEVEL:
+                at.append(f"solver.steps_per_level={COARSE_STEPS_PER_LEVEL}")
         steps = rig.step_times(rig.scene_from_config(*resolve(self.scene_path, at)))
         item = override("solver.step_times_s", [float(t) for t in steps[1:]])
         if item == self.step_override:

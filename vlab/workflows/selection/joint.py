@@ -6,8 +6,9 @@ sensor's accuracy as in the single-level calibration) and minimises the concaten
 weighted residuals over the shared parameters, with the Jacobian from the trace sensitivities
 (one solve per level and trial point gives residual and Jacobian).  Each level's time steps are
 frozen (as in :class:`~vlab.workflows.calibration.ForwardModel`): the fit approaches on the
-start's steps, re-freezes at the approached optimum and polishes there, so the fitted model is
-the scene as it runs at the fitted values.
+start's steps coarsened to a quarter, re-freezes to the scene's own steps at the approached
+optimum and polishes there, so the fitted model is the scene as it runs at the fitted values.
+Both stages stop on a Gauss--Newton step small against the standard errors.
 
 Statistics at the optimum: chi-square, the white and the robust (Newey--West, per series: one
 channel at one level) covariance, relative standard errors, correlations and the identifiability
@@ -26,15 +27,17 @@ from vlab.rig import TRACE_CHANNELS, V_TIME_S, comparison_times
 from vlab.rig.loading import REFERENCE_FLOW_N_S
 from vlab.rig.measurements import Measurement
 from vlab.workflows.calibration import Calibration, Windows, newey_west_covariance
+from vlab.workflows.calibration import levenberg as lm
 from vlab.workflows.correction_rules import accuracy_of
 from vlab.workflows.runner import resolve
 from vlab.workflows.selection import criteria as crit
 
 APPROACH_TOL = 1e-3
 FIT_TOL = 1e-8  # of the polish, relative (1e-10 ran into the iteration cap on noisy data)
+# the Gauss--Newton step, in standard errors, at which the approach and the polish stop
+# (vlab.workflows.calibration.levenberg)
+APPROACH_SE, FIT_SE = 1.0, 0.1
 REFREEZE = 2  # polishes: on the approached point's steps, then on those of the point reached
-LM_LAMBDA0, LM_LAMBDA_MIN, LM_LAMBDA_MAX = 1e-3, 1e-9, 1e8
-LM_MAX_ITERATIONS = 50
 
 
 def level_key(level: float) -> str:
@@ -60,6 +63,7 @@ class JointFit:
             for lv in self.levels
         }
         self.varied = self.cals[self.levels[0]].varied
+        self.stops: list[dict] = []  # each minimisation's iterations and why it stopped
 
     # ------------------------------------------------------------------ the problem
     def z_of(self, values: dict[str, float]) -> np.ndarray:
@@ -74,47 +78,30 @@ class JointFit:
         res, jac = self.series(values, levels)
         return np.concatenate(list(res.values())), np.concatenate(list(jac.values()))
 
-    def _minimize(self, values: dict[str, float], levels, tol: float) -> dict[str, float]:
-        """Levenberg--Marquardt in the fit scale, within the bounds (clipped), with one solve per
-        trial point (residual and Jacobian together).  Stops when the Gauss--Newton model predicts a
-        relative decrease of chi-square below ``tol``, or the step is below ``tol`` of z (MINPACK's
-        ftol and xtol, tested before the trial is solved rather than after)."""
+    def _minimize(self, values: dict[str, float], levels, tol: float, step_se: float) -> dict[str, float]:
+        """Levenberg--Marquardt in the fit scale within the bounds (:func:`.levenberg.minimize
+        <vlab.workflows.calibration.levenberg.minimize>`), one solve per level and trial point."""
         lo = np.array([v.to_param(v.lower) for v in self.varied])
         hi = np.array([v.to_param(v.upper) for v in self.varied])
-        z = np.clip(self.z_of(values), lo, hi)
-        r, j = self._rj(z, levels)
-        chi, lam = float(r @ r), LM_LAMBDA0
-        for _ in range(LM_MAX_ITERATIONS):
-            a, g = j.T @ j, j.T @ r
-            scale = np.diag(a).copy()
-            scale[scale <= 0] = 1.0
-            while True:
-                dz = np.clip(z - np.linalg.solve(a + lam * np.diag(scale), g), lo, hi) - z
-                predicted = chi - float(np.sum((r + j @ dz) ** 2))
-                if predicted <= tol * chi or np.all(np.abs(dz) <= tol * (np.abs(z) + tol)):
-                    return self.values_at(z)
-                rn, jn = self._rj(z + dz, levels)
-                chin = float(rn @ rn)
-                if chin < chi:
-                    break
-                lam *= 10.0
-                if lam > LM_LAMBDA_MAX:
-                    return self.values_at(z)
-            z, r, j, chi, lam = z + dz, rn, jn, chin, max(lam / 10.0, LM_LAMBDA_MIN)
+        z, stop = lm.minimize(lambda z: self._rj(z, levels), self.z_of(values), lo, hi, tol, step_se)
+        self.stops.append(stop)
         return self.values_at(z)
 
     def fit(self, start: dict[str, float] | None = None, levels=None) -> dict[str, float]:
         """The optimum over ``levels`` (default all) from ``start`` (default the class's initial
-        values): approach on the start's frozen steps, re-freeze there, polish."""
+        values): approach on the start's steps, coarsened (:meth:`ForwardModel.freeze_at
+        <vlab.workflows.calibration.problem.ForwardModel.freeze_at>`), to within a standard error;
+        re-freeze to the scene's own steps there and polish, twice at most (the steps of the point
+        reached, until they no longer change)."""
         levels = list(levels or self.levels)
         values = dict(start or {v.path: v.initial for v in self.varied})
         for lv in levels:
-            self.cals[lv].forward.freeze_at(values)
-        values = self._minimize(values, levels, APPROACH_TOL)
+            self.cals[lv].forward.freeze_at(values, coarse=True)
+        values = self._minimize(values, levels, APPROACH_TOL, APPROACH_SE)
         for k in range(REFREEZE):  # the steps of the point reached, until they no longer change
             if not any([self.cals[lv].forward.freeze_at(values) for lv in levels]) and k > 0:
                 break
-            values = self._minimize(values, levels, FIT_TOL)
+            values = self._minimize(values, levels, FIT_TOL, FIT_SE)
         return values
 
     def n_solves(self) -> int:

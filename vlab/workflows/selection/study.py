@@ -96,7 +96,7 @@ def run_class(args) -> dict:
         if lv in levels:
             tr = cal.forward.traces(values)
             b_rows += [{"class": cls.name, **r} for r in _rows("B", "fit residual", cal.data, tr, {})]
-    n_fit = joint.n_solves()
+    n_fit, fit_stops = joint.n_solves(), list(joint.stops)
     loo = joint.leave_one_out(values, sel["loo"])
     cov = np.asarray(stats["covariance_robust_z"])
     bands, errors, preds = [], [], {}
@@ -123,6 +123,7 @@ def run_class(args) -> dict:
         "errors": errors,
         "b_rows": b_rows,
         "predictions": preds,
+        "fit_stages": fit_stops,
         "forward_solves": {
             "fit": n_fit,
             "total": joint.n_solves() + sum(len(p["rules"]) for p in preds.values()),
@@ -252,6 +253,7 @@ def run_selection(path: Path | str, out_dir: Path | str) -> dict:
                 **_fit_summary(e),
                 "leave_one_out": e["loo"],
                 "forward_solves": e["forward_solves"],
+                "fit_stages": e["fit_stages"],
                 "wall_s": e["wall_s"],
             }
             for e in entries

@@ -1,0 +1,82 @@
+"""Levenberg--Marquardt with one solve per trial point, stopping at a fraction of a standard error.
+
+The forward model gives the weighted residual and its Jacobian (the trace sensitivities) from
+one solve, so a trial point costs one solve whether or not it is accepted.  MINPACK (lmfit's
+``leastsq``) stops on relative changes of chi-square and of the parameters; on the rig's
+forward map, which has small jumps (a contact node switching, a re-frozen step schedule), those
+tolerances are met late or never: the elastic class on the shipped B wandered for 20 solves at
+0.05 standard errors from its optimum.  :func:`minimize` stops instead once the Gauss--Newton
+step left is at most ``step_se`` of every parameter's own standard error, tested before a trial
+is solved: closer than that changes nothing a user reads.  The joint fit of the model classes
+(:mod:`vlab.workflows.selection.joint`) uses it for both its stages, the single-level
+calibration (:mod:`.methods`) for its approach, before lmfit's polish that gives its result.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+LAMBDA0, LAMBDA_MIN, LAMBDA_MAX = 1e-3, 1e-9, 1e8
+MAX_ITERATIONS = 50
+
+
+def white_stderr(a: np.ndarray, chisqr: float, n: int) -> np.ndarray:
+    """The white standard errors of the fit-scale parameters from the normal matrix ``a = J^T J``
+    of n weighted residuals with sum of squares ``chisqr``."""
+    cov = np.linalg.pinv(a) * chisqr / max(n - len(a), 1)
+    return np.sqrt(np.clip(np.diag(cov), 0.0, None))
+
+
+def gauss_newton_within(
+    a: np.ndarray, g: np.ndarray, chisqr: float, n: int, z, lo, hi, step_se: float
+) -> bool:
+    """Whether the Gauss--Newton step from z (normal matrix ``a``, gradient ``g = J^T r``, clipped
+    to the bounds ``lo``, ``hi``) is at most ``step_se`` of each parameter's white standard error
+    there."""
+    step = np.clip(z - np.linalg.pinv(a) @ g, lo, hi) - z
+    return bool(np.all(np.abs(step) <= step_se * white_stderr(a, chisqr, n)))
+
+
+def minimize(
+    rj: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    z: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    tol: float,
+    step_se: float,
+) -> tuple[np.ndarray, dict]:
+    """Minimise |r(z)|^2 within the bounds (steps clipped) from z; ``rj(z)`` is (r, dr/dz).
+
+    Stops, before solving a trial, when the Gauss--Newton step is at most ``step_se`` standard
+    errors; when a step damped after rejected trials is (chi-square rises across a jump of the
+    forward map this close to z); when the model predicts a relative decrease of chi-square
+    below ``tol`` or the step is below ``tol`` of z (MINPACK's ftol and xtol); at the damping's
+    cap or after :data:`MAX_ITERATIONS`.  Returns (z, {"iterations", "stop"})."""
+    z = np.clip(np.asarray(z, float), lo, hi)
+    r, j = rj(z)
+    chi, lam = float(r @ r), LAMBDA0
+    for it in range(MAX_ITERATIONS):
+        a, g = j.T @ j, j.T @ r
+        if gauss_newton_within(a, g, chi, r.size, z, lo, hi, step_se):
+            return z, {"iterations": it, "stop": f"Gauss-Newton step <= {step_se:g} SE"}
+        se = white_stderr(a, chi, r.size)
+        scale = np.diag(a).copy()
+        scale[scale <= 0] = 1.0
+        while True:
+            dz = np.clip(z - np.linalg.solve(a + lam * np.diag(scale), g), lo, hi) - z
+            predicted = chi - float(np.sum((r + j @ dz) ** 2))
+            if predicted <= tol * chi or np.all(np.abs(dz) <= tol * (np.abs(z) + tol)):
+                return z, {"iterations": it, "stop": f"predicted decrease or step below {tol:g}"}
+            if np.all(np.abs(dz) <= step_se * se):
+                return z, {"iterations": it, "stop": f"damped step <= {step_se:g} SE (a jump ahead)"}
+            rn, jn = rj(z + dz)
+            chin = float(rn @ rn)
+            if chin < chi:
+                break
+            lam *= 10.0
+            if lam > LAMBDA_MAX:
+                return z, {"iterations": it, "stop": "damping above its cap"}
+        z, r, j, chi, lam = z + dz, rn, jn, chin, max(lam / 10.0, LAMBDA_MIN)
+    return z, {"iterations": MAX_ITERATIONS, "stop": "iteration cap"}
