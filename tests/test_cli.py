@@ -225,20 +225,22 @@ RUN_AND_LIST_MODULES = """
 import sys, tempfile
 from vlab.cli import main
 rc = main(["run", sys.argv[1], "--out", tempfile.mkdtemp(), *sys.argv[2:]])
-heavy = ("pandas", "matplotlib", "lmfit", "dask", "scipy.spatial")
+heavy = ("pandas", "matplotlib", "lmfit", "dask", "scipy.spatial", "scipy.special")
 print(rc, " ".join(m for m in heavy if m in sys.modules))
 """
 
 
 def test_a_run_imports_no_pandas_or_matplotlib():
-    """`vlab run` of a verification scene and of the rig needs neither pandas nor matplotlib."""
+    """`vlab run` of a verification scene and of the rig needs neither pandas nor matplotlib; the
+    rig, whose scene has no analytic solution, not scipy.special either (the verification scene
+    compares with its series solution, which needs it)."""
     import subprocess
     import sys
 
-    for scene, over in (
-        ("rig_configs/verification/confined_creep.toml", ["--set", "load.hold_s=10.0"]),
-        ("rig_configs/model_F.toml", ["--set", "load.t_end_s=2.0"]),
+    for scene, over, expected in (
+        ("rig_configs/verification/confined_creep.toml", ["--set", "load.hold_s=10.0"], "0 scipy.special"),
+        ("rig_configs/model_F.toml", ["--set", "load.t_end_s=2.0"], "0"),
     ):
         argv = [sys.executable, "-c", RUN_AND_LIST_MODULES, str(ROOT / scene), *over]
         out = subprocess.run(argv, capture_output=True, text=True, check=True)
-        assert out.stdout.strip().splitlines()[-1] == "0", (scene, out.stdout)
+        assert out.stdout.strip().splitlines()[-1] == expected, (scene, out.stdout)

@@ -12,7 +12,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import special
 
 from vlab.physics.analytic._checks import FloatArray
 
@@ -57,6 +56,8 @@ def repeated_erfc_term(order: int, x: FloatArray, T: FloatArray) -> FloatArray:
     j_-1 = 2/sqrt(pi), j_0 = erfcx(y): its cancellation for large y only affects
     terms below exp(-y^2) ~ 1e-16 of the leading ones.
     """
+    from scipy import special  # here: scipy.special costs ~0.1 s of every start-up otherwise
+
     x, T = np.broadcast_arrays(np.asarray(x, float), np.asarray(T, float))
     out = np.zeros(x.shape)
     pos = T > 0.0

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import special
 
 from vlab.core.ranges import FINITE, POISSON, POSITIVE
 from vlab.physics.analytic._checks import FloatArray, check_points, check_ramp, check_times, readonly
@@ -63,6 +62,8 @@ def _roots(kappa: float, n: int) -> FloatArray:
     vectorised over n, to the last bit (the sign of the function at the left
     end is (-1)^(n-1) and is never evaluated).
     """
+    from scipy import special  # here: scipy.special costs ~0.1 s of every start-up otherwise
+
     hi = special.jn_zeros(0, n)
     lo = np.concatenate([[0.0], special.jn_zeros(1, n)[:-1]])
     sign_lo = (-1.0) ** np.arange(n)
@@ -262,6 +263,8 @@ def unconfined_relaxation(
     tr = check_ramp(ramp_s, allow_step=True)
     r = None if r_mm is None else check_points("r_mm", r_mm, a)
     rho = np.concatenate([[0.0], np.array([]) if r is None else r / a])
+
+    from scipy import special
 
     HA, mu, E = m.HA_MPa, m.mu_MPa, m.E_MPa
     kappa = _kappa(m.nu)
