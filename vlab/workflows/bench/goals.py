@@ -8,6 +8,11 @@ them less than the wall times: the cost of trace sensitivities (CPU time of a ru
 both; expectation 1 + 0.3 n) and a calibration's cost in *forward-solve equivalents* (its CPU
 time beyond start-up, process-pool workers included, over that of one plain run of the same
 scene; goal 8).
+
+The commands run as under a default Python: with their bytecode cached (the package is compiled
+once before the first measurement, and ``PYTHONDONTWRITEBYTECODE`` is dropped from the children's
+environment).  Where that variable is set, as on the machine these goals were measured on, every
+start compiles vlab's modules from source again: about 0.15 s more per command.
 """
 
 from __future__ import annotations
@@ -50,6 +55,23 @@ SENSITIVITY_PARAMETERS = "disc.E_MPa,disc.k_mm4_Ns"
 CALIBRATION_SET = ['disc.material="PU15"', 'load.model="balance_arm"']  # the README's calibration
 
 
+def _environment() -> dict[str, str]:
+    """The children's environment: the caller's, with bytecode caching as Python's default."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    return {**env, "PYTHONHASHSEED": "0"}
+
+
+def compile_package() -> None:
+    """Write vlab's bytecode cache (what the first import of a default Python does)."""
+    import vlab
+
+    subprocess.run(
+        [sys.executable, "-m", "compileall", "-q", str(Path(vlab.__file__).parent)],
+        env=_environment(),
+        capture_output=True,
+    )
+
+
 def _measure(argv: list[str], repeats: int) -> dict:
     """Median wall time (s) of ``repeats`` fresh processes running ``vlab argv``; the largest
     peak memory (MB) and the median CPU time (s); the last exit status and error text."""
@@ -60,7 +82,7 @@ def _measure(argv: list[str], repeats: int) -> dict:
             [sys.executable, "-c", SPEED_SCRIPT, *argv],
             capture_output=True,
             text=True,
-            env={**os.environ, "PYTHONHASHSEED": "0"},
+            env=_environment(),
         )
         walls.append(time.perf_counter() - t0)
         try:
@@ -99,6 +121,7 @@ def speed(out_dir: Path, quick: bool = False, configs: Path = CONFIGS) -> pd.Dat
     """One row per goal (whole process: median of 3 runs, 1 in quick mode and for the study)."""
     n = 1 if quick else 3
     out_dir.mkdir(parents=True, exist_ok=True)
+    compile_package()
     rows = [_row("vlab --help", _measure(["--help"], n), 0.25)]
     helps = [_measure([c, "--help"], n) for c in HELP_COMMANDS]
     slowest = max(helps, key=lambda m: m["wall_s"])
