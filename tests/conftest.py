@@ -30,7 +30,7 @@ def pytest_collection_modifyitems(config, items):
     """Tests marked ``reference`` (minutes each) run only when asked for: ``-m reference``."""
     if "reference" in (config.getoption("-m") or ""):
         return
-    skip = pytest.mark.skip(reason="a fine-tolerance rig reference check: run with -m reference")
+    skip = pytest.mark.skip(reason="minutes on 2 cores (a reference check): run with -m reference")
     for item in items:
         if item.get_closest_marker("reference") is not None:
             item.add_marker(skip)

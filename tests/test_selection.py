@@ -22,6 +22,16 @@ from vlab.workflows.selection.study import run_selection
 REDUCED = {"load.t_end_s": 4.0, "instruments.rate_Hz": 25.0, "solver.steps_per_level": 2}
 LEVELS = (0.75, 1.5, 2.25)
 MAXWELL_TRUTH = {"disc.E0_MPa": 0.35, "disc.E1_MPa": 0.25, "disc.tau1_s": 1.2, "disc.k_mm4_Ns": 30.0}
+PRONY2_TRUTH = {
+    "disc.E_inf_MPa": 0.3,
+    "disc.E1_MPa": 0.25,
+    "disc.tau1_s": 0.8,
+    "disc.E2_MPa": 0.15,
+    "disc.tau2_s": 3.0,
+    "disc.k_mm4_Ns": 30.0,
+}
+LAYER_FACTORS = {"disc.layer_E_factor": 2.5, "disc.layer_k_factor": 0.5}
+LAYERED_TRUTH = {"disc.E_MPa": 0.45, "disc.k_mm4_Ns": 20.0, **LAYER_FACTORS}
 
 
 def _truth(cls: str, values: dict) -> list[str]:
@@ -34,6 +44,12 @@ def _truth(cls: str, values: dict) -> list[str]:
     [
         ("elastic", {"disc.E_MPa": 0.45, "disc.k_mm4_Ns": 20.0}, (0.75, 1.5)),
         ("maxwell", MAXWELL_TRUTH, (0.75, 2.25)),
+        ("layered", LAYERED_TRUTH, (0.75, 2.25)),
+        # six parameters each: 6 min (prony2) and 2 min on 2 cores, run with -m reference
+        pytest.param("prony2", PRONY2_TRUTH, (0.75, 2.25), marks=pytest.mark.reference),
+        pytest.param(
+            "layered_maxwell", {**MAXWELL_TRUTH, **LAYER_FACTORS}, (0.75, 2.25), marks=pytest.mark.reference
+        ),
     ],
 )
 def test_noise_free_data_are_fitted_back(tmp_path, cls, values, levels):
@@ -49,6 +65,29 @@ def test_noise_free_data_are_fitted_back(tmp_path, cls, values, levels):
         if not flags[path]:
             assert fitted[path] == pytest.approx(v, rel=1e-5), path
     assert not all(flags.values())
+
+
+@pytest.mark.slow
+def test_refit_leave_one_out_predicts_a_class_member_exactly(tmp_path):
+    """The refit check (a fit on the other levels, warm-started at the joint optimum, and a solve
+    of the held-out level): on noise-free data of an elastic member each level's refit returns
+    the truth and predicts the held-out level to far below the sensors' accuracy; the linearised
+    check agrees with it there."""
+    values = {"disc.E_MPa": 0.45, "disc.k_mm4_Ns": 20.0}
+    truth, reduced = _truth("elastic", values), scene_overrides(REDUCED)
+    meas = {
+        lv: read_measurement(write_files(tmp_path, "B", lv, truth, reduced, 1, False)[0])
+        for lv in (0.75, 2.25)
+    }
+    joint = JointFit(CONFIGS / "model_B.toml", meas, list(presets()["elastic"].vary), reduced + truth)
+    fitted = joint.fit()
+    refit, linear = joint.leave_one_out(fitted, "refit"), joint.leave_one_out(fitted, "linearised")
+    assert refit["method"] == "refit" and set(refit["levels"]) == {"0.75 N", "2.25 N"}
+    for held in refit["levels"].values():
+        for path, v in values.items():
+            assert held["values"][path] == pytest.approx(v, rel=1e-5), path
+        assert held["rms_accuracy_units"] < 1e-3
+    assert linear["error"] < 1e-3 and refit["error"] < 1e-3
 
 
 @pytest.mark.slow
