@@ -6,6 +6,7 @@ scenes (4 s records at 25 Hz) keep them affordable."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -43,7 +44,6 @@ def _truth(cls: str, values: dict) -> list[str]:
     "cls, values, levels",
     [
         ("elastic", {"disc.E_MPa": 0.45, "disc.k_mm4_Ns": 20.0}, (0.75, 1.5)),
-        ("maxwell", MAXWELL_TRUTH, (0.75, 2.25)),
         ("layered", LAYERED_TRUTH, (0.75, 2.25)),
         # six parameters each: 6 min (prony2) and 2 min on 2 cores, run with -m reference
         pytest.param("prony2", PRONY2_TRUTH, (0.75, 2.25), marks=pytest.mark.reference),
@@ -90,6 +90,61 @@ def test_refit_leave_one_out_predicts_a_class_member_exactly(tmp_path):
     assert linear["error"] < 1e-3 and refit["error"] < 1e-3
 
 
+def _study_file(tmp_path, classes: str, configurations: str) -> Path:
+    over = ", ".join(f'"{k}" = {v!r}' for k, v in REDUCED.items())
+    study = tmp_path / "study.toml"
+    study.write_text(
+        f'[selection]\nscene = "{CONFIGS / "model_B.toml"}"\nmeasured = "B_*.csv"\noverrides = {{ {over} }}\n'
+        + "".join(f"[classes.{c}]\n" for c in classes.split())
+        + "".join(
+            f'[prediction.{c}]\nscene = "{CONFIGS / f"model_{c}.toml"}"\nmeasured = "{c}_*.csv"\n'
+            for c in configurations
+        )
+    )
+    return study
+
+
+def _report_pages(out, tmp_path) -> list[str]:
+    pdf = tmp_path / "selection.pdf"
+    assert main(["report", str(out), "--out", str(pdf)]) == 0
+    with pymupdf.open(pdf) as doc:
+        texts = [p.get_text() for p in doc]
+    assert not any("could not be drawn" in t for t in texts)
+    return texts
+
+
+@pytest.mark.slow
+def test_a_selection_study_fits_back_its_truth_class_and_picks_it(tmp_path):
+    """The study end to end on noise-free data of a maxwell member at two levels, with elastic as
+    the other candidate and A predicted: maxwell's joint fit returns the truth (1e-5 on its
+    unflagged parameters), it predicts each held-out level far inside the sensors' accuracy
+    while elastic misses by more than the accuracy, so it is picked, first in the ranking; its
+    prediction of A is the truth's; the tables and the report pages (three, and one per
+    configuration) are there."""
+    truth = _truth("maxwell", MAXWELL_TRUTH)
+    reduced = scene_overrides(REDUCED)
+    for lv in (0.75, 2.25):
+        write_files(tmp_path, "B", lv, truth, reduced, 1, False)
+    a_truth = write_files(tmp_path, "A", 1.5, truth, reduced, 1, False)[1]
+    rec = run_selection(_study_file(tmp_path, "elastic maxwell", "A"), tmp_path / "out")
+    sel, classes = rec["selection"], rec["classes"]
+    assert sel["pick"] == "maxwell", sel["why"]
+    for path, v in MAXWELL_TRUTH.items():
+        if not classes["maxwell"]["flags"][path]:
+            assert classes["maxwell"]["values"][path] == pytest.approx(v, rel=1e-5), path
+    loo = {c: classes[c]["leave_one_out"]["error"] for c in classes}
+    assert loo["maxwell"] < 1e-2 and loo["elastic"] > 1.0, loo
+    ranking = pd.read_csv(tmp_path / "out" / "ranking.csv")
+    assert list(ranking["class"]) == ["maxwell", "elastic"]
+    bands = pd.read_csv(tmp_path / "out" / "bands.csv")
+    for ch, g in bands[bands["class"] == "maxwell"].groupby("channel"):  # A's file is the truth's
+        assert np.abs(g["predicted"] - g["measured"]).max() < 1e-4 * np.abs(a_truth[ch]).max(), ch
+    cover = pd.read_csv(tmp_path / "out" / "coverage.csv")
+    assert len(cover) == 2 * 5  # a row per class and channel of the one configuration
+    texts = _report_pages(tmp_path / "out", tmp_path)
+    assert len(texts) == 3 + 1 and "maxwell" in texts[0] and "Configuration A" in texts[2]
+
+
 @pytest.mark.slow
 @pytest.mark.reference  # four classes fitted on three levels: ~4 min on 2 cores, run with -m reference
 def test_selection_picks_maxwell_and_its_bands_cover_the_truth(tmp_path):
@@ -100,17 +155,7 @@ def test_selection_picks_maxwell_and_its_bands_cover_the_truth(tmp_path):
         write_files(tmp_path, "B", lv, truth, reduced, 7100 + i, True)
     for i, conf in enumerate("ACD"):
         noise_free[conf] = write_files(tmp_path, conf, 1.5, truth, reduced, 7200 + i, True)[1]
-    study = tmp_path / "study.toml"
-    over = ", ".join(f'"{k}" = {v!r}' for k, v in REDUCED.items())
-    study.write_text(
-        f'[selection]\nscene = "{CONFIGS / "model_B.toml"}"\nmeasured = "B_*.csv"\noverrides = {{ {over} }}\n'
-        "[classes.elastic]\n[classes.maxwell]\n"
-        + "".join(
-            f'[prediction.{c}]\nscene = "{CONFIGS / f"model_{c}.toml"}"\nmeasured = "{c}_*.csv"\n'
-            for c in "ACD"
-        )
-    )
-    rec = run_selection(study, tmp_path / "out")
+    rec = run_selection(_study_file(tmp_path, "elastic maxwell", "ACD"), tmp_path / "out")
     assert rec["selection"]["pick"] == "maxwell", rec["selection"]["why"]
     bands = pd.read_csv(tmp_path / "out" / "bands.csv")
     cover = {}
@@ -125,11 +170,8 @@ def test_selection_picks_maxwell_and_its_bands_cover_the_truth(tmp_path):
         assert cover["maxwell", conf] >= 0.9, (conf, cover)
     assert np.mean([cover["elastic", c] for c in "ACD"]) < np.mean([cover["maxwell", c] for c in "ACD"]) - 0.3
     # the report: ranking, one page per configuration, coverage; every page drawn
-    pdf = tmp_path / "selection.pdf"
-    assert main(["report", str(tmp_path / "out"), "--out", str(pdf)]) == 0
-    with pymupdf.open(pdf) as doc:
-        texts = [p.get_text() for p in doc]
-    assert len(texts) == 6 and not any("could not be drawn" in t for t in texts)
+    texts = _report_pages(tmp_path / "out", tmp_path)
+    assert len(texts) == 6
     assert (
         "maxwell" in texts[0]
         and "identifiability" in texts[1]

@@ -132,6 +132,14 @@ def run_class(args) -> dict:
     }
 
 
+def _cost_guess(cls: ModelClass) -> float:
+    layered = any(
+        k.endswith(("top_layer_mm", "bottom_layer_mm")) and isinstance(v, (int, float)) and v > 0
+        for k, v in cls.overrides.items()
+    )
+    return (1 + len(cls.vary)) * (2 if layered else 1)
+
+
 def criterion_value(entry: dict, criterion: str) -> float:
     if criterion == "predictive":
         return float(entry["loo"]["error"])
@@ -214,7 +222,11 @@ def run_selection(path: Path | str, out_dir: Path | str) -> dict:
         pred_files[name] = [display_path(f) for f in files]
     workers = sel["workers"] or min(os.cpu_count() or 1, 4)
     tasks = [(c, sel, base / sel["scene"], measured_b, predictions) for c in classes]
-    entries = pmap(run_class, tasks, workers)
+    # the costliest classes first, so that the cheap ones fill the workers' tails (the cost is
+    # our guess: the sensitivities per solve, doubled by surface layers, whose mesh is finer)
+    order = sorted(range(len(tasks)), key=lambda i: -_cost_guess(classes[i]))
+    done = pmap(run_class, [tasks[i] for i in order], workers)
+    entries = [done[order.index(i)] for i in range(len(tasks))]
     table, pick, why = rank(entries, sel["criterion"])
     bands = pd.concat([e["bands"] for e in entries], ignore_index=True)
     cover = coverage(bands) if not bands.empty else pd.DataFrame()
