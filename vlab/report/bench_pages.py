@@ -79,6 +79,9 @@ def pareto_figure(df: pd.DataFrame) -> Figure:
     return fig
 
 
+SPEED_TITLE = "Speed and memory goals (whole commands in fresh processes, bytecode cached)"
+
+
 def _table_page(pdf: PdfPages, title: str, df: pd.DataFrame) -> None:
     """``df`` as ruled tables (the report's own table layout), as many pages as it takes."""
     rows = [[rp.fmt(v, 3) for v in r] for r in df.itertuples(index=False)]
@@ -125,7 +128,7 @@ def write_bench_report(out_dir: Path | str, record: Mapping) -> list[Path]:
             if "skips" in results:
                 _table_page(pdf, "Skipping what a scene does not need (on / off)", results["skips"])
             if "speed" in results:
-                _table_page(pdf, "Speed and memory goals", results["speed"])
+                _table_page(pdf, SPEED_TITLE, results["speed"])
 
     atomic_write(out / "bench_report.pdf", pdf_writer)
     written = [out / "bench_report.pdf"]
