@@ -156,7 +156,8 @@ class ForwardModel:
         """Freeze the steps to the scene's schedule at ``values``; True if that changed them (the
         cache of solves is then dropped).  ``coarse``: the same schedule with
         :data:`COARSE_STEPS_PER_LEVEL` steps per doubling (if the scene has more), for a fit's
-        approach: a quarter of BDF2's default steps, whose optimum lies a few standard errors
+        approach: 2 steps per doubling of the step size instead of BDF2's 8 (about 2/3 of
+        the steps, the ramps' minimum counts staying), whose optimum lies a few standard errors
         from the scene's own, which the polish on the scene's steps then reaches."""
         if not self.frozen:
             return False

@@ -6,7 +6,7 @@ sensor's accuracy as in the single-level calibration) and minimises the concaten
 weighted residuals over the shared parameters, with the Jacobian from the trace sensitivities
 (one solve per level and trial point gives residual and Jacobian).  Each level's time steps are
 frozen (as in :class:`~vlab.workflows.calibration.ForwardModel`): the fit approaches on the
-start's steps coarsened to a quarter, re-freezes to the scene's own steps at the approached
+start's steps coarsened (2 per doubling instead of 8), re-freezes to the scene's own steps at the approached
 optimum and polishes there, so the fitted model is the scene as it runs at the fitted values.
 Both stages stop on a Gauss--Newton step small against the standard errors.
 
