@@ -132,21 +132,41 @@ def test_synthesize_writes_nothing_until_every_file_is_made(tmp_path: Path, monk
 
 
 def test_held_signals_defer_an_interrupt_to_the_end_of_the_block():
+    # Python's own SIGINT handler, whatever this process inherited (a runner started in the
+    # background of a shell without job control ignores SIGINT, and so would the deferred one)
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
     order = []
-    with pytest.raises(KeyboardInterrupt):
-        with held_signals():
-            os.kill(os.getpid(), signal.SIGINT)
-            time.sleep(0.05)
-            order.append("block finished")
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with held_signals():
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.05)
+                order.append("block finished")
+    finally:
+        signal.signal(signal.SIGINT, inherited)
     assert order == ["block finished"]
 
 
 # ------------------------------------------------------------------------------ interruptions
 
 
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT as a terminal gives it, even when the test runner was
+    started in the background of a shell without job control (which ignores SIGINT, and a
+    process that inherits an ignored SIGINT rightly keeps ignoring it)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _vlab(args: list[str], cwd: Path) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "vlab", *args]
-    return subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        cmd,
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_default_sigint,  # the test process starts no threads before it
+    )
 
 
 def _wait_for(predicate, timeout_s: float = 120.0) -> None:
