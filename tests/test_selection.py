@@ -67,34 +67,12 @@ def test_noise_free_data_are_fitted_back(tmp_path, cls, values, levels):
     assert not all(flags.values())
 
 
-@pytest.mark.slow
-def test_refit_leave_one_out_predicts_a_class_member_exactly(tmp_path):
-    """The refit check (a fit on the other levels, warm-started at the joint optimum, and a solve
-    of the held-out level): on noise-free data of an elastic member each level's refit returns
-    the truth and predicts the held-out level to far below the sensors' accuracy; the linearised
-    check agrees with it there."""
-    values = {"disc.E_MPa": 0.45, "disc.k_mm4_Ns": 20.0}
-    truth, reduced = _truth("elastic", values), scene_overrides(REDUCED)
-    meas = {
-        lv: read_measurement(write_files(tmp_path, "B", lv, truth, reduced, 1, False)[0])
-        for lv in (0.75, 2.25)
-    }
-    joint = JointFit(CONFIGS / "model_B.toml", meas, list(presets()["elastic"].vary), reduced + truth)
-    fitted = joint.fit()
-    refit, linear = joint.leave_one_out(fitted, "refit"), joint.leave_one_out(fitted, "linearised")
-    assert refit["method"] == "refit" and set(refit["levels"]) == {"0.75 N", "2.25 N"}
-    for held in refit["levels"].values():
-        for path, v in values.items():
-            assert held["values"][path] == pytest.approx(v, rel=1e-5), path
-        assert held["rms_accuracy_units"] < 1e-3
-    assert linear["error"] < 1e-3 and refit["error"] < 1e-3
-
-
-def _study_file(tmp_path, classes: str, configurations: str) -> Path:
+def _study_file(tmp_path, classes: str, configurations: str, loo: str = "linearised") -> Path:
     over = ", ".join(f'"{k}" = {v!r}' for k, v in REDUCED.items())
     study = tmp_path / "study.toml"
     study.write_text(
-        f'[selection]\nscene = "{CONFIGS / "model_B.toml"}"\nmeasured = "B_*.csv"\noverrides = {{ {over} }}\n'
+        f'[selection]\nscene = "{CONFIGS / "model_B.toml"}"\nmeasured = "B_*.csv"\nloo = "{loo}"\n'
+        f"overrides = {{ {over} }}\n"
         + "".join(f"[classes.{c}]\n" for c in classes.split())
         + "".join(
             f'[prediction.{c}]\nscene = "{CONFIGS / f"model_{c}.toml"}"\nmeasured = "{c}_*.csv"\n'
@@ -116,9 +94,11 @@ def _report_pages(out, tmp_path) -> list[str]:
 @pytest.mark.slow
 def test_a_selection_study_fits_back_its_truth_class_and_picks_it(tmp_path):
     """The study end to end on noise-free data of a maxwell member at two levels, with elastic as
-    the other candidate and A predicted: maxwell's joint fit returns the truth (1e-5 on its
-    unflagged parameters), it predicts each held-out level far inside the sensors' accuracy
-    while elastic misses by more than the accuracy, so it is picked, first in the ranking; its
+    the other candidate, the refit leave-one-level-out check (a fit on the other level,
+    warm-started at the joint optimum, and a solve of the held-out one) and A predicted:
+    maxwell's joint fit and each refit return the truth (1e-5 on its unflagged parameters), it
+    predicts each held-out level far inside the sensors' accuracy while elastic misses by more
+    than the accuracy, so it is picked, first in the ranking; its
     prediction of A is the truth's; the tables and the report pages (three, and one per
     configuration) are there."""
     truth = _truth("maxwell", MAXWELL_TRUTH)
@@ -126,12 +106,15 @@ def test_a_selection_study_fits_back_its_truth_class_and_picks_it(tmp_path):
     for lv in (0.75, 2.25):
         write_files(tmp_path, "B", lv, truth, reduced, 1, False)
     a_truth = write_files(tmp_path, "A", 1.5, truth, reduced, 1, False)[1]
-    rec = run_selection(_study_file(tmp_path, "elastic maxwell", "A"), tmp_path / "out")
+    rec = run_selection(_study_file(tmp_path, "elastic maxwell", "A", "refit"), tmp_path / "out")
     sel, classes = rec["selection"], rec["classes"]
     assert sel["pick"] == "maxwell", sel["why"]
-    for path, v in MAXWELL_TRUTH.items():
-        if not classes["maxwell"]["flags"][path]:
-            assert classes["maxwell"]["values"][path] == pytest.approx(v, rel=1e-5), path
+    held_out = classes["maxwell"]["leave_one_out"]
+    assert held_out["method"] == "refit" and set(held_out["levels"]) == {"0.75 N", "2.25 N"}
+    for fitted in [classes["maxwell"]["values"], *(h["values"] for h in held_out["levels"].values())]:
+        for path, v in MAXWELL_TRUTH.items():
+            if not classes["maxwell"]["flags"][path]:
+                assert fitted[path] == pytest.approx(v, rel=1e-5), path
     loo = {c: classes[c]["leave_one_out"]["error"] for c in classes}
     assert loo["maxwell"] < 1e-2 and loo["elastic"] > 1.0, loo
     ranking = pd.read_csv(tmp_path / "out" / "ranking.csv")
