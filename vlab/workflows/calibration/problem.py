@@ -113,6 +113,12 @@ def _vary_item(v: Varied) -> str:
     return f"{v.path}={v.initial!r}:{v.lower!r}:{v.upper!r}:{'log' if v.log else 'lin'}"
 
 
+def _key(values: dict[str, float]) -> tuple:
+    """The cache key of a parameter point: values to 12 significant digits, so that a point
+    passed through a log scale and back (lmfit's start after vlab's polish) is the same point."""
+    return tuple(sorted((p, float(f"{float(v):.12g}")) for p, v in values.items()))
+
+
 class ForwardModel:
     """The rig scene as a function of the varied parameters: noise-free traces at given times and
     their sensitivities to the varied parameters (the Jacobian), computed along the same solve.
@@ -176,7 +182,7 @@ class ForwardModel:
 
     def evaluate(self, values: dict[str, float], jacobian: bool = False) -> tuple[pd.DataFrame, dict | None]:
         """(traces at ``times``, None or {channel: (n, k) d(trace)/d(parameter in its fit scale)})."""
-        key = tuple(sorted((p, float(v)) for p, v in values.items()))
+        key = _key(values)
         hit = self._cache.get(key)
         if hit is not None and (hit[1] is not None or not jacobian):
             return hit
@@ -214,12 +220,12 @@ class ForwardModel:
 
     def cached(self, values: dict[str, float]):
         """The stored solve at ``values`` (None if there is none): to hand to another process."""
-        return self._cache.get(tuple(sorted((p, float(v)) for p, v in values.items())))
+        return self._cache.get(_key(values))
 
     def seed(self, values: dict[str, float], entry) -> None:
         """Store a solve made elsewhere (a worker's) at ``values``."""
         if entry is not None:
-            self._cache[tuple(sorted((p, float(v)) for p, v in values.items()))] = entry
+            self._cache[_key(values)] = entry
 
 
 @dataclass(frozen=True)
