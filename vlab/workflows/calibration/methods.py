@@ -56,6 +56,9 @@ MAX_WORKERS = 4
 
 @dataclass(frozen=True)
 class StartResult:
+    """One start of a multi-start fit: where it began and ended; ``nfev`` its forward solves
+    (lmfit's evaluations that the forward model's cache answered are not counted)."""
+
     initial: dict[str, float]
     values: dict[str, float]
     chisqr: float
@@ -358,17 +361,16 @@ def _approach(cal: Calibration, start: dict[str, float], tol: float, step_se: fl
 def _task_fit(args) -> tuple:
     spec, start = args
     cal = Calibration(*spec)
-    nfev, tol = 0, FIT_TOL
+    tol = FIT_TOL
     if cal.forward.frozen:  # approach on the start's steps, coarsened, to within 1 SE; then polish
         cal.forward.freeze_at({**{v.path: v.initial for v in cal.varied}, **start}, coarse=True)
         start = _approach(cal, start, APPROACH_TOL, APPROACH_SE)
         cal.forward.freeze_at(start)  # the scene's own steps at the approached optimum
         start = _approach(cal, start, FIT_TOL, FIT_SE)
-        nfev, tol = cal.forward.n_solves, RESULT_TOL
+        tol = RESULT_TOL
     res = cal.minimizer(start).minimize(method="leastsq", ftol=tol, xtol=tol)
-    nfev += int(res.nfev)
     values = cal.values_of(res.params)
-    found = StartResult(args[1], values, float(res.chisqr), nfev)
+    found = StartResult(args[1], values, float(res.chisqr), cal.forward.n_solves)
     return found, res, cal.forward.n_solves, cal.forward.step_override, cal.forward.cached(values)
 
 
