@@ -14,7 +14,7 @@ The result is a :class:`Mesh` of 9-node quadrilaterals (VTK ``quad9`` order, see
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -149,37 +149,19 @@ class Block:
     def refined(self, level: int, axes: str = "xy") -> Block:
         """The same block with 2**level times as many elements along each of ``axes`` ("xy", "x"
         or "y"). A negative level coarsens: each count must divide by 2**-level."""
-        if level >= 0 and axes == "xy":
-            f = 2**level
-            return Block(
-                self.corners,
-                self.nx * f,
-                self.ny * f,
-                self.grade_x,
-                self.grade_y,
-                self.curves,
-                self.names,
-                self.body,
-                self.region,
-                self.refine_factor * f,
-                None if self.refine_factor_y is None else self.refine_factor_y * f,
-            )
         if axes not in ("xy", "x", "y"):
             raise MeshError(f"refinement axes must be 'xy', 'x' or 'y', got {axes!r}")
-        f = 2.0**level
-        fx, fy = self.refine_factor, self.factor_y
-        return Block(
-            self.corners,
-            _scaled(self.nx, level) if "x" in axes else self.nx,
-            _scaled(self.ny, level) if "y" in axes else self.ny,
-            self.grade_x,
-            self.grade_y,
-            self.curves,
-            self.names,
-            self.body,
-            self.region,
-            fx * f if "x" in axes else fx,
-            fy * f if "y" in axes else fy,
+        f = 2**level if level >= 0 else 2.0**level
+        # refined on both axes alike, a block without its own y factor keeps none
+        fy = self.factor_y * (f if "y" in axes else 1)
+        if axes == "xy" and self.refine_factor_y is None:
+            fy = None
+        return replace(
+            self,
+            nx=_scaled(self.nx, level) if "x" in axes else self.nx,
+            ny=_scaled(self.ny, level) if "y" in axes else self.ny,
+            refine_factor=self.refine_factor * f if "x" in axes else self.refine_factor,
+            refine_factor_y=fy,
         )
 
     @property
