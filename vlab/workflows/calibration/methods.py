@@ -33,7 +33,14 @@ from vlab.core.errors import CalibrationError
 from vlab.rig import COMPARISON_TIMES, V_TIME_S
 from vlab.rig.measurements import Measurement
 from vlab.workflows.calibration import levenberg
-from vlab.workflows.calibration.problem import Calibration, ForwardModel, Varied
+from vlab.workflows.calibration.problem import (
+    Calibration,
+    ForwardModel,
+    Varied,
+    fit_bounds,
+    fit_scale,
+    scene_values,
+)
 from vlab.workflows.calibration.statistics import information_criteria
 from vlab.workflows.pool import pmap
 
@@ -262,17 +269,17 @@ def two_point(cal: Calibration, e_path: str | None = None, k_path: str | None = 
     fwd = ForwardModel(cal.scene_path, cal.base_overrides, np.array([t_2, t_v]), cal.varied)
 
     def equations(z):
-        vals = {v.path: v.from_param(zi) for v, zi in zip(cal.varied, z)}
+        vals = scene_values(cal.varied, z)
         tr, jac = fwd.evaluate(vals, jacobian=True)
         f = [tr["V_mm"].iloc[1] / targets["V_mm"] - 1.0, tr["P1_kPa"].iloc[0] / targets["P1_kPa"] - 1.0]
         return f, np.vstack([jac["V_mm"][1] / targets["V_mm"], jac["P1_kPa"][0] / targets["P1_kPa"]])
 
     z0 = [v.to_param(v.initial) for v in cal.varied]
     sol = root(equations, z0, jac=True, method="hybr", options={"xtol": 1e-10})
-    values = {v.path: float(v.from_param(zi)) for v, zi in zip(cal.varied, sol.x)}
+    values = scene_values(cal.varied, sol.x)
     if fwd.freeze_at(values):  # match again with the solution's own steps
         sol = root(equations, sol.x, jac=True, method="hybr", options={"xtol": 1e-10})
-        values = {v.path: float(v.from_param(zi)) for v, zi in zip(cal.varied, sol.x)}
+        values = scene_values(cal.varied, sol.x)
     if cal.forward.step_override != fwd.step_override:
         cal.forward.step_override = fwd.step_override
         cal.forward._cache.clear()
@@ -344,18 +351,15 @@ def _label(m: Measurement, note: str | None = None) -> str:
 def _approach(cal: Calibration, start: dict[str, float], tol: float, step_se: float) -> dict[str, float]:
     """Levenberg--Marquardt (:func:`.levenberg.minimize`) from ``start`` to within ``step_se``
     standard errors of the optimum, on the forward model's current steps."""
-    lo = np.array([v.to_param(v.lower) for v in cal.varied])
-    hi = np.array([v.to_param(v.upper) for v in cal.varied])
+    chans = cal.windows.channels
 
     def rj(z):
-        values = {v.path: float(v.from_param(zi)) for v, zi in zip(cal.varied, z)}
+        values = scene_values(cal.varied, z)
         res, jac = cal.channel_residuals(values), cal.channel_jacobians(values)
-        chans = cal.windows.channels
         return np.concatenate([res[c] for c in chans]), np.concatenate([jac[c] for c in chans])
 
-    z0 = np.array([v.to_param(start.get(v.path, v.initial)) for v in cal.varied])
-    z, _ = levenberg.minimize(rj, z0, lo, hi, tol, step_se)
-    return {v.path: float(v.from_param(zi)) for v, zi in zip(cal.varied, z)}
+    z, _ = levenberg.minimize(rj, fit_scale(cal.varied, start), *fit_bounds(cal.varied), tol, step_se)
+    return scene_values(cal.varied, z)
 
 
 def _task_fit(args) -> tuple:

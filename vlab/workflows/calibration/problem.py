@@ -59,6 +59,23 @@ class Varied:
         return 10.0**p if self.log else p
 
 
+def fit_scale(varied: list[Varied], values: dict[str, float]) -> np.ndarray:
+    """The varied parameters' values in the fit's variables z (log10 where a parameter is log)."""
+    return np.array([v.to_param(values.get(v.path, v.initial)) for v in varied])
+
+
+def scene_values(varied: list[Varied], z) -> dict[str, float]:
+    """The values in the scene's units at the fit's variables z."""
+    return {v.path: float(v.from_param(zi)) for v, zi in zip(varied, z)}
+
+
+def fit_bounds(varied: list[Varied]) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) bounds of the fit's variables."""
+    return fit_scale(varied, {v.path: v.lower for v in varied}), fit_scale(
+        varied, {v.path: v.upper for v in varied}
+    )
+
+
 def _scene_value(cfg: dict, path: str) -> float | None:
     """A parameter's value in a resolved rig configuration; material overrides left empty
     come from the named library material."""

@@ -28,6 +28,7 @@ from vlab.rig.loading import REFERENCE_FLOW_N_S
 from vlab.rig.measurements import Measurement
 from vlab.workflows.calibration import Calibration, Windows, newey_west_covariance
 from vlab.workflows.calibration import levenberg as lm
+from vlab.workflows.calibration.problem import fit_bounds, fit_scale, scene_values
 from vlab.workflows.correction_rules import accuracy_of
 from vlab.workflows.runner import resolve
 from vlab.workflows.selection import criteria as crit
@@ -67,10 +68,10 @@ class JointFit:
 
     # ------------------------------------------------------------------ the problem
     def z_of(self, values: dict[str, float]) -> np.ndarray:
-        return np.array([v.to_param(values[v.path]) for v in self.varied])
+        return fit_scale(self.varied, values)
 
     def values_at(self, z: np.ndarray) -> dict[str, float]:
-        return {v.path: float(v.from_param(zi)) for v, zi in zip(self.varied, z)}
+        return scene_values(self.varied, z)
 
     def _rj(self, z: np.ndarray, levels) -> tuple[np.ndarray, np.ndarray]:
         """Weighted residual and its Jacobian at z (one solve per level)."""
@@ -81,8 +82,7 @@ class JointFit:
     def _minimize(self, values: dict[str, float], levels, tol: float, step_se: float) -> dict[str, float]:
         """Levenberg--Marquardt in the fit scale within the bounds (:func:`.levenberg.minimize
         <vlab.workflows.calibration.levenberg.minimize>`), one solve per level and trial point."""
-        lo = np.array([v.to_param(v.lower) for v in self.varied])
-        hi = np.array([v.to_param(v.upper) for v in self.varied])
+        lo, hi = fit_bounds(self.varied)
         z, stop = lm.minimize(lambda z: self._rj(z, levels), self.z_of(values), lo, hi, tol, step_se)
         self.stops.append(stop)
         return self.values_at(z)
@@ -206,7 +206,7 @@ class JointFit:
                     np.concatenate(list(jac.values())), np.concatenate(list(res.values())), rcond=None
                 )[0]
                 z = self.z_of(values) + dz
-                vals = {v.path: float(v.from_param(zi)) for v, zi in zip(self.varied, z)}
+                vals = self.values_at(z)
                 tr, j = cal.forward.evaluate(values, True)
                 model = {c: tr[c].to_numpy() + j[c] @ dz for c in TRACE_CHANNELS}
             out[level_key(held)] = {"values": vals, **self.level_error(held, model)}
