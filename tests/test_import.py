@@ -103,44 +103,14 @@ def test_bad_import_is_one_line_naming_file_and_key(tmp_path, capsys, edit, frag
 
 def test_bad_rows_are_named(tmp_path, capsys):
     path = tmp_path / "bad.csv"
+    argv = ["import", str(path), "--configuration", "B", "--level", "1.5", "--columns", "t=time_ms,P1=p1"]
+    argv += ["--out", str(tmp_path / "o.csv")]
     path.write_text("time_ms,p1\n0,1\n1,x\n2,3\n")
-    assert (
-        main(
-            [
-                "import",
-                str(path),
-                "--configuration",
-                "B",
-                "--level",
-                "1.5",
-                "--columns",
-                "t=time_ms,P1=p1",
-                "--out",
-                str(tmp_path / "o.csv"),
-            ]
-        )
-        == 2
-    )
+    assert main(argv) == 2
     err = capsys.readouterr().err
     assert "bad.csv" in err and "column 'p1', row 2" in err
     path.write_text("time_ms,p1\n0,1\n2,1\n1,3\n")
-    assert (
-        main(
-            [
-                "import",
-                str(path),
-                "--configuration",
-                "B",
-                "--level",
-                "1.5",
-                "--columns",
-                "t=time_ms,P1=p1",
-                "--out",
-                str(tmp_path / "o.csv"),
-            ]
-        )
-        == 2
-    )
+    assert main(argv) == 2
     assert "not strictly increasing" in capsys.readouterr().err
 
 
