@@ -9,8 +9,8 @@ import scipy.sparse as sp
 
 from vlab.core.errors import SolverError
 from vlab.solve.adaptive import AdaptiveStepping
-from vlab.solve.bordered import BorderedUpdate
-from vlab.solve.linear import FactorCache
+from vlab.solve.bordered import BorderedUpdate, constrained_matrix
+from vlab.solve.linear import FactorCache, TermSum
 from vlab.solve.stats import SolverStats
 
 
@@ -65,6 +65,43 @@ def test_a_degenerate_border_is_refused():
     col = np.random.default_rng(2).normal(size=(8, 1))
     lu = FactorCache(SolverStats())
     assert BorderedUpdate.prepare(lambda rhs: lu.solve("a", lambda: a, rhs), np.hstack([col, col])) is None
+
+
+def _same_arrays(a, b) -> None:
+    assert a.shape == b.shape
+    for name in ("indptr", "indices", "data"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
+def test_term_sum_equals_scipys_term_by_term_sum_bit_for_bit():
+    """The pattern-aligned sum gives SciPy's arrays exactly: the same sums in the same order, the
+    stored zeros dropped (the factorisation's ordering depends on the pattern)."""
+    rng = np.random.default_rng(3)
+    mats = [sp.random_array((40, 40), density=0.15, format="csc", rng=rng) for _ in range(3)]
+    mats[0].data[::5] = 0.0  # stored zeros in the first term
+    mats[2] = mats[2] - mats[1]  # with coefficients (1, 1) most of M_1 cancels exactly
+    total = TermSum(mats)
+    assert total([1.0, 1.0]).nnz < total.indices.size  # the cancelled entries are not stored
+    for coefs in ([0.3, 0.0], [0.0, -1.7], [0.5, 2.0], [1.0, 1.0]):
+        ref = mats[0].copy()
+        for k, m in zip(coefs, mats[1:]):
+            if k:
+                ref = ref + k * m
+        _same_arrays(total(coefs), ref.tocsc())
+    ref = mats[0].copy()
+    _same_arrays(total([0.0, 0.0]), ref)  # nothing added: the first term as stored
+    assert total([0.0, 0.0]).nnz == mats[0].nnz
+
+
+@pytest.mark.parametrize("m", [0, 1, 5])
+def test_constrained_matrix_equals_the_block_matrix(m):
+    rng = np.random.default_rng(m)
+    a = sp.random_array((30, 30), density=0.2, format="csc", rng=rng)
+    a.data[::4] = 0.0  # stored zeros are kept, as block_array keeps them
+    C = sp.random_array((m, 31), density=0.3, format="csr", rng=rng)
+    a_ext = sp.block_array([[a, None], [None, sp.csr_array((1, 1))]], format="csr")
+    ref = sp.block_array([[a_ext, -C.T], [-C, None]], format="csc") if m else a_ext.tocsc()
+    _same_arrays(constrained_matrix(a, C), ref)
 
 
 def test_adaptive_steps_live_on_a_lattice_of_doublings():

@@ -20,7 +20,7 @@ import scipy.sparse as sp
 from vlab.contact.surfaces import ContactState, InterfaceSet, SphereContact
 from vlab.core.errors import SolverError, StepFailure
 from vlab.physics.model import BiphasicModel
-from vlab.solve.bordered import BorderedUpdate
+from vlab.solve.bordered import BorderedUpdate, constrained_matrix
 from vlab.solve.linear import FactorCache, LinearSystem, SolverSettings
 from vlab.solve.stats import SolverStats
 
@@ -172,10 +172,7 @@ class ContactStepSolver:
     # ------------------------------------------------------------------ linear algebra
     def _matrix(self, c: float, dt: float | None, C: sp.csr_array) -> sp.csc_array:
         a = self._a0 if self.drained else self._linear.matrix(c, dt)
-        a_ext = sp.block_array([[a, None], [None, sp.csr_array((1, 1))]], format="csr")
-        if C.shape[0] == 0:
-            return a_ext.tocsc()
-        return sp.block_array([[a_ext, -C.T], [-C, None]], format="csc")
+        return constrained_matrix(a, C)
 
     def _solve_set(
         self,

@@ -96,6 +96,49 @@ class FactorCache:
         return x
 
 
+class TermSum:
+    """sum_k coef_k M_k of sparse matrices, on their union pattern found once.
+
+    Each term's entries are laid out on the union pattern, so a sum is a few vector operations
+    instead of one sparse addition per term (each of those re-merges the index arrays).  The
+    values and the pattern are those of ``M_0 + coef_1 M_1 + ...`` added term by term with
+    SciPy: the same floating-point sums, in the same order, and no stored zeros once anything
+    was added (SciPy's sums drop them); with nothing added, a copy of ``M_0``, as stored.
+    """
+
+    def __init__(self, mats: list[sp.csc_array]):
+        self.first = mats[0]
+        shape = mats[0].shape
+        ones = [sp.csc_array((np.ones(m.nnz), m.indices, m.indptr), shape=shape) for m in mats]
+        union = ones[0]
+        for o in ones[1:]:
+            union = union + o  # entries >= 1: nothing cancels, the union of the patterns
+        union.sort_indices()
+        self.indices, self.indptr, self.shape = union.indices, union.indptr, shape
+        cols = np.repeat(np.arange(shape[1]), np.diff(union.indptr))
+        keys = cols.astype(np.int64) * shape[0] + union.indices
+        self.data = []
+        for m in mats:
+            m = m.copy()
+            m.sum_duplicates()
+            mc = np.repeat(np.arange(shape[1]), np.diff(m.indptr)).astype(np.int64) * shape[0] + m.indices
+            d = np.zeros(keys.size)
+            d[np.searchsorted(keys, mc)] = m.data
+            self.data.append(d)
+
+    def __call__(self, coefs: list[float]) -> sp.csc_array:
+        """M_0 + sum_k coefs[k-1] M_k (coefs for the terms after the first)."""
+        data = None
+        for k, d in zip(coefs, self.data[1:]):
+            if k:
+                data = self.data[0] + k * d if data is None else data + k * d
+        if data is None:
+            return self.first.copy()
+        m = sp.csc_array((data, self.indices.copy(), self.indptr.copy()), shape=self.shape)
+        m.eliminate_zeros()
+        return m
+
+
 class LinearSystem:
     """A(c, dt) on the free dofs with a cache of sparse LU factorisations.
 
@@ -121,6 +164,7 @@ class LinearSystem:
             rows = mat[self.free]
             self.terms.append((rows[:, self.free].tocsc(), rows[:, fixed].tocsr(), coef))
         self.uses_dt = model.viscoelastic is not None
+        self._sum = TermSum([ff for ff, _, _ in self.terms])
         self.cache = FactorCache(stats, self.settings.factor_cache)
         self._fc: dict[tuple, sp.csr_array] = {}
 
@@ -129,12 +173,7 @@ class LinearSystem:
 
     def matrix(self, c: float, dt: float | None = None) -> sp.csc_array:
         """A(c, dt) on the free dofs."""
-        m = self.terms[0][0].copy()
-        for ff, _, coef in self.terms[1:]:
-            k = coef(c, dt)
-            if k:
-                m = m + k * ff
-        return m.tocsc()
+        return self._sum([coef(c, dt) for _, _, coef in self.terms[1:]])
 
     def solve(self, c: float, b: np.ndarray, dt: float | None = None) -> np.ndarray:
         """Solve A(c, dt) x = b (b may have several columns)."""
