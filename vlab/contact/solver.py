@@ -37,6 +37,24 @@ SENSITIVITY_TOL = 1e-5  # its convergence, relative to the largest sensitivity (
 ConstraintId = tuple  # ("c", contact, node) | ("d", p_dof) | ("t", p_upper, p_lower)
 
 
+def _summing_pattern(rows: np.ndarray, cols: np.ndarray, n_rows: int, n_cols: int) -> tuple:
+    """The CSR pattern of a matrix given as entries (row, col) with duplicates; entries with a
+    negative row or column (prescribed dofs) are dropped.  Returns what :func:`_on_pattern`
+    needs to sum entry values onto it."""
+    keep = np.nonzero((rows >= 0) & (cols >= 0))[0]
+    key = rows[keep] * n_cols + cols[keep]
+    uniq, slot_of = np.unique(key, return_inverse=True)  # CSR order: by row, then column
+    indptr = np.searchsorted(uniq // n_cols, np.arange(n_rows + 1))
+    return keep, slot_of, uniq % n_cols, indptr, (n_rows, n_cols)
+
+
+def _on_pattern(pattern: tuple, values: np.ndarray) -> sp.csr_array:
+    """The matrix of :func:`_summing_pattern`'s entries with these values (duplicates summed)."""
+    keep, slot_of, indices, indptr, shape = pattern
+    data = np.bincount(slot_of, weights=values[keep], minlength=indices.size)
+    return sp.csr_array((data, indices, indptr), shape=shape)
+
+
 @dataclass
 class _Base:
     """A factorised system: the step matrix with one set of constraint rows."""
@@ -85,9 +103,10 @@ class ContactStepSolver:
         self.pos[n] = self.free.size
         col = np.arange(2 * model.mesh.n_nodes + 1)
         self._u_pos = self.pos[np.where(col == model.dofs.n_u, n, col)]  # (u-dofs, w) -> unknowns
+        self._u_kept = np.nonzero(self._u_pos >= 0)[0]
         self._mapped = {c.name: self._rows(c.G0) for c in interfaces.all()}
         self._row_cache: dict[ConstraintId, sp.csr_array] = {}
-        self._kg_patterns: dict[str, tuple] = {}
+        self._patterns: dict[tuple, tuple] = {}  # (matrix, surface) -> _summing_pattern
         self._bases: dict[tuple, _Base] = {}
         self.state = state or interfaces.initial_state(model.mesh)
         self.w = 0.0
@@ -376,7 +395,7 @@ class ContactStepSolver:
         for cc in spheres:
             kg = kg + self._geometric_stiffness(cc, u, w)
             act = np.nonzero(self.state.active[cc.name])[0]
-            g = (self._rows(cc.gradient(u, w)) - self._mapped[cc.name])[act]
+            g = self._gradient_change(cc, u, w)[act]
             dG[cc.name] = (act, g, g.T.tocsr())
         contacts = self.interfaces.all()
         slices = self.extra_slices()
@@ -415,22 +434,25 @@ class ContactStepSolver:
                 ).reshape(act.size, m)
         return out
 
+    def _gradient_change(self, cc, u: np.ndarray, w: float) -> sp.csr_array:
+        """G(x) - G0 of a sphere contact over the unknowns (its rows: the surface's nodes), on a
+        pattern worked out once per surface (entries on prescribed dofs dropped, duplicates
+        summed)."""
+        key = ("dG", cc.name)
+        if key not in self._patterns:
+            rows, cols = cc.gradient_entries[:2]
+            self._patterns[key] = _summing_pattern(rows, self._u_pos[cols], cc.n, self.n_y)
+        return _on_pattern(self._patterns[key], cc.gradient_change_values(u, w))
+
     def _geometric_stiffness(self, cc, u: np.ndarray, w: float) -> sp.csr_array:
         """A sphere contact's geometric stiffness over the unknowns; its sparsity pattern (the
         entries on prescribed dofs dropped, duplicates summed) is worked out once per surface."""
-        pattern = self._kg_patterns.get(cc.name)
-        if pattern is None:
+        key = ("KG", cc.name)
+        if key not in self._patterns:
             rows, cols = (self._u_pos[a.ravel()] for a in cc.geometric_stiffness_pattern())
-            keep = np.nonzero((rows >= 0) & (cols >= 0))[0]
-            r, c = rows[keep], cols[keep]
-            key = r * self.n_y + c
-            uniq, slot_of = np.unique(key, return_inverse=True)  # CSR order: by row, then column
-            indptr = np.searchsorted(uniq // self.n_y, np.arange(self.n_y + 1))
-            pattern = self._kg_patterns[cc.name] = (keep, slot_of, uniq % self.n_y, indptr)
-        keep, slot_of, indices, indptr = pattern
-        vals = cc.geometric_stiffness_values(u, w, self.state.lam[cc.name]).ravel()[keep]
-        data = np.bincount(slot_of, weights=vals, minlength=indices.size)
-        return sp.csr_array((data, indices, indptr), shape=(self.n_y, self.n_y))
+            self._patterns[key] = _summing_pattern(rows, cols, self.n_y, self.n_y)
+        vals = cc.geometric_stiffness_values(u, w, self.state.lam[cc.name])
+        return _on_pattern(self._patterns[key], vals.ravel())
 
     def _correction(self, x: np.ndarray, w: float, state: ContactState) -> np.ndarray:
         """(G(x) - G0)^T lambda over the unknowns: the chord iteration's force-direction term."""
@@ -442,8 +464,7 @@ class ContactStepSolver:
             if lam.any():
                 f += c.force(u, w, lam) - c.force(u, w, lam, reference=True)
         out = np.zeros(self.n_y)
-        keep = self._u_pos >= 0
-        np.add.at(out, self._u_pos[keep], f[keep])
+        out[self._u_pos[self._u_kept]] = f[self._u_kept]  # one unknown per kept coordinate
         return out
 
     def _fixed_part(self, G: sp.csr_array, x: np.ndarray) -> np.ndarray:

@@ -124,6 +124,9 @@ class SphereContact:
         c0 = sphere.center(0.0)
         d0 = self.quad.q_X - c0
         self._n0 = d0 / np.linalg.norm(d0, axis=1, keepdims=True)
+        self.gradient_entries = self._gradient_entries()
+        en = 2 * self.quad.q_edge_nodes.ravel()
+        self._force_slots = np.concatenate([en, en + 1])  # (r, z) of each (point, edge node)
         self.G0 = self._gradient(self._n0)
 
     @property
@@ -148,10 +151,9 @@ class SphereContact:
         q = self.quad
         nrm = self._n0 if reference else self._normals(u, w)[1]
         a = np.einsum("qa,qa->q", q.q_hat, lam[q.q_hat_pos]) * q.q_dA  # traction x area per point
-        f = np.zeros(2 * self.n_nodes_mesh + 1)
         fq = a[:, None, None] * q.q_N[:, :, None] * nrm[:, None, :]  # (Q, 3, 2)
-        np.add.at(f, 2 * q.q_edge_nodes, fq[..., 0])
-        np.add.at(f, 2 * q.q_edge_nodes + 1, fq[..., 1])
+        vals = np.concatenate([fq[..., 0].ravel(), fq[..., 1].ravel()])
+        f = np.bincount(self._force_slots, weights=vals, minlength=2 * self.n_nodes_mesh + 1)
         f[-1] = float(a @ nrm[:, 1])
         return f
 
@@ -163,9 +165,12 @@ class SphereContact:
         a = np.einsum("qa,qa->q", q.q_hat, lam[q.q_hat_pos]) * q.q_dA
         return -float(a @ self._normals(u, w)[1][:, 1])
 
-    def gradient(self, u: np.ndarray, w: float) -> sp.csr_array:
-        """dg/d(u-dofs, w) of the weighted gaps in the configuration (u, w) (current normals)."""
-        return self._gradient(self._normals(u, w)[1])
+    def gradient_change_values(self, u: np.ndarray, w: float) -> np.ndarray:
+        """The entries (:attr:`gradient_entries`, duplicates unsummed) of G(u, w) - G0: the
+        gradient's change from the reference normals, the part the sensitivities add to the chord
+        iteration's matrix."""
+        _, _, coefs, point, comp = self.gradient_entries
+        return coefs * (self._normals(u, w)[1] - self._n0)[point, comp]
 
     def geometric_stiffness_pattern(self) -> tuple[np.ndarray, np.ndarray]:
         """(rows, cols), each (Q, 7, 7), of :meth:`geometric_stiffness_values` over (u-dofs, w):
@@ -205,23 +210,37 @@ class SphereContact:
         m.sum_duplicates()
         return m.tocsr()
 
-    def _gradient(self, nrm: np.ndarray) -> sp.csr_array:
+    def _gradient_entries(self) -> tuple[np.ndarray, ...]:
+        """The gradient's entries, duplicates included, as (row, col, coef, point, comp): entry
+        value coef * n[point, comp] for the normals n (chain node a's hat at point q, the edge's
+        node k moving in comp, or the indenter's w moving in z)."""
         q = self.quad
+        nq = q.q_dA.size
         hw = q.q_hat * q.q_dA[:, None]  # (Q, 2)
-        rows, cols, vals = [], [], []
+        rows, cols, coefs, comps = [], [], [], []
         for a in range(2):  # hat of chain node a at q
             for k in range(3):  # edge node k
                 for comp in range(2):
                     rows.append(q.q_hat_pos[:, a])
                     cols.append(2 * q.q_edge_nodes[:, k] + comp)
-                    vals.append(hw[:, a] * q.q_N[:, k] * nrm[:, comp])
+                    coefs.append(hw[:, a] * q.q_N[:, k])
+                    comps.append(comp)
             rows.append(q.q_hat_pos[:, a])
-            cols.append(np.full(q.q_dA.size, 2 * self.n_nodes_mesh))  # the indenter's w
-            vals.append(hw[:, a] * nrm[:, 1])
-        m = sp.coo_array(
-            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-            shape=(self.n, 2 * self.n_nodes_mesh + 1),
+            cols.append(np.full(nq, 2 * self.n_nodes_mesh))  # the indenter's w
+            coefs.append(hw[:, a])
+            comps.append(1)
+        point = np.tile(np.arange(nq), len(comps))
+        return (
+            np.concatenate(rows),
+            np.concatenate(cols),
+            np.concatenate(coefs),
+            point,
+            np.repeat(np.array(comps), nq),
         )
+
+    def _gradient(self, nrm: np.ndarray) -> sp.csr_array:
+        rows, cols, coefs, point, comp = self.gradient_entries
+        m = sp.coo_array((coefs * nrm[point, comp], (rows, cols)), shape=(self.n, 2 * self.n_nodes_mesh + 1))
         m.sum_duplicates()
         return m.tocsr()
 
