@@ -107,6 +107,7 @@ class ContactStepSolver:
         self._mapped = {c.name: self._rows(c.G0) for c in interfaces.all()}
         self._row_cache: dict[ConstraintId, sp.csr_array] = {}
         self._patterns: dict[tuple, tuple] = {}  # (matrix, surface) -> _summing_pattern
+        self._sens_history: list[tuple] = []  # the last two steps' (dt, z_y, sphere multipliers)
         self._bases: dict[tuple, _Base] = {}
         self.state = state or interfaces.initial_state(model.mesh)
         self.w = 0.0
@@ -115,10 +116,12 @@ class ContactStepSolver:
 
     def snapshot(self):
         """The contact state, so that a rejected step can be retried from it."""
-        return (self.state.copy(), self.w, None if self._x_last is None else self._x_last.copy())
+        x_last = None if self._x_last is None else self._x_last.copy()
+        return (self.state.copy(), self.w, x_last, list(self._sens_history))
 
     def restore(self, snap) -> None:
         self.state, self.w, self._x_last = snap[0].copy(), snap[1], snap[2]
+        self._sens_history = list(snap[3])
 
     def start_from(self, x: np.ndarray, w: float | None = None) -> None:
         """Start the first step from the model state ``x`` (and indenter travel ``w``), e.g. the
@@ -401,8 +404,8 @@ class ContactStepSolver:
         slices = self.extra_slices()
         m = rhs.shape[1]
         r = np.vstack([rhs[self.free], np.zeros((1, m))])
-        z_y = np.zeros((self.n_y, m))
-        z_l = {name: np.zeros((act.size, m)) for name, (act, _, _) in dG.items()}
+        z_y, lam_guess = self._sensitivity_guess(dt, m)
+        z_l = {name: lam_guess[name][act] for name, (act, _, _) in dG.items()}
         for _ in range(SENSITIVITY_ITERATIONS):
             y_rhs = r + kg @ z_y
             d = {}
@@ -432,7 +435,25 @@ class ContactStepSolver:
                 out[slices[cc.name].start + act] = np.array(
                     [mult[("c", cc.name, int(i))] for i in act]
                 ).reshape(act.size, m)
+        lam = {cc.name: out[slices[cc.name]] for cc in self.interfaces.spheres}
+        self._sens_history = [*self._sens_history[-1:], (dt, z_y, lam)]
         return out
+
+    def _sensitivity_guess(self, dt: float | None, m: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Where the sensitivity iteration starts: the last two steps' sensitivities extrapolated
+        linearly to this step's end (zero without a history).  The iteration converges from
+        any start, and its test (a pass that moves z by at most SENSITIVITY_TOL of |z|) bounds
+        the error of the result, not of the start; a good start saves a pass per step."""
+        spheres = self.interfaces.spheres
+        hist = [h for h in self._sens_history if h[1].shape[1] == m]
+        if not hist:
+            return np.zeros((self.n_y, m)), {cc.name: np.zeros((cc.n, m)) for cc in spheres}
+        dt1, z1, l1 = hist[-1]
+        if len(hist) < 2 or not dt or not dt1:
+            return z1.copy(), l1
+        f = dt / dt1
+        z0, l0 = hist[-2][1], hist[-2][2]
+        return z1 + f * (z1 - z0), {name: l1[name] + f * (l1[name] - l0[name]) for name in l1}
 
     def _gradient_change(self, cc, u: np.ndarray, w: float) -> sp.csr_array:
         """G(x) - G0 of a sphere contact over the unknowns (its rows: the surface's nodes), on a
