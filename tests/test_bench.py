@@ -74,3 +74,16 @@ def test_speed_measures_a_whole_command_in_a_fresh_process():
     assert 10 < m["max_rss_MB"] < 500
     bad = _measure(["run", "no_such_scene.toml"], 1)
     assert bad["exit"] == 2
+
+
+def test_interleaved_measurements_pair_their_runs_by_round():
+    """Commands measured together alternate (a, b, a, b): each keeps its own runs, and the
+    ratios the goals compare are medians of the ratios within a round, start-up subtracted."""
+    from vlab.workflows.bench.goals import _measure_together, _median_ratio
+
+    ok, bad = _measure_together([["--help"], ["run", "no_such_scene.toml"]], 2)
+    assert ok["exit"] == 0 and bad["exit"] == 2
+    assert len(ok["cpu_runs"]) == len(bad["cpu_runs"]) == 2
+    assert ok["cpu_s"] == pytest.approx(sum(ok["cpu_runs"]) / 2)  # the median of two runs
+    assert _median_ratio([3.0, 5.0, 90.0], [2.0, 3.0, 5.0], 1.0) == 2.0  # (2/1, 4/2, 89/4): the middle
+    assert np.isnan(_median_ratio([], []))

@@ -75,31 +75,53 @@ def compile_package() -> None:
 def _measure(argv: list[str], repeats: int) -> dict:
     """Median wall time (s) of ``repeats`` fresh processes running ``vlab argv``; the largest
     peak memory (MB) and the median CPU time (s); the last exit status and error text."""
-    walls, cpus, mbs, rec, err = [], [], [], {"rc": None}, ""
+    return _measure_together([argv], repeats)[0]
+
+
+def _measure_together(argvs: list[list[str]], repeats: int) -> list[dict]:
+    """:func:`_measure` of several commands with their runs interleaved (a, b, a, b, ...), so
+    that a change of the machine's load while they run reaches all of them alike; the ratios
+    of their CPU times are what the sensitivity and solve-equivalent goals compare.  Each dict
+    also holds ``cpu_runs``, the CPU time of every run in order."""
+    runs: list[dict] = [{"walls": [], "cpus": [], "mbs": [], "rec": {"rc": None}, "err": ""} for _ in argvs]
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        r = subprocess.run(
-            [sys.executable, "-c", SPEED_SCRIPT, *argv],
-            capture_output=True,
-            text=True,
-            env=_environment(),
-        )
-        walls.append(time.perf_counter() - t0)
-        try:
-            rec = json.loads(r.stdout.strip().splitlines()[-1])
-        except (IndexError, json.JSONDecodeError):
-            rec, err = {"rc": r.returncode}, r.stderr[-300:]
-            break
-        cpus.append(rec["cpu_s"])
-        mbs.append(rec["max_rss_MB"])
+        for argv, acc in zip(argvs, runs):
+            if acc["err"]:
+                continue
+            t0 = time.perf_counter()
+            r = subprocess.run(
+                [sys.executable, "-c", SPEED_SCRIPT, *argv],
+                capture_output=True,
+                text=True,
+                env=_environment(),
+            )
+            wall = time.perf_counter() - t0
+            try:
+                acc["rec"] = json.loads(r.stdout.strip().splitlines()[-1])
+            except (IndexError, json.JSONDecodeError):
+                acc["rec"], acc["err"] = {"rc": r.returncode}, r.stderr[-300:]
+                continue
+            acc["walls"].append(wall)
+            acc["cpus"].append(acc["rec"]["cpu_s"])
+            acc["mbs"].append(acc["rec"]["max_rss_MB"])
     nan = float("nan")
-    return {
-        "wall_s": statistics.median(walls) if not err else nan,
-        "cpu_s": statistics.median(cpus) if cpus and not err else nan,
-        "max_rss_MB": max(mbs) if mbs and not err else nan,
-        "exit": rec["rc"],
-        "error": err,
-    }
+    return [
+        {
+            "wall_s": statistics.median(a["walls"]) if a["walls"] and not a["err"] else nan,
+            "cpu_s": statistics.median(a["cpus"]) if a["cpus"] and not a["err"] else nan,
+            "max_rss_MB": max(a["mbs"]) if a["mbs"] and not a["err"] else nan,
+            "exit": a["rec"]["rc"],
+            "error": a["err"],
+            "cpu_runs": a["cpus"],
+        }
+        for a in runs
+    ]
+
+
+def _median_ratio(a: list[float], b: list[float], minus: float = 0.0) -> float:
+    """The median over rounds of (a - minus) / (b - minus), runs paired by round."""
+    pairs = [(x - minus) / (y - minus) for x, y in zip(a, b)]
+    return statistics.median(pairs) if pairs else float("nan")
 
 
 def _row(job: str, m: dict, goal_s: float | None = None, goal_mb: float | None = None, **extra) -> dict:
@@ -136,43 +158,37 @@ def speed(out_dir: Path, quick: bool = False, configs: Path = CONFIGS) -> pd.Dat
         folder = out_dir / f"run_{name}"
         m = _measure(["run", str(path), "--out", str(folder)], n)
         rows.append(_row(f"vlab run {path.name}", m, goals[name]))
-    # the README's calibration scene: plain, with sensitivities, and the calibration itself
+    # the README's calibration scene: plain, with sensitivities, and the calibration itself, their
+    # runs interleaved; the ratios are medians over the rounds of the ratios within a round
     over = [a for s in CALIBRATION_SET for a in ("--set", s)]
-    plain = _measure(["run", str(scenes["F"]), "--out", str(out_dir / "run_F_cal"), *over], n)
-    sens = _measure(
-        [
-            "run",
-            str(scenes["F"]),
-            "--out",
-            str(out_dir / "run_F_sens"),
-            *over,
-            "--sensitivities",
-            SENSITIVITY_PARAMETERS,
-        ],
-        n,
-    )
+    plain_argv = ["run", str(scenes["F"]), "--out", str(out_dir / "run_F_cal"), *over]
+    sens_argv = [*plain_argv[:3], str(out_dir / "run_F_sens"), *over]
+    sens_argv += ["--sensitivities", SENSITIVITY_PARAMETERS]
+    meas = configs.parent / "measurements"
+    files = [meas / "B_1500mN_r1.csv", meas / "B_1500mN_r2.csv"]
+    cal_folder = out_dir / "calibrate"
+    cal_argv = ["calibrate", "--scene", str(scenes["F"]), "--measured", ",".join(map(str, files))]
+    cal_argv += ["--vary", SENSITIVITY_PARAMETERS, *over, "--out", str(cal_folder)]
+    calibrate = all(f.exists() for f in files)
+    measured = _measure_together([plain_argv, sens_argv, *([cal_argv] if calibrate else [])], n)
+    plain, sens = measured[0], measured[1]
     rows.append(
         _row(
             "vlab run (calibration scene) --sensitivities E, k",
             sens,
-            ratio_to_plain=sens["cpu_s"] / plain["cpu_s"],
+            ratio_to_plain=_median_ratio(sens["cpu_runs"], plain["cpu_runs"]),
             expected_ratio=1 + 0.3 * 2,
         )
     )
     start_cpu = rows[0]["cpu_s"]  # interpreter and vlab.cli
-    meas = configs.parent / "measurements"
-    files = [meas / "B_1500mN_r1.csv", meas / "B_1500mN_r2.csv"]
-    if all(f.exists() for f in files):
-        folder = out_dir / "calibrate"
-        argv = ["calibrate", "--scene", str(scenes["F"]), "--measured", ",".join(map(str, files))]
-        argv += ["--vary", SENSITIVITY_PARAMETERS, *over, "--out", str(folder)]
-        m = _measure(argv, n)
+    if calibrate:
+        m = measured[2]
         extra = {}
-        if (folder / "calibration.json").exists():
-            rec = json.loads((folder / "calibration.json").read_text())
+        if (cal_folder / "calibration.json").exists():
+            rec = json.loads((cal_folder / "calibration.json").read_text())
             extra = {
                 "forward_solves": rec["forward_solves"],
-                "solve_equivalents": (m["cpu_s"] - start_cpu) / (plain["cpu_s"] - start_cpu),
+                "solve_equivalents": _median_ratio(m["cpu_runs"], plain["cpu_runs"], start_cpu),
                 "goal_equivalents": 8,
             }
         rows.append(_row("vlab calibrate E, k on B (two repeats)", m, 5.0, **extra))
