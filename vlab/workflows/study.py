@@ -24,6 +24,7 @@ the study folder:
 from __future__ import annotations
 
 import math
+import os
 import time
 from pathlib import Path
 
@@ -40,8 +41,9 @@ from vlab.rig.library import material_parameters
 from vlab.rig.measurements import read_measurement
 from vlab.rig.repeats import average_repeats, check_scene
 from vlab.scenes import indentation as rig
-from vlab.workflows.calibration import Calibration, Windows, write_calibration
+from vlab.workflows.calibration import MAX_WORKERS, Calibration, Windows, write_calibration
 from vlab.workflows.correction_rules import RULE_STATEMENT, RULES, accuracy_of, derived_meniscus, rule_factors
+from vlab.workflows.pool import pmap
 from vlab.workflows.runner import resolve
 
 # the documents' qualitative facts (001 §2.5)
@@ -175,10 +177,13 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
     b_fit = result.fitted
     summary["B"] = {"measured": _key_values(measured_b.data), "predicted": _key_values(b_fit)}
     rows += _rows("B", "fit residual", measured_b.data, b_fit, {})
+    # every forward run after the fit (the predictions under each rule, the convergence
+    # evidence) is independent of the others: resolved here, solved together on the cores
+    plans, jobs = [], {}
     for name, p in cfg["prediction"].items():
         meas, files = _measured(p["measured"], base, source, f"prediction.{name}.measured")
         mat_name = p.get("meniscus_material", cal_cfg["reference_material"])
-        preds, under = {}, {}
+        under = {}
         for r in RULES:  # the chosen rule predicts; the others give the spread
             men = derived_meniscus(
                 r, mat_name, e_fit, k_fit, cal_cfg["reference_material"], char_of.get(name)
@@ -198,10 +203,25 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
             if r == rule:
                 scenes[name] = {"config": scfg, "source": p["scene"]}
                 derived[name] = {"meniscus_material": mat_name, "rule": rule, **men}
-            with progress.stage(f"study: prediction of {name} (rule {r})"):
-                preds[r] = rig.simulate(rig.scene_from_config(scfg, ssrc), contact_table=False).traces
+            jobs[(name, r)] = (scfg, ssrc)
             under[r] = men
         derived[name]["under_rules"] = under
+        plans.append((name, meas, files))
+    fitted = [override(path, float(v)) for path, v in result.values.items()]
+    fitted_over = _override_list(cal_cfg["overrides"]) + fitted
+    for key, extra in CONVERGENCE_RUNS.items():
+        jobs[("convergence", key)] = resolve(
+            base / cal_cfg["scene"], fitted_over + ["instruments.noise=false", *extra]
+        )
+    levels = _level_jobs(base, cal_cfg, fitted_over)
+    jobs.update({("level", lv): job for lv, job in levels.items()})
+    order = sorted(jobs, key=lambda k: k != ("convergence", "fine_mesh"))  # the longest first
+    with progress.stage(
+        f"study: {len(jobs)} forward runs (predictions under every rule, convergence, levels)"
+    ):
+        outs = dict(zip(order, pmap(_traces_of, [jobs[k] for k in order], study_workers())))
+    for name, meas, files in plans:
+        preds = {r: outs[(name, r)] for r in RULES}
         pred = preds[rule]
         md = meas.data
         rows += _rows(name, "prediction", md, pred, preds)
@@ -223,11 +243,8 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
             "predicted": _key_values(pred),
             "files": [display_path(f) for f in files],
         }
-    facts = _facts(summary) + _level_facts(base, cal_cfg, result, source)
-    convergence = _convergence(
-        base / cal_cfg["scene"],
-        _override_list(cal_cfg["overrides"]) + [override(p, float(v)) for p, v in result.values.items()],
-    )
+    facts = _facts(summary) + _level_facts(base, cal_cfg, {lv: outs[("level", lv)] for lv in levels})
+    convergence = _convergence({k: outs[("convergence", k)] for k in CONVERGENCE_RUNS})
     table = pd.DataFrame(rows)
     traces = pd.concat(trace_rows, ignore_index=True) if trace_rows else pd.DataFrame()
     # ---- write (all computed first), as one transaction: study.json, last, lists every file
@@ -299,20 +316,38 @@ def _rows(name: str, kind: str, md: pd.DataFrame, pred: pd.DataFrame, preds: dic
     return rows
 
 
-def _level_facts(base: Path, cal_cfg: dict, result, source: str) -> list[dict]:
-    """The documents' level facts (001 App. A) and B's negative P4 (000 §4.2.1), on B's measured
-    files at 0.75, 1.5 and 2.25 N and on the calibrated model at the same levels."""
-    over = _override_list(cal_cfg["overrides"]) + [override(p, float(v)) for p, v in result.values.items()]
-    peaks, p4 = {}, {}
-    for level, mn in ((0.75, 750), (1.5, 1500), (2.25, 2250)):
-        files = sorted(base.glob(cal_cfg["measured"].replace("1500mN", f"{mn:04d}mN")))
-        if not files:
-            return []
-        md = average_repeats([read_measurement(f) for f in files]).data
-        cfg, src = resolve(
-            base / cal_cfg["scene"], over + [f"load.level_N={level}", "instruments.noise=false"]
+LEVELS = ((0.75, 750), (1.5, 1500), (2.25, 2250))  # (N, the measured files' mN)
+
+
+def _level_files(base: Path, cal_cfg: dict) -> dict[float, list[Path]]:
+    """B's measured files at each of :data:`LEVELS` (empty if a level has none)."""
+    files = {
+        level: sorted(base.glob(cal_cfg["measured"].replace("1500mN", f"{mn:04d}mN"))) for level, mn in LEVELS
+    }
+    return files if all(files.values()) else {}
+
+
+def _level_jobs(base: Path, cal_cfg: dict, fitted_over: list[str]) -> dict[float, tuple[dict, str]]:
+    """The calibrated model at every level with measurements, resolved (:func:`_level_facts`)."""
+    return {
+        level: resolve(
+            base / cal_cfg["scene"], fitted_over + [f"load.level_N={level}", "instruments.noise=false"]
         )
-        tr = rig.simulate(rig.scene_from_config(cfg, src), contact_table=False).traces
+        for level in _level_files(base, cal_cfg)
+    }
+
+
+def _level_facts(base: Path, cal_cfg: dict, traces: dict[float, pd.DataFrame]) -> list[dict]:
+    """The documents' level facts (001 App. A) and B's negative P4 (000 §4.2.1), on B's measured
+    files at 0.75, 1.5 and 2.25 N and on the calibrated model at the same levels (``traces``,
+    from :func:`_level_jobs`)."""
+    by_level = _level_files(base, cal_cfg)
+    if not by_level:
+        return []
+    peaks, p4 = {}, {}
+    for level, files in by_level.items():
+        md = average_repeats([read_measurement(f) for f in files]).data
+        tr = traces[level]
         p1 = md["P1_kPa"].rolling(5, center=True, min_periods=1).mean()
         peaks[level] = {"measured": float(p1.max()), "predicted": float(np.max(tr["P1_kPa"]))}
         if level == 1.5:
@@ -345,20 +380,32 @@ def _level_facts(base: Path, cal_cfg: dict, result, source: str) -> list[dict]:
     return out
 
 
-def _convergence(scene: Path, overrides: list[str]) -> dict:
-    """Convergence evidence of the calibrated model: P1-P4 at T2 and V(12 s) at the default
-    mesh and time steps against one mesh refinement and against halved time steps."""
+def _traces_of(job: tuple[dict, str]) -> pd.DataFrame:
+    """The traces of a resolved rig scene (``(config, source)``), without the contact table."""
+    cfg, src = job
+    return rig.simulate(rig.scene_from_config(cfg, src), contact_table=False).traces
 
-    def key_values(extra: list[str]) -> dict[str, float]:
-        cfg, src = resolve(scene, overrides + ["instruments.noise=false"] + extra)
-        tr = rig.simulate(rig.scene_from_config(cfg, src), contact_table=False).traces
+
+def study_workers() -> int:
+    """Processes for the study's independent forward runs: the calibration's count."""
+    return min(os.cpu_count() or 1, MAX_WORKERS)
+
+
+# the calibrated model B at the default mesh and steps, once refined and with halved time steps
+CONVERGENCE_RUNS = {"default": [], "fine_mesh": ["solver.refine=1"], "fine_time": ["solver.time_refine=1"]}
+
+
+def _convergence(traces: dict[str, pd.DataFrame]) -> dict:
+    """Convergence evidence of the calibrated model: P1-P4 at T2 and V(12 s) at the default
+    mesh and time steps against one mesh refinement and against halved time steps
+    (``traces`` of :data:`CONVERGENCE_RUNS`)."""
+
+    def key_values(tr: pd.DataFrame) -> dict[str, float]:
         out = {f"{c} at T2": _at(tr, c, COMPARISON_TIMES["T2"]) for c in TRACE_CHANNELS if c != "V_mm"}
         out["V at 12 s"] = _at(tr, "V_mm", V_TIME_S)
         return out
 
-    base = key_values([])
-    fine_mesh = key_values(["solver.refine=1"])
-    fine_time = key_values(["solver.time_refine=1"])
+    base, fine_mesh, fine_time = (key_values(traces[k]) for k in ("default", "fine_mesh", "fine_time"))
     return {
         "description": "relative difference of the default run from a once-refined mesh and from "
         "halved time steps (calibrated model B)",
