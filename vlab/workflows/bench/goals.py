@@ -29,10 +29,13 @@ import pandas as pd
 
 from vlab.workflows.bench.common import CONFIGS
 
-# Peak memory from /proc/self/status VmHWM (the process's own address space): on Linux
-# getrusage's ru_maxrss also counts the parent's memory at the fork before exec, which made
-# every job look as big as the benchmark process itself (930 MB instead of 160 MB).  The
-# script is what the ``vlab`` entry point runs; the wall time is taken outside the process.
+# Peak memory of the largest process: the command's own from /proc/self/status VmHWM (on
+# Linux its getrusage ru_maxrss also counts the benchmark's memory at the fork before exec,
+# which made every job look as big as the benchmark process itself: 930 MB instead of 160 MB),
+# or its largest pool worker's (ru_maxrss of the waited-for children: a forked worker's
+# includes the pages it shares with the command, so it is never below what it inherited),
+# whichever is larger; the study solves its biggest mesh on a worker.  The script is what
+# the ``vlab`` entry point runs; the wall time is taken outside the process.
 SPEED_SCRIPT = """
 import json, resource, sys
 from vlab.cli import main
@@ -45,6 +48,7 @@ try:
         mb = next(int(l.split()[1]) for l in f if l.startswith("VmHWM")) / 1024
 except (OSError, StopIteration):
     mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+mb = max(mb, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)  # its pool workers
 who = (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)  # pool workers count too
 cpu = sum(r.ru_utime + r.ru_stime for r in map(resource.getrusage, who))
 print(json.dumps({"rc": rc, "max_rss_MB": mb, "cpu_s": cpu}))
