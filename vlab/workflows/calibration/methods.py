@@ -23,7 +23,6 @@ import os
 import time
 from dataclasses import dataclass, field
 
-import lmfit
 import numpy as np
 import pandas as pd
 from scipy.optimize import root
@@ -58,6 +57,10 @@ CI_PROBABILITY = 0.6826894921370859  # profile-likelihood intervals at 1 sigma, 
 PROFILE_ITERATIONS = 20  # refits of one end of a profile interval (Newton: 2-4; a jump: ~10)
 PROFILE_XTOL = 1e-2  # a bracket this narrow (in standard errors) ends the search at a jump
 PROFILE_TOL = 1e-3  # the end's chi-square within this fraction of the interval's chi-square rise
+# a profile point's refit stops at a Gauss-Newton step of this many standard errors (chi-square
+# then within about PROFILE_SE^2 of a reduced chi-square of its minimum: 1e-4 of the interval's
+# rise, a tenth of PROFILE_TOL)
+PROFILE_SE = 0.01
 MAX_WORKERS = 4
 
 
@@ -348,17 +351,28 @@ def _label(m: Measurement, note: str | None = None) -> str:
 # Each rebuilds the problem from its spec (a forked or spawned worker shares no state).
 
 
-def _approach(cal: Calibration, start: dict[str, float], tol: float, step_se: float) -> dict[str, float]:
-    """Levenberg--Marquardt (:func:`.levenberg.minimize`) from ``start`` to within ``step_se``
-    standard errors of the optimum, on the forward model's current steps."""
+def _refit(cal: Calibration, z: np.ndarray, free: np.ndarray, tol: float, step_se: float) -> np.ndarray:
+    """Levenberg--Marquardt (:func:`.levenberg.minimize`) over the fit variables ``free`` (indices)
+    from z, the others held, to within ``step_se`` standard errors of the optimum, on the forward
+    model's current steps; returns the whole z."""
     chans = cal.windows.channels
+    z = np.array(z, float)
 
-    def rj(z):
-        values = scene_values(cal.varied, z)
+    def rj(zf):
+        zz = z.copy()
+        zz[free] = zf
+        values = scene_values(cal.varied, zz)
         res, jac = cal.channel_residuals(values), cal.channel_jacobians(values)
-        return np.concatenate([res[c] for c in chans]), np.concatenate([jac[c] for c in chans])
+        return np.concatenate([res[c] for c in chans]), np.concatenate([jac[c][:, free] for c in chans])
 
-    z, _ = levenberg.minimize(rj, fit_scale(cal.varied, start), *fit_bounds(cal.varied), tol, step_se)
+    lo, hi = fit_bounds(cal.varied)
+    z[free], _ = levenberg.minimize(rj, z[free], lo[free], hi[free], tol, step_se)
+    return z
+
+
+def _approach(cal: Calibration, start: dict[str, float], tol: float, step_se: float) -> dict[str, float]:
+    """:func:`_refit` of every parameter from ``start``."""
+    z = _refit(cal, fit_scale(cal.varied, start), np.arange(len(cal.varied)), tol, step_se)
     return scene_values(cal.varied, z)
 
 
@@ -391,27 +405,30 @@ def _task_profile_bound(args) -> tuple[float | str, int]:
     i = next(k for k, v in enumerate(cal.varied) if v.name == name)
     target = res.chisqr * (1.0 + f_dist.ppf(CI_PROBABILITY, 1, res.nfree) / res.nfree)
     gap = target - res.chisqr
-    params = res.params.copy()
-    params[name].vary = False
-    lo, hi = params[name].min, params[name].max
+    lo, hi = res.params[name].min, res.params[name].max
+    z_all = np.array([res.params[v.name].value for v in cal.varied])
+    free = np.array([k for k in range(len(cal.varied)) if k != i], dtype=int)
+    # the refits stop where chi-square is within a tenth of the end's tolerance of the profile's
+    refit_tol = min(FIT_TOL, 0.1 * PROFILE_TOL * gap / res.chisqr)
     z_best = res.params[name].value
     se = res.params[name].stderr or 1e-3 * max(abs(z_best), 1.0)
     z = z_best + side * se
     inside, outside = z_best, None  # the profile below the level at inside, above it at outside
+    # the others' shift with this one along the optimum's covariance (the linear model's
+    # conditional optimum): the refits start near their optimum
+    cov = getattr(res, "covar", None)
+    order = [list(res.var_names).index(v.name) for v in cal.varied] if cov is not None else []
+    along = cov[np.ix_(order, order)][:, i] / cov[order[i], order[i]] if cov is not None else None
+    f_lo, f_hi = (b[free] for b in fit_bounds(cal.varied))
     for _ in range(PROFILE_ITERATIONS):
         z = min(max(z, lo), hi)
-        params[name].value = z
-        fit = (
-            lmfit.Minimizer(cal.residual, params, Dfun=cal.jacobian).minimize(
-                method="leastsq", ftol=FIT_TOL, xtol=FIT_TOL
-            )
-            if len(cal.varied) > 1
-            else None
-        )
-        if fit is not None:
-            params = fit.params
-        values = cal.values_of(params)
-        r = cal.residual(params)
+        if free.size and along is not None:
+            z_all[free] = np.clip(z_all[free] + along[free] * (z - z_all[i]), f_lo, f_hi)
+        z_all[i] = z
+        if free.size:  # warm-started at the predicted conditional optimum
+            z_all = _refit(cal, z_all, free, refit_tol, PROFILE_SE)
+        values = scene_values(cal.varied, z_all)
+        r = np.concatenate(list(cal.channel_residuals(values).values()))
         jac = cal.channel_jacobians(values)
         g = float(r @ r) - target
         slope = 2.0 * float(r @ np.concatenate([jac[c][:, i] for c in cal.windows.channels]))
