@@ -145,8 +145,12 @@ def fit(
     t0 = time.perf_counter()
     workers = workers or min(os.cpu_count() or 1, MAX_WORKERS)
     guesses = spread_starts(cal.varied, starts)
+    # the starts take about equally long: one process each (up to twice the workers) finishes
+    # them together, where rounds of ``workers`` leave cores idle (3 starts on 2 cores: 1.5
+    # start-times instead of 2)
+    start_workers = len(guesses) if 1 < workers and len(guesses) <= 2 * workers else workers
     with progress.stage(f"calibration: least-squares fit from {len(guesses)} start(s)"):
-        outs = pmap(_task_fit, [(cal.spec, g) for g in guesses], workers)
+        outs = pmap(_task_fit, [(cal.spec, g) for g in guesses], start_workers)
     runs = [o[0] for o in outs]
     solves = sum(o[2] for o in outs)
     best, res, steps, entry = min(((o[0], o[1], o[3], o[4]) for o in outs), key=lambda o: o[0].chisqr)
