@@ -9,7 +9,8 @@ tolerances are met late or never: the elastic class on the shipped B wandered fo
 step left is at most ``step_se`` of every parameter's own standard error, tested before a trial
 is solved: closer than that changes nothing a user reads.  The joint fit of the model classes
 (:mod:`vlab.workflows.selection.joint`) uses it for both its stages, the single-level
-calibration (:mod:`.methods`) for its approach, before lmfit's polish that gives its result.
+calibration (:mod:`.methods`) for its approach, before lmfit's polish that gives its result,
+and for the refits of its profile intervals.
 """
 
 from __future__ import annotations

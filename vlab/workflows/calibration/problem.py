@@ -380,7 +380,7 @@ class Calibration:
         return np.concatenate(list(self.channel_residuals(self.values_of(params)).values()))
 
     def jacobian(self, params: lmfit.Parameters) -> np.ndarray:
-        """The residual's Jacobian over the parameters lmfit varies (a profile refit holds one)."""
+        """The residual's Jacobian over the parameters lmfit varies (conf_interval holds one)."""
         cols = [i for i, v in enumerate(self.varied) if params[v.name].vary]
         jac = self.channel_jacobians(self.values_of(params))
         return np.concatenate([jac[c][:, cols] for c in self.windows.channels])
