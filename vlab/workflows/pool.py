@@ -11,12 +11,19 @@ pool sees a fresh interpreter as on a Dask worker.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import signal
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 
 DEFAULT_START = "fork"
+MAX_WORKERS = 4  # the workflows' default cap on processes (calibration, study, selection)
+
+
+def default_workers(workers: int | None = None) -> int:
+    """``workers`` if given, else the machine's cores up to :data:`MAX_WORKERS`."""
+    return workers or min(os.cpu_count() or 1, MAX_WORKERS)
 
 
 def mp_context(start_method: str = DEFAULT_START):

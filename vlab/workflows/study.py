@@ -24,7 +24,6 @@ the study folder:
 from __future__ import annotations
 
 import math
-import os
 import time
 from pathlib import Path
 
@@ -41,9 +40,9 @@ from vlab.rig.library import material_parameters
 from vlab.rig.measurements import read_measurement
 from vlab.rig.repeats import average_repeats, check_scene
 from vlab.scenes import indentation as rig
-from vlab.workflows.calibration import MAX_WORKERS, Calibration, Windows, write_calibration
+from vlab.workflows.calibration import Calibration, Windows, write_calibration
 from vlab.workflows.correction_rules import RULE_STATEMENT, RULES, accuracy_of, derived_meniscus, rule_factors
-from vlab.workflows.pool import pmap
+from vlab.workflows.pool import default_workers, pmap
 from vlab.workflows.runner import resolve
 
 # the documents' qualitative facts (001 §2.5)
@@ -219,7 +218,7 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
     with progress.stage(
         f"study: {len(jobs)} forward runs (predictions under every rule, convergence, levels)"
     ):
-        outs = dict(zip(order, pmap(_traces_of, [jobs[k] for k in order], study_workers())))
+        outs = dict(zip(order, pmap(_traces_of, [jobs[k] for k in order], default_workers())))
     for name, meas, files in plans:
         preds = {r: outs[(name, r)] for r in RULES}
         pred = preds[rule]
@@ -384,11 +383,6 @@ def _traces_of(job: tuple[dict, str]) -> pd.DataFrame:
     """The traces of a resolved rig scene (``(config, source)``), without the contact table."""
     cfg, src = job
     return rig.simulate(rig.scene_from_config(cfg, src), contact_table=False).traces
-
-
-def study_workers() -> int:
-    """Processes for the study's independent forward runs: the calibration's count."""
-    return min(os.cpu_count() or 1, MAX_WORKERS)
 
 
 # the calibrated model B at the default mesh and steps, once refined and with halved time steps

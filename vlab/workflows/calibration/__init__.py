@@ -9,7 +9,6 @@ optimistic; :mod:`.statistics`), and the text report and output files (:mod:`.re
 
 from vlab.workflows.calibration.methods import (
     CI_PROBABILITY,
-    MAX_WORKERS,
     CalibrationResult,
     StartResult,
     chi2_map,
@@ -31,7 +30,6 @@ from vlab.workflows.calibration.text_report import report, write_calibration
 __all__ = [
     "CI_PROBABILITY",
     "LOG_SUFFIXES",
-    "MAX_WORKERS",
     "Calibration",
     "CalibrationResult",
     "ForwardModel",

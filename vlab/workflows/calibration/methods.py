@@ -19,7 +19,6 @@ reduced chi-square, AIC and BIC, the number of forward solves and the wall time.
 from __future__ import annotations
 
 import math
-import os
 import time
 from dataclasses import dataclass, field
 
@@ -41,7 +40,7 @@ from vlab.workflows.calibration.problem import (
     scene_values,
 )
 from vlab.workflows.calibration.statistics import information_criteria
-from vlab.workflows.pool import pmap
+from vlab.workflows.pool import default_workers, pmap
 
 # A fit approaches the optimum on coarsened steps to within APPROACH_SE standard errors, polishes
 # on the scene's steps to within FIT_SE (vlab.workflows.calibration.levenberg: the Gauss--Newton
@@ -61,7 +60,6 @@ PROFILE_TOL = 1e-3  # the end's chi-square within this fraction of the interval'
 # then within about PROFILE_SE^2 of a reduced chi-square of its minimum: 1e-4 of the interval's
 # rise, a tenth of PROFILE_TOL)
 PROFILE_SE = 0.01
-MAX_WORKERS = 4
 
 
 @dataclass(frozen=True)
@@ -143,7 +141,7 @@ def fit(
     Independent work -- the starts, the profile of each parameter, the chi-square
     map -- runs on ``workers`` processes (default: up to the machine's cores)."""
     t0 = time.perf_counter()
-    workers = workers or min(os.cpu_count() or 1, MAX_WORKERS)
+    workers = default_workers(workers)
     guesses = spread_starts(cal.varied, starts)
     # the starts take about equally long: one process each (up to twice the workers) finishes
     # them together, where rounds of ``workers`` leave cores idle (3 starts on 2 cores: 1.5

@@ -16,7 +16,6 @@ beside B's own residual) and ``fits.csv`` (every class's fitted B traces at each
 
 from __future__ import annotations
 
-import os
 import time
 from pathlib import Path
 
@@ -31,7 +30,7 @@ from vlab.rig import TRACE_CHANNELS
 from vlab.rig.measurements import read_measurement
 from vlab.rig.repeats import average_repeats
 from vlab.workflows.correction_rules import RULE_STATEMENT, RULES
-from vlab.workflows.pool import pmap
+from vlab.workflows.pool import default_workers, pmap
 from vlab.workflows.selection import criteria as crit
 from vlab.workflows.selection.classes import ModelClass, parse_classes
 from vlab.workflows.selection.joint import JointFit
@@ -220,7 +219,7 @@ def run_selection(path: Path | str, out_dir: Path | str) -> dict:
             raise ConfigError(source, f"prediction.{name}.measured", "expected the files of one level")
         predictions[name] = (base / p["scene"], next(iter(groups.values())), dict(p.get("overrides", {})))
         pred_files[name] = [display_path(f) for f in files]
-    workers = sel["workers"] or min(os.cpu_count() or 1, 4)
+    workers = default_workers(sel["workers"])
     tasks = [(c, sel, base / sel["scene"], measured_b, predictions) for c in classes]
     # the costliest classes first, so that the cheap ones fill the workers' tails (the cost is
     # our guess: the sensitivities per solve, doubled by surface layers, whose mesh is finer)
