@@ -212,13 +212,12 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
         jobs[("convergence", key)] = resolve(
             base / cal_cfg["scene"], fitted_over + ["instruments.noise=false", *extra]
         )
-    levels = _level_jobs(base, cal_cfg, fitted_over)
-    jobs.update({("level", lv): job for lv, job in levels.items()})
-    order = sorted(jobs, key=lambda k: k != ("convergence", "fine_mesh"))  # the longest first
-    with progress.stage(
-        f"study: {len(jobs)} forward runs (predictions under every rule, convergence, levels)"
-    ):
-        outs = dict(zip(order, pmap(_traces_of, [jobs[k] for k in order], default_workers())))
+    level_files = _level_files(base, cal_cfg)
+    for level in level_files:
+        jobs[("level", level)] = resolve(
+            base / cal_cfg["scene"], fitted_over + [f"load.level_N={level}", "instruments.noise=false"]
+        )
+    outs = _solve_all(jobs, first=("convergence", "fine_mesh"))
     for name, meas, files in plans:
         preds = {r: outs[(name, r)] for r in RULES}
         pred = preds[rule]
@@ -242,7 +241,7 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
             "predicted": _key_values(pred),
             "files": [display_path(f) for f in files],
         }
-    facts = _facts(summary) + _level_facts(base, cal_cfg, {lv: outs[("level", lv)] for lv in levels})
+    facts = _facts(summary) + _level_facts(level_files, {lv: outs[("level", lv)] for lv in level_files})
     convergence = _convergence({k: outs[("convergence", k)] for k in CONVERGENCE_RUNS})
     table = pd.DataFrame(rows)
     traces = pd.concat(trace_rows, ignore_index=True) if trace_rows else pd.DataFrame()
@@ -326,21 +325,10 @@ def _level_files(base: Path, cal_cfg: dict) -> dict[float, list[Path]]:
     return files if all(files.values()) else {}
 
 
-def _level_jobs(base: Path, cal_cfg: dict, fitted_over: list[str]) -> dict[float, tuple[dict, str]]:
-    """The calibrated model at every level with measurements, resolved (:func:`_level_facts`)."""
-    return {
-        level: resolve(
-            base / cal_cfg["scene"], fitted_over + [f"load.level_N={level}", "instruments.noise=false"]
-        )
-        for level in _level_files(base, cal_cfg)
-    }
-
-
-def _level_facts(base: Path, cal_cfg: dict, traces: dict[float, pd.DataFrame]) -> list[dict]:
+def _level_facts(by_level: dict[float, list[Path]], traces: dict[float, pd.DataFrame]) -> list[dict]:
     """The documents' level facts (001 App. A) and B's negative P4 (000 §4.2.1), on B's measured
-    files at 0.75, 1.5 and 2.25 N and on the calibrated model at the same levels (``traces``,
-    from :func:`_level_jobs`)."""
-    by_level = _level_files(base, cal_cfg)
+    files at 0.75, 1.5 and 2.25 N (:func:`_level_files`) and on the calibrated model at the same
+    levels (``traces``)."""
     if not by_level:
         return []
     peaks, p4 = {}, {}
@@ -377,6 +365,23 @@ def _level_facts(base: Path, cal_cfg: dict, traces: dict[float, pd.DataFrame]) -
             }
         )
     return out
+
+
+def _solve_all(jobs: dict, first) -> dict:
+    """The traces of every resolved rig scene in ``jobs`` (name -> (config, source)), solved on
+    the cores, ``first`` (the longest) first; jobs that resolve to the same scene are solved once
+    (the 1.5 N level run is the convergence record's default run)."""
+    unique: dict[tuple, tuple[dict, str]] = {}
+    key_of = {}
+    for name in sorted(jobs, key=lambda k: k != first):
+        cfg, src = jobs[name]
+        key_of[name] = (config_hash(cfg), src)
+        unique.setdefault(key_of[name], (cfg, src))
+    with progress.stage(
+        f"study: {len(unique)} forward runs (predictions under every rule, convergence, levels)"
+    ):
+        traces = dict(zip(unique, pmap(_traces_of, list(unique.values()), default_workers())))
+    return {name: traces[key] for name, key in key_of.items()}
 
 
 def _traces_of(job: tuple[dict, str]) -> pd.DataFrame:
