@@ -150,8 +150,8 @@ def fit(
     with progress.stage(f"calibration: least-squares fit from {len(guesses)} start(s)"):
         outs = pmap(_task_fit, [(cal.spec, g) for g in guesses], start_workers)
     runs = [o[0] for o in outs]
-    solves = sum(o[2] for o in outs)
-    best, res, steps, entry = min(((o[0], o[1], o[3], o[4]) for o in outs), key=lambda o: o[0].chisqr)
+    solves = sum(r.nfev for r in runs)
+    best, res, steps, entry = min(outs, key=lambda o: o[0].chisqr)
     if steps != cal.forward.step_override:  # the best start's steps, frozen at its optimum
         cal.forward.step_override = steps
         cal.forward._cache.clear()
@@ -279,7 +279,7 @@ def two_point(cal: Calibration, e_path: str | None = None, k_path: str | None = 
         f = [tr["V_mm"].iloc[1] / targets["V_mm"] - 1.0, tr["P1_kPa"].iloc[0] / targets["P1_kPa"] - 1.0]
         return f, np.vstack([jac["V_mm"][1] / targets["V_mm"], jac["P1_kPa"][0] / targets["P1_kPa"]])
 
-    z0 = [v.to_param(v.initial) for v in cal.varied]
+    z0 = fit_scale(cal.varied, {})
     sol = root(equations, z0, jac=True, method="hybr", options={"xtol": 1e-10})
     values = scene_values(cal.varied, sol.x)
     if fwd.freeze_at(values):  # match again with the solution's own steps
@@ -391,7 +391,7 @@ def _task_fit(args) -> tuple:
     res = cal.minimizer(start).minimize(method="leastsq", ftol=tol, xtol=tol)
     values = cal.values_of(res.params)
     found = StartResult(args[1], values, float(res.chisqr), cal.forward.n_solves)
-    return found, res, cal.forward.n_solves, cal.forward.step_override, cal.forward.cached(values)
+    return found, res, cal.forward.step_override, cal.forward.cached(values)
 
 
 def _task_profile_bound(args) -> tuple[float | str, int]:
