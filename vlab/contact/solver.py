@@ -435,7 +435,7 @@ class ContactStepSolver:
                 out[slices[cc.name].start + act] = np.array(
                     [mult[("c", cc.name, int(i))] for i in act]
                 ).reshape(act.size, m)
-        lam = {cc.name: out[slices[cc.name]] for cc in self.interfaces.spheres}
+        lam = {cc.name: out[slices[cc.name]].copy() for cc in self.interfaces.spheres}  # out is returned
         self._sens_history = [*self._sens_history[-1:], (dt, z_y, lam)]
         return out
 

@@ -51,8 +51,7 @@ def constrained_matrix(a: sp.csc_array, C: sp.csr_array) -> sp.csc_array:
     pos_c = np.arange(cc.nnz) + a_ptr[c_cols + 1]
     indices[pos_a], data[pos_a] = a.indices, a.data
     indices[pos_c], data[pos_c] = cc.indices + (n + 1), -cc.data
-    rows = sp.csr_array(C)
-    rows.sort_indices()
+    rows = C if C.has_sorted_indices else C.sorted_indices()  # not sorted in place: C is the caller's
     indices[nnz_top:], data[nnz_top:] = rows.indices, -rows.data
     indptr = np.concatenate([top, nnz_top + rows.indptr[1:]])
     size = n + 1 + m
