@@ -23,7 +23,7 @@ from vlab.solve.schedules import Schedule
 from vlab.solve.sensitivity import StepSensitivity
 from vlab.solve.stats import SolverStats
 from vlab.solve.step_solvers import NewtonStepSolver, StepSolver
-from vlab.solve.stepper import TimeStepper, interpolate
+from vlab.solve.stepper import TimeStepper, interpolant
 
 Probe = Callable[[np.ndarray, float], float]
 # a probe's sensitivity: (state x, its sensitivity s to parameter j, time, j) -> d(probe)/d(theta_j)
@@ -101,14 +101,14 @@ def integrate(
         tol = 1e-12 * max(1.0, abs(t_hi))
         while i_out < t_out.size and (t_out[i_out] < t_hi - tol if before else t_out[i_out] <= t_hi + tol):
             tt = t_out[i_out]
-            xx = interpolate(hist, tt)
+            xx = interpolant(hist, tt)  # evaluated where the probes read it
             out[i_out] = [probes[k](xx, tt) if i_out % s == 0 else np.nan for k, s in zip(names, stride)]
             if sprobes:
-                ss = interpolate(hist, tt, 2)
+                ss = interpolant(hist, tt, 2)
                 for k, f in sprobes.items():
-                    sens_out[k][i_out] = [f(xx, ss[:, j], tt, j) for j in range(m)]
+                    sens_out[k][i_out] = [f(xx, ss.column(j), tt, j) for j in range(m)]
             if round(tt, 12) in field_set:
-                fields.append((tt, xx.copy()))
+                fields.append((tt, np.array(xx)))
             i_out += 1
 
     emit_until(stepper.t, stepper.history)

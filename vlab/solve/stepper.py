@@ -223,19 +223,69 @@ class TimeStepper:
         return x_after, s_after
 
 
-def interpolate(hist: list[tuple], t: float, k: int = 1) -> np.ndarray:
-    """Entry ``k`` of the history points (1: the state, 2: its sensitivities) at t: quadratic
-    through the point at or after t and the two before it, linear when only one is before it."""
+def _weights(hist: list[tuple], t: float) -> list[tuple[float, int]]:
+    """(weight, history index) of the interpolant at t: quadratic through the point at or after t
+    and the two before it, linear when only one is before it, the newest point at or after it."""
     ts = [h[0] for h in hist]
     if len(hist) == 1 or t >= ts[-1]:
-        return hist[-1][k]
+        return [(1.0, len(hist) - 1)]
     i = max(1, bisect.bisect_left(ts, t))  # ts[i-1] < t <= ts[i]
     if i == 1:
-        ta, xa, tb, xb = hist[0][0], hist[0][k], hist[1][0], hist[1][k]
-        w = (t - ta) / (tb - ta)
-        return (1 - w) * xa + w * xb
-    (t0, x0), (t1, x1), (t2, x2) = ((h[0], h[k]) for h in hist[i - 2 : i + 1])
+        w = (t - ts[0]) / (ts[1] - ts[0])
+        return [(1 - w, 0), (w, 1)]
+    t0, t1, t2 = ts[i - 2 : i + 1]
     l0 = (t - t1) * (t - t2) / ((t0 - t1) * (t0 - t2))
     l1 = (t - t0) * (t - t2) / ((t1 - t0) * (t1 - t2))
     l2 = (t - t0) * (t - t1) / ((t2 - t0) * (t2 - t1))
-    return l0 * x0 + l1 * x1 + l2 * x2
+    return [(l0, i - 2), (l1, i - 1), (l2, i)]
+
+
+class Interpolant:
+    """Entry ``k`` of the history points interpolated at one time, evaluated only where it is
+    read: ``x[key]`` combines the points' entries ``key`` (the same sums, element by element, as
+    the whole vector's, so a probe reading a few dofs reads the same numbers without the
+    interpolation of the whole state); ``np.asarray(x)`` gives the whole of it."""
+
+    __slots__ = ("_terms", "_full", "shape", "size", "ndim")
+
+    def __init__(self, terms: list[tuple[float, np.ndarray]]):
+        self._terms = terms
+        self._full = None
+        a = terms[0][1]
+        self.shape, self.size, self.ndim = a.shape, a.size, a.ndim
+
+    def __getitem__(self, key):
+        if self._full is not None:
+            return self._full[key]
+        (w, a), *rest = self._terms
+        if not rest:
+            return a[key]
+        out = w * a[key]
+        for w, a in rest:
+            out = out + w * a[key]
+        return out
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def __array__(self, dtype=None, copy=None):
+        if self._full is None:
+            self._full = self[...] if len(self._terms) > 1 else self._terms[0][1]
+        return self._full if dtype is None else self._full.astype(dtype)
+
+    def column(self, j: int) -> Interpolant:
+        """Column j of a 2-d entry (one parameter's sensitivities), interpolated lazily too."""
+        return Interpolant([(w, a[:, j]) for w, a in self._terms])
+
+
+def interpolant(hist: list[tuple], t: float, k: int = 1) -> Interpolant:
+    """Entry ``k`` of the history points (1: the state, 2: its sensitivities) at t, lazily
+    (:class:`Interpolant`): quadratic through the point at or after t and the two before it,
+    linear when only one is before it."""
+    return Interpolant([(w, hist[i][k]) for w, i in _weights(hist, t)])
+
+
+def interpolate(hist: list[tuple], t: float, k: int = 1) -> np.ndarray:
+    """Entry ``k`` of the history points (1: the state, 2: its sensitivities) at t, as an array
+    (:func:`interpolant`, whole)."""
+    return np.asarray(interpolant(hist, t, k))
