@@ -1,5 +1,5 @@
-"""Unit tests of the solver's pieces: the factorisation cache, the bordered update and the
-adaptive step control's lattice and dead band."""
+"""Unit tests of the solver's pieces: the factorisation cache, the bordered update, the output
+interpolant and the adaptive step control's lattice and dead band."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from vlab.solve.adaptive import AdaptiveStepping
 from vlab.solve.bordered import BorderedUpdate, constrained_matrix
 from vlab.solve.linear import FactorCache, TermSum
 from vlab.solve.stats import SolverStats
+from vlab.solve.stepper import interpolant
 
 
 def _spd(n: int, seed: int = 0) -> sp.csc_array:
@@ -102,6 +103,37 @@ def test_constrained_matrix_equals_the_block_matrix(m):
     a_ext = sp.block_array([[a, None], [None, sp.csr_array((1, 1))]], format="csr")
     ref = sp.block_array([[a_ext, -C.T], [-C, None]], format="csc") if m else a_ext.tocsc()
     _same_arrays(constrained_matrix(a, C), ref)
+
+
+def _quadratic_history(m: int | None = None):
+    rng = np.random.default_rng(3)
+    ts = [0.0, 0.4, 1.0, 1.7]
+    shape = (50,) if m is None else (50, m)
+    c = rng.normal(size=(3, *shape))
+    return [(t, c[0] + c[1] * t + c[2] * t**2, c[0] - c[2] * t) for t in ts], c
+
+
+@pytest.mark.parametrize("t", [-0.1, 0.0, 0.2, 0.4, 0.77, 1.3, 1.7, 2.5])
+def test_the_interpolant_read_in_part_is_the_whole_interpolant_bit_for_bit(t):
+    hist, _ = _quadratic_history(3)
+    whole = np.asarray(interpolant(hist, t, 2))
+    idx = np.array([3, 17, 4, 49])
+    assert np.array_equal(interpolant(hist, t, 2)[idx, 1], whole[idx, 1])
+    assert np.array_equal(interpolant(hist, t, 2).column(2)[idx], whole[idx, 2])
+    assert np.array_equal(interpolant(hist, t, 2)[5:9], whole[5:9])
+    lazy = interpolant(hist, t, 1)
+    assert lazy.shape == (50, 3) and len(lazy) == 50 and lazy.size == 150
+
+
+def test_the_interpolant_is_exact_for_a_quadratic_between_the_third_point_and_the_last():
+    hist, c = _quadratic_history()
+    for t in (0.55, 1.0, 1.2, 1.69):  # quadratic through the point at or after t and two before
+        exact = c[0] + c[1] * t + c[2] * t**2
+        assert np.allclose(np.asarray(interpolant(hist, t)), exact, rtol=0, atol=1e-12)
+    t = 0.3  # on the first step: linear between the first two points (not exact for a quadratic)
+    w = 0.3 / 0.4
+    assert np.allclose(np.asarray(interpolant(hist, t)), (1 - w) * hist[0][1] + w * hist[1][1], atol=1e-14)
+    assert np.asarray(interpolant(hist, 9.0)) is hist[-1][1]  # at or after the last point: the last
 
 
 def test_adaptive_steps_live_on_a_lattice_of_doublings():
