@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from vlab.core.errors import MeshError
@@ -96,3 +97,26 @@ def test_axisymmetric_patch_test_on_curved_graded_mesh():
     u = exact.copy()
     u[free] = spla.spsolve(K[free][:, free].tocsc(), -K[free][:, fixed] @ exact[fixed])
     assert np.max(np.abs(u - exact)) < 1e-12
+
+
+def _scipy_sum(local, rows, cols, shape):
+    r = np.broadcast_to(rows[:, :, None], local.shape).ravel()
+    c = np.broadcast_to(cols[:, None, :], local.shape).ravel()
+    m = sp.coo_array((local.ravel(), (r, c)), shape=shape)
+    m.sum_duplicates()
+    return m.tocsr()
+
+
+@pytest.mark.parametrize("n, dtype", [(400, np.int32), (400, np.int64), (30, np.int64), (6, np.int32)])
+def test_assembly_on_its_pattern_is_scipys_coo_sum_bit_for_bit(n, dtype):
+    """Runs of up to 8 duplicates (n = 400: mostly 1-3, as on a mesh) take the pattern's
+    first-plus-rest sum; n = 6 makes runs far longer than 8, which take SciPy's path."""
+    rng = np.random.default_rng(n)
+    rows = rng.integers(0, n, (50, 9)).astype(dtype)
+    cols = rng.integers(0, n, (50, 9)).astype(dtype)
+    for _ in range(2):  # the second call reuses the cached pattern
+        local = rng.normal(size=(50, 9, 9)) * 10.0 ** rng.integers(-8, 8, (50, 9, 9))
+        got, ref = assemble(local, rows, cols, (n, n)), _scipy_sum(local, rows, cols, (n, n))
+        assert np.array_equal(got.indptr, ref.indptr) and np.array_equal(got.indices, ref.indices)
+        assert got.indices.dtype == ref.indices.dtype
+        assert np.array_equal(got.data, ref.data)  # the same sums in the same order

@@ -154,13 +154,85 @@ def element_metric(mesh: Mesh) -> np.ndarray:
     return 4.0 * np.einsum("eab,ecb->eac", jac, jac)
 
 
-def assemble(local: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]) -> sp.csr_array:
-    """Sum element blocks ``local[e]`` into a sparse matrix at (rows[e], cols[e])."""
+@dataclass(frozen=True)
+class AssemblyPattern:
+    """Where each entry of an element-block array lands in the CSR matrix of its sum: the
+    sorted, summed (row, col) structure of ``rows`` x ``cols`` and each block entry's slot in it.
+
+    SciPy's COO ``sum_duplicates`` sorts stably and sums each run of equal (row, col) with
+    ``np.add.reduceat``: the run's first entry plus the sequential sum of the rest (for runs of
+    at most :data:`MAX_RUN` entries; longer runs are summed pairwise).  :meth:`matrix` sums the
+    same way, the first entries plus one ``bincount`` of the rest in the order they occur, so the
+    matrix is SciPy's bit for bit.  A pattern with a longer run (pressure nodes tied to one
+    unknown) keeps SciPy's path (``slots`` None)."""
+
+    first: np.ndarray | None  # the block entry that opens each run (one per stored entry)
+    rest: np.ndarray | None  # the other block entries, in the order they occur ...
+    slots: np.ndarray | None  # ... and their stored entries
+    indptr: np.ndarray
+    indices: np.ndarray
+    shape: tuple[int, int]
+    rows: np.ndarray
+    cols: np.ndarray
+
+    @classmethod
+    def of(cls, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]) -> AssemblyPattern:
+        blocks = (rows.shape[0], rows.shape[1], cols.shape[1])
+        r = np.broadcast_to(rows[:, :, None], blocks).ravel().astype(np.int64)
+        c = np.broadcast_to(cols[:, None, :], blocks).ravel().astype(np.int64)
+        keys, first, inverse, counts = np.unique(
+            r * shape[1] + c, return_index=True, return_inverse=True, return_counts=True
+        )
+        indptr = np.zeros(shape[0] + 1, np.int64)
+        np.cumsum(np.bincount(keys // shape[1], minlength=shape[0]), out=indptr[1:])
+        small = max(keys.size, r.size, *shape) < np.iinfo(np.int32).max
+        idx = np.int32 if small and rows.itemsize <= 4 and cols.itemsize <= 4 else np.int64  # as SciPy's
+        indptr, indices = indptr.astype(idx), (keys % shape[1]).astype(idx)
+        if counts.size and counts.max() > MAX_RUN:
+            return cls(None, None, None, indptr, indices, shape, rows, cols)
+        opens = np.zeros(r.size, dtype=bool)
+        opens[first] = True
+        rest = np.nonzero(~opens)[0]
+        return cls(first, rest, inverse.ravel()[rest], indptr, indices, shape, rows, cols)
+
+    def matrix(self, local: np.ndarray) -> sp.csr_array:
+        if self.slots is None:
+            return _coo_sum(local, self.rows, self.cols, self.shape)
+        v = local.ravel()
+        data = v[self.first] + np.bincount(self.slots, weights=v[self.rest], minlength=self.indices.size)
+        return sp.csr_array((data, self.indices, self.indptr), shape=self.shape)
+
+
+MAX_RUN = 8  # np.add.reduceat sums a run of up to 8 as first + sequential rest (numpy's pairwise sum)
+
+
+def _coo_sum(local: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]) -> sp.csr_array:
     r = np.broadcast_to(rows[:, :, None], local.shape).ravel()
     c = np.broadcast_to(cols[:, None, :], local.shape).ravel()
     m = sp.coo_array((local.ravel(), (r, c)), shape=shape)
     m.sum_duplicates()
     return m.tocsr()
+
+
+_PATTERNS: dict[tuple, AssemblyPattern] = {}
+MAX_PATTERNS = 32  # a run builds a handful (u-u, u-p, p-p, p-u on each mesh it meets)
+
+
+def _pattern(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]) -> AssemblyPattern:
+    """The pattern of (rows, cols, shape), found once per content (a calibration rebuilds the
+    model on the same mesh for every trial point)."""
+    key = (rows.shape, cols.shape, tuple(shape), rows.tobytes(), cols.tobytes())
+    hit = _PATTERNS.get(key)
+    if hit is None:
+        if len(_PATTERNS) >= MAX_PATTERNS:
+            _PATTERNS.pop(next(iter(_PATTERNS)))
+        hit = _PATTERNS[key] = AssemblyPattern.of(np.asarray(rows), np.asarray(cols), shape)
+    return hit
+
+
+def assemble(local: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]) -> sp.csr_array:
+    """Sum element blocks ``local[e]`` into a sparse matrix at (rows[e], cols[e])."""
+    return _pattern(rows, cols, shape).matrix(local)
 
 
 @dataclass(frozen=True)
