@@ -10,9 +10,10 @@ import scipy.sparse as sp
 from vlab.core.errors import SolverError
 from vlab.solve.adaptive import AdaptiveStepping
 from vlab.solve.bordered import BorderedUpdate, constrained_matrix
+from vlab.solve.integrate import LinearProbe, LinearSensitivityProbe, _PointValues
 from vlab.solve.linear import FactorCache, TermSum
 from vlab.solve.stats import SolverStats
-from vlab.solve.stepper import interpolant
+from vlab.solve.stepper import interpolant, interpolate
 
 
 def _spd(n: int, seed: int = 0) -> sp.csc_array:
@@ -134,6 +135,31 @@ def test_the_interpolant_is_exact_for_a_quadratic_between_the_third_point_and_th
     w = 0.3 / 0.4
     assert np.allclose(np.asarray(interpolant(hist, t)), (1 - w) * hist[0][1] + w * hist[1][1], atol=1e-14)
     assert np.asarray(interpolant(hist, 9.0)) is hist[-1][1]  # at or after the last point: the last
+
+
+@pytest.mark.parametrize("t", [0.0, 0.2, 0.77, 1.3, 1.7, 2.5])
+def test_linear_probes_interpolated_are_the_probes_of_the_interpolated_state(t):
+    """The driver interpolates a linear probe's values at the history points; the same
+    interpolant applied in the other order, so equal to round-off, and each point is read once."""
+    hist, _ = _quadratic_history(3)
+    hist = [(tt, x, s) for tt, x, s in hist]
+    rng = np.random.default_rng(5)
+    idx = np.array([2, 9, 31])
+    gauge = LinearProbe(idx, rng.normal(size=3), 1000.0)
+    travel = LinearProbe(np.array([7]), np.ones(1), 1.0, -0.25)
+    states = [(tt, x[:, 0], s) for tt, x, s in hist]  # a 1-d state per point
+    values = _PointValues([gauge, travel], 1)
+    got = values.at(states, t)
+    x = interpolate(states, t)
+    assert np.allclose(got, [gauge(x), travel(x)], rtol=1e-14, atol=1e-14)
+    assert len(values._cache) <= 3  # only the points of the interpolant, each once
+    offsets = rng.normal(size=3)
+    sens = LinearSensitivityProbe(idx, gauge.weights, 1000.0, offsets)
+    got_s = _PointValues([sens], 2).at(hist, t)[0]
+    s = interpolate(hist, t, 2)
+    want = [sens(x, s[:, j], t, j) for j in range(3)]
+    assert np.allclose(got_s, want, rtol=1e-14, atol=1e-14)
+    assert np.allclose(want, 1000.0 * gauge.weights @ s[idx] - offsets, rtol=1e-14)
 
 
 def test_adaptive_steps_live_on_a_lattice_of_doublings():

@@ -14,6 +14,7 @@ import numpy as np
 
 from vlab.rig.instruments import INSTRUMENTS
 from vlab.rig.rig_model import RigModel
+from vlab.solve.integrate import LinearProbe, LinearSensitivityProbe
 
 Probe = Callable[[np.ndarray, float], float]
 
@@ -63,10 +64,10 @@ def trace_probes(
     probes: dict[str, Probe] = {"F_N": lambda x, t: float(force(t))}
     for inst in INSTRUMENTS.values():
         if inst.quantity == "indenter_travel":
-            probes[inst.column] = lambda x, t: float(x[slices["w"]][0] - w_start)
+            probes[inst.column] = LinearProbe(_w_index(slices), np.ones(1), 1.0, -w_start)
         elif inst.quantity == "pore_pressure":
             dofs, w = rig.channels[inst.name]
-            probes[inst.column] = (lambda d, ww: lambda x, t: 1000.0 * float(ww @ x[d]))(dofs, w)
+            probes[inst.column] = LinearProbe(np.asarray(dofs), np.asarray(w, float), 1000.0)
         else:
             raise ValueError(f"instrument {inst.name}: no probe reads the quantity {inst.quantity!r}")
     return probes
@@ -110,11 +111,18 @@ def trace_sensitivity_probes(rig: RigModel, slices: dict[str, slice], s_w_start:
     """The sensitivities of :func:`trace_probes`: a gauge's pressure is linear in the state; the
     travel subtracts the start's travel, whose sensitivity to parameter j is ``s_w_start[j]``;
     the applied force does not depend on material parameters."""
-    probes = {"F_N": lambda x, s, t, j: 0.0}
+    none = np.zeros(0, int)
+    probes = {"F_N": LinearSensitivityProbe(none, np.zeros(0))}
     for inst in INSTRUMENTS.values():
         if inst.quantity == "indenter_travel":
-            probes[inst.column] = lambda x, s, t, j: float(s[slices["w"]][0] - s_w_start[j])
+            offsets = np.asarray(s_w_start, float)
+            probes[inst.column] = LinearSensitivityProbe(_w_index(slices), np.ones(1), 1.0, offsets)
         elif inst.quantity == "pore_pressure":
             dofs, w = rig.channels[inst.name]
-            probes[inst.column] = (lambda d, ww: lambda x, s, t, j: 1000.0 * float(ww @ s[d]))(dofs, w)
+            probes[inst.column] = LinearSensitivityProbe(np.asarray(dofs), np.asarray(w, float), 1000.0)
     return probes
+
+
+def _w_index(slices: dict[str, slice]) -> np.ndarray:
+    """The indenter travel's entry of the state."""
+    return np.array([slices["w"].start])

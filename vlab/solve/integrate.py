@@ -3,7 +3,10 @@ times, and the drained equilibrium solve.
 
 Output is decoupled from the steps: probe values are interpolated at the output times from the
 stepper's history (quadratic within a smooth segment, linear on the first step after a restart);
-nothing but that history is kept in memory.
+nothing but that history is kept in memory.  A probe linear in the state (:class:`LinearProbe`,
+:class:`LinearSensitivityProbe`: a gauge, the indenter's travel) is evaluated once per history
+point and its values interpolated, the same interpolant applied in the other order; any other
+probe reads the interpolated state where it needs it.
 """
 
 from __future__ import annotations
@@ -23,11 +26,69 @@ from vlab.solve.schedules import Schedule
 from vlab.solve.sensitivity import StepSensitivity
 from vlab.solve.stats import SolverStats
 from vlab.solve.step_solvers import NewtonStepSolver, StepSolver
-from vlab.solve.stepper import TimeStepper, interpolant
+from vlab.solve.stepper import TimeStepper, interpolant, interpolation_weights
 
 Probe = Callable[[np.ndarray, float], float]
 # a probe's sensitivity: (state x, its sensitivity s to parameter j, time, j) -> d(probe)/d(theta_j)
 SensitivityProbe = Callable[[np.ndarray, np.ndarray, float, int], float]
+
+
+@dataclass(frozen=True)
+class LinearProbe:
+    """A probe linear in the state: ``scale * (weights @ x[index]) + offset``."""
+
+    index: np.ndarray
+    weights: np.ndarray
+    scale: float = 1.0
+    offset: float = 0.0
+
+    def __call__(self, x: np.ndarray, t: float = 0.0) -> float:
+        return self.scale * float(self.weights @ x[self.index]) + self.offset
+
+    def at(self, x: np.ndarray) -> float:
+        return self(x)
+
+
+@dataclass(frozen=True)
+class LinearSensitivityProbe:
+    """The sensitivities of a probe linear in the state: to parameter j,
+    ``scale * (weights @ s[index, j]) - offsets[j]`` (``offsets``: the sensitivities of a
+    subtracted reference, as the travel's start; None: none)."""
+
+    index: np.ndarray
+    weights: np.ndarray
+    scale: float = 1.0
+    offsets: np.ndarray | None = None
+
+    def __call__(self, x: np.ndarray, s: np.ndarray, t: float, j: int) -> float:
+        v = self.scale * float(self.weights @ s[self.index])
+        return v - float(self.offsets[j]) if self.offsets is not None else v
+
+    def at(self, s: np.ndarray) -> np.ndarray:
+        """(m,) for every parameter at once from the (n, m) sensitivities s."""
+        v = self.scale * (self.weights @ s[self.index])
+        return v - self.offsets if self.offsets is not None else v
+
+
+class _PointValues:
+    """The linear probes' values at the history points, each point's computed once."""
+
+    def __init__(self, probes: list, k: int):
+        self.probes, self.k = probes, k
+        self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def at(self, hist: list[tuple], t: float) -> np.ndarray:
+        live = {id(h[self.k]) for h in hist}
+        for key in [key for key in self._cache if key not in live]:
+            del self._cache[key]
+        out = None
+        for w, i in interpolation_weights(hist, t):
+            a = hist[i][self.k]
+            hit = self._cache.get(id(a))
+            if hit is None:
+                hit = self._cache[id(a)] = (a, np.array([p.at(a) for p in self.probes]))
+            out = w * hit[1] if out is None else out + w * hit[1]
+        return out
 
 
 @dataclass
@@ -92,6 +153,13 @@ def integrate(
     out = np.full((t_out.size, len(names)), np.nan)
     fields: list[tuple[float, np.ndarray]] = []
     stride = [max(1, (strides or {}).get(k, 1)) for k in names]
+    linear = [i for i, k in enumerate(names) if isinstance(probes[k], LinearProbe)]
+    other = [i for i in range(len(names)) if i not in set(linear)]
+    lin_values = _PointValues([probes[names[i]] for i in linear], 1)
+    s_names = list(sprobes)
+    s_linear = [k for k in s_names if isinstance(sprobes[k], LinearSensitivityProbe)]
+    s_other = [k for k in s_names if k not in set(s_linear)]
+    s_values = _PointValues([sprobes[k] for k in s_linear], 2)
     i_out = 0
 
     def emit_until(t_hi: float, hist: list[tuple[float, np.ndarray]], before: bool = False) -> None:
@@ -102,11 +170,23 @@ def integrate(
         while i_out < t_out.size and (t_out[i_out] < t_hi - tol if before else t_out[i_out] <= t_hi + tol):
             tt = t_out[i_out]
             xx = interpolant(hist, tt)  # evaluated where the probes read it
-            out[i_out] = [probes[k](xx, tt) if i_out % s == 0 else np.nan for k, s in zip(names, stride)]
+            if linear:
+                v = lin_values.at(hist, tt)
+                for n_, i in enumerate(linear):
+                    if i_out % stride[i] == 0:
+                        out[i_out, i] = v[n_]
+            for i in other:
+                if i_out % stride[i] == 0:
+                    out[i_out, i] = probes[names[i]](xx, tt)
             if sprobes:
-                ss = interpolant(hist, tt, 2)
-                for k, f in sprobes.items():
-                    sens_out[k][i_out] = [f(xx, ss.column(j), tt, j) for j in range(m)]
+                if s_linear:
+                    sv = s_values.at(hist, tt)
+                    for n_, k in enumerate(s_linear):
+                        sens_out[k][i_out] = sv[n_]
+                if s_other:
+                    ss = interpolant(hist, tt, 2)
+                    for k in s_other:
+                        sens_out[k][i_out] = [sprobes[k](xx, ss.column(j), tt, j) for j in range(m)]
             if round(tt, 12) in field_set:
                 fields.append((tt, np.array(xx)))
             i_out += 1

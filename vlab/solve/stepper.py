@@ -223,7 +223,7 @@ class TimeStepper:
         return x_after, s_after
 
 
-def _weights(hist: list[tuple], t: float) -> list[tuple[float, int]]:
+def interpolation_weights(hist: list[tuple], t: float) -> list[tuple[float, int]]:
     """(weight, history index) of the interpolant at t: quadratic through the point at or after t
     and the two before it, linear when only one is before it, the newest point at or after it."""
     ts = [h[0] for h in hist]
@@ -282,7 +282,7 @@ def interpolant(hist: list[tuple], t: float, k: int = 1) -> Interpolant:
     """Entry ``k`` of the history points (1: the state, 2: its sensitivities) at t, lazily
     (:class:`Interpolant`): quadratic through the point at or after t and the two before it,
     linear when only one is before it."""
-    return Interpolant([(w, hist[i][k]) for w, i in _weights(hist, t)])
+    return Interpolant([(w, hist[i][k]) for w, i in interpolation_weights(hist, t)])
 
 
 def interpolate(hist: list[tuple], t: float, k: int = 1) -> np.ndarray:
