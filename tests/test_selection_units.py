@@ -149,3 +149,56 @@ def test_the_fit_stops_within_a_fraction_of_a_standard_error():
     assert not within(off, 0.1) and within(off, 1.0)
     # the same point against a lower bound just above the optimum: the clipped step is tiny
     assert within(off, 0.1, lo=np.array([best[0] + 0.49 * se[0], -10.0]))
+
+
+def _exponential_sum_problem():
+    """A sloppy problem like the Prony classes': two decaying exponentials and a constant, rates on
+    a log scale, 400 samples with white noise of 0.002."""
+    t = np.linspace(0.0, 12.0, 400)
+    truth = np.array([0.3, 0.4, 0.25, 1.1, 0.5])  # amplitude, log10 time, amplitude, log10 time, constant
+
+    def model(z):
+        return z[4] + z[0] * np.exp(-t / 10 ** z[1]) + z[2] * np.exp(-t / 10 ** z[3])
+
+    def jacobian(z):
+        e1, e2 = np.exp(-t / 10 ** z[1]), np.exp(-t / 10 ** z[3])
+        ln10 = np.log(10.0)
+        return np.column_stack(
+            [e1, z[0] * e1 * t / 10 ** z[1] * ln10, e2, z[2] * e2 * t / 10 ** z[3] * ln10, np.ones_like(t)]
+        )
+
+    data = model(truth) + 0.002 * np.random.default_rng(7).standard_normal(t.size)
+    return model, jacobian, data
+
+
+@pytest.mark.parametrize("start", [[0.1, 0.0, 0.1, 1.5, 0.3], [0.5, 0.8, 0.05, 0.5, 0.8]])
+def test_levenberg_marquardt_reaches_the_least_squares_optimum_of_a_sloppy_problem(start):
+    """From two starts the minimiser ends at the optimum near the truth, where SciPy's trust-region
+    least squares started at the truth ends (to 2 % of a standard error; its own rule stops at
+    1 %), by its Gauss--Newton rule, within its iteration cap: the damping follows the
+    achieved over the predicted decrease (Nielsen's rule; the fixed factors 10 it replaced ran
+    into the cap from the second start)."""
+    from scipy.optimize import least_squares
+
+    from vlab.workflows.calibration.levenberg import MAX_ITERATIONS, minimize, white_stderr
+
+    model, jacobian, data = _exponential_sum_problem()
+    calls = []
+
+    def rj(z):
+        calls.append(z)
+        return (model(z) - data) / 0.002, jacobian(z) / 0.002
+
+    lo, hi = np.array([0.0, -2.0, 0.0, -2.0, -5.0]), np.array([5.0, 3.0, 5.0, 3.0, 5.0])
+    z, stop = minimize(rj, np.array(start), lo, hi, 1e-12, 0.01)
+    truth = np.array([0.3, 0.4, 0.25, 1.1, 0.5])
+    ref = least_squares(lambda z: rj(z)[0], truth, jac=lambda z: rj(z)[1], bounds=(lo, hi), xtol=1e-15)
+    r, j = rj(ref.x)
+    se = white_stderr(j.T @ j, float(r @ r), r.size)
+    assert stop["stop"].startswith("Gauss-Newton step"), stop
+
+    def canonical(z):  # the two exponentials in the order of their times (the model is symmetric)
+        return z if z[1] <= z[3] else z[[2, 3, 0, 1, 4]]
+
+    assert np.all(np.abs(canonical(z) - canonical(ref.x)) <= 0.02 * se), (z, ref.x)
+    assert stop["iterations"] < MAX_ITERATIONS

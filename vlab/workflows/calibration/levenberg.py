@@ -9,8 +9,16 @@ tolerances are met late or never: the elastic class on the shipped B wandered fo
 step left is at most ``step_se`` of every parameter's own standard error, tested before a trial
 is solved: closer than that changes nothing a user reads.  The joint fit of the model classes
 (:mod:`vlab.workflows.selection.joint`) uses it for both its stages, the single-level
-calibration (:mod:`.methods`) for its approach, before lmfit's polish that gives its result,
-and for the refits of its profile intervals.
+calibration (:mod:`.methods`) for its approach and polish, before lmfit's last step that gives
+its result; its profile intervals settle the other parameters by the same rule
+(:func:`gauss_newton_within`).
+
+The damping follows Nielsen's rule (H. B. Nielsen, "Damping parameter in Marquardt's method",
+IMM-REP-1999-05, DTU): after an accepted step lambda is multiplied by max(1/3, 1 - (2 rho - 1)^3),
+rho the achieved over the predicted decrease, and after a rejected one by a factor that doubles
+with each rejection in a row.  Marquardt's fixed factors (/10, x10) it replaced over-relaxed
+after a good step and then spent rejected trials (each a solve) on a sloppy model's curved
+valley: a two-exponential test problem took 38 and 99 (the cap) trial points, now 17 and 36.
 """
 
 from __future__ import annotations
@@ -57,7 +65,7 @@ def minimize(
     cap or after :data:`MAX_ITERATIONS`.  Returns (z, {"iterations", "stop"})."""
     z = np.clip(np.asarray(z, float), lo, hi)
     r, j = rj(z)
-    chi, lam = float(r @ r), LAMBDA0
+    chi, lam, nu = float(r @ r), LAMBDA0, 2.0
     for it in range(MAX_ITERATIONS):
         a, g = j.T @ j, j.T @ r
         if gauss_newton_within(a, g, chi, r.size, z, lo, hi, step_se):
@@ -76,8 +84,10 @@ def minimize(
             chin = float(rn @ rn)
             if chin < chi:
                 break
-            lam *= 10.0
+            lam, nu = lam * nu, 2.0 * nu
             if lam > LAMBDA_MAX:
                 return z, {"iterations": it, "stop": "damping above its cap"}
-        z, r, j, chi, lam = z + dz, rn, jn, chin, max(lam / 10.0, LAMBDA_MIN)
+        rho = (chi - chin) / predicted  # the decrease achieved over the one predicted
+        lam, nu = max(lam * max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), LAMBDA_MIN), 2.0
+        z, r, j, chi = z + dz, rn, jn, chin
     return z, {"iterations": MAX_ITERATIONS, "stop": "iteration cap"}
