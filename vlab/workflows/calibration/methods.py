@@ -161,10 +161,23 @@ def fit(
         agree = all(all(abs(math.log(r.values[p] / best.values[p])) < 0.01 for p in r.values) for r in runs)
     values = cal.values_of(res.params)  # the best start's own result carries the covariance
     intervals: dict = {}
-    if ci and res.errorbars:
-        tasks = [(cal.spec, res, v.name, side) for v in cal.varied for side in (-1, 1)]
-        with progress.stage(f"calibration: profile-likelihood intervals of {len(cal.varied)} parameter(s)"):
-            outs = pmap(_task_profile_bound, tasks, workers)
+    # the interval ends and the map's points are independent of each other: one pool for both,
+    # the ends (several solves each) first, the map's single solves filling the cores' tails
+    ends = (
+        [(cal.spec, res, v.name, side) for v in cal.varied for side in (-1, 1)]
+        if ci and res.errorbars
+        else []
+    )
+    grid = _map_grid(cal, values, chi2_map) if chi2_map and len(cal.varied) >= 2 else None
+    points = grid[2] if grid else []
+    jobs = [(_task_profile_bound, e) for e in ends] + [(_task_chi2, (cal.spec, pt)) for pt in points]
+    what = [f"profile-likelihood intervals of {len(cal.varied)} parameter(s)"] if ends else []
+    what += [f"the chi-square map on {chi2_map} x {chi2_map} points"] if grid else []
+    outs = []
+    if jobs:
+        with progress.stage(f"calibration: {' and '.join(what)}"):
+            outs = pmap(_task_of, jobs, workers)
+    if ends:
         for i, v in enumerate(cal.varied):
             (lo, n_lo), (hi, n_hi) = outs[2 * i], outs[2 * i + 1]
             solves += n_lo + n_hi
@@ -196,10 +209,10 @@ def fit(
         for v in cal.varied
     }
     cmap = None
-    if chi2_map and len(cal.varied) >= 2:
-        with progress.stage(f"calibration: chi-square map on {chi2_map} x {chi2_map} points"):
-            cmap, n = cal.chi2_map(values, chi2_map, workers)
-        solves += n
+    if grid:
+        map_outs = outs[len(ends) :]
+        cmap = _map_record(cal, grid, values, [o[0] for o in map_outs])
+        solves += sum(o[1] for o in map_outs)
     robust = cal.robust_stderr(values)
     fitted = cal.forward.traces(values)
     aic, bic = information_criteria(res.chisqr, res.ndata, res.nvarys)
@@ -231,28 +244,37 @@ def fit(
     )
 
 
+def _map_grid(cal: Calibration, center: dict[str, float], n: int, span: float = 2.0) -> tuple:
+    """(x values, y values, points) of an n x n grid over the first two parameters, factors
+    1/span..span of the optimum, x slowest."""
+    a, b = cal.varied[0], cal.varied[1]
+    va = center[a.path] * np.geomspace(1 / span, span, n)
+    vb = center[b.path] * np.geomspace(1 / span, span, n)
+    return va, vb, [{**center, a.path: float(x), b.path: float(y)} for x in va for y in vb]
+
+
+def _map_record(cal: Calibration, grid: tuple, center: dict[str, float], chisqr: list[float]) -> dict:
+    """The map's record from the grid (:func:`_map_grid`) and chi-square at its points."""
+    a, b = cal.varied[0], cal.varied[1]
+    va, vb, _ = grid
+    return {
+        "x_path": a.path,
+        "y_path": b.path,
+        "x": va.tolist(),
+        "y": vb.tolist(),
+        "chisqr": np.array(chisqr).reshape(va.size, vb.size).tolist(),
+        "optimum": [center[a.path], center[b.path]],
+    }
+
+
 def chi2_map(
     cal: Calibration, center: dict[str, float], n: int, workers: int = 1, span: float = 2.0
 ) -> tuple[dict, int]:
     """chi-square on an n x n grid over the first two parameters, factors 1/span..span of
     the optimum; returns the map and the forward solves it took."""
-    a, b = cal.varied[0], cal.varied[1]
-    va = center[a.path] * np.geomspace(1 / span, span, n)
-    vb = center[b.path] * np.geomspace(1 / span, span, n)
-    points = [{**center, a.path: float(x), b.path: float(y)} for x in va for y in vb]
-    outs = pmap(_task_chi2, [(cal.spec, pt) for pt in points], workers)
-    grid = np.array([o[0] for o in outs]).reshape(n, n)
-    return (
-        {
-            "x_path": a.path,
-            "y_path": b.path,
-            "x": va.tolist(),
-            "y": vb.tolist(),
-            "chisqr": grid.tolist(),
-            "optimum": [center[a.path], center[b.path]],
-        },
-        sum(o[1] for o in outs),
-    )
+    grid = _map_grid(cal, center, n, span)
+    outs = pmap(_task_chi2, [(cal.spec, pt) for pt in grid[2]], workers)
+    return _map_record(cal, grid, center, [o[0] for o in outs]), sum(o[1] for o in outs)
 
 
 def two_point(cal: Calibration, e_path: str | None = None, k_path: str | None = None) -> CalibrationResult:
@@ -485,6 +507,12 @@ def _task_profile_bound(args) -> tuple[float | str, int]:
     return f"no interval: the profile search did not converge in {PROFILE_ITERATIONS} points", (
         cal.forward.n_solves
     )
+
+
+def _task_of(job: tuple) -> object:
+    """A (task, argument) pair of a pool that runs several kinds of task."""
+    task, arg = job
+    return task(arg)
 
 
 def _task_chi2(args) -> tuple[float, int]:
