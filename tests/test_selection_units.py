@@ -176,8 +176,8 @@ def test_levenberg_marquardt_reaches_the_least_squares_optimum_of_a_sloppy_probl
     """From two starts the minimiser ends at the optimum near the truth, where SciPy's trust-region
     least squares started at the truth ends (to 2 % of a standard error; its own rule stops at
     1 %), by its Gauss--Newton rule, within its iteration cap: the damping follows the
-    achieved over the predicted decrease (Nielsen's rule; the fixed factors 10 it replaced ran
-    into the cap from the second start)."""
+    achieved over the predicted decrease after an accepted step (Nielsen's rule; the fixed /10
+    it replaced ran into the cap from the second start)."""
     from scipy.optimize import least_squares
 
     from vlab.workflows.calibration.levenberg import MAX_ITERATIONS, minimize, white_stderr

@@ -13,12 +13,14 @@ calibration (:mod:`.methods`) for its approach and polish, before lmfit's last s
 its result; its profile intervals settle the other parameters by the same rule
 (:func:`gauss_newton_within`).
 
-The damping follows Nielsen's rule (H. B. Nielsen, "Damping parameter in Marquardt's method",
-IMM-REP-1999-05, DTU): after an accepted step lambda is multiplied by max(1/3, 1 - (2 rho - 1)^3),
-rho the achieved over the predicted decrease, and after a rejected one by a factor that doubles
-with each rejection in a row.  Marquardt's fixed factors (/10, x10) it replaced over-relaxed
-after a good step and then spent rejected trials (each a solve) on a sloppy model's curved
-valley: a two-exponential test problem took 38 and 99 (the cap) trial points, now 17 and 36.
+After an accepted step the damping follows Nielsen's rule (H. B. Nielsen, "Damping parameter
+in Marquardt's method", IMM-REP-1999-05, DTU): lambda is multiplied by max(1/3, 1 - (2 rho - 1)^3),
+rho the achieved over the predicted decrease, where Marquardt's fixed /10 over-relaxed after a
+good step and then spent rejected trials (each a solve) on a sloppy model's curved valley (a
+two-exponential test problem took 38 and 99, the cap, trial points; now 19 and 35).  After a
+rejected trial lambda is still multiplied by 10: Nielsen's doubling factor took two more
+rejections to shrink a step to a jump of the forward map (the elastic class on B: 15 trial
+points instead of 13).
 """
 
 from __future__ import annotations
@@ -65,7 +67,7 @@ def minimize(
     cap or after :data:`MAX_ITERATIONS`.  Returns (z, {"iterations", "stop"})."""
     z = np.clip(np.asarray(z, float), lo, hi)
     r, j = rj(z)
-    chi, lam, nu = float(r @ r), LAMBDA0, 2.0
+    chi, lam = float(r @ r), LAMBDA0
     for it in range(MAX_ITERATIONS):
         a, g = j.T @ j, j.T @ r
         if gauss_newton_within(a, g, chi, r.size, z, lo, hi, step_se):
@@ -84,10 +86,10 @@ def minimize(
             chin = float(rn @ rn)
             if chin < chi:
                 break
-            lam, nu = lam * nu, 2.0 * nu
+            lam *= 10.0
             if lam > LAMBDA_MAX:
                 return z, {"iterations": it, "stop": "damping above its cap"}
         rho = (chi - chin) / predicted  # the decrease achieved over the one predicted
-        lam, nu = max(lam * max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), LAMBDA_MIN), 2.0
+        lam = max(lam * max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), LAMBDA_MIN)
         z, r, j, chi = z + dz, rn, jn, chin
     return z, {"iterations": MAX_ITERATIONS, "stop": "iteration cap"}
