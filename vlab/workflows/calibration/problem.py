@@ -32,10 +32,8 @@ if TYPE_CHECKING:
     from vlab.workflows.calibration.methods import CalibrationResult
 
 
-# a fit's approach (ForwardModel.freeze_at(coarse=True)): steps per doubling of the step size,
-# and the largest step as a multiple of the scene's
+# steps per doubling of the step size in a fit's approach (ForwardModel.freeze_at(coarse=True))
 COARSE_STEPS_PER_LEVEL = 2
-COARSE_DT_MAX_FACTOR = 4.0
 
 
 @dataclass(frozen=True)
@@ -180,11 +178,10 @@ class ForwardModel:
     def freeze_at(self, values: dict[str, float], coarse: bool = False) -> bool:
         """Freeze the steps to the scene's schedule at ``values``; True if that changed them (the
         cache of solves is then dropped).  ``coarse``: the same schedule with
-        :data:`COARSE_STEPS_PER_LEVEL` steps per doubling (if the scene has more) and a largest
-        step :data:`COARSE_DT_MAX_FACTOR` times the scene's, for a fit's approach: 2 steps per
-        doubling of the step size instead of BDF2's 8 and a quarter of the steps at the cap
-        (the ramps' minimum counts staying), whose optimum lies a few standard errors from the
-        scene's own, which the polish on the scene's steps then reaches."""
+        :data:`COARSE_STEPS_PER_LEVEL` steps per doubling (if the scene has more), for a fit's
+        approach: 2 steps per doubling of the step size instead of BDF2's 8 (about 2/3 of
+        the steps, the ramps' minimum counts staying), whose optimum lies a few standard errors
+        from the scene's own, which the polish on the scene's steps then reaches."""
         if not self.frozen:
             return False
         at = self.base + [override(p, float(v)) for p, v in values.items()]
@@ -192,7 +189,6 @@ class ForwardModel:
             cfg = resolve(self.scene_path, at)[0]
             if steps_per_level(cfg["solver"]) > COARSE_STEPS_PER_LEVEL:
                 at.append(f"solver.steps_per_level={COARSE_STEPS_PER_LEVEL}")
-            at.append(override("solver.dt_max_rel", COARSE_DT_MAX_FACTOR * cfg["solver"]["dt_max_rel"]))
         steps = rig.step_times(rig.scene_from_config(*resolve(self.scene_path, at)))
         item = override("solver.step_times_s", [float(t) for t in steps[1:]])
         if item == self.step_override:
