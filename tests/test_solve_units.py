@@ -135,6 +135,9 @@ def test_the_interpolant_is_exact_for_a_quadratic_between_the_third_point_and_th
     w = 0.3 / 0.4
     assert np.allclose(np.asarray(interpolant(hist, t)), (1 - w) * hist[0][1] + w * hist[1][1], atol=1e-14)
     assert np.asarray(interpolant(hist, 9.0)) is hist[-1][1]  # at or after the last point: the last
+    copy = np.array(interpolant(hist, 9.0))  # a copy asked for is one: a field never aliases the history
+    copy[0] += 1.0
+    assert copy[0] != hist[-1][1][0]
 
 
 @pytest.mark.parametrize("t", [0.0, 0.2, 0.77, 1.3, 1.7, 2.5])

@@ -271,7 +271,8 @@ class Interpolant:
     def __array__(self, dtype=None, copy=None):
         if self._full is None:
             self._full = self[...] if len(self._terms) > 1 else self._terms[0][1]
-        return self._full if dtype is None else self._full.astype(dtype)
+        out = self._full if dtype is None else self._full.astype(dtype)
+        return out.copy() if copy and out is self._full else out  # never the history's own array
 
     def column(self, j: int) -> Interpolant:
         """Column j of a 2-d entry (one parameter's sensitivities), interpolated lazily too."""
