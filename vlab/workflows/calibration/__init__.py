@@ -1,7 +1,8 @@
 """Calibration of scene parameters against measured rig traces, with lmfit: the problem (varied
 parameters, forward model, windows, sensor-weighted residuals; :mod:`.problem`), the methods that
 solve it (``full``, lmfit's weighted least squares with multi-start, profile-likelihood intervals
-and a chi-square map, and the documents' ``two-point`` match of V(12 s) and P1(T2); :mod:`.methods`),
+and a chi-square map, and the documents' ``two-point`` match of V(12 s) and P1(T2); :mod:`.methods`,
+the intervals' profile search in :mod:`.profile`),
 the fit statistics (AIC/BIC as lmfit defines them for both methods, and Newey--West errors, since
 samples 10 ms apart share the sensors' drift and interference and the white-noise errors are
 optimistic; :mod:`.statistics`), and the text report and output files (:mod:`.report`).

@@ -5,10 +5,11 @@
   (:mod:`.levenberg`) approaches on coarsened steps and polishes on the scene's own to a tenth
   of a standard error, and lmfit's ``leastsq`` takes the last step and gives the result;
   optionally profile-likelihood confidence intervals (lmfit's definition, each end found by
-  Gauss--Newton on the profile, one solve per point) and a chi-square map over the two main parameters, which
-  shows how identifiable they are; the starts, the interval ends and the map's points are
-  independent and run on a process pool (:func:`vlab.workflows.pool.pmap`, one problem rebuilt
-  per task from :attr:`Calibration.spec <.problem.Calibration.spec>`);
+  Gauss--Newton on the profile, one solve per point: :mod:`.profile`) and a chi-square map over
+  the two main parameters, which shows how identifiable they are; the starts, the interval ends
+  and the map's points are independent and run on a process pool
+  (:func:`vlab.workflows.pool.pmap`, one problem rebuilt per task from
+  :attr:`Calibration.spec <.problem.Calibration.spec>`);
 * :func:`two_point` -- the documents' procedure (001 §3.2, 000 §4.2.2): one modulus and one
   permeability adjusted until V(12 s) and P1(T2) equal the measured values exactly.
 
@@ -39,6 +40,7 @@ from vlab.workflows.calibration.problem import (
     fit_scale,
     scene_values,
 )
+from vlab.workflows.calibration.profile import CI_PROBABILITY, profile_bound
 from vlab.workflows.calibration.statistics import information_criteria
 from vlab.workflows.pool import default_workers, pmap
 
@@ -52,14 +54,6 @@ FIT_TOL = 1e-6  # relative changes far below a standard error (~1e-3); lmfit's a
 APPROACH_TOL = 1e-4
 APPROACH_SE, FIT_SE = 1.0, 0.1
 RESULT_TOL = 1e-4
-CI_PROBABILITY = 0.6826894921370859  # profile-likelihood intervals at 1 sigma, erf(1 / sqrt 2)
-PROFILE_ITERATIONS = 20  # points (one solve each) of one end of a profile interval (2-5; a jump more)
-PROFILE_XTOL = 1e-2  # a bracket this narrow (in standard errors) ends the search at a jump
-PROFILE_TOL = 1e-3  # the end's chi-square within this fraction of the interval's chi-square rise
-# an end's other parameters are settled at a Gauss-Newton step of this many standard errors
-# (chi-square then within about PROFILE_SE^2 of a reduced chi-square of the profile's: 1e-4 of
-# the interval's rise, a tenth of PROFILE_TOL)
-PROFILE_SE = 0.01
 
 
 @dataclass(frozen=True)
@@ -170,7 +164,7 @@ def fit(
     )
     grid = _map_grid(cal, values, chi2_map) if chi2_map and len(cal.varied) >= 2 else None
     points = grid[2] if grid else []
-    jobs = [(_task_profile_bound, e) for e in ends] + [(_task_chi2, (cal.spec, pt)) for pt in points]
+    jobs = [(profile_bound, e) for e in ends] + [(_task_chi2, (cal.spec, pt)) for pt in points]
     what = [f"profile-likelihood intervals of {len(cal.varied)} parameter(s)"] if ends else []
     what += [f"the chi-square map on {chi2_map} x {chi2_map} points"] if grid else []
     outs = []
@@ -375,28 +369,18 @@ def _label(m: Measurement, note: str | None = None) -> str:
 # Each rebuilds the problem from its spec (a forked or spawned worker shares no state).
 
 
-def _refit(cal: Calibration, z: np.ndarray, free: np.ndarray, tol: float, step_se: float) -> np.ndarray:
-    """Levenberg--Marquardt (:func:`.levenberg.minimize`) over the fit variables ``free`` (indices)
-    from z, the others held, to within ``step_se`` standard errors of the optimum, on the forward
-    model's current steps; returns the whole z."""
+def _approach(cal: Calibration, start: dict[str, float], tol: float, step_se: float) -> dict[str, float]:
+    """Levenberg--Marquardt (:func:`.levenberg.minimize`) of every parameter from ``start`` to
+    within ``step_se`` standard errors of the optimum, on the forward model's current steps."""
     chans = cal.windows.channels
-    z = np.array(z, float)
 
-    def rj(zf):
-        zz = z.copy()
-        zz[free] = zf
-        values = scene_values(cal.varied, zz)
+    def rj(z):
+        values = scene_values(cal.varied, z)
         res, jac = cal.channel_residuals(values), cal.channel_jacobians(values)
-        return np.concatenate([res[c] for c in chans]), np.concatenate([jac[c][:, free] for c in chans])
+        return np.concatenate([res[c] for c in chans]), np.concatenate([jac[c] for c in chans])
 
     lo, hi = fit_bounds(cal.varied)
-    z[free], _ = levenberg.minimize(rj, z[free], lo[free], hi[free], tol, step_se)
-    return z
-
-
-def _approach(cal: Calibration, start: dict[str, float], tol: float, step_se: float) -> dict[str, float]:
-    """:func:`_refit` of every parameter from ``start``."""
-    z = _refit(cal, fit_scale(cal.varied, start), np.arange(len(cal.varied)), tol, step_se)
+    z, _ = levenberg.minimize(rj, fit_scale(cal.varied, start), lo, hi, tol, step_se)
     return scene_values(cal.varied, z)
 
 
@@ -414,99 +398,6 @@ def _task_fit(args) -> tuple:
     values = cal.values_of(res.params)
     found = StartResult(args[1], values, float(res.chisqr), cal.forward.n_solves)
     return found, res, cal.forward.step_override, cal.forward.cached(values)
-
-
-def _task_profile_bound(args) -> tuple[float | str, int]:
-    """One end of a parameter's profile-likelihood interval (lmfit's definition: the value where
-    the F-test probability of the profile's chi-square against the optimum's reaches
-    :data:`CI_PROBABILITY`); the value in the fit's scale, or why there is none; and the forward
-    solves it took.
-
-    Gauss--Newton on the profile, one solve per point: at each point (the parameter at z, the
-    others where the last step put them) the residuals' linear model gives the others'
-    conditional optimum at any z, so the profile's chi-square as a quadratic in z, whose root on
-    the level is the next z, with the others moved to their predicted optimum there.  The end is
-    a point whose profile chi-square is within :data:`PROFILE_TOL` of the level's rise and where
-    the others' Gauss--Newton step is at most :data:`PROFILE_SE` of their standard errors (as a
-    refit to that tolerance would leave them).  Where the linear model has no root, or its root
-    leaves a bracket's middle 80 %, the search doubles its step or bisects; a bracket narrower
-    than :data:`PROFILE_XTOL` standard errors is a jump of the forward map, and its middle the
-    end."""
-    from scipy.stats import f as f_dist
-
-    spec, res, name, side = args
-    cal = Calibration(*spec)
-    chans = cal.windows.channels
-    i = next(k for k, v in enumerate(cal.varied) if v.name == name)
-    target = res.chisqr * (1.0 + f_dist.ppf(CI_PROBABILITY, 1, res.nfree) / res.nfree)
-    gap = target - res.chisqr
-    lo, hi = res.params[name].min, res.params[name].max
-    z_all = np.array([res.params[v.name].value for v in cal.varied])
-    free = np.array([k for k in range(len(cal.varied)) if k != i], dtype=int)
-    f_lo, f_hi = (b[free] for b in fit_bounds(cal.varied))
-    z_best = res.params[name].value
-    se = res.params[name].stderr or 1e-3 * max(abs(z_best), 1.0)
-    # the first point one standard error out, the others shifted along the optimum's covariance
-    cov = getattr(res, "covar", None)
-    z = min(max(z_best + side * se, lo), hi)
-    if free.size and cov is not None:
-        order = [list(res.var_names).index(v.name) for v in cal.varied]
-        along = cov[np.ix_(order, order)][:, i] / cov[order[i], order[i]]
-        z_all[free] = np.clip(z_all[free] + along[free] * (z - z_best), f_lo, f_hi)
-    inside, outside = z_best, None  # the profile below the level at inside, above it at outside
-    for _ in range(PROFILE_ITERATIONS):
-        z_all[i] = z
-        values = scene_values(cal.varied, z_all)
-        res_c, jac_c = cal.channel_residuals(values), cal.channel_jacobians(values)
-        r = np.concatenate([res_c[c] for c in chans])
-        jac = np.concatenate([jac_c[c] for c in chans])
-        ji = jac[:, i]
-        if free.size:  # the others' conditional optimum, linearised: z_f + step + shift * dz
-            jf = jac[:, free]
-            step = np.linalg.lstsq(jf, -r, rcond=None)[0]
-            shift = -np.linalg.lstsq(jf, ji, rcond=None)[0]
-            pr, pji = r + jf @ step, ji + jf @ shift  # orthogonal to the others' columns
-            a_f = jf.T @ jf
-            settled = levenberg.gauss_newton_within(
-                a_f, jf.T @ r, float(r @ r), r.size, z_all[free], f_lo, f_hi, PROFILE_SE
-            )
-        else:
-            step = shift = np.zeros(0)
-            pr, pji, settled = r, ji, True
-        chi_p = float(pr @ pr)  # the profile's chi-square at z
-        g = chi_p - target
-        if settled and abs(g) <= PROFILE_TOL * gap:
-            return z, cal.forward.n_solves
-        if g < 0:
-            inside = z
-            if z in (lo, hi):
-                return f"no interval: the profile stays below the 1-sigma level up to the bound {z:g}", (
-                    cal.forward.n_solves
-                )
-        else:
-            outside = z
-        if outside is not None and abs(outside - inside) <= PROFILE_XTOL * se:
-            # the profile jumps across the level here (a contact node switching): the end is
-            # the jump, known to a hundredth of a standard error
-            return 0.5 * (inside + outside), cal.forward.n_solves
-        # the level of the linearised profile chi_p + 2 b dz + c dz^2, on this side
-        b, c = float(pr @ pji), float(pji @ pji)
-        disc = b * b - c * g
-        newton = z + (-b + side * math.sqrt(disc)) / c if c > 0 and disc >= 0 else None
-        if outside is None:  # not yet past the level: to the linear model's end, or double the step
-            ok = newton is not None and (newton - z) * side >= 0
-            z_new = newton if ok else z + (z - z_best)
-        else:  # bracketed: the linear model's end inside the bracket's middle 80 %, else bisect
-            lo_b, hi_b = sorted((inside, outside))
-            ok = newton is not None and lo_b + 0.1 * (hi_b - lo_b) < newton < hi_b - 0.1 * (hi_b - lo_b)
-            z_new = newton if ok else 0.5 * (lo_b + hi_b)
-        z_new = min(max(z_new, lo), hi)
-        if free.size:
-            z_all[free] = np.clip(z_all[free] + step + shift * (z_new - z), f_lo, f_hi)
-        z = z_new
-    return f"no interval: the profile search did not converge in {PROFILE_ITERATIONS} points", (
-        cal.forward.n_solves
-    )
 
 
 def _task_of(job: tuple) -> object:
