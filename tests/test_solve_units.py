@@ -13,7 +13,7 @@ from vlab.solve.bordered import BorderedUpdate, constrained_matrix
 from vlab.solve.integrate import LinearProbe, LinearSensitivityProbe, _PointValues
 from vlab.solve.linear import FactorCache, TermSum
 from vlab.solve.stats import SolverStats
-from vlab.solve.stepper import interpolant, interpolate
+from vlab.solve.stepper import interpolant, interpolate, interpolation_weights
 
 
 def _spd(n: int, seed: int = 0) -> sp.csc_array:
@@ -152,13 +152,14 @@ def test_linear_probes_interpolated_are_the_probes_of_the_interpolated_state(t):
     travel = LinearProbe(np.array([7]), np.ones(1), 1.0, -0.25)
     states = [(tt, x[:, 0], s) for tt, x, s in hist]  # a 1-d state per point
     values = _PointValues([gauge, travel], 1)
-    got = values.at(states, t)
+    values.keep(states)
+    got = values.at(states, interpolation_weights(states, t))
     x = interpolate(states, t)
     assert np.allclose(got, [gauge(x), travel(x)], rtol=1e-14, atol=1e-14)
     assert len(values._cache) <= 3  # only the points of the interpolant, each once
     offsets = rng.normal(size=3)
     sens = LinearSensitivityProbe(idx, gauge.weights, 1000.0, offsets)
-    got_s = _PointValues([sens], 2).at(hist, t)[0]
+    got_s = _PointValues([sens], 2).at(hist, interpolation_weights(hist, t))[0]
     s = interpolate(hist, t, 2)
     want = [sens(x, s[:, j], t, j) for j in range(3)]
     assert np.allclose(got_s, want, rtol=1e-14, atol=1e-14)

@@ -26,7 +26,7 @@ from vlab.solve.schedules import Schedule
 from vlab.solve.sensitivity import StepSensitivity
 from vlab.solve.stats import SolverStats
 from vlab.solve.step_solvers import NewtonStepSolver, StepSolver
-from vlab.solve.stepper import TimeStepper, interpolant, interpolation_weights
+from vlab.solve.stepper import Interpolant, TimeStepper, interpolation_weights
 
 Probe = Callable[[np.ndarray, float], float]
 # a probe's sensitivity: (state x, its sensitivity s to parameter j, time, j) -> d(probe)/d(theta_j)
@@ -77,12 +77,18 @@ class _PointValues:
         self.probes, self.k = probes, k
         self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
-    def at(self, hist: list[tuple], t: float) -> np.ndarray:
+    def keep(self, hist: list[tuple]) -> None:
+        """Forget the points no longer in the history ``hist``."""
+        if not self._cache:
+            return
         live = {id(h[self.k]) for h in hist}
         for key in [key for key in self._cache if key not in live]:
             del self._cache[key]
+
+    def at(self, hist: list[tuple], weights: list[tuple[float, int]]) -> np.ndarray:
+        """The probes' values interpolated with ``weights`` (:func:`interpolation_weights`)."""
         out = None
-        for w, i in interpolation_weights(hist, t):
+        for w, i in weights:
             a = hist[i][self.k]
             hit = self._cache.get(id(a))
             if hit is None:
@@ -167,11 +173,14 @@ def integrate(
         jump at t_hi; the jump's own time reads the state after it) from the history ``hist``."""
         nonlocal i_out
         tol = 1e-12 * max(1.0, abs(t_hi))
+        lin_values.keep(hist)
+        s_values.keep(hist)
         while i_out < t_out.size and (t_out[i_out] < t_hi - tol if before else t_out[i_out] <= t_hi + tol):
             tt = t_out[i_out]
-            xx = interpolant(hist, tt)  # evaluated where the probes read it
+            weights = interpolation_weights(hist, tt)  # one interpolant for every probe
+            xx = Interpolant.of(hist, weights)  # evaluated where the probes read it
             if linear:
-                v = lin_values.at(hist, tt)
+                v = lin_values.at(hist, weights)
                 for n_, i in enumerate(linear):
                     if i_out % stride[i] == 0:
                         out[i_out, i] = v[n_]
@@ -180,11 +189,11 @@ def integrate(
                     out[i_out, i] = probes[names[i]](xx, tt)
             if sprobes:
                 if s_linear:
-                    sv = s_values.at(hist, tt)
+                    sv = s_values.at(hist, weights)
                     for n_, k in enumerate(s_linear):
                         sens_out[k][i_out] = sv[n_]
                 if s_other:
-                    ss = interpolant(hist, tt, 2)
+                    ss = Interpolant.of(hist, weights, 2)
                     for k in s_other:
                         sens_out[k][i_out] = [sprobes[k](xx, ss.column(j), tt, j) for j in range(m)]
             if round(tt, 12) in field_set:

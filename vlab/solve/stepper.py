@@ -274,6 +274,11 @@ class Interpolant:
         out = self._full if dtype is None else self._full.astype(dtype)
         return out.copy() if copy and out is self._full else out  # never the history's own array
 
+    @classmethod
+    def of(cls, hist: list[tuple], weights: list[tuple[float, int]], k: int = 1) -> Interpolant:
+        """Entry ``k`` of the history points combined with ``weights`` (:func:`interpolation_weights`)."""
+        return cls([(w, hist[i][k]) for w, i in weights])
+
     def column(self, j: int) -> Interpolant:
         """Column j of a 2-d entry (one parameter's sensitivities), interpolated lazily too."""
         return Interpolant([(w, a[:, j]) for w, a in self._terms])
@@ -283,7 +288,7 @@ def interpolant(hist: list[tuple], t: float, k: int = 1) -> Interpolant:
     """Entry ``k`` of the history points (1: the state, 2: its sensitivities) at t, lazily
     (:class:`Interpolant`): quadratic through the point at or after t and the two before it,
     linear when only one is before it."""
-    return Interpolant([(w, hist[i][k]) for w, i in interpolation_weights(hist, t)])
+    return Interpolant.of(hist, interpolation_weights(hist, t), k)
 
 
 def interpolate(hist: list[tuple], t: float, k: int = 1) -> np.ndarray:
