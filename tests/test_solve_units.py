@@ -3,6 +3,8 @@ interpolant and the adaptive step control's lattice and dead band."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -216,3 +218,76 @@ def test_a_load_jump_after_the_start_is_undrained_and_the_step_before_sees_the_o
         assert u[2] == pytest.approx(u[1], rel=1e-6)  # no displacement in zero time
         assert p[2] - p[1] == pytest.approx(0.5 * stress, rel=1e-3)  # the increment, undrained
         assert p[1] < p[0]  # before the jump the first load had been draining for 100 s
+
+
+def _rig_step_matrices(monkeypatch) -> list[tuple[FactorCache, sp.csc_array]]:
+    """The matrices model B's contact solver factorises over its load (Taylor-Hood,
+    viscoelastic; bordered by the sphere's and the adhesive base's gap rows, the drained
+    pressures' rows and the travel w), with the cache that factorised each."""
+    from vlab.scenes import indentation as rig
+    from vlab.workflows.runner import resolve
+
+    seen = []
+    factor = FactorCache._factor
+
+    def spy(self, key, mat, fallback):
+        seen.append((self, mat.copy()))
+        return factor(self, key, mat, fallback)
+
+    monkeypatch.setattr(FactorCache, "_factor", spy)
+    config = Path(__file__).resolve().parents[1] / "rig_configs" / "model_B.toml"
+    cfg, source = resolve(config, ["load.t_end_s=1.8", "instruments.noise=false"])
+    rig.simulate(rig.scene_from_config(cfg, source), contact_table=False)
+    return seen
+
+
+@pytest.mark.slow
+def test_saddle_ordering_puts_every_weak_pivot_after_its_neighbours_and_halves_the_fill(monkeypatch):
+    """The step matrices' own ordering (vlab.solve.ordering): each pressure after the
+    displacements it couples to, each constraint after its rows, the travel last.  SuperLU then
+    pivots on the diagonal: L + U hold far fewer entries than under its own minimum degree
+    (about half, on model B), and the solution is the same to round-off."""
+    import scipy.sparse.linalg as spla
+
+    from vlab.solve.linear import LU_OPTIONS, LU_ORDERED
+
+    seen = _rig_step_matrices(monkeypatch)
+    transient = [(cache, mat) for cache, mat in seen if mat.shape[0] > cache.ordering.n + 1]
+    assert len(transient) >= 3
+    for cache, mat in transient[1:3]:  # the first steps' matrices, after the drained preload's
+        n = cache.ordering.n
+        perm = cache.ordering.permutation(mat)
+        assert np.array_equal(np.sort(perm), np.arange(mat.shape[0]))
+        where = np.empty_like(perm)
+        where[perm] = np.arange(perm.size)
+        late = np.r_[cache.ordering.late, np.ones(mat.shape[0] - n, dtype=bool)]
+        assert late[:n].sum() > 0  # the pressures the step couples to the displacements
+        coo = sp.coo_array(mat)
+        pair = late[coo.row] & ~late[coo.col]
+        assert np.all(where[coo.row[pair]] > where[coo.col[pair]])  # after every sound neighbour
+        border = (coo.row > n) & (coo.col < n)  # a constraint after every dof of its row
+        assert np.all(where[coo.row[border]] > where[coo.col[border]])
+        assert where[n] == perm.size - 1  # w enters only the constraint rows
+
+        own = spla.splu(mat, **LU_OPTIONS)
+        ordered = spla.splu(mat[perm][:, perm], **LU_ORDERED)
+        assert ordered.L.nnz + ordered.U.nnz < 0.75 * (own.L.nnz + own.U.nnz)
+        b = np.random.default_rng(0).normal(size=mat.shape[0])
+        x_own = own.solve(b)
+        x = np.empty_like(b)
+        x[perm] = ordered.solve(b[perm])
+        assert np.linalg.norm(mat @ x - b) <= 1e-12 * np.linalg.norm(b)
+        assert np.max(np.abs(x - x_own)) <= 1e-10 * np.max(np.abs(x_own))
+
+
+def test_factor_cache_solves_in_its_ordering_and_unpermutes():
+    """A cache with an ordering returns mat^-1 b in the caller's numbering (one and two columns)."""
+    from vlab.solve.ordering import SaddleOrdering
+
+    a = _spd(9, 3)
+    late = np.zeros(9, dtype=bool)
+    late[[1, 4]] = True
+    cache = FactorCache(SolverStats(), ordering=SaddleOrdering(a, late))
+    b = np.arange(18.0).reshape(9, 2)
+    assert np.allclose(a @ cache.solve("k", lambda: a, b), b, rtol=0, atol=1e-10)
+    assert np.allclose(a @ cache.solve("k", lambda: a, b[:, 0]), b[:, 0], rtol=0, atol=1e-10)

@@ -22,6 +22,7 @@ from vlab.core.errors import SolverError, StepFailure
 from vlab.physics.model import BiphasicModel
 from vlab.solve.bordered import BorderedUpdate, constrained_matrix
 from vlab.solve.linear import FactorCache, LinearSystem, SolverSettings
+from vlab.solve.ordering import SaddleOrdering
 from vlab.solve.stats import SolverStats
 
 MAX_ITERATIONS = 60
@@ -87,16 +88,19 @@ class ContactStepSolver:
         self.interfaces = interfaces
         self.indenter_force = indenter_force
         self.drained = drained
-        self.cache = FactorCache(stats, self.settings.factor_cache)
         n = model.dofs.n
         if drained:
             self.free, self.fixed = model.u_free, model.u_fixed
             K = model.K
             self._a0 = K[self.free][:, self.free].tocsc()
             self._a0_fc = K[self.free][:, self.fixed].tocsr()
+            ordering = SaddleOrdering(self._a0, np.zeros(self.free.size, dtype=bool))
         else:
             self._linear = LinearSystem(model, stats, settings=self.settings)
             self.free, self.fixed = self._linear.free, self._linear.fixed
+            ordering = self._linear.ordering
+        # the constraint rows and the travel w are ordered after the dofs they couple to
+        self.cache = FactorCache(stats, self.settings.factor_cache, ordering)
         self.n_y = self.free.size + 1  # free dofs and w
         self.pos = np.full(n + 1, -1, dtype=int)  # global dof (or n for w) -> unknown index
         self.pos[self.free] = np.arange(self.free.size)

@@ -17,6 +17,7 @@ import scipy.sparse.linalg as spla
 
 from vlab.core.errors import SolverError
 from vlab.physics.model import BiphasicModel
+from vlab.solve.ordering import SaddleOrdering
 from vlab.solve.schedules import step_key
 from vlab.solve.stats import SolverStats
 
@@ -24,6 +25,7 @@ from vlab.solve.stats import SolverStats
 # c > 0 the matrix is symmetric quasi-definite, which needs little pivoting; every solve is
 # checked and the factorisation redone with full partial pivoting if the residual is poor.
 LU_OPTIONS = {"permc_spec": "MMD_AT_PLUS_A", "diag_pivot_thresh": 0.01}
+LU_ORDERED = {"permc_spec": "NATURAL", "diag_pivot_thresh": 0.01}  # a matrix already in its order
 LU_FALLBACK = {"permc_spec": "COLAMD", "diag_pivot_thresh": 1.0}
 RESIDUAL_TOL = 1e-9
 
@@ -48,38 +50,61 @@ class SolverSettings:
         )
 
 
+class _Factors:
+    """The LU factors of ``mat[perm][:, perm]`` (or of ``mat`` itself without ``perm``) that solve
+    ``mat x = b``."""
+
+    def __init__(self, lu: spla.SuperLU, perm: np.ndarray | None):
+        self.lu, self.perm = lu, perm
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        if self.perm is None:
+            return self.lu.solve(b)
+        x = np.empty_like(b, dtype=float)
+        x[self.perm] = self.lu.solve(b[self.perm])
+        return x
+
+
 class FactorCache:
     """Sparse LU factorisations by key, least recently used dropped first.
 
-    Every new factorisation is checked on its first solve; a poor residual means the
-    threshold pivoting was not enough, and the matrix is refactorised with full pivoting.
+    With an ``ordering`` (:class:`vlab.solve.ordering.SaddleOrdering`), each matrix is factorised
+    in that order, with SuperLU's preference for the diagonal; without one, in SuperLU's own
+    minimum-degree order.  Every new factorisation is checked on its first solve; a poor
+    residual means the threshold pivoting was not enough, and the matrix is refactorised with
+    full pivoting in SuperLU's column ordering.
     """
 
-    def __init__(self, stats: SolverStats, size: int = 8):
+    def __init__(self, stats: SolverStats, size: int = 8, ordering: SaddleOrdering | None = None):
         self.stats = stats
         self.size = size
-        self._lu: OrderedDict[object, tuple[spla.SuperLU, sp.csc_array]] = OrderedDict()
+        self.ordering = ordering
+        self._lu: OrderedDict[object, tuple[_Factors, sp.csc_array]] = OrderedDict()
 
-    def _factor(self, key, mat: sp.csc_array, options: dict) -> tuple[spla.SuperLU, sp.csc_array]:
+    def _factor(self, key, mat: sp.csc_array, fallback: bool) -> tuple[_Factors, sp.csc_array]:
         t0 = time.perf_counter()
+        perm = None if fallback or self.ordering is None else self.ordering.permutation(mat)
         try:
-            lu = spla.splu(mat, **options)
+            if perm is None:
+                lu = spla.splu(mat, **(LU_FALLBACK if fallback else LU_OPTIONS))
+            else:
+                lu = spla.splu(mat[perm][:, perm], **LU_ORDERED)
         except RuntimeError as exc:  # "Factor is exactly singular"
             raise SolverError(
                 f"the system matrix is singular ({exc}); a body may be unconstrained or out of contact"
             ) from None
         self.stats.factorization_s += time.perf_counter() - t0
         self.stats.factorizations += 1
-        self._lu[key] = (lu, mat)
+        entry = self._lu[key] = (_Factors(lu, perm), mat)
         if len(self._lu) > self.size:
             self._lu.popitem(last=False)
-        return lu, mat
+        return entry
 
     def solve(self, key, build, b: np.ndarray) -> np.ndarray:
         """Solve M x = b with M = build() factorised once per key."""
         fresh = key not in self._lu
         if fresh:
-            lu, mat = self._factor(key, build(), LU_OPTIONS)
+            lu, mat = self._factor(key, build(), fallback=False)
         else:
             self._lu.move_to_end(key)
             lu, mat = self._lu[key]
@@ -89,7 +114,7 @@ class FactorCache:
             res = np.linalg.norm(mat @ x - b) / max(np.linalg.norm(b), 1e-300)
             if not res <= RESIDUAL_TOL:
                 self.stats.notes.append(f"LU residual {res:.1e}: refactorised with full pivoting")
-                lu, mat = self._factor(key, mat, LU_FALLBACK)
+                lu, mat = self._factor(key, mat, fallback=True)
                 x = lu.solve(b)
         self.stats.solve_s += time.perf_counter() - t0
         self.stats.solves += 1 if b.ndim == 1 else b.shape[1]
@@ -165,7 +190,11 @@ class LinearSystem:
             self.terms.append((rows[:, self.free].tocsc(), rows[:, fixed].tocsr(), coef))
         self.uses_dt = model.viscoelastic is not None
         self._sum = TermSum([ff for ff, _, _ in self.terms])
-        self.cache = FactorCache(stats, self.settings.factor_cache)
+        pattern = sp.csc_array(
+            (np.ones(self._sum.indices.size), self._sum.indices, self._sum.indptr), shape=self._sum.shape
+        )
+        self.ordering = SaddleOrdering(pattern, self.free >= model.dofs.n_u)  # the pressures late
+        self.cache = FactorCache(stats, self.settings.factor_cache, self.ordering)
         self._fc: dict[tuple, sp.csr_array] = {}
 
     def key(self, c: float, dt: float | None) -> tuple:
