@@ -307,7 +307,8 @@ class ContactStepSolver:
                 if not act.size:
                     continue
                 if isinstance(cobj, SphereContact):  # linearised exact gap, reference gradient
-                    dv = (self._mapped[cobj.name] @ y_k)[act] - cobj.gaps(u_k, w)[act]  # rows' sums as selected
+                    # (every row's product, then the active rows: no sparse row selection)
+                    dv = (self._mapped[cobj.name] @ y_k)[act] - cobj.gaps(u_k, w)[act]
                 else:  # linear: G0 y + (prescribed part) = 0
                     dv = -self._fixed_part(cobj.G0, x)[act]
                 d.update({("c", cobj.name, int(i)): float(v) for i, v in zip(act, dv)})

@@ -2,7 +2,8 @@
 
 Each step solves ``A(c) x = b`` with ``A(c) = [[K, -Q], [-Q^T, -S - c H]]`` (plus the viscous
 branches' stiffness for a viscoelastic solid) reduced to the free degrees of freedom.
-Factorisations are cached by the step key: a schedule of equal steps factorises once.
+Factorisations are cached by the step key: a schedule of equal steps factorises once, in the
+saddle-aware elimination order of :mod:`vlab.solve.ordering`.
 """
 
 from __future__ import annotations

@@ -75,9 +75,10 @@ class SaddleOrdering:
         return keys  # a late unknown sits just after its last sound neighbour
 
     def permutation(self, mat: sp.csc_array) -> np.ndarray:
-        """The elimination order of ``mat``: the step block's n unknowns first (as keyed), then
-        every further column k (a constraint or the indenter travel) just after the last of the
-        first n rows it has an entry in, or at the end if it has none."""
+        """The elimination order of ``mat`` (the step block bordered by further columns): the
+        block's n unknowns in the order of their keys, each further column k (a constraint, the
+        indenter travel) inserted just after the last of the block's rows it has an entry in, or
+        at the end if it has none."""
         size = mat.shape[0]
         if size == self.n:
             return np.argsort(self.keys, kind="stable")
