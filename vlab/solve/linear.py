@@ -26,7 +26,9 @@ from vlab.solve.stats import SolverStats
 # c > 0 the matrix is symmetric quasi-definite, which needs little pivoting; every solve is
 # checked and the factorisation redone with full partial pivoting if the residual is poor.
 LU_OPTIONS = {"permc_spec": "MMD_AT_PLUS_A", "diag_pivot_thresh": 0.01}
-LU_ORDERED = {"permc_spec": "NATURAL", "diag_pivot_thresh": 0.01}  # a matrix already in its order
+# a matrix already in its elimination order (SuperLU still postorders its elimination tree, which
+# keeps every column after its descendants: the order's "after" relations hold)
+LU_ORDERED = {"permc_spec": "NATURAL", "diag_pivot_thresh": 0.01}
 LU_FALLBACK = {"permc_spec": "COLAMD", "diag_pivot_thresh": 1.0}
 RESIDUAL_TOL = 1e-9
 

@@ -33,9 +33,10 @@ def minimum_degree(pattern: sp.csc_array) -> np.ndarray:
     """SuperLU's multiple minimum degree ordering of ``pattern + pattern^T``: position k holds
     the index eliminated k-th.
 
-    SciPy exposes the ordering only through a factorisation, so this factorises a diagonally
-    dominant matrix of the symmetrised pattern (no pivoting, hence exactly the ordering and its
-    elimination-tree postorder)."""
+    SciPy exposes the ordering only through a factorisation, so this factorises a throwaway,
+    diagonally dominant matrix of the symmetrised pattern (SuperLU fixes its column order, the
+    ordering and its elimination-tree postorder, before the numeric stage; the dominance only
+    keeps that stage from failing).  Once per pattern: :class:`SaddleOrdering` keeps the result."""
     ones = sp.csc_array((np.ones(pattern.nnz), pattern.indices, pattern.indptr), shape=pattern.shape)
     sym = ones + ones.T
     sym.data[:] = 1.0
@@ -53,11 +54,13 @@ class SaddleOrdering:
         self.n = pattern.shape[0]
         self.late = np.asarray(late, dtype=bool)
         digest = hashlib.blake2b(digest_size=16)
-        for part in (np.asarray(pattern.shape), pattern.indptr, pattern.indices, late):
+        for part in (np.asarray(pattern.shape), pattern.indptr, pattern.indices, self.late):
             digest.update(np.ascontiguousarray(part).tobytes())
         tag = digest.digest()
-        if tag not in _KEYS:
-            _KEYS[tag] = self._keys(pattern, late)
+        if tag in _KEYS:
+            _KEYS.move_to_end(tag)
+        else:
+            _KEYS[tag] = self._keys(pattern, self.late)
             if len(_KEYS) > _KEYS_KEPT:
                 _KEYS.popitem(last=False)
         self.keys = _KEYS[tag]
@@ -78,10 +81,11 @@ class SaddleOrdering:
         """The elimination order of ``mat`` (the step block bordered by further columns): the
         block's n unknowns in the order of their keys, each further column k (a constraint, the
         indenter travel) inserted just after the last of the block's rows it has an entry in, or
-        at the end if it has none."""
+        at the end if it has none.  It reads the border's columns, so the border must be
+        structurally symmetric, as :func:`vlab.solve.bordered.constrained_matrix` builds it."""
         size = mat.shape[0]
         if size == self.n:
-            return np.argsort(self.keys, kind="stable")
+            return np.lexsort((np.arange(size), self.keys))
         keys = np.full(size, np.inf)
         keys[: self.n] = self.keys
         start, stop = mat.indptr[self.n], mat.indptr[size]
