@@ -378,7 +378,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
         "default: rig_configs in the working directory)",
     )
     p.add_argument(
-        "--quick", action="store_true", help="a smaller sweep (about 2 minutes instead of 27 on 2 cores)"
+        "--quick", action="store_true", help="a smaller sweep (about 2 minutes instead of 10 on 2 cores)"
     )
     p.add_argument(
         "--parts",
