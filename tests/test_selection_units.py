@@ -202,3 +202,60 @@ def test_levenberg_marquardt_reaches_the_least_squares_optimum_of_a_sloppy_probl
 
     assert np.all(np.abs(canonical(z) - canonical(ref.x)) <= 0.02 * se), (z, ref.x)
     assert stop["iterations"] < MAX_ITERATIONS
+
+
+def _entry(name: str, k: int, level_errors: list[float]) -> dict:
+    """A ranked class as run_class returns it, with what rank() reads."""
+    from types import SimpleNamespace
+
+    stats = {
+        "n_varied": k,
+        "chisqr": 1.0,
+        "redchi": 1.0,
+        "n_data": 100,
+        "n_eff": 50.0,
+        "effective": {"aic": 10.0 + k, "bic": 12.0 + k},
+        "white": {"aic": 10.0 + k, "bic": 12.0 + k},
+        "flags": {},
+    }
+    levels = {f"{i}": {"rms_accuracy_units": e} for i, e in enumerate(level_errors)}
+    return {
+        "class": SimpleNamespace(name=name),
+        "statistics": stats,
+        "loo": {"levels": levels, "error": float(np.mean(level_errors))},
+    }
+
+
+def test_the_one_standard_error_rule_picks_the_simplest_class_within_the_best_ones_error():
+    """Best: 'big' (6 parameters, errors 0.18/0.48/0.22, mean 0.293, SE 0.0945 over the levels).
+    'mid' (4) at 0.303 is within 0.293 + 0.0945 and is picked; 'small' (2) at 1.3 is not; without
+    the rule the lowest error wins.  A class just outside the bound is not picked."""
+    from vlab.workflows.selection.study import predictive_se, rank
+
+    big = _entry("big", 6, [0.18, 0.48, 0.22])
+    mid = _entry("mid", 4, [0.18, 0.51, 0.22])
+    small = _entry("small", 2, [0.66, 1.24, 2.1])
+    se = predictive_se(big["loo"])
+    assert se == pytest.approx(np.std([0.18, 0.48, 0.22], ddof=1) / np.sqrt(3), rel=1e-12)
+    assert rank([small, mid, big], "predictive")[1] == "big"
+    table, pick, why = rank([small, mid, big], "predictive", "one_se")
+    assert pick == "mid" and "one-standard-error" in why and "big" in why
+    assert list(table["class"]) == ["big", "mid", "small"]  # the table keeps the criterion's order
+    far = _entry("far", 4, [0.18, 0.48, 0.22 + 3 * se + 0.01])  # mean: best + SE + 0.0033
+    assert far["loo"]["error"] > big["loo"]["error"] + se
+    assert rank([far, big], "predictive", "one_se")[1] == "big"
+    assert np.isnan(predictive_se({"levels": {"0": {"rms_accuracy_units": 0.3}}}))  # one level: no SE
+
+
+def test_the_one_standard_error_rule_needs_the_predictive_check(tmp_path):
+    from vlab.workflows.study import run_study
+
+    f = tmp_path / "s.toml"
+    f.write_text(
+        '[selection]\nscene = "model_B.toml"\nmeasured = "B_*.csv"\ncriterion = "aic"\n'
+        'parsimony = "one_se"\n[classes.elastic]\n',
+        encoding="utf-8",
+    )
+    with pytest.raises(ConfigError) as exc:
+        run_study(f, tmp_path / "out")
+    assert exc.value.key == "selection.parsimony" and not (tmp_path / "out").exists()

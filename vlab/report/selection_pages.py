@@ -4,6 +4,7 @@ measured traces and every class's 95 % band and rules' spread, and the coverage 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import pandas as pd
@@ -40,6 +41,10 @@ def selection_pages(res: StudyFolder) -> tuple[list[Callable], dict]:
     return pages, meta
 
 
+def _finite(v) -> bool:
+    return isinstance(v, (int, float)) and math.isfinite(v)
+
+
 def _ranking_page(rec: dict):
     sel = rec["selection"]
     synth = (
@@ -61,7 +66,8 @@ def _ranking_page(rec: dict):
             rp.fmt(r["n_eff"]),
             rp.fmt(r["aic"], 6),
             rp.fmt(r["bic"], 6),
-            rp.fmt(r["predictive_error"]),
+            rp.fmt(r["predictive_error"])
+            + (f" ± {rp.fmt(r['predictive_se'], 3)}" if _finite(r.get("predictive_se")) else ""),
             rp.wrap(r["flagged"] or "-", 60) if isinstance(r["flagged"], str) else "-",
         ]
         for r in sel["ranking"]
@@ -76,7 +82,7 @@ def _ranking_page(rec: dict):
             "n_eff",
             "AIC",
             "BIC",
-            "pred. error (acc.)",
+            "pred. error ± SE (acc.)",
             "flagged (not identified)",
         ],
         rows,

@@ -6,7 +6,10 @@ candidate classes (:mod:`.classes`) and the predictions (``[prediction.NAME]``, 
 Each class is fitted on B jointly over the levels (:mod:`.joint`), ranked by AIC, BIC (effective
 sample size, :mod:`.criteria`) and the leave-one-level-out predictive check, and predicts every
 configuration with its 95 % band and the rules' spread (:mod:`.predict`).  The class picked is
-the best by ``selection.criterion`` (default ``predictive``).  The classes run on a process pool.
+the best by ``selection.criterion`` (default ``predictive``); with ``selection.parsimony =
+"one_se"`` (our choice of tie rule, the shipped study's), the class with the fewest parameters
+whose predictive error is within one standard error of the best one's.  The classes run on a
+process pool.
 
 Outputs: ``study.json`` (the record: classes, fits, ranking, the pick and why, coverage, timing),
 ``ranking.csv``, ``bands.csv`` (every class's prediction and bands per configuration, channel and
@@ -16,6 +19,7 @@ beside B's own residual) and ``fits.csv`` (every class's fitted B traces at each
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
@@ -38,6 +42,7 @@ from vlab.workflows.selection.predict import band_frame, coverage, predict
 from vlab.workflows.study import _rows
 
 CRITERIA = ("predictive", "aic", "bic")
+PARSIMONY = ("none", "one_se")
 SCHEMA = {
     "description": Field("str", ""),
     "selection": {
@@ -46,6 +51,14 @@ SCHEMA = {
         "measured": Field("str", doc="glob of B's files at every level (grouped by level, repeats averaged)"),
         "criterion": Field("str", "predictive", choices=CRITERIA, doc="the criterion that picks the class"),
         "loo": Field("str", "linearised", choices=("linearised", "refit"), doc="leave-one-level-out method"),
+        "parsimony": Field(
+            "str",
+            "none",
+            choices=PARSIMONY,
+            doc="'one_se': the fewest parameters within one standard error (over the held-out "
+            "levels) of the best predictive error (our choice: the one-standard-error rule); "
+            "with criterion = 'predictive' only",
+        ),
         "rule": Field("str", "block_cut", choices=tuple(RULES), doc="the correction rule drawn (ours)"),
         "reference_material": Field("str", "PU15"),
         "fit_offsets": Field(
@@ -145,8 +158,20 @@ def criterion_value(entry: dict, criterion: str) -> float:
     return float(entry["statistics"]["effective"][criterion])
 
 
-def rank(entries: list[dict], criterion: str) -> tuple[pd.DataFrame, str, str]:
-    """The ranking table, the class picked and why."""
+def predictive_se(loo: dict) -> float:
+    """The standard error of a leave-one-level-out error (the mean over the held-out levels):
+    the levels' sample standard deviation over sqrt(levels); NaN with fewer than two levels."""
+    errs = [float(o["rms_accuracy_units"]) for o in loo.get("levels", {}).values()]
+    return float(np.std(errs, ddof=1) / np.sqrt(len(errs))) if len(errs) >= 2 else math.nan
+
+
+def rank(entries: list[dict], criterion: str, parsimony: str = "none") -> tuple[pd.DataFrame, str, str]:
+    """The ranking table (sorted by the criterion), the class picked and why.
+
+    ``parsimony = "one_se"`` (criterion ``predictive``): among the classes whose predictive error
+    is at most the best one's plus its standard error (:func:`predictive_se`), the one with the
+    fewest parameters (then the lower error); two nested classes that predict alike then give the
+    simpler one, however the sloppier one's fit happened to end."""
     rows = []
     for e in entries:
         s = e["statistics"]
@@ -164,6 +189,7 @@ def rank(entries: list[dict], criterion: str) -> tuple[pd.DataFrame, str, str]:
                 "aic_white": s["white"]["aic"],
                 "bic_white": s["white"]["bic"],
                 "predictive_error": e["loo"]["error"],
+                "predictive_se": predictive_se(e["loo"]),
                 "flagged": "; ".join(f"{p}: {', '.join(w)}" for p, w in flagged.items()),
                 "n_flagged": len(flagged),
             }
@@ -176,6 +202,20 @@ def rank(entries: list[dict], criterion: str) -> tuple[pd.DataFrame, str, str]:
     if len(table) > 1:
         why += f"; next {table.iloc[1]['class']} {table.iloc[1][col]:.4g}"
     why += ")"
+    if parsimony == "one_se" and np.isfinite(best["predictive_se"]):
+        bound = best[col] + best["predictive_se"]
+        within = table[table[col] <= bound].sort_values(["n_parameters", col], kind="stable")
+        chosen = within.iloc[0]
+        why = (
+            f"the fewest parameters ({chosen['n_parameters']}) within one standard error of the lowest "
+            f"predictive error (our one-standard-error rule, selection.parsimony = 'one_se'): "
+            f"{best['class']} {best[col]:.4g} + SE {best['predictive_se']:.3g} (over the held-out "
+            f"levels) = {bound:.4g}; {chosen['class']} {chosen[col]:.4g}"
+        )
+        others = [str(c) for c in within["class"] if c != chosen["class"]]
+        if others:
+            why += f"; also within it: {', '.join(others)}"
+        best = chosen
     if best["n_flagged"]:
         why += f"; its parameters flagged as not identified: {best['flagged']}"
     return table, str(best["class"]), why
@@ -198,6 +238,13 @@ def run_selection(path: Path | str, out_dir: Path | str) -> dict:
     base = Path(path).parent
     target = OutputFolder(out_dir)
     sel = cfg["selection"]
+    if sel["parsimony"] == "one_se" and sel["criterion"] != "predictive":
+        raise ConfigError(
+            source,
+            "selection.parsimony",
+            f"'one_se' needs criterion = 'predictive' (the standard error is the predictive check's); "
+            f"got criterion = {sel['criterion']!r}: use parsimony = 'none' or criterion = 'predictive'",
+        )
     files_b = sorted(base.glob(sel["measured"]))
     if not files_b:
         raise ConfigError(
@@ -226,7 +273,7 @@ def run_selection(path: Path | str, out_dir: Path | str) -> dict:
     order = sorted(range(len(tasks)), key=lambda i: -_cost_guess(classes[i]))
     done = pmap(run_class, [tasks[i] for i in order], workers)
     entries = [done[order.index(i)] for i in range(len(tasks))]
-    table, pick, why = rank(entries, sel["criterion"])
+    table, pick, why = rank(entries, sel["criterion"], sel["parsimony"])
     bands = pd.concat([e["bands"] for e in entries], ignore_index=True)
     cover = coverage(bands) if not bands.empty else pd.DataFrame()
     errors = pd.DataFrame(
