@@ -296,6 +296,7 @@ def run_selection(path: Path | str, out_dir: Path | str) -> dict:
         "calibration": {"class": pick, "values": chosen["values"], **_fit_summary(chosen)},
         "selection": {
             "criterion": sel["criterion"],
+            "parsimony": sel["parsimony"],
             "pick": pick,
             "why": why,
             "ranking": table.to_dict(orient="records"),
