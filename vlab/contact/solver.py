@@ -94,13 +94,11 @@ class ContactStepSolver:
             K = model.K
             self._a0 = K[self.free][:, self.free].tocsc()
             self._a0_fc = K[self.free][:, self.fixed].tocsr()
-            ordering = SaddleOrdering(self._a0, np.zeros(self.free.size, dtype=bool))
+            self.cache = FactorCache(stats, self.settings.factor_cache, SaddleOrdering(self._a0))
         else:
             self._linear = LinearSystem(model, stats, settings=self.settings)
             self.free, self.fixed = self._linear.free, self._linear.fixed
-            ordering = self._linear.ordering
-        # the constraint rows and the travel w are ordered after the dofs they couple to
-        self.cache = FactorCache(stats, self.settings.factor_cache, ordering)
+            self.cache = self._linear.cache  # its factorisations (in its order) serve the bordered systems
         self.n_y = self.free.size + 1  # free dofs and w
         self.pos = np.full(n + 1, -1, dtype=int)  # global dof (or n for w) -> unknown index
         self.pos[self.free] = np.arange(self.free.size)
@@ -306,8 +304,7 @@ class ContactStepSolver:
                 act = np.nonzero(state.active[cobj.name])[0]
                 if not act.size:
                     continue
-                if isinstance(cobj, SphereContact):  # linearised exact gap, reference gradient
-                    # (every row's product, then the active rows: no sparse row selection)
+                if isinstance(cobj, SphereContact):  # linearised exact gap, reference gradient (all rows)
                     dv = (self._mapped[cobj.name] @ y_k)[act] - cobj.gaps(u_k, w)[act]
                 else:  # linear: G0 y + (prescribed part) = 0
                     dv = -self._fixed_part(cobj.G0, x)[act]

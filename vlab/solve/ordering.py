@@ -48,11 +48,11 @@ def minimum_degree(pattern: sp.csc_array) -> np.ndarray:
 
 class SaddleOrdering:
     """Elimination keys for the n unknowns of a step block; ``late`` marks the unknowns (the
-    pressures) whose own diagonal is too small to pivot on."""
+    pressures) whose own diagonal is too small to pivot on (default: none, a displacement block)."""
 
-    def __init__(self, pattern: sp.csc_array, late: np.ndarray):
+    def __init__(self, pattern: sp.csc_array, late: np.ndarray | None = None):
         self.n = pattern.shape[0]
-        self.late = np.asarray(late, dtype=bool)
+        self.late = np.zeros(self.n, dtype=bool) if late is None else np.asarray(late, dtype=bool)
         digest = hashlib.blake2b(digest_size=16)
         for part in (np.asarray(pattern.shape), pattern.indptr, pattern.indices, self.late):
             digest.update(np.ascontiguousarray(part).tobytes())
@@ -64,6 +64,8 @@ class SaddleOrdering:
             if len(_KEYS) > _KEYS_KEPT:
                 _KEYS.popitem(last=False)
         self.keys = _KEYS[tag]
+        self._block_order = np.lexsort((np.arange(self.n), self.keys))  # the block's own order
+        self._block_order.setflags(write=False)
 
     @staticmethod
     def _keys(pattern: sp.csc_array, late: np.ndarray) -> np.ndarray:
@@ -85,7 +87,7 @@ class SaddleOrdering:
         structurally symmetric, as :func:`vlab.solve.bordered.constrained_matrix` builds it."""
         size = mat.shape[0]
         if size == self.n:
-            return np.lexsort((np.arange(size), self.keys))
+            return self._block_order
         keys = np.full(size, np.inf)
         keys[: self.n] = self.keys
         start, stop = mat.indptr[self.n], mat.indptr[size]
