@@ -372,15 +372,8 @@ def _label(m: Measurement, note: str | None = None) -> str:
 def _approach(cal: Calibration, start: dict[str, float], tol: float, step_se: float) -> dict[str, float]:
     """Levenberg--Marquardt (:func:`.levenberg.minimize`) of every parameter from ``start`` to
     within ``step_se`` standard errors of the optimum, on the forward model's current steps."""
-    chans = cal.windows.channels
-
-    def rj(z):
-        values = scene_values(cal.varied, z)
-        res, jac = cal.channel_residuals(values), cal.channel_jacobians(values)
-        return np.concatenate([res[c] for c in chans]), np.concatenate([jac[c] for c in chans])
-
     lo, hi = fit_bounds(cal.varied)
-    z, _ = levenberg.minimize(rj, fit_scale(cal.varied, start), lo, hi, tol, step_se)
+    z, _ = levenberg.minimize(cal.stacked, fit_scale(cal.varied, start), lo, hi, tol, step_se)
     return scene_values(cal.varied, z)
 
 

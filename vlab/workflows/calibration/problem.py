@@ -376,6 +376,15 @@ class Calibration:
             out[c] = j - j.mean(axis=0) if self.windows.offsets else j
         return out
 
+    def stacked(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The weighted residual and its Jacobian over every varied parameter at the fit-scale
+        point ``z``, the channels stacked in their order (what the Levenberg--Marquardt steps and
+        the profile search read)."""
+        values = scene_values(self.varied, z)
+        res, jac = self.channel_residuals(values), self.channel_jacobians(values)
+        chans = self.windows.channels
+        return np.concatenate([res[c] for c in chans]), np.concatenate([jac[c] for c in chans])
+
     def residual(self, params: lmfit.Parameters) -> np.ndarray:
         return np.concatenate(list(self.channel_residuals(self.values_of(params)).values()))
 

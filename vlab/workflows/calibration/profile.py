@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from vlab.workflows.calibration import levenberg
-from vlab.workflows.calibration.problem import Calibration, fit_bounds, scene_values
+from vlab.workflows.calibration.problem import Calibration, fit_bounds
 
 CI_PROBABILITY = 0.6826894921370859  # profile-likelihood intervals at 1 sigma, erf(1 / sqrt 2)
 PROFILE_ITERATIONS = 20  # points (one solve each) of one end of a profile interval (2-5; a jump more)
@@ -41,7 +41,6 @@ def profile_bound(args) -> tuple[float | str, int]:
 
     spec, res, name, side = args
     cal = Calibration(*spec)
-    chans = cal.windows.channels
     i = next(k for k, v in enumerate(cal.varied) if v.name == name)
     target = res.chisqr * (1.0 + f_dist.ppf(CI_PROBABILITY, 1, res.nfree) / res.nfree)
     gap = target - res.chisqr
@@ -61,10 +60,7 @@ def profile_bound(args) -> tuple[float | str, int]:
     inside, outside = z_best, None  # the profile below the level at inside, above it at outside
     for _ in range(PROFILE_ITERATIONS):
         z_all[i] = z
-        values = scene_values(cal.varied, z_all)
-        res_c, jac_c = cal.channel_residuals(values), cal.channel_jacobians(values)
-        r = np.concatenate([res_c[c] for c in chans])
-        jac = np.concatenate([jac_c[c] for c in chans])
+        r, jac = cal.stacked(z_all)
         ji = jac[:, i]
         if free.size:  # the others' conditional optimum, linearised: z_f + step + shift * dz
             jf = jac[:, free]
