@@ -111,6 +111,27 @@ def test_truth_within_three_standard_errors_with_the_rig_noise(noisy_fit):
     assert abs(res.offsets["V_mm"]) < 0.01  # mm: the LVDT's zero, not a trend
 
 
+def test_reported_optimum_is_settled(noisy_fit):
+    """lmfit's leastsq stops on chi-square's relative change (1e-4); the fit reports its result
+    only where the Gauss--Newton step left is at most a tenth of every standard error (a result
+    short of that is polished and refitted).  The check reads the solve the fit made there."""
+    from vlab.workflows.calibration import levenberg
+    from vlab.workflows.calibration.methods import FIT_SE
+    from vlab.workflows.calibration.problem import fit_bounds, fit_scale
+
+    cal, res = noisy_fit
+    n_before = cal.forward.n_solves
+    z = fit_scale(cal.varied, res.values)
+    r, j = cal.stacked(z)
+    assert cal.forward.n_solves == n_before  # the fit's own solve at its result
+    a, g = j.T @ j, j.T @ r
+    step = np.linalg.solve(a, -g)
+    se = levenberg.white_stderr(a, float(r @ r), r.size)
+    assert np.all(np.abs(step) <= FIT_SE * se), (step / se).tolist()
+    lo, hi = fit_bounds(cal.varied)
+    assert levenberg.gauss_newton_within(a, g, float(r @ r), r.size, z, lo, hi, FIT_SE)
+
+
 def _refit_at(cal: Calibration, res, name: str, value: float):
     """The profile at one value of ``name``: the other parameters refitted with it held."""
     import lmfit

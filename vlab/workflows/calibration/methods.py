@@ -2,8 +2,9 @@
 
 * :func:`fit` -- method ``full``: Levenberg--Marquardt from one or more spread starting points
   (multi-start), with the residuals' Jacobian from the trace sensitivities: vlab's
-  (:mod:`.levenberg`) approaches on coarsened steps and polishes on the scene's own to a tenth
-  of a standard error, and lmfit's ``leastsq`` takes the last step and gives the result;
+  (:mod:`.levenberg`) approaches on coarsened steps to within a standard error, and lmfit's
+  ``leastsq`` on the scene's own steps takes the last step and gives the result, once the step
+  left there is below a tenth of a standard error (else vlab polishes to that first);
   optionally profile-likelihood confidence intervals (lmfit's definition, each end found by
   Gauss--Newton on the profile, one solve per point: :mod:`.profile`) and a chi-square map over
   the two main parameters, which shows how identifiable they are; the starts, the interval ends
@@ -44,16 +45,19 @@ from vlab.workflows.calibration.profile import CI_PROBABILITY, profile_bound
 from vlab.workflows.calibration.statistics import information_criteria
 from vlab.workflows.pool import default_workers, pmap
 
-# A fit approaches the optimum on coarsened steps to within APPROACH_SE standard errors, polishes
-# on the scene's steps to within FIT_SE (vlab.workflows.calibration.levenberg: the Gauss--Newton
-# step against the standard errors, or MINPACK's ftol and xtol at the *_TOL), and ends with lmfit's
-# leastsq from there, whose result (values, errors, correlations) is the one reported: at
-# RESULT_TOL it stops after one trial point, the polish having left less than 0.1 SE to go.
+# A fit approaches the optimum on coarsened steps to within APPROACH_SE standard errors
+# (vlab.workflows.calibration.levenberg: the Gauss--Newton step against the standard errors, or
+# MINPACK's ftol and xtol at the *_TOL), then runs lmfit's leastsq on the scene's steps from there,
+# whose result (values, errors, correlations) is the one reported.  At RESULT_TOL lmfit stops on
+# chi-square's relative change, after one trial point from within a standard error; the result
+# counts only if the Gauss--Newton step left there is at most FIT_SE (the trial's solve has the
+# Jacobian), else it is polished to FIT_SE by vlab's steps and lmfit runs again from there.
 FIT_TOL = 1e-6  # relative changes far below a standard error (~1e-3); lmfit's alone when the
 # steps are not frozen
 APPROACH_TOL = 1e-4
 APPROACH_SE, FIT_SE = 1.0, 0.1
 RESULT_TOL = 1e-4
+MAX_POLISHES = 2
 
 
 @dataclass(frozen=True)
@@ -377,17 +381,30 @@ def _approach(cal: Calibration, start: dict[str, float], tol: float, step_se: fl
     return scene_values(cal.varied, z)
 
 
+def _settled(cal: Calibration, values: dict[str, float]) -> bool:
+    """Whether the Gauss--Newton step left at ``values`` is at most :data:`FIT_SE` standard
+    errors (the solve there, with its Jacobian, is the forward model's cached one)."""
+    z = fit_scale(cal.varied, values)
+    r, j = cal.stacked(z)
+    lo, hi = fit_bounds(cal.varied)
+    return levenberg.gauss_newton_within(j.T @ j, j.T @ r, float(r @ r), r.size, z, lo, hi, FIT_SE)
+
+
 def _task_fit(args) -> tuple:
     spec, start = args
     cal = Calibration(*spec)
-    tol = FIT_TOL
-    if cal.forward.frozen:  # approach on the start's steps, coarsened, to within 1 SE; then polish
+    frozen = cal.forward.frozen
+    tol = RESULT_TOL if frozen else FIT_TOL
+    if frozen:  # approach on the start's steps, coarsened, to within 1 SE
         cal.forward.freeze_at({**{v.path: v.initial for v in cal.varied}, **start}, coarse=True)
         start = _approach(cal, start, APPROACH_TOL, APPROACH_SE)
         cal.forward.freeze_at(start)  # the scene's own steps at the approached optimum
-        start = _approach(cal, start, FIT_TOL, FIT_SE)
-        tol = RESULT_TOL
     res = cal.minimizer(start).minimize(method="leastsq", ftol=tol, xtol=tol)
+    for _ in range(MAX_POLISHES):  # lmfit stopped on chi-square's change: polish if a step is left
+        if not frozen or _settled(cal, cal.values_of(res.params)):
+            break
+        start = _approach(cal, cal.values_of(res.params), FIT_TOL, FIT_SE)
+        res = cal.minimizer(start).minimize(method="leastsq", ftol=tol, xtol=tol)
     values = cal.values_of(res.params)
     found = StartResult(args[1], values, float(res.chisqr), cal.forward.n_solves)
     return found, res, cal.forward.step_override, cal.forward.cached(values)
