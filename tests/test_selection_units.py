@@ -92,6 +92,58 @@ def test_class_tables():
         assert exc.value.key == key
 
 
+def test_a_class_starts_from_another_class_fit():
+    """start_from: the shared (or mapped) parameters start at the other class's fitted values,
+    clipped to this class's bounds, the rest at their initial values; a preset's start_from
+    lapses when its class is not in the study; a user's must name a class of the study, and
+    the starts may not form a cycle."""
+    from vlab.workflows.calibration.problem import Varied
+
+    cls = {c.name: c for c in parse_classes({"maxwell": {}, "prony2": {}, "layered_maxwell": {}}, "s.toml")}
+    assert cls["prony2"].start_from == "maxwell" and cls["layered_maxwell"].start_from == "maxwell"
+    assert cls["maxwell"].start_from is None
+    varied = []
+    for item in cls["prony2"].vary:  # PATH=initial:lower:upper[:log]
+        path, _, spec = item.partition("=")
+        x0, lo, hi = (float(p) for p in spec.split(":")[:3])
+        varied.append(Varied(path, x0, lo, hi, spec.endswith(":log")))
+    fitted = {"disc.E0_MPa": 0.44, "disc.E1_MPa": 0.40, "disc.tau1_s": 500.0, "disc.k_mm4_Ns": 29.0}
+    start = cls["prony2"].start(varied, fitted)
+    initial = {v.path: v.initial for v in varied}
+    assert start["disc.E_inf_MPa"] == 0.44  # mapped from E0
+    assert start["disc.E1_MPa"] == 0.40 and start["disc.k_mm4_Ns"] == 29.0
+    assert start["disc.tau1_s"] == 100.0  # clipped to prony2's upper bound
+    assert start["disc.E2_MPa"] == initial["disc.E2_MPa"] and start["disc.tau2_s"] == initial["disc.tau2_s"]
+    assert cls["prony2"].start(varied, None) is None
+    alone = parse_classes({"prony2": {}}, "s.toml")[0]
+    assert alone.start_from is None  # maxwell is not in the study: prony2 starts on its own
+    mine = {"overrides": {"disc.material": "PU15"}, "vary": ["disc.E_MPa=0.3:0.1:1"]}
+    for bad, key in (
+        ({"prony2": {"start_from": "maxwell"}}, "classes.prony2.start_from"),
+        ({"a": {**mine, "start_from": "b"}, "b": {**mine, "start_from": "a"}}, "classes.a.start_from"),
+        ({"a": {**mine, "start_from": "a"}}, "classes.a.start_from"),
+        ({"a": {**mine, "start_map": {"disc.k_mm4_Ns": "disc.k_mm4_Ns"}}}, "classes.a.start_map"),
+    ):
+        with pytest.raises(ConfigError) as exc:
+            parse_classes(bad, "s.toml")
+        assert exc.value.key == key
+
+
+def _after_task(item, prior):
+    return (item, prior)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_pmap_after_hands_each_item_its_prior(workers):
+    """Items run after their priors and get their results; the results come in the items' order."""
+    from vlab.workflows.pool import pmap_after
+
+    out = pmap_after(_after_task, ["a", "b", "c", "d"], [None, 2, None, 1], workers)
+    assert out[0] == ("a", None) and out[2] == ("c", None)
+    assert out[1] == ("b", ("c", None))
+    assert out[3] == ("d", ("b", ("c", None)))
+
+
 def test_meniscus_by_the_rule():
     core = {"solid": "maxwell", "E0_MPa": 0.4, "E1_MPa": 0.2, "tau1_s": 1.5, "nu": 0.38, "k_mm4_Ns": 20.0}
     same, d = meniscus_parameters(core, "PU15", "block_cut")

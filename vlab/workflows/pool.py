@@ -14,7 +14,7 @@ import multiprocessing as mp
 import os
 import signal
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 
 DEFAULT_START = "fork"
@@ -67,3 +67,33 @@ def pmap(fn: Callable, items: Iterable, workers: int, start_method: str = DEFAUL
         return [fn(it) for it in items]
     with process_pool(min(workers, len(items)), start_method) as pool:
         return list(pool.map(fn, items))
+
+
+def pmap_after(
+    fn: Callable, items: list, after: list[int | None], workers: int, start_method: str = DEFAULT_START
+) -> list:
+    """``[fn(item, prior) for item in items]`` where ``prior`` is the result of the item
+    ``after[i]`` (None where it is None): an item starts once its prior has finished, the others
+    in the order of ``items`` as workers free up; results in the order of ``items``.  The priors
+    must not form a cycle."""
+    items, out = list(items), [None] * len(items)
+    ready = [i for i in range(len(items)) if after[i] is None]
+    waiting = [i for i in range(len(items)) if after[i] is not None]
+    if workers <= 1 or len(items) <= 1:
+        while ready:
+            i = ready.pop(0)
+            out[i] = fn(items[i], None if after[i] is None else out[after[i]])
+            ready += [j for j in waiting if after[j] == i]
+        return out
+    with process_pool(min(workers, len(items)), start_method) as pool:
+        running = {}
+        while ready or running:
+            while ready and len(running) < workers:
+                i = ready.pop(0)
+                running[pool.submit(fn, items[i], None if after[i] is None else out[after[i]])] = i
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for f in finished:
+                i = running.pop(f)
+                out[i] = f.result()
+                ready += [j for j in waiting if after[j] == i]
+    return out

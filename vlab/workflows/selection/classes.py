@@ -15,6 +15,13 @@ of the user's own (``overrides`` and ``vary`` required)::
     vary = ["disc.E0_MPa=0.3:0.02:5", "disc.k_mm4_Ns=25:0.5:2000"]
 
 ``vary`` items are the calibration's ``--vary`` syntax, ``PATH=initial:lower:upper[:log|lin]``.
+
+``start_from = "maxwell"`` starts the class's fit where the named class's fit ended (its
+parameters of the same path, or of the path ``start_map`` gives, clipped to this class's
+bounds; the others at their initial values), so the class runs after that one.  A class that
+contains another (prony2 and layered_maxwell contain maxwell) then starts near that class's
+optimum instead of in its own sloppy valley: on the shipped B data this halves their solves.
+The presets' ``start_from`` applies when the named class is in the study.
 The disc's material names a library *template* (``PU15``, ``PU15_maxwell``, ``PU15_prony2``):
 its law is the class's, its values the start; the menisci use the template of the same law for
 their concentration (``PU10_maxwell``; :mod:`.predict`).
@@ -30,7 +37,7 @@ from pathlib import Path
 from vlab.core.errors import ConfigError
 
 PRESET_FILE = Path(__file__).with_name("classes.toml")
-CLASS_KEYS = ("preset", "description", "overrides", "vary")
+CLASS_KEYS = ("preset", "description", "overrides", "vary", "start_from", "start_map")
 
 
 @dataclass(frozen=True)
@@ -41,10 +48,26 @@ class ModelClass:
     overrides: dict = field(default_factory=dict)
     vary: tuple[str, ...] = ()
     description: str = ""
+    start_from: str | None = None
+    start_map: dict = field(default_factory=dict)  # this class's path -> the start class's path
 
     @property
     def paths(self) -> list[str]:
         return [v.partition("=")[0].strip() for v in self.vary]
+
+    def start(self, varied: list, fitted: dict[str, float] | None) -> dict[str, float] | None:
+        """The fit's start from the values ``fitted`` by :attr:`start_from` (None without them):
+        each varied parameter (:class:`~vlab.workflows.calibration.problem.Varied`) at the
+        fitted value of its own path or its :attr:`start_map` path, clipped to its bounds, else
+        at its initial value."""
+        if fitted is None:
+            return None
+        out = {}
+        for v in varied:
+            src = self.start_map.get(v.path, v.path)
+            x = fitted.get(src, v.initial)
+            out[v.path] = float(min(max(x, v.lower), v.upper))
+        return out
 
     def as_dict(self) -> dict:
         return {
@@ -52,6 +75,8 @@ class ModelClass:
             "description": self.description,
             "overrides": dict(self.overrides),
             "vary": list(self.vary),
+            "start_from": self.start_from,
+            "start_map": dict(self.start_map),
         }
 
 
@@ -60,7 +85,14 @@ def presets() -> dict[str, ModelClass]:
     """The shipped classes (``classes.toml``), read once."""
     raw = tomllib.loads(PRESET_FILE.read_text(encoding="utf-8"))
     return {
-        name: ModelClass(name, dict(t["overrides"]), tuple(t["vary"]), t.get("description", ""))
+        name: ModelClass(
+            name,
+            dict(t["overrides"]),
+            tuple(t["vary"]),
+            t.get("description", ""),
+            t.get("start_from"),
+            dict(t.get("start_map", {})),
+        )
         for name, t in raw.items()
     }
 
@@ -99,12 +131,57 @@ def parse_classes(table: dict, source: str) -> list[ModelClass]:
             )
         if preset_name is None and not overrides:
             raise ConfigError(source, f"{key}.overrides", "a class of your own needs its scene overrides")
+        start_from = t.get("start_from", base.start_from)
+        start_map = t.get("start_map", base.start_map if "vary" not in t else {})
+        if start_from is not None and not isinstance(start_from, str):
+            raise ConfigError(source, f"{key}.start_from", f"expected a class name, got {start_from!r}")
+        paths = [v.partition("=")[0].strip() for v in vary]
+        if not isinstance(start_map, dict) or not all(
+            isinstance(v, str) and k in paths for k, v in start_map.items()
+        ):
+            raise ConfigError(
+                source,
+                f"{key}.start_map",
+                f"expected a table from this class's varied paths ({', '.join(paths)}) to paths "
+                f"of the start_from class, got {start_map!r}",
+            )
         out.append(
             ModelClass(
                 name,
                 {**base.overrides, **overrides},
                 tuple(vary),
                 str(t.get("description", base.description)),
+                start_from,
+                dict(start_map),
             )
         )
+    return _resolve_starts(out, table, source)
+
+
+def _resolve_starts(classes: list[ModelClass], table: dict, source: str) -> list[ModelClass]:
+    """Check each ``start_from``: a class of the study other than itself, with no cycle; a
+    preset's that names a class not in the study is dropped (the class starts at its own
+    initial values)."""
+    names = {c.name for c in classes}
+    out = []
+    for c in classes:
+        if c.start_from is not None and c.start_from not in names:
+            if "start_from" in table[c.name]:
+                raise ConfigError(
+                    source,
+                    f"classes.{c.name}.start_from",
+                    f"{c.start_from!r} is not a class of this study; its classes: {', '.join(sorted(names))}",
+                )
+            c = ModelClass(c.name, c.overrides, c.vary, c.description, None, {})
+        out.append(c)
+    after = {c.name: c.start_from for c in out}
+    for c in out:
+        seen, at = {c.name}, after[c.name]
+        while at is not None:
+            if at in seen:
+                raise ConfigError(
+                    source, f"classes.{c.name}.start_from", f"{c.start_from!r}: the starts form a cycle"
+                )
+            seen.add(at)
+            at = after[at]
     return out

@@ -9,7 +9,7 @@ configuration with its 95 % band and the rules' spread (:mod:`.predict`).  The c
 the best by ``selection.criterion`` (default ``predictive``); with ``selection.parsimony =
 "one_se"`` (our choice of tie rule, the shipped study's), the class with the fewest parameters
 whose predictive error is within one standard error of the best one's.  The classes run on a
-process pool.
+process pool, a class with a ``start_from`` (:mod:`.classes`) once that class has finished.
 
 Outputs: ``study.json`` (the record: classes, fits, ranking, the pick and why, coverage, timing),
 ``ranking.csv``, ``bands.csv`` (every class's prediction and bands per configuration, channel and
@@ -34,7 +34,7 @@ from vlab.rig import TRACE_CHANNELS
 from vlab.rig.measurements import read_measurement
 from vlab.rig.repeats import average_repeats
 from vlab.workflows.correction_rules import RULE_STATEMENT, RULES
-from vlab.workflows.pool import default_workers, pmap
+from vlab.workflows.pool import default_workers, pmap_after
 from vlab.workflows.selection import criteria as crit
 from vlab.workflows.selection.classes import ModelClass, parse_classes
 from vlab.workflows.selection.joint import JointFit
@@ -86,13 +86,15 @@ def by_level(files: list[Path]) -> dict[float, object]:
     return {lv: average_repeats(ms) for lv, ms in sorted(groups.items())}
 
 
-def run_class(args) -> dict:
-    """Fit one class on B's levels, rank it and predict every configuration (a worker task)."""
+def run_class(args, prior: dict | None = None) -> dict:
+    """Fit one class on B's levels, rank it and predict every configuration (a worker task);
+    ``prior``: the result of the class it starts from (:attr:`ModelClass.start_from`)."""
     cls, sel, scene, measured_b, predictions = args
     t0 = time.perf_counter()
     base = [override(k, v) for k, v in {**sel["overrides"], **cls.overrides}.items()]
     joint = JointFit(scene, measured_b, list(cls.vary), base, sel["fit_offsets"])
-    values = joint.fit()
+    start = cls.start(joint.varied, prior["values"] if prior else None)
+    values = joint.fit(start)
     stats = joint.statistics(values, sel["rel_se_bound"], sel["corr_bound"])
     fits = []
     for lv, cal in joint.cals.items():
@@ -136,6 +138,7 @@ def run_class(args) -> dict:
         "b_rows": b_rows,
         "predictions": preds,
         "fit_stages": fit_stops,
+        "start": {"from": cls.start_from if start else None, "values": start},
         "forward_solves": {
             "fit": n_fit,
             "total": joint.n_solves() + sum(len(p["rules"]) for p in preds.values()),
@@ -269,9 +272,12 @@ def run_selection(path: Path | str, out_dir: Path | str) -> dict:
     workers = default_workers(sel["workers"])
     tasks = [(c, sel, base / sel["scene"], measured_b, predictions) for c in classes]
     # the costliest classes first, so that the cheap ones fill the workers' tails (the cost is
-    # our guess: the sensitivities per solve, doubled by surface layers, whose mesh is finer)
+    # our guess: the sensitivities per solve, doubled by surface layers, whose mesh is finer);
+    # a class with a start_from runs once that class has finished
     order = sorted(range(len(tasks)), key=lambda i: -_cost_guess(classes[i]))
-    done = pmap(run_class, [tasks[i] for i in order], workers)
+    pos = {classes[i].name: k for k, i in enumerate(order)}
+    after = [pos.get(classes[i].start_from) for i in order]
+    done = pmap_after(run_class, [tasks[i] for i in order], after, workers)
     entries = [done[order.index(i)] for i in range(len(tasks))]
     table, pick, why = rank(entries, sel["criterion"], sel["parsimony"])
     bands = pd.concat([e["bands"] for e in entries], ignore_index=True)
@@ -313,6 +319,7 @@ def run_selection(path: Path | str, out_dir: Path | str) -> dict:
                 "leave_one_out": e["loo"],
                 "forward_solves": e["forward_solves"],
                 "fit_stages": e["fit_stages"],
+                "start": e["start"],
                 "wall_s": e["wall_s"],
             }
             for e in entries
