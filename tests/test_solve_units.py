@@ -291,3 +291,32 @@ def test_factor_cache_solves_in_its_ordering_and_unpermutes():
     b = np.arange(18.0).reshape(9, 2)
     assert np.allclose(a @ cache.solve("k", lambda: a, b), b, rtol=0, atol=1e-10)
     assert np.allclose(a @ cache.solve("k", lambda: a, b[:, 0]), b[:, 0], rtol=0, atol=1e-10)
+
+
+def test_summing_matrix_sums_duplicates_in_place_and_keeps_its_transpose():
+    """Entries with duplicates sum onto a fixed pattern (negative rows or columns dropped); a
+    refill overwrites the same matrix; its transpose follows, and a product of the transpose with
+    zeros on unselected rows equals, bit for bit, the product of the row selection's transpose."""
+    from vlab.solve.summing import SummingMatrix
+
+    rows = np.array([0, 2, 0, 1, -1, 2, 2])
+    cols = np.array([1, 0, 1, 3, 2, -1, 3])
+    m = SummingMatrix(rows, cols, 3, 4, transpose=True)
+    rng = np.random.default_rng(12)
+    for _ in range(2):
+        vals = rng.standard_normal(rows.size)
+        dense = np.zeros((3, 4))
+        for r, c, v in zip(rows, cols, vals):
+            if r >= 0 and c >= 0:
+                dense[r, c] += v
+        mat = m.set(vals)
+        assert mat is m.mat  # the same object, refilled
+        np.testing.assert_allclose(mat.toarray(), dense, rtol=0, atol=1e-15)
+        np.testing.assert_array_equal(m.t.toarray(), mat.toarray().T)
+        act = np.array([0, 2])
+        lam = rng.standard_normal((2, 2))
+        full = np.zeros((3, 2))
+        full[act] = lam
+        np.testing.assert_array_equal(m.t @ full, mat[act].T.tocsr() @ lam)
+        x = rng.standard_normal((4, 2))
+        np.testing.assert_array_equal((mat @ x)[act], mat[act] @ x)

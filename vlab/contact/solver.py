@@ -24,6 +24,7 @@ from vlab.solve.bordered import BorderedUpdate, constrained_matrix
 from vlab.solve.linear import FactorCache, LinearSystem, SolverSettings
 from vlab.solve.ordering import SaddleOrdering
 from vlab.solve.stats import SolverStats
+from vlab.solve.summing import SummingMatrix
 
 MAX_ITERATIONS = 60
 GAP_TOL_MM = 1e-9  # mean gap over a node's hat, for a closed contact
@@ -36,24 +37,6 @@ SENSITIVITY_ITERATIONS = 30  # passes of the sensitivities' fixed-point iteratio
 SENSITIVITY_TOL = 1e-5  # its convergence, relative to the largest sensitivity (tests ask 1e-4 of FD)
 
 ConstraintId = tuple  # ("c", contact, node) | ("d", p_dof) | ("t", p_upper, p_lower)
-
-
-def _summing_pattern(rows: np.ndarray, cols: np.ndarray, n_rows: int, n_cols: int) -> tuple:
-    """The CSR pattern of a matrix given as entries (row, col) with duplicates; entries with a
-    negative row or column (prescribed dofs) are dropped.  Returns what :func:`_on_pattern`
-    needs to sum entry values onto it."""
-    keep = np.nonzero((rows >= 0) & (cols >= 0))[0]
-    key = rows[keep] * n_cols + cols[keep]
-    uniq, slot_of = np.unique(key, return_inverse=True)  # CSR order: by row, then column
-    indptr = np.searchsorted(uniq // n_cols, np.arange(n_rows + 1))
-    return keep, slot_of, uniq % n_cols, indptr, (n_rows, n_cols)
-
-
-def _on_pattern(pattern: tuple, values: np.ndarray) -> sp.csr_array:
-    """The matrix of :func:`_summing_pattern`'s entries with these values (duplicates summed)."""
-    keep, slot_of, indices, indptr, shape = pattern
-    data = np.bincount(slot_of, weights=values[keep], minlength=indices.size)
-    return sp.csr_array((data, indices, indptr), shape=shape)
 
 
 @dataclass
@@ -108,7 +91,7 @@ class ContactStepSolver:
         self._u_kept = np.nonzero(self._u_pos >= 0)[0]
         self._mapped = {c.name: self._rows(c.G0) for c in interfaces.all()}
         self._row_cache: dict[ConstraintId, sp.csr_array] = {}
-        self._patterns: dict[tuple, tuple] = {}  # (matrix, surface) -> _summing_pattern
+        self._patterns: dict[tuple, SummingMatrix] = {}  # (matrix, surface) -> its pattern
         self._sens_history: list[tuple] = []  # the last two steps' (dt, z_y, sphere multipliers)
         self._bases: dict[tuple, _Base] = {}
         self.state = state or interfaces.initial_state(model.mesh)
@@ -395,13 +378,14 @@ class ContactStepSolver:
         x, w = self._x_last, self.w
         u = x[:nu].reshape(-1, 2)
         spheres = [cc for cc in self.interfaces.spheres if self.state.active[cc.name].any()]
-        kg = sp.csr_array((self.n_y, self.n_y))
-        dG = {}
+        kg = None
+        dG = {}  # per sphere: active rows, G - G0 over all rows and its transpose
         for cc in spheres:
-            kg = kg + self._geometric_stiffness(cc, u, w)
+            k_c = self._geometric_stiffness(cc, u, w)
+            kg = k_c if kg is None else kg + k_c
             act = np.nonzero(self.state.active[cc.name])[0]
-            g = self._gradient_change(cc, u, w)[act]
-            dG[cc.name] = (act, g, g.T.tocsr())
+            g = self._gradient_change(cc, u, w)
+            dG[cc.name] = (act, g.mat, g.t)
         contacts = self.interfaces.all()
         slices = self.extra_slices()
         m = rhs.shape[1]
@@ -409,11 +393,13 @@ class ContactStepSolver:
         z_y, lam_guess = self._sensitivity_guess(dt, m)
         z_l = {name: lam_guess[name][act] for name, (act, _, _) in dG.items()}
         for _ in range(SENSITIVITY_ITERATIONS):
-            y_rhs = r + kg @ z_y
+            y_rhs = r + kg @ z_y if kg is not None else r + 0.0
             d = {}
             for name, (act, g, gt) in dG.items():
-                y_rhs = y_rhs + gt @ z_l[name]
-                off = -(g @ z_y)
+                lam_all = np.zeros((g.shape[0], m))  # the multipliers on every row, 0 where inactive
+                lam_all[act] = z_l[name]
+                y_rhs = y_rhs + gt @ lam_all
+                off = -(g @ z_y)[act]
                 d.update({("c", name, int(i)): off[k] for k, i in enumerate(act)})
             y_new, mult = self._solve_set(c, dt, fluid, ids, y_rhs, d)
             step = np.abs(y_new - z_y).max()
@@ -457,25 +443,27 @@ class ContactStepSolver:
         z0, l0 = hist[-2][1], hist[-2][2]
         return z1 + f * (z1 - z0), {name: l1[name] + f * (l1[name] - l0[name]) for name in l1}
 
-    def _gradient_change(self, cc, u: np.ndarray, w: float) -> sp.csr_array:
-        """G(x) - G0 of a sphere contact over the unknowns (its rows: the surface's nodes), on a
-        pattern worked out once per surface (entries on prescribed dofs dropped, duplicates
-        summed)."""
+    def _gradient_change(self, cc, u: np.ndarray, w: float) -> SummingMatrix:
+        """G(x) - G0 of a sphere contact over the unknowns (its rows: the surface's nodes) and its
+        transpose, on a pattern worked out once per surface (entries on prescribed dofs dropped,
+        duplicates summed) and overwritten by the next call."""
         key = ("dG", cc.name)
         if key not in self._patterns:
             rows, cols = cc.gradient_entries[:2]
-            self._patterns[key] = _summing_pattern(rows, self._u_pos[cols], cc.n, self.n_y)
-        return _on_pattern(self._patterns[key], cc.gradient_change_values(u, w))
+            self._patterns[key] = SummingMatrix(rows, self._u_pos[cols], cc.n, self.n_y, transpose=True)
+        self._patterns[key].set(cc.gradient_change_values(u, w))
+        return self._patterns[key]
 
     def _geometric_stiffness(self, cc, u: np.ndarray, w: float) -> sp.csr_array:
         """A sphere contact's geometric stiffness over the unknowns; its sparsity pattern (the
-        entries on prescribed dofs dropped, duplicates summed) is worked out once per surface."""
+        entries on prescribed dofs dropped, duplicates summed) is worked out once per surface,
+        and the matrix is overwritten by the next call."""
         key = ("KG", cc.name)
         if key not in self._patterns:
             rows, cols = (self._u_pos[a.ravel()] for a in cc.geometric_stiffness_pattern())
-            self._patterns[key] = _summing_pattern(rows, cols, self.n_y, self.n_y)
+            self._patterns[key] = SummingMatrix(rows, cols, self.n_y, self.n_y)
         vals = cc.geometric_stiffness_values(u, w, self.state.lam[cc.name])
-        return _on_pattern(self._patterns[key], vals.ravel())
+        return self._patterns[key].set(vals.ravel())
 
     def _correction(self, x: np.ndarray, w: float, state: ContactState) -> np.ndarray:
         """(G(x) - G0)^T lambda over the unknowns: the chord iteration's force-direction term."""
