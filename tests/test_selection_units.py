@@ -117,6 +117,8 @@ def test_a_class_starts_from_another_class_fit():
     assert cls["prony2"].start(varied, None) is None
     alone = parse_classes({"prony2": {}}, "s.toml")[0]
     assert alone.start_from is None  # maxwell is not in the study: prony2 starts on its own
+    own = parse_classes({"maxwell": {}, "prony2": {"start_from": ""}}, "s.toml")[1]
+    assert own.start_from is None  # "": its own initial values
     mine = {"overrides": {"disc.material": "PU15"}, "vary": ["disc.E_MPa=0.3:0.1:1"]}
     for bad, key in (
         ({"prony2": {"start_from": "maxwell"}}, "classes.prony2.start_from"),

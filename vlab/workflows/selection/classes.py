@@ -21,7 +21,9 @@ parameters of the same path, or of the path ``start_map`` gives, clipped to this
 bounds; the others at their initial values), so the class runs after that one.  A class that
 contains another (prony2 and layered_maxwell contain maxwell) then starts near that class's
 optimum instead of in its own sloppy valley: on the shipped B data this halves their solves.
-The presets' ``start_from`` applies when the named class is in the study.
+The presets' ``start_from`` applies when the named class is in the study; ``start_from = ""``
+starts a class at its own initial values.
+
 The disc's material names a library *template* (``PU15``, ``PU15_maxwell``, ``PU15_prony2``):
 its law is the class's, its values the start; the menisci use the template of the same law for
 their concentration (``PU10_maxwell``; :mod:`.predict`).
@@ -131,7 +133,7 @@ def parse_classes(table: dict, source: str) -> list[ModelClass]:
             )
         if preset_name is None and not overrides:
             raise ConfigError(source, f"{key}.overrides", "a class of your own needs its scene overrides")
-        start_from = t.get("start_from", base.start_from)
+        start_from = t.get("start_from", base.start_from) or None  # "": its own initial values
         start_map = t.get("start_map", base.start_map if "vary" not in t else {})
         if start_from is not None and not isinstance(start_from, str):
             raise ConfigError(source, f"{key}.start_from", f"expected a class name, got {start_from!r}")
