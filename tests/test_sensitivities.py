@@ -133,6 +133,47 @@ def test_rig_sensitivities_match_finite_differences(model, params, extra):
     )
 
 
+def test_the_contact_sensitivity_iteration_stops_within_its_tolerance(monkeypatch):
+    """The curvature terms' fixed-point iteration stops on its estimated error: the contraction
+    seen so far (times a safety factor) over one minus it, times the last pass's change.  Its
+    result lies within SENSITIVITY_TOL of the largest sensitivity (per parameter) of the
+    iteration run to 1e-13, on G's two sphere contacts (disc and meniscus), and it saves passes."""
+    from vlab.contact import solver as contact
+
+    over = [
+        "instruments.noise=false",
+        "load.t_end_s=4.0",
+        'output.sensitivities=["disc.E_MPa", "disc.k_mm4_Ns"]',
+    ]
+    cfg, src = resolve(ROOT / "rig_configs" / "model_G.toml", over)
+    passes = {"inside": False, "n": 0}  # the solves of the sensitivity passes
+    solve_set, sens_step = contact.ContactStepSolver._solve_set, contact.ContactStepSolver.solve_sensitivity
+
+    def counting(self, *args):
+        passes["n"] += passes["inside"]
+        return solve_set(self, *args)
+
+    def sensitivity(self, *args, **kwargs):
+        passes["inside"] = True
+        try:
+            return sens_step(self, *args, **kwargs)
+        finally:
+            passes["inside"] = False
+
+    monkeypatch.setattr(contact.ContactStepSolver, "_solve_set", counting)
+    monkeypatch.setattr(contact.ContactStepSolver, "solve_sensitivity", sensitivity)
+    fast = execute(cfg, src).tables["sensitivities"]
+    n_fast, passes["n"], tol = passes["n"], 0, contact.SENSITIVITY_TOL
+    monkeypatch.setattr(contact, "SENSITIVITY_TOL", 1e-13)
+    monkeypatch.setattr(contact, "CONTRACTION_SAFETY", 0.0)  # the plain test: a change below the tolerance
+    tight = execute(cfg, src).tables["sensitivities"]
+    for p in ("disc.E_MPa", "disc.k_mm4_Ns"):  # per parameter: their units differ
+        sel = (tight["parameter"] == p).to_numpy()
+        a, b = fast["value"].to_numpy()[sel], tight["value"].to_numpy()[sel]
+        assert np.abs(a - b).max() <= tol * np.abs(b).max(), p
+    assert n_fast < passes["n"]
+
+
 def test_only_material_parameters_the_scene_uses(tmp_path, capsys):
     with pytest.raises(ConfigError, match="not a material parameter"):
         execute(

@@ -35,6 +35,9 @@ FORCE_TOL = 1e-7  # force residual of the chord iteration, relative to the inden
 HELD_TENSION_TOL = 1e-4
 SENSITIVITY_ITERATIONS = 30  # passes of the sensitivities' fixed-point iteration on the curvature terms
 SENSITIVITY_TOL = 1e-5  # its convergence, relative to the largest sensitivity (tests ask 1e-4 of FD)
+# the iteration's contraction per pass, as the largest ratio of successive passes' changes seen in
+# this run times this factor, bounds the error a pass leaves: rho / (1 - rho) times its change
+CONTRACTION_SAFETY = 10.0
 
 ConstraintId = tuple  # ("c", contact, node) | ("d", p_dof) | ("t", p_upper, p_lower)
 
@@ -93,6 +96,7 @@ class ContactStepSolver:
         self._row_cache: dict[ConstraintId, sp.csr_array] = {}
         self._patterns: dict[tuple, SummingMatrix] = {}  # (matrix, surface) -> its pattern
         self._sens_history: list[tuple] = []  # the last two steps' (dt, z_y, sphere multipliers)
+        self._ratio = 0.0  # the largest ratio of successive sensitivity passes' changes seen
         self._bases: dict[tuple, _Base] = {}
         self.state = state or interfaces.initial_state(model.mesh)
         self.w = 0.0
@@ -392,6 +396,7 @@ class ContactStepSolver:
         r = np.vstack([rhs[self.free], np.zeros((1, m))])
         z_y, lam_guess = self._sensitivity_guess(dt, m)
         z_l = {name: lam_guess[name][act] for name, (act, _, _) in dG.items()}
+        last = None  # the previous pass's change
         for _ in range(SENSITIVITY_ITERATIONS):
             y_rhs = r + kg @ z_y if kg is not None else r + 0.0
             d = {}
@@ -408,7 +413,10 @@ class ContactStepSolver:
                 name: np.array([mult[("c", name, int(i))] for i in act]).reshape(act.size, m)
                 for name, (act, _, _) in dG.items()
             }
-            if step <= SENSITIVITY_TOL * max(np.abs(z_y).max(), 1e-300):
+            if last is not None and last > 0:
+                self._ratio = max(self._ratio, step / last)
+            last = step
+            if step * self._error_factor() <= SENSITIVITY_TOL * max(np.abs(z_y).max(), 1e-300):
                 break
         else:
             raise SolverError(
@@ -426,6 +434,13 @@ class ContactStepSolver:
         lam = {cc.name: out[slices[cc.name]].copy() for cc in self.interfaces.spheres}  # out is returned
         self._sens_history = [*self._sens_history[-1:], (dt, z_y, lam)]
         return out
+
+    def _error_factor(self) -> float:
+        """The error a sensitivity pass leaves per unit of its change: rho / (1 - rho), rho the
+        contraction seen so far in this run times :data:`CONTRACTION_SAFETY`; 1 (a pass that
+        changes z by at most the tolerance) until a contraction below 1/2 has been seen."""
+        rho = CONTRACTION_SAFETY * self._ratio
+        return rho / (1.0 - rho) if 0.0 < rho < 0.5 else 1.0
 
     def _sensitivity_guess(self, dt: float | None, m: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Where the sensitivity iteration starts: the last two steps' sensitivities extrapolated
