@@ -35,9 +35,8 @@ FORCE_TOL = 1e-7  # force residual of the chord iteration, relative to the inden
 HELD_TENSION_TOL = 1e-4
 SENSITIVITY_ITERATIONS = 30  # passes of the sensitivities' fixed-point iteration on the curvature terms
 SENSITIVITY_TOL = 1e-5  # its convergence, relative to the largest sensitivity (tests ask 1e-4 of FD)
-# the iteration's contraction per pass, as the largest ratio of successive passes' changes seen in
-# this run times this factor, bounds the error a pass leaves: rho / (1 - rho) times its change
-CONTRACTION_SAFETY = 10.0
+# rho, the largest ratio of successive passes' changes seen in a run times this factor, bounds a
+CONTRACTION_SAFETY = 10.0  # pass's error: rho / (1 - rho) times its change
 
 ConstraintId = tuple  # ("c", contact, node) | ("d", p_dof) | ("t", p_upper, p_lower)
 
@@ -436,9 +435,8 @@ class ContactStepSolver:
         return out
 
     def _error_factor(self) -> float:
-        """The error a sensitivity pass leaves per unit of its change: rho / (1 - rho), rho the
-        contraction seen so far in this run times :data:`CONTRACTION_SAFETY`; 1 (a pass that
-        changes z by at most the tolerance) until a contraction below 1/2 has been seen."""
+        """A sensitivity pass's error per unit of its change: rho / (1 - rho), rho the contraction
+        seen in this run times :data:`CONTRACTION_SAFETY` (1 until rho below 1/2 is seen)."""
         rho = CONTRACTION_SAFETY * self._ratio
         return rho / (1.0 - rho) if 0.0 < rho < 0.5 else 1.0
 
