@@ -138,7 +138,8 @@ def test_the_contact_sensitivity_iteration_stops_within_its_tolerance(monkeypatc
     seen so far (times a safety factor) over one minus it, times the last pass's change.  Its
     result lies within SENSITIVITY_TOL of the largest sensitivity (per parameter) of the
     iteration run to 1e-13, on G's two sphere contacts (disc and meniscus), and it saves passes."""
-    from vlab.contact import solver as contact
+    from vlab.contact import sensitivity as contact
+    from vlab.contact.solver import ContactStepSolver
 
     over = [
         "instruments.noise=false",
@@ -147,7 +148,7 @@ def test_the_contact_sensitivity_iteration_stops_within_its_tolerance(monkeypatc
     ]
     cfg, src = resolve(ROOT / "rig_configs" / "model_G.toml", over)
     passes = {"inside": False, "n": 0}  # the solves of the sensitivity passes
-    solve_set, sens_step = contact.ContactStepSolver._solve_set, contact.ContactStepSolver.solve_sensitivity
+    solve_set, sens_step = ContactStepSolver._solve_set, ContactStepSolver.solve_sensitivity
 
     def counting(self, *args):
         passes["n"] += passes["inside"]
@@ -160,8 +161,8 @@ def test_the_contact_sensitivity_iteration_stops_within_its_tolerance(monkeypatc
         finally:
             passes["inside"] = False
 
-    monkeypatch.setattr(contact.ContactStepSolver, "_solve_set", counting)
-    monkeypatch.setattr(contact.ContactStepSolver, "solve_sensitivity", sensitivity)
+    monkeypatch.setattr(ContactStepSolver, "_solve_set", counting)
+    monkeypatch.setattr(ContactStepSolver, "solve_sensitivity", sensitivity)
     fast = execute(cfg, src).tables["sensitivities"]
     n_fast, passes["n"], tol = passes["n"], 0, contact.SENSITIVITY_TOL
     monkeypatch.setattr(contact, "SENSITIVITY_TOL", 1e-13)

@@ -320,3 +320,49 @@ def test_summing_matrix_sums_duplicates_in_place_and_keeps_its_transpose():
         np.testing.assert_array_equal(m.t @ full, mat[act].T.tocsr() @ lam)
         x = rng.standard_normal((4, 2))
         np.testing.assert_array_equal((mat @ x)[act], mat[act] @ x)
+
+
+def _g_traces(monkeypatch, before_step=None) -> tuple[np.ndarray, int]:
+    """G's traces over its load (two sphere contacts: the disc's and the meniscus') and the
+    contact solver's corrections computed, with ``before_step(solver)`` run before every step."""
+    from vlab.contact.solver import ContactStepSolver
+    from vlab.scenes import indentation as rig
+    from vlab.workflows.runner import resolve
+
+    solve, correction, calls = ContactStepSolver.solve, ContactStepSolver._correction, [0]
+
+    def counted(self, *args):
+        calls[0] += 1
+        return correction(self, *args)
+
+    def step(self, *args, **kwargs):
+        if before_step is not None:
+            before_step(self)
+        return solve(self, *args, **kwargs)
+
+    monkeypatch.setattr(ContactStepSolver, "_correction", counted)
+    monkeypatch.setattr(ContactStepSolver, "solve", step)
+    config = Path(__file__).resolve().parents[1] / "rig_configs" / "model_G.toml"
+    cfg, source = resolve(config, ["load.t_end_s=2.5", "instruments.noise=false"])
+    tr = rig.simulate(rig.scene_from_config(cfg, source), contact_table=False).table()
+    return np.column_stack([np.asarray(tr[c]) for c in tr.columns]), calls[0]
+
+
+def test_a_contact_step_starts_from_the_last_ones_end_bit_for_bit(monkeypatch):
+    """A step that starts where the last one ended reuses its chord correction and gaps: the
+    traces equal, bit for bit, those of a run that recomputes them every step, and of a run that
+    restores a snapshot before every step (a retried step starts from a copy, so it recomputes);
+    fewer corrections are computed."""
+
+    def forget(solver):
+        solver._end = None
+
+    def restore(solver):
+        solver.restore(solver.snapshot())
+
+    reused, n_reused = _g_traces(monkeypatch)
+    recomputed, n_recomputed = _g_traces(monkeypatch, forget)
+    restored, _ = _g_traces(monkeypatch, restore)
+    np.testing.assert_array_equal(reused, recomputed)
+    np.testing.assert_array_equal(reused, restored)
+    assert n_reused < n_recomputed

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
+from vlab.contact.sensitivity import ContactSensitivities
 from vlab.contact.surfaces import ContactState, InterfaceSet, SphereContact
 from vlab.core.errors import SolverError, StepFailure
 from vlab.physics.model import BiphasicModel
@@ -24,7 +25,6 @@ from vlab.solve.bordered import BorderedUpdate, constrained_matrix
 from vlab.solve.linear import FactorCache, LinearSystem, SolverSettings
 from vlab.solve.ordering import SaddleOrdering
 from vlab.solve.stats import SolverStats
-from vlab.solve.summing import SummingMatrix
 
 MAX_ITERATIONS = 60
 GAP_TOL_MM = 1e-9  # mean gap over a node's hat, for a closed contact
@@ -33,10 +33,6 @@ FORCE_TOL = 1e-7  # force residual of the chord iteration, relative to the inden
 # broken by holding the cycling nodes closed; the step is accepted only if their tension stays
 # below this fraction of the indenter force (far below the discretisation error, ~1e-3).
 HELD_TENSION_TOL = 1e-4
-SENSITIVITY_ITERATIONS = 30  # passes of the sensitivities' fixed-point iteration on the curvature terms
-SENSITIVITY_TOL = 1e-5  # its convergence, relative to the largest sensitivity (tests ask 1e-4 of FD)
-# rho, the largest ratio of successive passes' changes seen in a run times this factor, bounds a
-CONTRACTION_SAFETY = 10.0  # pass's error: rho / (1 - rho) times its change
 
 ConstraintId = tuple  # ("c", contact, node) | ("d", p_dof) | ("t", p_upper, p_lower)
 
@@ -54,7 +50,7 @@ class _Base:
         self.index = {cid: i for i, cid in enumerate(self.ids)}
 
 
-class ContactStepSolver:
+class ContactStepSolver(ContactSensitivities):
     """Steps (transient) or equilibria (drained) of a model in contact with a rigid indenter."""
 
     def __init__(
@@ -93,13 +89,12 @@ class ContactStepSolver:
         self._u_kept = np.nonzero(self._u_pos >= 0)[0]
         self._mapped = {c.name: self._rows(c.G0) for c in interfaces.all()}
         self._row_cache: dict[ConstraintId, sp.csr_array] = {}
-        self._patterns: dict[tuple, SummingMatrix] = {}  # (matrix, surface) -> its pattern
-        self._sens_history: list[tuple] = []  # the last two steps' (dt, z_y, sphere multipliers)
-        self._ratio = 0.0  # the largest ratio of successive sensitivity passes' changes seen
+        self._init_sensitivities()
         self._bases: dict[tuple, _Base] = {}
         self.state = state or interfaces.initial_state(model.mesh)
         self.w = 0.0
         self._x_last: np.ndarray | None = None
+        self._end: tuple | None = None  # (x, w, state, correction, raw gaps) at the last step's end
         stats.n_dofs = int(self.n_y)
 
     def snapshot(self):
@@ -277,7 +272,12 @@ class ContactStepSolver:
         x_k[self.fixed] = xc
         w = self.w
         force_scale = max(abs(self.indenter_force(t)), 1e-12)
-        corr = self._correction(x_k, w, state)
+        end = self._end  # the last step's end: its correction and gaps, if this step starts there
+        same = end is not None and end[0] is self._x_last and end[2] is self.state and end[1] == self.w
+        if same and np.array_equal(x_k, end[0]):
+            corr, raw_gaps = end[3], end[4]
+        else:
+            corr, raw_gaps = self._correction(x_k, w, state), {}
         contacts = self.interfaces.all()
         held = {cc.name: np.zeros(cc.n, dtype=bool) for cc in contacts}
         visited = {state.signature()}
@@ -291,7 +291,8 @@ class ContactStepSolver:
                 if not act.size:
                     continue
                 if isinstance(cobj, SphereContact):  # linearised exact gap, reference gradient (all rows)
-                    dv = (self._mapped[cobj.name] @ y_k)[act] - cobj.gaps(u_k, w)[act]
+                    g_k = raw_gaps[cobj.name] if cobj.name in raw_gaps else cobj.gaps(u_k, w)
+                    dv = (self._mapped[cobj.name] @ y_k)[act] - g_k[act]
                 else:  # linear: G0 y + (prescribed part) = 0
                     dv = -self._fixed_part(cobj.G0, x)[act]
                 d.update({("c", cobj.name, int(i)): float(v) for i, v in zip(act, dv)})
@@ -312,8 +313,9 @@ class ContactStepSolver:
                     new_state.lam[cid[1]][cid[2]] = v
             changed, gaps_closed = False, True
             gaps = {}
+            raw_gaps = {cc.name: cc.gaps(u_new, w_new) for cc in contacts}  # the next pass's start
             for cc in contacts:
-                gap = gaps[cc.name] = cc.gaps(u_new, w_new) / cc.w  # mean gap over each hat (mm)
+                gap = gaps[cc.name] = raw_gaps[cc.name] / cc.w  # mean gap over each hat (mm)
                 act = state.active[cc.name]
                 lam = new_state.lam[cc.name]
                 # a node lets go when it pulls: below zero, or below an adhesive surface's strength
@@ -360,123 +362,9 @@ class ContactStepSolver:
             self.stats.contact_cycles_held += 1
             self.stats.held_tension_rel = max(self.stats.held_tension_rel, tension)
         self.state, self.w, self._x_last = state, w, x_k
+        self._end = (x_k, w, state, corr, raw_gaps)
         self.stats.contact_s += time.perf_counter() - t_start
         return np.concatenate([x_k, self.extra()])
-
-    # ------------------------------------------------------------------ sensitivities
-    def solve_sensitivity(
-        self, c: float, dt: float | None, rhs: np.ndarray, undrained: bool = False
-    ) -> np.ndarray:
-        """The sensitivities (model dofs, w, contact pressures) x m of the step just solved.
-
-        Differentiated at the converged active set: the exact tangent has the current constraint
-        gradients G(x) and the sphere's geometric stiffness; it is solved with the factorised
-        chord matrix (reference gradients G0) by a fixed-point iteration on the difference, which
-        contracts by about |x|/R per pass (a few back-substitutions)."""
-        if undrained:
-            raise SolverError("a load jump on a contact problem is not supported")
-        fluid = not self.drained
-        ids = self._ids(self.state, fluid)
-        n, nu = self.model.dofs.n, self.model.dofs.n_u
-        x, w = self._x_last, self.w
-        u = x[:nu].reshape(-1, 2)
-        spheres = [cc for cc in self.interfaces.spheres if self.state.active[cc.name].any()]
-        kg = None
-        dG = {}  # per sphere: active rows, G - G0 over all rows and its transpose
-        for cc in spheres:
-            k_c = self._geometric_stiffness(cc, u, w)
-            kg = k_c if kg is None else kg + k_c
-            act = np.nonzero(self.state.active[cc.name])[0]
-            g = self._gradient_change(cc, u, w)
-            dG[cc.name] = (act, g.mat, g.t)
-        contacts = self.interfaces.all()
-        slices = self.extra_slices()
-        m = rhs.shape[1]
-        r = np.vstack([rhs[self.free], np.zeros((1, m))])
-        z_y, lam_guess = self._sensitivity_guess(dt, m)
-        z_l = {name: lam_guess[name][act] for name, (act, _, _) in dG.items()}
-        last = None  # the previous pass's change
-        for _ in range(SENSITIVITY_ITERATIONS):
-            y_rhs = r + kg @ z_y if kg is not None else r + 0.0
-            d = {}
-            for name, (act, g, gt) in dG.items():
-                lam_all = np.zeros((g.shape[0], m))  # the multipliers on every row, 0 where inactive
-                lam_all[act] = z_l[name]
-                y_rhs = y_rhs + gt @ lam_all
-                off = -(g @ z_y)[act]
-                d.update({("c", name, int(i)): off[k] for k, i in enumerate(act)})
-            y_new, mult = self._solve_set(c, dt, fluid, ids, y_rhs, d)
-            step = np.abs(y_new - z_y).max()
-            z_y = y_new
-            z_l = {
-                name: np.array([mult[("c", name, int(i))] for i in act]).reshape(act.size, m)
-                for name, (act, _, _) in dG.items()
-            }
-            if last is not None and last > 0:
-                self._ratio = max(self._ratio, step / last)
-            last = step
-            if step * self._error_factor() <= SENSITIVITY_TOL * max(np.abs(z_y).max(), 1e-300):
-                break
-        else:
-            raise SolverError(
-                f"the sensitivity iteration did not converge in {SENSITIVITY_ITERATIONS} passes"
-            )
-        out = np.zeros((n + 1 + sum(cc.n for cc in contacts), m))
-        out[self.free] = z_y[:-1]
-        out[n] = z_y[-1]
-        for cc in contacts:
-            act = np.nonzero(self.state.active[cc.name])[0]
-            if act.size:
-                out[slices[cc.name].start + act] = np.array(
-                    [mult[("c", cc.name, int(i))] for i in act]
-                ).reshape(act.size, m)
-        lam = {cc.name: out[slices[cc.name]].copy() for cc in self.interfaces.spheres}  # out is returned
-        self._sens_history = [*self._sens_history[-1:], (dt, z_y, lam)]
-        return out
-
-    def _error_factor(self) -> float:
-        """A sensitivity pass's error per unit of its change: rho / (1 - rho), rho the contraction
-        seen in this run times :data:`CONTRACTION_SAFETY` (1 until rho below 1/2 is seen)."""
-        rho = CONTRACTION_SAFETY * self._ratio
-        return rho / (1.0 - rho) if 0.0 < rho < 0.5 else 1.0
-
-    def _sensitivity_guess(self, dt: float | None, m: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Where the sensitivity iteration starts: the last two steps' sensitivities extrapolated
-        linearly to this step's end (zero without a history).  The iteration converges from
-        any start, and its test (a pass that moves z by at most SENSITIVITY_TOL of |z|) bounds
-        the error of the result, not of the start; a good start saves a pass per step."""
-        spheres = self.interfaces.spheres
-        hist = [h for h in self._sens_history if h[1].shape[1] == m]
-        if not hist:
-            return np.zeros((self.n_y, m)), {cc.name: np.zeros((cc.n, m)) for cc in spheres}
-        dt1, z1, l1 = hist[-1]
-        if len(hist) < 2 or not dt or not dt1:
-            return z1.copy(), l1
-        f = dt / dt1
-        z0, l0 = hist[-2][1], hist[-2][2]
-        return z1 + f * (z1 - z0), {name: l1[name] + f * (l1[name] - l0[name]) for name in l1}
-
-    def _gradient_change(self, cc, u: np.ndarray, w: float) -> SummingMatrix:
-        """G(x) - G0 of a sphere contact over the unknowns (its rows: the surface's nodes) and its
-        transpose, on a pattern worked out once per surface (entries on prescribed dofs dropped,
-        duplicates summed) and overwritten by the next call."""
-        key = ("dG", cc.name)
-        if key not in self._patterns:
-            rows, cols = cc.gradient_entries[:2]
-            self._patterns[key] = SummingMatrix(rows, self._u_pos[cols], cc.n, self.n_y, transpose=True)
-        self._patterns[key].set(cc.gradient_change_values(u, w))
-        return self._patterns[key]
-
-    def _geometric_stiffness(self, cc, u: np.ndarray, w: float) -> sp.csr_array:
-        """A sphere contact's geometric stiffness over the unknowns; its sparsity pattern (the
-        entries on prescribed dofs dropped, duplicates summed) is worked out once per surface,
-        and the matrix is overwritten by the next call."""
-        key = ("KG", cc.name)
-        if key not in self._patterns:
-            rows, cols = (self._u_pos[a.ravel()] for a in cc.geometric_stiffness_pattern())
-            self._patterns[key] = SummingMatrix(rows, cols, self.n_y, self.n_y)
-        vals = cc.geometric_stiffness_values(u, w, self.state.lam[cc.name])
-        return self._patterns[key].set(vals.ravel())
 
     def _correction(self, x: np.ndarray, w: float, state: ContactState) -> np.ndarray:
         """(G(x) - G0)^T lambda over the unknowns: the chord iteration's force-direction term."""
