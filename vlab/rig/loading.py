@@ -74,7 +74,13 @@ class ForceHistory:
             )
 
     def __call__(self, t_s: float | np.ndarray) -> float | np.ndarray:
-        """dF(t) in N; vectorised (a scalar in gives a float out)."""
+        """dF(t) in N; vectorised (a scalar in gives a float out, the profile evaluated on a
+        one-element array either way)."""
+        if np.ndim(t_s) == 0:  # the solver and the probes ask one time at a time
+            t = float(t_s)
+            if 0.0 <= t < self.breakpoints[-1]:
+                return float(self.profile(np.array([t]))[0])
+            return float(self.final_N) if t >= self.breakpoints[-1] else 0.0
         t = np.asarray(t_s, dtype=float)
         inside = (t >= 0.0) & (t < self.breakpoints[-1])
         f = np.where(t >= self.breakpoints[-1], self.final_N, 0.0)
