@@ -309,3 +309,16 @@ def test_missing_csv_file(tmp_path):
         from_csv(tmp_path / "nowhere.csv")
     assert "nowhere.csv" in str(err.value)
     assert isinstance(err.value, ValueError)
+
+
+@pytest.mark.parametrize("history", [BalanceArm().history(), ramp(1.5, 1.72)], ids=["balance_arm", "ramp"])
+def test_a_scalar_time_reads_the_vectorised_history_bit_for_bit(history):
+    """The solver asks one time at a time: a scalar gives the same float as the same time in an
+    array, before the load (0), on the profile, at and after its last breakpoint (the level)."""
+    end = history.breakpoints[-1]
+    t = np.array([-1.0, 0.0, 1e-9, 0.3, 0.8, 1.1, end - 1e-9, end, end + 1.0, 1e6])
+    vec = history(t)
+    for ti, vi in zip(t, vec):
+        got = history(float(ti))
+        assert isinstance(got, float) and got == vi, (ti, got, vi)
+    assert history(-1.0) == 0.0 and history(end + 1.0) == history.final_N
