@@ -125,11 +125,11 @@ def test_reported_optimum_is_settled(noisy_fit):
     r, j = cal.stacked(z)
     assert cal.forward.n_solves == n_before  # the fit's own solve at its result
     a, g = j.T @ j, j.T @ r
-    step = np.linalg.solve(a, -g)
-    se = levenberg.white_stderr(a, float(r @ r), r.size)
-    assert np.all(np.abs(step) <= FIT_SE * se), (step / se).tolist()
     lo, hi = fit_bounds(cal.varied)
-    assert levenberg.gauss_newton_within(a, g, float(r @ r), r.size, z, lo, hi, FIT_SE)
+    se = levenberg.white_stderr(a, float(r @ r), r.size)
+    step_se = (np.clip(z - np.linalg.solve(a, g), lo, hi) - z) / se  # the step left, in SE
+    assert levenberg.gauss_newton_within(a, g, float(r @ r), r.size, z, lo, hi, FIT_SE), step_se
+    assert "not settled" not in res.message
 
 
 def _refit_at(cal: Calibration, res, name: str, value: float):

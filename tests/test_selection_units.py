@@ -119,12 +119,23 @@ def test_a_class_starts_from_another_class_fit():
     assert alone.start_from is None  # maxwell is not in the study: prony2 starts on its own
     own = parse_classes({"maxwell": {}, "prony2": {"start_from": ""}}, "s.toml")[1]
     assert own.start_from is None  # "": its own initial values
+    kept = parse_classes({"maxwell": {}, "prony2": {"vary": list(cls["prony2"].vary[:2])}}, "s.toml")[1]
+    assert kept.start_map == {"disc.E_inf_MPa": "disc.E0_MPa"}  # a replaced vary keeps the map's varied paths
     mine = {"overrides": {"disc.material": "PU15"}, "vary": ["disc.E_MPa=0.3:0.1:1"]}
     for bad, key in (
         ({"prony2": {"start_from": "maxwell"}}, "classes.prony2.start_from"),
         ({"a": {**mine, "start_from": "b"}, "b": {**mine, "start_from": "a"}}, "classes.a.start_from"),
         ({"a": {**mine, "start_from": "a"}}, "classes.a.start_from"),
         ({"a": {**mine, "start_map": {"disc.k_mm4_Ns": "disc.k_mm4_Ns"}}}, "classes.a.start_map"),
+        ({"a": {**mine, "start_map": {"disc.E_MPa": "disc.E_MPa"}}}, "classes.a.start_map"),  # no start_from
+        (
+            {
+                "maxwell": {},
+                "a": {**mine, "start_from": "maxwell", "start_map": {"disc.E_MPa": "disc.E_MPa"}},
+            },
+            "classes.a.start_map",
+        ),  # maxwell varies no disc.E_MPa
+        ({"maxwell": {}, "a": {**mine, "start_from": 0}}, "classes.a.start_from"),
     ):
         with pytest.raises(ConfigError) as exc:
             parse_classes(bad, "s.toml")
@@ -144,6 +155,11 @@ def test_pmap_after_hands_each_item_its_prior(workers):
     assert out[0] == ("a", None) and out[2] == ("c", None)
     assert out[1] == ("b", ("c", None))
     assert out[3] == ("d", ("b", ("c", None)))
+    first = pmap_after(_after_task, ["a", "b"], [None, 0], workers, prior_of=lambda r: r[0])
+    assert first[1] == ("b", "a")  # what prior_of takes of the prior's result
+    for bad in ([None, 5], [1, 0], [0]):
+        with pytest.raises(ValueError):
+            pmap_after(_after_task, ["a", "b"][: len(bad)], bad, workers)
 
 
 def test_meniscus_by_the_rule():

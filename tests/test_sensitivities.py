@@ -133,11 +133,13 @@ def test_rig_sensitivities_match_finite_differences(model, params, extra):
     )
 
 
+@pytest.mark.slow
 def test_the_contact_sensitivity_iteration_stops_within_its_tolerance(monkeypatch):
     """The curvature terms' fixed-point iteration stops on its estimated error: the contraction
     seen so far (times a safety factor) over one minus it, times the last pass's change.  Its
     result lies within SENSITIVITY_TOL of the largest sensitivity (per parameter) of the
-    iteration run to 1e-13, on G's two sphere contacts (disc and meniscus), and it saves passes."""
+    iteration run to 1e-13, on G's two sphere contacts (disc and meniscus), in fewer passes than
+    the plain test (a pass that changes the sensitivities by at most the tolerance) takes."""
     from vlab.contact import sensitivity as contact
     from vlab.contact.solver import ContactStepSolver
 
@@ -165,14 +167,16 @@ def test_the_contact_sensitivity_iteration_stops_within_its_tolerance(monkeypatc
     monkeypatch.setattr(ContactStepSolver, "solve_sensitivity", sensitivity)
     fast = execute(cfg, src).tables["sensitivities"]
     n_fast, passes["n"], tol = passes["n"], 0, contact.SENSITIVITY_TOL
-    monkeypatch.setattr(contact, "SENSITIVITY_TOL", 1e-13)
     monkeypatch.setattr(contact, "CONTRACTION_SAFETY", 0.0)  # the plain test: a change below the tolerance
+    execute(cfg, src)
+    n_plain, passes["n"] = passes["n"], 0
+    monkeypatch.setattr(contact, "SENSITIVITY_TOL", 1e-13)
     tight = execute(cfg, src).tables["sensitivities"]
     for p in ("disc.E_MPa", "disc.k_mm4_Ns"):  # per parameter: their units differ
         sel = (tight["parameter"] == p).to_numpy()
         a, b = fast["value"].to_numpy()[sel], tight["value"].to_numpy()[sel]
         assert np.abs(a - b).max() <= tol * np.abs(b).max(), p
-    assert n_fast < passes["n"]
+    assert n_fast < n_plain  # the estimate saves the passes that only confirmed the last one
 
 
 def test_only_material_parameters_the_scene_uses(tmp_path, capsys):

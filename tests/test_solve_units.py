@@ -324,11 +324,17 @@ def test_summing_matrix_sums_duplicates_in_place_and_keeps_its_transpose():
 
 def _g_traces(monkeypatch, before_step=None) -> tuple[np.ndarray, int]:
     """G's traces over its load (two sphere contacts: the disc's and the meniscus') and the
-    contact solver's corrections computed, with ``before_step(solver)`` run before every step."""
+    contact solver's corrections computed, with ``before_step(solver)`` run before every step
+    (the solver's methods patched for this run only)."""
     from vlab.contact.solver import ContactStepSolver
     from vlab.scenes import indentation as rig
     from vlab.workflows.runner import resolve
 
+    with monkeypatch.context() as mp:
+        return _g_run(mp, ContactStepSolver, rig, resolve, before_step)
+
+
+def _g_run(mp, ContactStepSolver, rig, resolve, before_step) -> tuple[np.ndarray, int]:
     solve, correction, calls = ContactStepSolver.solve, ContactStepSolver._correction, [0]
 
     def counted(self, *args):
@@ -340,19 +346,20 @@ def _g_traces(monkeypatch, before_step=None) -> tuple[np.ndarray, int]:
             before_step(self)
         return solve(self, *args, **kwargs)
 
-    monkeypatch.setattr(ContactStepSolver, "_correction", counted)
-    monkeypatch.setattr(ContactStepSolver, "solve", step)
+    mp.setattr(ContactStepSolver, "_correction", counted)
+    mp.setattr(ContactStepSolver, "solve", step)
     config = Path(__file__).resolve().parents[1] / "rig_configs" / "model_G.toml"
     cfg, source = resolve(config, ["load.t_end_s=2.5", "instruments.noise=false"])
     tr = rig.simulate(rig.scene_from_config(cfg, source), contact_table=False).table()
     return np.column_stack([np.asarray(tr[c]) for c in tr.columns]), calls[0]
 
 
+@pytest.mark.slow
 def test_a_contact_step_starts_from_the_last_ones_end_bit_for_bit(monkeypatch):
     """A step that starts where the last one ended reuses its chord correction and gaps: the
     traces equal, bit for bit, those of a run that recomputes them every step, and of a run that
     restores a snapshot before every step (a retried step starts from a copy, so it recomputes);
-    fewer corrections are computed."""
+    fewer corrections are computed than without the reuse, and no fewer after a restore."""
 
     def forget(solver):
         solver._end = None
@@ -362,7 +369,7 @@ def test_a_contact_step_starts_from_the_last_ones_end_bit_for_bit(monkeypatch):
 
     reused, n_reused = _g_traces(monkeypatch)
     recomputed, n_recomputed = _g_traces(monkeypatch, forget)
-    restored, _ = _g_traces(monkeypatch, restore)
+    restored, n_restored = _g_traces(monkeypatch, restore)
     np.testing.assert_array_equal(reused, recomputed)
     np.testing.assert_array_equal(reused, restored)
-    assert n_reused < n_recomputed
+    assert n_reused < n_recomputed == n_restored  # a restored state is never taken for the cached one

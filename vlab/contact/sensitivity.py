@@ -19,6 +19,7 @@ SENSITIVITY_ITERATIONS = 30  # passes of the sensitivities' fixed-point iteratio
 SENSITIVITY_TOL = 1e-5  # its convergence, relative to the largest sensitivity (tests ask 1e-4 of FD)
 # rho, the largest ratio of successive passes' changes seen in a run times this factor, bounds a
 CONTRACTION_SAFETY = 10.0  # pass's error: rho / (1 - rho) times its change
+REMEASURE_STEPS = 16  # steps after which a second pass re-measures the contraction (|u|/R grows)
 
 
 class ContactSensitivities:
@@ -29,6 +30,7 @@ class ContactSensitivities:
         self._patterns: dict[tuple, SummingMatrix] = {}  # (matrix, surface) -> its pattern
         self._sens_history: list[tuple] = []  # the last two steps' (dt, z_y, sphere multipliers)
         self._ratio = 0.0  # the largest ratio of successive sensitivity passes' changes seen
+        self._unmeasured = 0  # steps since one took a second pass (which measures the ratio)
 
     def solve_sensitivity(
         self, c: float, dt: float | None, rhs: np.ndarray, undrained: bool = False
@@ -62,7 +64,7 @@ class ContactSensitivities:
         z_y, lam_guess = self._sensitivity_guess(dt, m)
         z_l = {name: lam_guess[name][act] for name, (act, _, _) in dG.items()}
         last = None  # the previous pass's change
-        for _ in range(SENSITIVITY_ITERATIONS):
+        for k in range(SENSITIVITY_ITERATIONS):
             y_rhs = r + kg @ z_y if kg is not None else r + 0.0
             d = {}
             for name, (act, g, gt) in dG.items():
@@ -81,12 +83,17 @@ class ContactSensitivities:
             if last is not None and last > 0:
                 self._ratio = max(self._ratio, step / last)
             last = step
-            if step * self._error_factor() <= SENSITIVITY_TOL * max(np.abs(z_y).max(), 1e-300):
+            remeasure = k == 0 and self._unmeasured >= REMEASURE_STEPS
+            if (
+                step * self._error_factor() <= SENSITIVITY_TOL * max(np.abs(z_y).max(), 1e-300)
+                and not remeasure
+            ):
                 break
         else:
             raise SolverError(
                 f"the sensitivity iteration did not converge in {SENSITIVITY_ITERATIONS} passes"
             )
+        self._unmeasured = 0 if k > 0 else self._unmeasured + 1
         out = np.zeros((n + 1 + sum(cc.n for cc in contacts), m))
         out[self.free] = z_y[:-1]
         out[n] = z_y[-1]
@@ -101,16 +108,17 @@ class ContactSensitivities:
         return out
 
     def _error_factor(self) -> float:
-        """A sensitivity pass's error per unit of its change: rho / (1 - rho), rho the contraction
-        seen in this run times :data:`CONTRACTION_SAFETY` (1 until rho below 1/2 is seen)."""
+        """A sensitivity pass's error per unit of its change: rho / (1 - rho), rho the largest
+        contraction seen in this run times :data:`CONTRACTION_SAFETY`; 1 (the plain test: a
+        change of at most the tolerance) before any is seen or if rho >= 1."""
         rho = CONTRACTION_SAFETY * self._ratio
-        return rho / (1.0 - rho) if 0.0 < rho < 0.5 else 1.0
+        return rho / (1.0 - rho) if 0.0 < rho < 1.0 else 1.0
 
     def _sensitivity_guess(self, dt: float | None, m: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Where the sensitivity iteration starts: the last two steps' sensitivities extrapolated
         linearly to this step's end (zero without a history).  The iteration converges from
-        any start, and its test (a pass that moves z by at most SENSITIVITY_TOL of |z|) bounds
-        the error of the result, not of the start; a good start saves a pass per step."""
+        any start, and its test (the error a pass leaves, estimated from its change) bounds the
+        error of the result, not of the start; a good start saves a pass per step."""
         spheres = self.interfaces.spheres
         hist = [h for h in self._sens_history if h[1].shape[1] == m]
         if not hist:

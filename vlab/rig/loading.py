@@ -74,8 +74,8 @@ class ForceHistory:
             )
 
     def __call__(self, t_s: float | np.ndarray) -> float | np.ndarray:
-        """dF(t) in N; vectorised (a scalar in gives a float out, the profile evaluated on a
-        one-element array either way)."""
+        """dF(t) in N; vectorised (a scalar in gives a float out: the profile evaluated on a
+        one-element array, as the scalar's 0-d array was)."""
         if np.ndim(t_s) == 0:  # the solver and the probes ask one time at a time
             t = float(t_s)
             if 0.0 <= t < self.breakpoints[-1]:

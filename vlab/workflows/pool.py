@@ -70,19 +70,33 @@ def pmap(fn: Callable, items: Iterable, workers: int, start_method: str = DEFAUL
 
 
 def pmap_after(
-    fn: Callable, items: list, after: list[int | None], workers: int, start_method: str = DEFAULT_START
+    fn: Callable,
+    items: list,
+    after: list[int | None],
+    workers: int,
+    prior_of: Callable = lambda result: result,
+    start_method: str = DEFAULT_START,
 ) -> list:
-    """``[fn(item, prior) for item in items]`` where ``prior`` is the result of the item
-    ``after[i]`` (None where it is None): an item starts once its prior has finished, the others
-    in the order of ``items`` as workers free up; results in the order of ``items``.  The priors
-    must not form a cycle."""
+    """``[fn(item, prior) for item in items]`` where ``prior`` is ``prior_of`` the result of the
+    item ``after[i]`` (None where it is None): an item starts once its prior has finished, the
+    others in the order of ``items`` as workers free up; results in the order of ``items``.
+    Priors that are out of range or form a cycle are a ValueError."""
     items, out = list(items), [None] * len(items)
+    if any(a is not None and not 0 <= a < len(items) for a in after):
+        raise ValueError(f"pmap_after: an index of after {after} is not an item's")
+    for i in range(len(items)):  # each chain of priors must end within len(items) hops
+        j, hops = after[i], 0
+        while j is not None:
+            hops += 1
+            if hops > len(items):
+                raise ValueError(f"pmap_after: the priors {after} form a cycle")
+            j = after[j]
     ready = [i for i in range(len(items)) if after[i] is None]
     waiting = [i for i in range(len(items)) if after[i] is not None]
     if workers <= 1 or len(items) <= 1:
         while ready:
             i = ready.pop(0)
-            out[i] = fn(items[i], None if after[i] is None else out[after[i]])
+            out[i] = fn(items[i], None if after[i] is None else prior_of(out[after[i]]))
             ready += [j for j in waiting if after[j] == i]
         return out
     with process_pool(min(workers, len(items)), start_method) as pool:
@@ -90,7 +104,8 @@ def pmap_after(
         while ready or running:
             while ready and len(running) < workers:
                 i = ready.pop(0)
-                running[pool.submit(fn, items[i], None if after[i] is None else out[after[i]])] = i
+                prior = None if after[i] is None else prior_of(out[after[i]])
+                running[pool.submit(fn, items[i], prior)] = i
             finished, _ = wait(running, return_when=FIRST_COMPLETED)
             for f in finished:
                 i = running.pop(f)

@@ -3,8 +3,9 @@
 * :func:`fit` -- method ``full``: Levenberg--Marquardt from one or more spread starting points
   (multi-start), with the residuals' Jacobian from the trace sensitivities: vlab's
   (:mod:`.levenberg`) approaches on coarsened steps to within a standard error, and lmfit's
-  ``leastsq`` on the scene's own steps takes the last step and gives the result, once the step
-  left there is below a tenth of a standard error (else vlab polishes to that first);
+  ``leastsq`` on the scene's own steps takes the last step and gives the result; where the
+  Gauss--Newton step left there is above a tenth of a standard error, vlab polishes and lmfit
+  runs again (twice at most; a result still short of that says so in its message);
   optionally profile-likelihood confidence intervals (lmfit's definition, each end found by
   Gauss--Newton on the profile, one solve per point: :mod:`.profile`) and a chi-square map over
   the two main parameters, which shows how identifiable they are; the starts, the interval ends
@@ -49,9 +50,9 @@ from vlab.workflows.pool import default_workers, pmap
 # (vlab.workflows.calibration.levenberg: the Gauss--Newton step against the standard errors, or
 # MINPACK's ftol and xtol at the *_TOL), then runs lmfit's leastsq on the scene's steps from there,
 # whose result (values, errors, correlations) is the one reported.  At RESULT_TOL lmfit stops on
-# chi-square's relative change, after one trial point from within a standard error; the result
-# counts only if the Gauss--Newton step left there is at most FIT_SE (the trial's solve has the
-# Jacobian), else it is polished to FIT_SE by vlab's steps and lmfit runs again from there.
+# chi-square's relative change, after one trial point from within a standard error; where the
+# Gauss--Newton step left there is above FIT_SE (the trial's solve has the Jacobian), vlab polishes
+# to FIT_SE and lmfit runs again from there, MAX_POLISHES times at most (then the message says so).
 FIT_TOL = 1e-6  # relative changes far below a standard error (~1e-3); lmfit's alone when the
 # steps are not frozen
 APPROACH_TOL = 1e-4
@@ -400,8 +401,11 @@ def _task_fit(args) -> tuple:
         start = _approach(cal, start, APPROACH_TOL, APPROACH_SE)
         cal.forward.freeze_at(start)  # the scene's own steps at the approached optimum
     res = cal.minimizer(start).minimize(method="leastsq", ftol=tol, xtol=tol)
-    for _ in range(MAX_POLISHES):  # lmfit stopped on chi-square's change: polish if a step is left
+    for k in range(MAX_POLISHES + 1):  # lmfit stopped on chi-square's change: polish if a step is left
         if not frozen or _settled(cal, cal.values_of(res.params)):
+            break
+        if k == MAX_POLISHES:  # reported, and said so
+            res.message = f"{res.message}; not settled: a step above {FIT_SE:g} SE is left after {k} polishes"
             break
         start = _approach(cal, cal.values_of(res.params), FIT_TOL, FIT_SE)
         res = cal.minimizer(start).minimize(method="leastsq", ftol=tol, xtol=tol)

@@ -18,9 +18,10 @@ of the user's own (``overrides`` and ``vary`` required)::
 
 ``start_from = "maxwell"`` starts the class's fit where the named class's fit ended (its
 parameters of the same path, or of the path ``start_map`` gives, clipped to this class's
-bounds; the others at their initial values), so the class runs after that one.  A class that
-contains another (prony2 and layered_maxwell contain maxwell) then starts near that class's
-optimum instead of in its own sloppy valley: on the shipped B data this halves their solves.
+bounds; the others at their initial values), so the class runs after that one.  prony2 and
+layered_maxwell start from maxwell: their shared parameters at maxwell's optimum, the second
+branch (E2 0.1 MPa, tau2 10 s) and the layer factors (1.5, 0.7) at their initial values, not at
+the values that would reduce them to maxwell.  On the shipped B data this halves their solves.
 The presets' ``start_from`` applies when the named class is in the study; ``start_from = ""``
 starts a class at its own initial values.
 
@@ -133,11 +134,15 @@ def parse_classes(table: dict, source: str) -> list[ModelClass]:
             )
         if preset_name is None and not overrides:
             raise ConfigError(source, f"{key}.overrides", "a class of your own needs its scene overrides")
-        start_from = t.get("start_from", base.start_from) or None  # "": its own initial values
-        start_map = t.get("start_map", base.start_map if "vary" not in t else {})
+        start_from = t.get("start_from", base.start_from)
         if start_from is not None and not isinstance(start_from, str):
             raise ConfigError(source, f"{key}.start_from", f"expected a class name, got {start_from!r}")
+        start_from = start_from or None  # "": its own initial values
         paths = [v.partition("=")[0].strip() for v in vary]
+        # a preset's map, for the paths the table still varies
+        start_map = t.get("start_map", {k: v for k, v in base.start_map.items() if k in paths})
+        if "start_map" in t and start_from is None:
+            raise ConfigError(source, f"{key}.start_map", "a start_map needs a start_from class")
         if not isinstance(start_map, dict) or not all(
             isinstance(v, str) and k in paths for k, v in start_map.items()
         ):
@@ -161,20 +166,30 @@ def parse_classes(table: dict, source: str) -> list[ModelClass]:
 
 
 def _resolve_starts(classes: list[ModelClass], table: dict, source: str) -> list[ModelClass]:
-    """Check each ``start_from``: a class of the study other than itself, with no cycle; a
-    preset's that names a class not in the study is dropped (the class starts at its own
-    initial values)."""
-    names = {c.name for c in classes}
+    """Check each ``start_from``: a class of the study other than itself, with no cycle, whose
+    varied paths hold every ``start_map`` value; a preset's that names a class not in the study
+    is dropped (the class starts at its own initial values)."""
+    by_name = {c.name: c for c in classes}
     out = []
     for c in classes:
-        if c.start_from is not None and c.start_from not in names:
+        if c.start_from is not None and c.start_from not in by_name:
             if "start_from" in table[c.name]:
                 raise ConfigError(
                     source,
                     f"classes.{c.name}.start_from",
-                    f"{c.start_from!r} is not a class of this study; its classes: {', '.join(sorted(names))}",
+                    f"{c.start_from!r} is not a class of this study; its classes: "
+                    f"{', '.join(sorted(by_name))}",
                 )
             c = ModelClass(c.name, c.overrides, c.vary, c.description, None, {})
+        if c.start_from is not None:
+            theirs = by_name[c.start_from].paths
+            bad = sorted(v for v in c.start_map.values() if v not in theirs)
+            if bad:
+                raise ConfigError(
+                    source,
+                    f"classes.{c.name}.start_map",
+                    f"{', '.join(bad)}: not varied by {c.start_from!r}; it varies {', '.join(theirs)}",
+                )
         out.append(c)
     after = {c.name: c.start_from for c in out}
     for c in out:

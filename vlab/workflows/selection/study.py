@@ -88,12 +88,12 @@ def by_level(files: list[Path]) -> dict[float, object]:
 
 def run_class(args, prior: dict | None = None) -> dict:
     """Fit one class on B's levels, rank it and predict every configuration (a worker task);
-    ``prior``: the result of the class it starts from (:attr:`ModelClass.start_from`)."""
+    ``prior``: the fitted values of the class it starts from (:attr:`ModelClass.start_from`)."""
     cls, sel, scene, measured_b, predictions = args
     t0 = time.perf_counter()
     base = [override(k, v) for k, v in {**sel["overrides"], **cls.overrides}.items()]
     joint = JointFit(scene, measured_b, list(cls.vary), base, sel["fit_offsets"])
-    start = cls.start(joint.varied, prior["values"] if prior else None)
+    start = cls.start(joint.varied, prior)
     values = joint.fit(start)
     stats = joint.statistics(values, sel["rel_se_bound"], sel["corr_bound"])
     fits = []
@@ -145,6 +145,12 @@ def run_class(args, prior: dict | None = None) -> dict:
         },
         "wall_s": time.perf_counter() - t0,
     }
+
+
+def _fitted_values(entry: dict) -> dict[str, float]:
+    """What a class that starts from ``entry``'s class needs of it (not the whole entry, which is
+    pickled to its worker)."""
+    return entry["values"]
 
 
 def _cost_guess(cls: ModelClass) -> float:
@@ -271,13 +277,16 @@ def run_selection(path: Path | str, out_dir: Path | str) -> dict:
         pred_files[name] = [display_path(f) for f in files]
     workers = default_workers(sel["workers"])
     tasks = [(c, sel, base / sel["scene"], measured_b, predictions) for c in classes]
-    # the costliest classes first, so that the cheap ones fill the workers' tails (the cost is
-    # our guess: the sensitivities per solve, doubled by surface layers, whose mesh is finer);
-    # a class with a start_from runs once that class has finished
-    order = sorted(range(len(tasks)), key=lambda i: -_cost_guess(classes[i]))
+    # classes that others start from first, then the costliest, so that the cheap ones fill the
+    # workers' tails (the cost is our guess: the sensitivities per solve, doubled by surface
+    # layers, whose mesh is finer); a class with a start_from runs once that class has finished
+    waited_on = {c.start_from for c in classes}
+    order = sorted(
+        range(len(tasks)), key=lambda i: (classes[i].name not in waited_on, -_cost_guess(classes[i]))
+    )
     pos = {classes[i].name: k for k, i in enumerate(order)}
     after = [pos.get(classes[i].start_from) for i in order]
-    done = pmap_after(run_class, [tasks[i] for i in order], after, workers)
+    done = pmap_after(run_class, [tasks[i] for i in order], after, workers, prior_of=_fitted_values)
     entries = [done[order.index(i)] for i in range(len(tasks))]
     table, pick, why = rank(entries, sel["criterion"], sel["parsimony"])
     bands = pd.concat([e["bands"] for e in entries], ignore_index=True)
