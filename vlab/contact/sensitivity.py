@@ -22,6 +22,11 @@ CONTRACTION_SAFETY = 10.0  # pass's error: rho / (1 - rho) times its change
 REMEASURE_STEPS = 16  # steps after which a second pass re-measures the contraction (|u|/R grows)
 
 
+def _multipliers(mult: dict, name: str, act: np.ndarray, m: int) -> np.ndarray:
+    """(active rows, m) multipliers of contact ``name`` from a solve's constraint multipliers."""
+    return np.array([mult[("c", name, int(i))] for i in act]).reshape(act.size, m)
+
+
 class ContactSensitivities:
     """The sensitivity step of :class:`~vlab.contact.solver.ContactStepSolver` (a mixin: it reads
     the solver's state, unknowns and factorised systems)."""
@@ -63,23 +68,20 @@ class ContactSensitivities:
         r = np.vstack([rhs[self.free], np.zeros((1, m))])
         z_y, lam_guess = self._sensitivity_guess(dt, m)
         z_l = {name: lam_guess[name][act] for name, (act, _, _) in dG.items()}
+        lam_all = {name: np.zeros((g.shape[0], m)) for name, (_, g, _) in dG.items()}  # 0 where inactive
         last = None  # the previous pass's change
         for k in range(SENSITIVITY_ITERATIONS):
             y_rhs = r + kg @ z_y if kg is not None else r + 0.0
             d = {}
             for name, (act, g, gt) in dG.items():
-                lam_all = np.zeros((g.shape[0], m))  # the multipliers on every row, 0 where inactive
-                lam_all[act] = z_l[name]
-                y_rhs = y_rhs + gt @ lam_all
+                lam_all[name][act] = z_l[name]  # the multipliers on every row
+                y_rhs = y_rhs + gt @ lam_all[name]
                 off = -(g @ z_y)[act]
-                d.update({("c", name, int(i)): off[k] for k, i in enumerate(act)})
+                d.update({("c", name, int(i)): off[j] for j, i in enumerate(act)})
             y_new, mult = self._solve_set(c, dt, fluid, ids, y_rhs, d)
             step = np.abs(y_new - z_y).max()
             z_y = y_new
-            z_l = {
-                name: np.array([mult[("c", name, int(i))] for i in act]).reshape(act.size, m)
-                for name, (act, _, _) in dG.items()
-            }
+            z_l = {name: _multipliers(mult, name, act, m) for name, (act, _, _) in dG.items()}
             if last is not None and last > 0:
                 self._ratio = max(self._ratio, step / last)
             last = step
@@ -100,9 +102,7 @@ class ContactSensitivities:
         for cc in contacts:
             act = np.nonzero(self.state.active[cc.name])[0]
             if act.size:
-                out[slices[cc.name].start + act] = np.array(
-                    [mult[("c", cc.name, int(i))] for i in act]
-                ).reshape(act.size, m)
+                out[slices[cc.name].start + act] = _multipliers(mult, cc.name, act, m)
         lam = {cc.name: out[slices[cc.name]].copy() for cc in self.interfaces.spheres}  # out is returned
         self._sens_history = [*self._sens_history[-1:], (dt, z_y, lam)]
         return out
