@@ -69,6 +69,19 @@ def pmap(fn: Callable, items: Iterable, workers: int, start_method: str = DEFAUL
         return list(pool.map(fn, items))
 
 
+def prior_cycle(after: list[int | None]) -> int | None:
+    """The first item whose chain of priors (``after[i]``, then its prior, ...) never ends, or
+    None: each chain must end within len(after) hops."""
+    for i in range(len(after)):
+        j, hops = after[i], 0
+        while j is not None:
+            hops += 1
+            if hops > len(after):
+                return i
+            j = after[j]
+    return None
+
+
 def pmap_after(
     fn: Callable,
     items: list,
@@ -82,15 +95,10 @@ def pmap_after(
     others in the order of ``items`` as workers free up; results in the order of ``items``.
     Priors that are out of range or form a cycle are a ValueError."""
     items, out = list(items), [None] * len(items)
-    if any(a is not None and not 0 <= a < len(items) for a in after):
+    if len(after) != len(items) or any(a is not None and not 0 <= a < len(items) for a in after):
         raise ValueError(f"pmap_after: an index of after {after} is not an item's")
-    for i in range(len(items)):  # each chain of priors must end within len(items) hops
-        j, hops = after[i], 0
-        while j is not None:
-            hops += 1
-            if hops > len(items):
-                raise ValueError(f"pmap_after: the priors {after} form a cycle")
-            j = after[j]
+    if prior_cycle(after) is not None:
+        raise ValueError(f"pmap_after: the priors {after} form a cycle")
     ready = [i for i in range(len(items)) if after[i] is None]
     waiting = [i for i in range(len(items)) if after[i] is not None]
     if workers <= 1 or len(items) <= 1:

@@ -34,10 +34,11 @@ from __future__ import annotations
 
 import functools
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from vlab.core.errors import ConfigError
+from vlab.workflows.pool import prior_cycle
 
 PRESET_FILE = Path(__file__).with_name("classes.toml")
 CLASS_KEYS = ("preset", "description", "overrides", "vary", "start_from", "start_map")
@@ -56,7 +57,7 @@ class ModelClass:
 
     @property
     def paths(self) -> list[str]:
-        return [v.partition("=")[0].strip() for v in self.vary]
+        return vary_paths(self.vary)
 
     def start(self, varied: list, fitted: dict[str, float] | None) -> dict[str, float] | None:
         """The fit's start from the values ``fitted`` by :attr:`start_from` (None without them):
@@ -81,6 +82,11 @@ class ModelClass:
             "start_from": self.start_from,
             "start_map": dict(self.start_map),
         }
+
+
+def vary_paths(vary) -> list[str]:
+    """The dotted paths of ``vary`` items (``PATH=initial:lower:upper[:log|lin]``)."""
+    return [v.partition("=")[0].strip() for v in vary]
 
 
 @functools.cache
@@ -138,7 +144,7 @@ def parse_classes(table: dict, source: str) -> list[ModelClass]:
         if start_from is not None and not isinstance(start_from, str):
             raise ConfigError(source, f"{key}.start_from", f"expected a class name, got {start_from!r}")
         start_from = start_from or None  # "": its own initial values
-        paths = [v.partition("=")[0].strip() for v in vary]
+        paths = vary_paths(vary)
         # a preset's map, for the paths the table still varies
         start_map = t.get("start_map", {k: v for k, v in base.start_map.items() if k in paths})
         if "start_map" in t and start_from is None:
@@ -180,7 +186,7 @@ def _resolve_starts(classes: list[ModelClass], table: dict, source: str) -> list
                     f"{c.start_from!r} is not a class of this study; its classes: "
                     f"{', '.join(sorted(by_name))}",
                 )
-            c = ModelClass(c.name, c.overrides, c.vary, c.description, None, {})
+            c = replace(c, start_from=None, start_map={})
         if c.start_from is not None:
             theirs = by_name[c.start_from].paths
             bad = sorted(v for v in c.start_map.values() if v not in theirs)
@@ -191,14 +197,10 @@ def _resolve_starts(classes: list[ModelClass], table: dict, source: str) -> list
                     f"{', '.join(bad)}: not varied by {c.start_from!r}; it varies {', '.join(theirs)}",
                 )
         out.append(c)
-    after = {c.name: c.start_from for c in out}
-    for c in out:
-        seen, at = {c.name}, after[c.name]
-        while at is not None:
-            if at in seen:
-                raise ConfigError(
-                    source, f"classes.{c.name}.start_from", f"{c.start_from!r}: the starts form a cycle"
-                )
-            seen.add(at)
-            at = after[at]
+    index = {c.name: i for i, c in enumerate(out)}
+    cycle = prior_cycle([index.get(c.start_from) for c in out])
+    if cycle is not None:
+        c = out[cycle]
+        key = f"classes.{c.name}.start_from"
+        raise ConfigError(source, key, f"{c.start_from!r}: the starts form a cycle")
     return out
