@@ -207,11 +207,12 @@ def rank(entries: list[dict], criterion: str, parsimony: str = "none") -> tuple[
     col = {"predictive": "predictive_error", "aic": "aic", "bic": "bic"}[criterion]
     table = table.sort_values(col, kind="stable").reset_index(drop=True)
     best = table.iloc[0]
-    why = f"lowest {criterion} ({col} {best[col]:.4g}"
-    if len(table) > 1:
-        why += f"; next {table.iloc[1]['class']} {table.iloc[1][col]:.4g}"
-    why += ")"
-    if parsimony == "one_se" and np.isfinite(best["predictive_se"]):
+    if parsimony != "one_se" or not np.isfinite(best["predictive_se"]):
+        why = f"lowest {criterion} ({col} {best[col]:.4g}"
+        if len(table) > 1:
+            why += f"; next {table.iloc[1]['class']} {table.iloc[1][col]:.4g}"
+        why += ")"
+    else:
         bound = best[col] + best["predictive_se"]
         within = table[table[col] <= bound].sort_values(["n_parameters", col], kind="stable")
         chosen = within.iloc[0]
