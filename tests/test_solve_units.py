@@ -326,15 +326,15 @@ def _g_traces(monkeypatch, before_step=None) -> tuple[np.ndarray, int]:
     """G's traces over its load (two sphere contacts: the disc's and the meniscus') and the
     contact solver's corrections computed, with ``before_step(solver)`` run before every step
     (the solver's methods patched for this run only)."""
+    with monkeypatch.context() as mp:
+        return _g_run(mp, before_step)
+
+
+def _g_run(mp, before_step) -> tuple[np.ndarray, int]:
     from vlab.contact.solver import ContactStepSolver
     from vlab.scenes import indentation as rig
     from vlab.workflows.runner import resolve
 
-    with monkeypatch.context() as mp:
-        return _g_run(mp, ContactStepSolver, rig, resolve, before_step)
-
-
-def _g_run(mp, ContactStepSolver, rig, resolve, before_step) -> tuple[np.ndarray, int]:
     solve, correction, calls = ContactStepSolver.solve, ContactStepSolver._correction, [0]
 
     def counted(self, *args):
