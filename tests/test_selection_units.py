@@ -274,6 +274,43 @@ def test_levenberg_marquardt_reaches_the_least_squares_optimum_of_a_sloppy_probl
     assert stop["iterations"] < MAX_ITERATIONS
 
 
+def test_steps_in_logarithms_reach_the_same_optimum_of_a_compliance_model_in_fewer_solves():
+    """A displacement that is linear in the compliance (y = F t^a / E, the thin disc's law) from
+    a modulus 4x too small: Levenberg--Marquardt stepped in ln E ends at the same optimum as in E
+    (to 2 % of a standard error), in fewer trial points, every one inside the bounds; a mask
+    over a variable whose lower bound is not positive is refused."""
+    from vlab.workflows.calibration.levenberg import minimize, white_stderr
+
+    t = np.linspace(0.1, 12.0, 200)
+    truth = np.array([0.58, 0.4])
+
+    def model(z):
+        return 1.5 * t ** z[1] / z[0]
+
+    data = model(truth) + 0.01 * np.random.default_rng(3).standard_normal(t.size)
+    lo, hi = np.array([0.02, 0.0]), np.array([5.0, 1.0])
+
+    def solver(calls):
+        def rj(z):
+            assert np.all(z >= lo) and np.all(z <= hi), z
+            calls.append(z)
+            y = model(z)
+            return (y - data) / 0.01, np.column_stack([-y / z[0], y * np.log(t)]) / 0.01
+
+        return rj
+
+    in_e, in_ln, start = [], [], np.array([0.145, 0.3])
+    z_e, stop_e = minimize(solver(in_e), start, lo, hi, 1e-12, 0.01)
+    z_ln, stop_ln = minimize(solver(in_ln), start, lo, hi, 1e-12, 0.01, np.array([True, False]))
+    r, j = solver([])(z_e)
+    se = white_stderr(j.T @ j, float(r @ r), r.size)
+    assert stop_e["stop"].startswith("Gauss-Newton") and stop_ln["stop"].startswith("Gauss-Newton")
+    assert np.all(np.abs(z_ln - z_e) <= 0.02 * se), (z_ln, z_e, se)
+    assert len(in_ln) < len(in_e), (len(in_ln), len(in_e))
+    with pytest.raises(ValueError, match="lower bounds above zero"):
+        minimize(solver([]), start, lo, hi, 1e-12, 0.01, np.array([False, True]))
+
+
 def _entry(name: str, k: int, level_errors: list[float]) -> dict:
     """A ranked class as run_class returns it, with what rank() reads."""
     from types import SimpleNamespace

@@ -40,6 +40,7 @@ from vlab.workflows.calibration.problem import (
     Varied,
     fit_bounds,
     fit_scale,
+    ln_steps,
     scene_values,
 )
 from vlab.workflows.calibration.profile import CI_PROBABILITY, profile_bound
@@ -378,7 +379,8 @@ def _approach(cal: Calibration, start: dict[str, float], tol: float, step_se: fl
     """Levenberg--Marquardt (:func:`.levenberg.minimize`) of every parameter from ``start`` to
     within ``step_se`` standard errors of the optimum, on the forward model's current steps."""
     lo, hi = fit_bounds(cal.varied)
-    z, _ = levenberg.minimize(cal.stacked, fit_scale(cal.varied, start), lo, hi, tol, step_se)
+    z0 = fit_scale(cal.varied, start)
+    z, _ = levenberg.minimize(cal.stacked, z0, lo, hi, tol, step_se, ln_steps(cal.varied))
     return scene_values(cal.varied, z)
 
 

@@ -76,6 +76,13 @@ def fit_bounds(varied: list[Varied]) -> tuple[np.ndarray, np.ndarray]:
     )
 
 
+def ln_steps(varied: list[Varied]) -> np.ndarray:
+    """Which fit variables vlab's Levenberg--Marquardt steps in ln z
+    (:func:`.levenberg.in_logarithms`): those on a linear scale with a positive lower bound (a
+    modulus, a time, a factor); the log-scale ones are already logarithms."""
+    return np.array([not v.log and v.lower > 0 for v in varied], bool)
+
+
 def _scene_value(cfg: dict, path: str) -> float | None:
     """A parameter's value in a resolved rig configuration; material overrides left empty
     come from the named library material."""

@@ -28,7 +28,7 @@ from vlab.rig.loading import REFERENCE_FLOW_N_S
 from vlab.rig.measurements import Measurement
 from vlab.workflows.calibration import Calibration, Windows, newey_west_covariance
 from vlab.workflows.calibration import levenberg as lm
-from vlab.workflows.calibration.problem import fit_bounds, fit_scale, scene_values
+from vlab.workflows.calibration.problem import fit_bounds, fit_scale, ln_steps, scene_values
 from vlab.workflows.correction_rules import accuracy_of
 from vlab.workflows.runner import resolve
 from vlab.workflows.selection import criteria as crit
@@ -81,9 +81,14 @@ class JointFit:
 
     def _minimize(self, values: dict[str, float], levels, tol: float, step_se: float) -> dict[str, float]:
         """Levenberg--Marquardt in the fit scale within the bounds (:func:`.levenberg.minimize
-        <vlab.workflows.calibration.levenberg.minimize>`), one solve per level and trial point."""
+        <vlab.workflows.calibration.levenberg.minimize>`; moduli, times and factors stepped in
+        their logarithms), one solve per level and trial point."""
         lo, hi = fit_bounds(self.varied)
-        z, stop = lm.minimize(lambda z: self._rj(z, levels), self.z_of(values), lo, hi, tol, step_se)
+
+        def rj(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return self._rj(z, levels)
+
+        z, stop = lm.minimize(rj, self.z_of(values), lo, hi, tol, step_se, ln_steps(self.varied))
         self.stops.append(stop)
         return self.values_at(z)
 
