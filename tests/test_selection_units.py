@@ -311,6 +311,26 @@ def test_steps_in_logarithms_reach_the_same_optimum_of_a_compliance_model_in_few
         minimize(solver([]), start, lo, hi, 1e-12, 0.01, np.array([False, True]))
 
 
+def test_the_gauss_newton_point_solves_a_linear_problem_and_one_linear_in_ln_z_in_one_step():
+    """The undamped step of the approach's end: exact (to round-off) for residuals linear in z,
+    and, with the mask, for residuals linear in ln z (a power law); clipped to the bounds."""
+    from vlab.workflows.calibration.levenberg import gauss_newton_point
+
+    rng = np.random.default_rng(5)
+    a, b = rng.standard_normal((30, 2)), rng.standard_normal(30)
+    best = np.linalg.lstsq(a, b, rcond=None)[0]
+    z0 = np.array([3.0, -2.0])
+    lo, hi = np.full(2, -10.0), np.full(2, 10.0)
+    assert np.allclose(gauss_newton_point(a @ z0 - b, a, z0, lo, hi), best, rtol=1e-12, atol=1e-12)
+    # r = A ln z - b: linear in ln z, so one step in ln z lands on exp(best)
+    y0, lo_p, hi_p = np.array([0.2, 7.0]), np.full(2, 1e-3), np.full(2, 1e3)
+    j = a / y0  # dr/dz at y0
+    step = gauss_newton_point(a @ np.log(y0) - b, j, y0, lo_p, hi_p, np.array([True, True]))
+    assert np.allclose(step, np.exp(best), rtol=1e-12)
+    tight = gauss_newton_point(-b, a, np.zeros(2), np.full(2, -0.01), np.full(2, 0.01))
+    assert np.allclose(tight, np.clip(best, -0.01, 0.01), rtol=1e-12, atol=1e-15)
+
+
 def _entry(name: str, k: int, level_errors: list[float]) -> dict:
     """A ranked class as run_class returns it, with what rank() reads."""
     from types import SimpleNamespace

@@ -51,6 +51,23 @@ def gauss_newton_within(
     return bool(np.all(np.abs(step) <= step_se * white_stderr(a, chisqr, n)))
 
 
+def _stop(iterations: int, why: str, within_se: bool = False) -> dict:
+    return {"iterations": iterations, "stop": why, "within_se": within_se}
+
+
+def gauss_newton_point(r: np.ndarray, j: np.ndarray, z, lo, hi, ln_steps=None) -> np.ndarray:
+    """The point of the undamped Gauss--Newton step from z (residual ``r``, Jacobian ``j``
+    there), clipped to the bounds; the variables of ``ln_steps`` stepped in ln z, as
+    :func:`minimize` steps them."""
+    z = np.clip(np.asarray(z, float), lo, hi)
+    m = np.zeros(z.size, bool) if ln_steps is None else np.asarray(ln_steps, bool)
+    jw = j * np.where(m, z, 1.0)
+    dw = -np.linalg.pinv(jw.T @ jw) @ (jw.T @ r)
+    out = z + dw
+    out[m] = z[m] * np.exp(dw[m])
+    return np.clip(out, lo, hi)
+
+
 def minimize(
     rj: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
     z: np.ndarray,
@@ -66,7 +83,8 @@ def minimize(
     errors; when a step damped after rejected trials is (chi-square rises across a jump of the
     forward map this close to z); when the model predicts a relative decrease of chi-square
     below ``tol`` or the step is below ``tol`` of z (MINPACK's ftol and xtol); at the damping's
-    cap or after :data:`MAX_ITERATIONS`.  Returns (z, {"iterations", "stop"}).
+    cap or after :data:`MAX_ITERATIONS`.  Returns (z, {"iterations", "stop", "within_se"}), the
+    last True where it stopped on the Gauss--Newton step (the step from z is within ``step_se``).
 
     ``ln_steps`` (a mask, those z positive within their bounds) steps those variables in ln z
     instead of z: see :func:`in_logarithms`."""
@@ -78,7 +96,7 @@ def minimize(
     for it in range(MAX_ITERATIONS):
         a, g = j.T @ j, j.T @ r
         if gauss_newton_within(a, g, chi, r.size, z, lo, hi, step_se):
-            return z, {"iterations": it, "stop": f"Gauss-Newton step <= {step_se:g} SE"}
+            return z, _stop(it, f"Gauss-Newton step <= {step_se:g} SE", within_se=True)
         se = white_stderr(a, chi, r.size)
         scale = np.diag(a).copy()
         scale[scale <= 0] = 1.0
@@ -86,20 +104,20 @@ def minimize(
             dz = np.clip(z - np.linalg.solve(a + lam * np.diag(scale), g), lo, hi) - z
             predicted = chi - float(np.sum((r + j @ dz) ** 2))
             if predicted <= tol * chi or np.all(np.abs(dz) <= tol * (np.abs(z) + tol)):
-                return z, {"iterations": it, "stop": f"predicted decrease or step below {tol:g}"}
+                return z, _stop(it, f"predicted decrease or step below {tol:g}")
             if np.all(np.abs(dz) <= step_se * se):
-                return z, {"iterations": it, "stop": f"damped step <= {step_se:g} SE (a jump ahead)"}
+                return z, _stop(it, f"damped step <= {step_se:g} SE (a jump ahead)")
             rn, jn = rj(z + dz)
             chin = float(rn @ rn)
             if chin < chi:
                 break
             lam *= 10.0
             if lam > LAMBDA_MAX:
-                return z, {"iterations": it, "stop": "damping above its cap"}
+                return z, _stop(it, "damping above its cap")
         rho = (chi - chin) / predicted  # the decrease achieved over the one predicted
         lam = max(lam * max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), LAMBDA_MIN)
         z, r, j, chi = z + dz, rn, jn, chin
-    return z, {"iterations": MAX_ITERATIONS, "stop": "iteration cap"}
+    return z, _stop(MAX_ITERATIONS, "iteration cap")
 
 
 def in_logarithms(rj, z, lo, hi, tol: float, step_se: float, mask: np.ndarray) -> tuple[np.ndarray, dict]:

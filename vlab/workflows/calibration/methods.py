@@ -2,8 +2,9 @@
 
 * :func:`fit` -- method ``full``: Levenberg--Marquardt from one or more spread starting points
   (multi-start), with the residuals' Jacobian from the trace sensitivities: vlab's
-  (:mod:`.levenberg`) approaches on coarsened steps to within a standard error, and lmfit's
-  ``leastsq`` on the scene's own steps takes the last step and gives the result; where the
+  (:mod:`.levenberg`) approaches on coarsened steps to within three standard errors, takes the
+  Gauss--Newton step from there onto the scene's own steps and approaches on those to within
+  one, and lmfit's ``leastsq`` takes the last step and gives the result; where the
   Gauss--Newton step left there is above a tenth of a standard error, vlab polishes and lmfit
   runs again (twice at most; a result still short of that says so in its message);
   optionally profile-likelihood confidence intervals (lmfit's definition, each end found by
@@ -47,17 +48,21 @@ from vlab.workflows.calibration.profile import CI_PROBABILITY, profile_bound
 from vlab.workflows.calibration.statistics import information_criteria
 from vlab.workflows.pool import default_workers, pmap
 
-# A fit approaches the optimum on coarsened steps to within APPROACH_SE standard errors
+# A fit approaches the optimum on coarsened steps to within COARSE_SE standard errors
 # (vlab.workflows.calibration.levenberg: the Gauss--Newton step against the standard errors, or
-# MINPACK's ftol and xtol at the *_TOL), then runs lmfit's leastsq on the scene's steps from there,
-# whose result (values, errors, correlations) is the one reported.  At RESULT_TOL lmfit stops on
+# MINPACK's ftol and xtol at the *_TOL) and takes the undamped Gauss--Newton step from there; the
+# point it reaches is solved on its own (the scene's) steps, which stay frozen for the rest of
+# the fit, so the approach's last trial is the first solve on the result's steps (a re-frozen
+# approach to one standard error solved its end point twice).  vlab approaches on those steps to
+# within APPROACH_SE (usually no further trial), then runs lmfit's leastsq from there, whose
+# result (values, errors, correlations) is the one reported.  At RESULT_TOL lmfit stops on
 # chi-square's relative change, after one trial point from within a standard error; where the
 # Gauss--Newton step left there is above FIT_SE (the trial's solve has the Jacobian), vlab polishes
 # to FIT_SE and lmfit runs again from there, MAX_POLISHES times at most (then the message says so).
 FIT_TOL = 1e-6  # relative changes far below a standard error (~1e-3); lmfit's alone when the
 # steps are not frozen
 APPROACH_TOL = 1e-4
-APPROACH_SE, FIT_SE = 1.0, 0.1
+COARSE_SE, APPROACH_SE, FIT_SE = 3.0, 1.0, 0.1
 RESULT_TOL = 1e-4
 MAX_POLISHES = 2
 
@@ -375,13 +380,28 @@ def _label(m: Measurement, note: str | None = None) -> str:
 # Each rebuilds the problem from its spec (a forked or spawned worker shares no state).
 
 
-def _approach(cal: Calibration, start: dict[str, float], tol: float, step_se: float) -> dict[str, float]:
+def _approach(cal: Calibration, start: dict[str, float], tol: float, step_se: float) -> tuple[dict, dict]:
     """Levenberg--Marquardt (:func:`.levenberg.minimize`) of every parameter from ``start`` to
-    within ``step_se`` standard errors of the optimum, on the forward model's current steps."""
+    within ``step_se`` standard errors of the optimum, on the forward model's current steps:
+    (the values reached, how it stopped)."""
     lo, hi = fit_bounds(cal.varied)
     z0 = fit_scale(cal.varied, start)
-    z, _ = levenberg.minimize(cal.stacked, z0, lo, hi, tol, step_se, ln_steps(cal.varied))
-    return scene_values(cal.varied, z)
+    z, stop = levenberg.minimize(cal.stacked, z0, lo, hi, tol, step_se, ln_steps(cal.varied))
+    return scene_values(cal.varied, z), stop
+
+
+def _last_step(cal: Calibration, values: dict[str, float], stop: dict) -> dict[str, float]:
+    """Where the approach that ended at ``values`` takes its last step: the point of the
+    undamped Gauss--Newton step from there if it stopped on that step being within its standard
+    errors (the solve at ``values`` is the forward model's cached one), else ``values`` (it
+    stopped on a jump of the forward map, a bound or a tolerance: an undamped step from there
+    is not to be trusted)."""
+    if not stop["within_se"]:
+        return values
+    z = fit_scale(cal.varied, values)
+    r, j = cal.stacked(z)
+    lo, hi = fit_bounds(cal.varied)
+    return scene_values(cal.varied, levenberg.gauss_newton_point(r, j, z, lo, hi, ln_steps(cal.varied)))
 
 
 def _settled(cal: Calibration, values: dict[str, float]) -> bool:
@@ -398,10 +418,11 @@ def _task_fit(args) -> tuple:
     cal = Calibration(*spec)
     frozen = cal.forward.frozen
     tol = RESULT_TOL if frozen else FIT_TOL
-    if frozen:  # approach on the start's steps, coarsened, to within 1 SE
+    if frozen:  # approach on the start's steps, coarsened, to within COARSE_SE
         cal.forward.freeze_at({**{v.path: v.initial for v in cal.varied}, **start}, coarse=True)
-        start = _approach(cal, start, APPROACH_TOL, APPROACH_SE)
-        cal.forward.freeze_at(start)  # the scene's own steps at the approached optimum
+        start = _last_step(cal, *_approach(cal, start, APPROACH_TOL, COARSE_SE))
+        cal.forward.freeze_at(start)  # the scene's own steps at the point the last step reaches
+        start = _approach(cal, start, APPROACH_TOL, APPROACH_SE)[0]
     res = cal.minimizer(start).minimize(method="leastsq", ftol=tol, xtol=tol)
     for k in range(MAX_POLISHES + 1):  # lmfit stopped on chi-square's change: polish if a step is left
         if not frozen or _settled(cal, cal.values_of(res.params)):
@@ -409,7 +430,7 @@ def _task_fit(args) -> tuple:
         if k == MAX_POLISHES:  # reported, and said so
             res.message = f"{res.message}; not settled: a step above {FIT_SE:g} SE is left after {k} polishes"
             break
-        start = _approach(cal, cal.values_of(res.params), FIT_TOL, FIT_SE)
+        start = _approach(cal, cal.values_of(res.params), FIT_TOL, FIT_SE)[0]
         res = cal.minimizer(start).minimize(method="leastsq", ftol=tol, xtol=tol)
     values = cal.values_of(res.params)
     found = StartResult(args[1], values, float(res.chisqr), cal.forward.n_solves)
