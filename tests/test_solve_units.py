@@ -84,17 +84,18 @@ def test_term_sum_equals_scipys_term_by_term_sum_bit_for_bit():
     mats = [sp.random_array((40, 40), density=0.15, format="csc", rng=rng) for _ in range(3)]
     mats[0].data[::5] = 0.0  # stored zeros in the first term
     mats[2] = mats[2] - mats[1]  # with coefficients (1, 1) most of M_1 cancels exactly
-    total = TermSum(mats)
-    assert total([1.0, 1.0]).nnz < total.indices.size  # the cancelled entries are not stored
-    for coefs in ([0.3, 0.0], [0.0, -1.7], [0.5, 2.0], [1.0, 1.0]):
+    mats.append(sp.csc_array((rng.standard_normal(mats[2].nnz), mats[2].indices, mats[2].indptr)))
+    total = TermSum(mats)  # the last term shares the third's pattern (as branch stiffnesses do)
+    assert total([1.0, 1.0, 0.0]).nnz < total.indices.size  # the cancelled entries are not stored
+    for coefs in ([0.3, 0.0, 0.0], [0.0, -1.7, 0.4], [0.5, 2.0, -1.0], [1.0, 1.0, 0.0], [0.0, 0.0, 2.5]):
         ref = mats[0].copy()
         for k, m in zip(coefs, mats[1:]):
             if k:
                 ref = ref + k * m
         _same_arrays(total(coefs), ref.tocsc())
     ref = mats[0].copy()
-    _same_arrays(total([0.0, 0.0]), ref)  # nothing added: the first term as stored
-    assert total([0.0, 0.0]).nnz == mats[0].nnz
+    _same_arrays(total([0.0, 0.0, 0.0]), ref)  # nothing added: the first term as stored
+    assert total([0.0, 0.0, 0.0]).nnz == mats[0].nnz
 
 
 @pytest.mark.parametrize("m", [0, 1, 5])

@@ -124,6 +124,12 @@ class FactorCache:
         return x
 
 
+def _same_pattern(a: sp.csc_array, b: sp.csc_array) -> bool:
+    return a is b or (
+        a.nnz == b.nnz and np.array_equal(a.indptr, b.indptr) and np.array_equal(a.indices, b.indices)
+    )
+
+
 class TermSum:
     """sum_k coef_k M_k of sparse matrices, on their union pattern found once.
 
@@ -137,7 +143,15 @@ class TermSum:
     def __init__(self, mats: list[sp.csc_array]):
         self.first = mats[0]
         shape = mats[0].shape
-        ones = [sp.csc_array((np.ones(m.nnz), m.indices, m.indptr), shape=shape) for m in mats]
+        summed = [m.copy() for m in mats]
+        for m in summed:
+            m.sum_duplicates()
+        # the distinct patterns (a viscoelastic solid's branch stiffnesses share the elastic one's)
+        distinct: list[sp.csc_array] = []
+        for m in summed:
+            if not any(_same_pattern(m, d) for d in distinct):
+                distinct.append(m)
+        ones = [sp.csc_array((np.ones(m.nnz), m.indices, m.indptr), shape=shape) for m in distinct]
         union = ones[0]
         for o in ones[1:]:
             union = union + o  # entries >= 1: nothing cancels, the union of the patterns
@@ -145,13 +159,14 @@ class TermSum:
         self.indices, self.indptr, self.shape = union.indices, union.indptr, shape
         cols = np.repeat(np.arange(shape[1]), np.diff(union.indptr))
         keys = cols.astype(np.int64) * shape[0] + union.indices
+        where = []  # per distinct pattern, its entries' positions on the union
+        for d in distinct:
+            dc = np.repeat(np.arange(shape[1]), np.diff(d.indptr)).astype(np.int64) * shape[0] + d.indices
+            where.append(np.searchsorted(keys, dc))
         self.data = []
-        for m in mats:
-            m = m.copy()
-            m.sum_duplicates()
-            mc = np.repeat(np.arange(shape[1]), np.diff(m.indptr)).astype(np.int64) * shape[0] + m.indices
+        for m in summed:
             d = np.zeros(keys.size)
-            d[np.searchsorted(keys, mc)] = m.data
+            d[where[next(i for i, p in enumerate(distinct) if _same_pattern(m, p))]] = m.data
             self.data.append(d)
 
     def __call__(self, coefs: list[float]) -> sp.csc_array:

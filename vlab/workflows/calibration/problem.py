@@ -186,9 +186,14 @@ class ForwardModel:
         """Freeze the steps to the scene's schedule at ``values``; True if that changed them (the
         cache of solves is then dropped).  ``coarse``: the same schedule with
         :data:`COARSE_STEPS_PER_LEVEL` steps per doubling (if the scene has more), for a fit's
-        approach: 2 steps per doubling of the step size instead of BDF2's 8 (about 2/3 of
-        the steps, the ramps' minimum counts staying), whose optimum lies a few standard errors
-        from the scene's own, which the polish on the scene's steps then reaches."""
+        approach: 2 steps per doubling of the step size instead of BDF2's 8, whose optimum lies a
+        few standard errors from the scene's own, which the polish on the scene's steps then
+        reaches.  On the rig's scenes this saves little: their runs spend most steps at the
+        largest step or in the ramps' minimum counts (141 -> 135 steps on the calibration scene,
+        108 -> 103 on B at 1.5 N; our measurements).  A largest step three times the scene's
+        (84 and 73 steps, 7-17 % less CPU per solve) cost the four-class study more polish
+        solves than it saved (maxwell 45 instead of 42, prony2 54 instead of 48), so it is not
+        used."""
         if not self.frozen:
             return False
         at = self.base + [override(p, float(v)) for p, v in values.items()]
