@@ -84,6 +84,18 @@ def test_recovers_the_truth_from_noise_free_traces(tmpdir_module):
     assert res.n_solves > 10
 
 
+def test_a_single_start_fits_the_same_with_its_approach_in_a_worker(tmpdir_module):
+    """With two workers a single start's coarse approach runs in a worker while lmfit loads
+    here (vlab.workflows.calibration.methods.fit); the fit is the in-process one exactly:
+    values, chi-square, standard errors and the solves counted (the worker's included)."""
+    path = synthetic_b(tmpdir_module, noise=True)
+    here = _calibration(path).fit(starts=1, workers=1)
+    there = _calibration(path).fit(starts=1, workers=2)
+    assert there.values == here.values and there.chisqr == here.chisqr
+    assert there.stderr == here.stderr
+    assert there.n_solves == here.n_solves and there.starts[0].nfev == here.starts[0].nfev > 2
+
+
 @pytest.fixture(scope="module")
 def noisy_fit(tmpdir_module):
     """The fit of the noisy record with offsets, profile intervals and a 3 x 3 chi-square map."""

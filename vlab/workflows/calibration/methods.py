@@ -12,7 +12,8 @@
   the two main parameters, which shows how identifiable they are; the starts, the interval ends
   and the map's points are independent and run on a process pool
   (:func:`vlab.workflows.pool.pmap`, one problem rebuilt per task from
-  :attr:`Calibration.spec <.problem.Calibration.spec>`);
+  :attr:`Calibration.spec <.problem.Calibration.spec>`); a single start's coarse approach runs
+  in a worker while this process loads lmfit (0.4 s of imports, most of them scipy.stats);
 * :func:`two_point` -- the documents' procedure (001 §3.2, 000 §4.2.2): one modulus and one
   permeability adjusted until V(12 s) and P1(T2) equal the measured values exactly.
 
@@ -28,7 +29,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
-from scipy.optimize import root
 
 from vlab.core import progress
 from vlab.core.errors import CalibrationError
@@ -46,7 +46,7 @@ from vlab.workflows.calibration.problem import (
 )
 from vlab.workflows.calibration.profile import CI_PROBABILITY, profile_bound
 from vlab.workflows.calibration.statistics import information_criteria
-from vlab.workflows.pool import default_workers, pmap
+from vlab.workflows.pool import default_workers, pmap, process_pool
 
 # A fit approaches the optimum on coarsened steps to within COARSE_SE standard errors
 # (vlab.workflows.calibration.levenberg: the Gauss--Newton step against the standard errors, or
@@ -153,7 +153,15 @@ def fit(
     # start-times instead of 2)
     start_workers = len(guesses) if 1 < workers and len(guesses) <= 2 * workers else workers
     with progress.stage(f"calibration: least-squares fit from {len(guesses)} start(s)"):
-        outs = pmap(_task_fit, [(cal.spec, g) for g in guesses], start_workers)
+        if len(guesses) == 1 and workers > 1 and cal.forward.frozen:
+            with process_pool(1) as pool:  # the coarse approach in a worker, lmfit loading here
+                future = pool.submit(_task_approach, (cal.spec, guesses[0]))
+                import lmfit  # noqa: F401  (0.4 s, most of it scipy.stats: overlaps the approach)
+
+                approached = future.result()
+            outs = [_task_fit((cal.spec, guesses[0]), approached)]
+        else:
+            outs = pmap(_task_fit, [(cal.spec, g) for g in guesses], start_workers)
     runs = [o[0] for o in outs]
     solves = sum(r.nfev for r in runs)
     best, res, steps, entry = min(outs, key=lambda o: o[0].chisqr)
@@ -299,6 +307,7 @@ def two_point(cal: Calibration, e_path: str | None = None, k_path: str | None = 
         "P1_kPa": float(np.interp(t_2, data["t_s"], data["P1_kPa"])),
     }
     fwd = ForwardModel(cal.scene_path, cal.base_overrides, np.array([t_2, t_v]), cal.varied)
+    from scipy.optimize import root
 
     def equations(z):
         vals = scene_values(cal.varied, z)
@@ -413,14 +422,28 @@ def _settled(cal: Calibration, values: dict[str, float]) -> bool:
     return levenberg.gauss_newton_within(j.T @ j, j.T @ r, float(r @ r), r.size, z, lo, hi, FIT_SE)
 
 
-def _task_fit(args) -> tuple:
+def _coarse_approach(cal: Calibration, start: dict[str, float]) -> dict[str, float]:
+    """Approach on the start's steps, coarsened, to within COARSE_SE; where its last step goes."""
+    cal.forward.freeze_at({**{v.path: v.initial for v in cal.varied}, **start}, coarse=True)
+    return _last_step(cal, *_approach(cal, start, APPROACH_TOL, COARSE_SE))
+
+
+def _task_approach(args) -> tuple[dict[str, float], int]:
+    """A worker's :func:`_coarse_approach`: (where it ends, the solves it took)."""
+    spec, start = args
+    cal = Calibration(*spec)
+    return _coarse_approach(cal, start), cal.forward.n_solves
+
+
+def _task_fit(args, approached: tuple[dict[str, float], int] | None = None) -> tuple:
+    """One start's fit; ``approached``: its coarse approach made elsewhere (end, solves)."""
     spec, start = args
     cal = Calibration(*spec)
     frozen = cal.forward.frozen
     tol = RESULT_TOL if frozen else FIT_TOL
-    if frozen:  # approach on the start's steps, coarsened, to within COARSE_SE
-        cal.forward.freeze_at({**{v.path: v.initial for v in cal.varied}, **start}, coarse=True)
-        start = _last_step(cal, *_approach(cal, start, APPROACH_TOL, COARSE_SE))
+    n_before = 0
+    if frozen:
+        start, n_before = approached or (_coarse_approach(cal, start), 0)
         cal.forward.freeze_at(start)  # the scene's own steps at the point the last step reaches
         start = _approach(cal, start, APPROACH_TOL, APPROACH_SE)[0]
     res = cal.minimizer(start).minimize(method="leastsq", ftol=tol, xtol=tol)
@@ -433,7 +456,7 @@ def _task_fit(args) -> tuple:
         start = _approach(cal, cal.values_of(res.params), FIT_TOL, FIT_SE)[0]
         res = cal.minimizer(start).minimize(method="leastsq", ftol=tol, xtol=tol)
     values = cal.values_of(res.params)
-    found = StartResult(args[1], values, float(res.chisqr), cal.forward.n_solves)
+    found = StartResult(args[1], values, float(res.chisqr), n_before + cal.forward.n_solves)
     return found, res, cal.forward.step_override, cal.forward.cached(values)
 
 

@@ -11,7 +11,6 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import lmfit
 import numpy as np
 import pandas as pd
 
@@ -29,6 +28,8 @@ from vlab.workflows.calibration import statistics
 from vlab.workflows.runner import resolve
 
 if TYPE_CHECKING:
+    import lmfit
+
     from vlab.workflows.calibration.methods import CalibrationResult
 
 
@@ -353,7 +354,11 @@ class Calibration:
         self.sigma = {c: sd[c] / math.sqrt(n_rep) for c in windows.channels}
 
     # ------------------------------------------------------------------ lmfit plumbing
+    # (lmfit, 0.4 s of imports with scipy.stats, loads where a fit first needs it: a single
+    # start's approach runs meanwhile, vlab.workflows.calibration.methods.fit)
     def parameters(self, start: dict[str, float] | None = None) -> lmfit.Parameters:
+        import lmfit
+
         ps = lmfit.Parameters()
         for v in self.varied:
             x0 = (start or {}).get(v.path, v.initial)
@@ -364,6 +369,8 @@ class Calibration:
         """The least-squares problem from ``start``, with the residuals' Jacobian from the trace
         sensitivities; both are the Minimizer's own settings, so conf_interval's profile refits
         use them too."""
+        import lmfit
+
         return lmfit.Minimizer(self.residual, self.parameters(start), Dfun=self.jacobian)
 
     def values_of(self, params: lmfit.Parameters) -> dict[str, float]:
