@@ -2,8 +2,8 @@
 
 * :func:`fit` -- method ``full``: Levenberg--Marquardt from one or more spread starting points
   (multi-start), with the residuals' Jacobian from the trace sensitivities: vlab's
-  (:mod:`.levenberg`) approaches on coarsened steps to within three standard errors, takes the
-  Gauss--Newton step from there onto the scene's own steps and approaches on those to within
+  (:mod:`.levenberg`) approaches on the start's steps to within three standard errors, takes
+  the Gauss--Newton step from there onto the scene's own steps and approaches on those to within
   one, and lmfit's ``leastsq`` takes the last step and gives the result; where the
   Gauss--Newton step left there is above a tenth of a standard error, vlab polishes and lmfit
   runs again (twice at most; a result still short of that says so in its message);
@@ -12,7 +12,7 @@
   the two main parameters, which shows how identifiable they are; the starts, the interval ends
   and the map's points are independent and run on a process pool
   (:func:`vlab.workflows.pool.pmap`, one problem rebuilt per task from
-  :attr:`Calibration.spec <.problem.Calibration.spec>`); a single start's coarse approach runs
+  :attr:`Calibration.spec <.problem.Calibration.spec>`); a single start's first approach runs
   in a worker while this process loads lmfit (0.4 s of imports, most of them scipy.stats);
 * :func:`two_point` -- the documents' procedure (001 §3.2, 000 §4.2.2): one modulus and one
   permeability adjusted until V(12 s) and P1(T2) equal the measured values exactly.
@@ -48,7 +48,7 @@ from vlab.workflows.calibration.profile import CI_PROBABILITY, profile_bound
 from vlab.workflows.calibration.statistics import information_criteria
 from vlab.workflows.pool import default_workers, pmap, process_pool
 
-# A fit approaches the optimum on coarsened steps to within COARSE_SE standard errors
+# A fit approaches the optimum on the start's steps to within START_SE standard errors
 # (vlab.workflows.calibration.levenberg: the Gauss--Newton step against the standard errors, or
 # MINPACK's ftol and xtol at the *_TOL) and takes the undamped Gauss--Newton step from there; the
 # point it reaches is solved on its own (the scene's) steps, which stay frozen for the rest of
@@ -62,7 +62,7 @@ from vlab.workflows.pool import default_workers, pmap, process_pool
 FIT_TOL = 1e-6  # relative changes far below a standard error (~1e-3); lmfit's alone when the
 # steps are not frozen
 APPROACH_TOL = 1e-4
-COARSE_SE, APPROACH_SE, FIT_SE = 3.0, 1.0, 0.1
+START_SE, APPROACH_SE, FIT_SE = 3.0, 1.0, 0.1
 RESULT_TOL = 1e-4
 MAX_POLISHES = 2
 
@@ -154,7 +154,7 @@ def fit(
     start_workers = len(guesses) if 1 < workers and len(guesses) <= 2 * workers else workers
     with progress.stage(f"calibration: least-squares fit from {len(guesses)} start(s)"):
         if len(guesses) == 1 and workers > 1 and cal.forward.frozen:
-            with process_pool(1) as pool:  # the coarse approach in a worker, lmfit loading here
+            with process_pool(1) as pool:  # the first approach in a worker, lmfit loading here
                 future = pool.submit(_task_approach, (cal.spec, guesses[0]))
                 import lmfit  # noqa: F401  (0.4 s, most of it scipy.stats: overlaps the approach)
 
@@ -422,28 +422,28 @@ def _settled(cal: Calibration, values: dict[str, float]) -> bool:
     return levenberg.gauss_newton_within(j.T @ j, j.T @ r, float(r @ r), r.size, z, lo, hi, FIT_SE)
 
 
-def _coarse_approach(cal: Calibration, start: dict[str, float]) -> dict[str, float]:
-    """Approach on the start's steps, coarsened, to within COARSE_SE; where its last step goes."""
-    cal.forward.freeze_at({**{v.path: v.initial for v in cal.varied}, **start}, coarse=True)
-    return _last_step(cal, *_approach(cal, start, APPROACH_TOL, COARSE_SE))
+def _first_approach(cal: Calibration, start: dict[str, float]) -> dict[str, float]:
+    """Approach on the start's steps to within START_SE; where its last step goes."""
+    cal.forward.freeze_at({**{v.path: v.initial for v in cal.varied}, **start})
+    return _last_step(cal, *_approach(cal, start, APPROACH_TOL, START_SE))
 
 
 def _task_approach(args) -> tuple[dict[str, float], int]:
-    """A worker's :func:`_coarse_approach`: (where it ends, the solves it took)."""
+    """A worker's :func:`_first_approach`: (where it ends, the solves it took)."""
     spec, start = args
     cal = Calibration(*spec)
-    return _coarse_approach(cal, start), cal.forward.n_solves
+    return _first_approach(cal, start), cal.forward.n_solves
 
 
 def _task_fit(args, approached: tuple[dict[str, float], int] | None = None) -> tuple:
-    """One start's fit; ``approached``: its coarse approach made elsewhere (end, solves)."""
+    """One start's fit; ``approached``: its first approach made elsewhere (end, solves)."""
     spec, start = args
     cal = Calibration(*spec)
     frozen = cal.forward.frozen
     tol = RESULT_TOL if frozen else FIT_TOL
     n_before = 0
     if frozen:
-        start, n_before = approached or (_coarse_approach(cal, start), 0)
+        start, n_before = approached or (_first_approach(cal, start), 0)
         cal.forward.freeze_at(start)  # the scene's own steps at the point the last step reaches
         start = _approach(cal, start, APPROACH_TOL, APPROACH_SE)[0]
     res = cal.minimizer(start).minimize(method="leastsq", ftol=tol, xtol=tol)

@@ -23,7 +23,6 @@ from vlab.rig.measurements import Measurement
 from vlab.rig.repeats import check_scene, resample_to_scene
 from vlab.scenes import indentation as rig
 from vlab.scenes.sensitivities import LOG_SUFFIXES, log_scaled
-from vlab.solve.schedules import steps_per_level
 from vlab.workflows.calibration import statistics
 from vlab.workflows.runner import resolve
 
@@ -31,10 +30,6 @@ if TYPE_CHECKING:
     import lmfit
 
     from vlab.workflows.calibration.methods import CalibrationResult
-
-
-# steps per doubling of the step size in a fit's approach (ForwardModel.freeze_at(coarse=True))
-COARSE_STEPS_PER_LEVEL = 2
 
 
 @dataclass(frozen=True)
@@ -183,25 +178,20 @@ class ForwardModel:
             else:
                 self.freeze_at({v.path: float(v.initial) for v in self.varied})
 
-    def freeze_at(self, values: dict[str, float], coarse: bool = False) -> bool:
+    def freeze_at(self, values: dict[str, float]) -> bool:
         """Freeze the steps to the scene's schedule at ``values``; True if that changed them (the
-        cache of solves is then dropped).  ``coarse``: the same schedule with
-        :data:`COARSE_STEPS_PER_LEVEL` steps per doubling (if the scene has more), for a fit's
-        approach: 2 steps per doubling of the step size instead of BDF2's 8, whose optimum lies a
-        few standard errors from the scene's own, which the polish on the scene's steps then
-        reaches.  On the rig's scenes this saves little: their runs spend most steps at the
-        largest step or in the ramps' minimum counts (141 -> 135 steps on the calibration scene,
-        108 -> 103 on B at 1.5 N; our measurements).  A largest step three times the scene's
-        (84 and 73 steps, 7-17 % less CPU per solve) cost the four-class study more polish
-        solves than it saved (maxwell 45 instead of 42, prony2 54 instead of 48), so it is not
-        used."""
+        cache of solves is then dropped).
+
+        A fit's approach once ran on a coarsened schedule (2 steps per doubling instead of BDF2's
+        8).  On the rig's scenes that saved little -- their runs spend most steps at the largest
+        step or in the ramps' minimum counts (141 -> 135 steps on the calibration scene, 108 ->
+        103 on B at 1.5 N) -- while the coarse optimum's offset cost the polish more trials: the
+        four-class study took 2:17-2:23 with it and 1:55 without (202 s of CPU instead of
+        235-247).  A largest step three times the scene's (84 and 73 steps) likewise cost more
+        polish solves than it saved (maxwell 45 instead of 42; our measurements)."""
         if not self.frozen:
             return False
         at = self.base + [override(p, float(v)) for p, v in values.items()]
-        if coarse:
-            cfg = resolve(self.scene_path, at)[0]
-            if steps_per_level(cfg["solver"]) > COARSE_STEPS_PER_LEVEL:
-                at.append(f"solver.steps_per_level={COARSE_STEPS_PER_LEVEL}")
         steps = rig.step_times(rig.scene_from_config(*resolve(self.scene_path, at)))
         item = override("solver.step_times_s", [float(t) for t in steps[1:]])
         if item == self.step_override:

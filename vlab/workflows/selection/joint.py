@@ -6,7 +6,7 @@ sensor's accuracy as in the single-level calibration) and minimises the concaten
 weighted residuals over the shared parameters, with the Jacobian from the trace sensitivities
 (one solve per level and trial point gives residual and Jacobian).  Each level's time steps are
 frozen (as in :class:`~vlab.workflows.calibration.ForwardModel`): the fit approaches on the
-start's steps coarsened (2 per doubling instead of 8) to within three standard errors, takes the
+start's steps to within three standard errors, takes the
 Gauss--Newton step from there, re-freezes to the scene's own steps at the point it reaches and
 polishes there, so the fitted model is the scene as it runs at the fitted values.
 Both stages stop on a Gauss--Newton step small against the standard errors.
@@ -38,7 +38,7 @@ APPROACH_TOL = 1e-3
 FIT_TOL = 1e-8  # of the polish, relative (1e-10 ran into the iteration cap on noisy data)
 # the Gauss--Newton step, in standard errors, at which the approach and the polish stop
 # (vlab.workflows.calibration.levenberg); the approach's last step is the undamped one
-COARSE_SE, FIT_SE = 3.0, 0.1
+START_SE, FIT_SE = 3.0, 0.1
 REFREEZE = 2  # polishes: on the approached point's steps, then on those of the point reached
 
 
@@ -95,8 +95,8 @@ class JointFit:
 
     def fit(self, start: dict[str, float] | None = None, levels=None) -> dict[str, float]:
         """The optimum over ``levels`` (default all) from ``start`` (default the class's initial
-        values): approach on the start's steps, coarsened (:meth:`ForwardModel.freeze_at
-        <vlab.workflows.calibration.problem.ForwardModel.freeze_at>`), to within :data:`COARSE_SE`
+        values): approach on the start's steps (:meth:`ForwardModel.freeze_at
+        <vlab.workflows.calibration.problem.ForwardModel.freeze_at>`) to within :data:`START_SE`
         standard errors; if it stopped on that, take the Gauss--Newton step from there (its end
         is the first solve on the scene's own steps, not the approach's end solved again; after a
         stop on a jump, a bound or a tolerance the approach's end stays); re-freeze to the scene's own
@@ -105,8 +105,8 @@ class JointFit:
         levels = list(levels or self.levels)
         values = dict(start or {v.path: v.initial for v in self.varied})
         for lv in levels:
-            self.cals[lv].forward.freeze_at(values, coarse=True)
-        values = self._minimize(values, levels, APPROACH_TOL, COARSE_SE)
+            self.cals[lv].forward.freeze_at(values)
+        values = self._minimize(values, levels, APPROACH_TOL, START_SE)
         if self.stops[-1]["within_se"]:  # the last step, solved on the steps of the point it reaches
             z, (lo, hi) = self.z_of(values), fit_bounds(self.varied)
             r, j = self._rj(z, levels)
