@@ -128,7 +128,7 @@ def in_logarithms(rj, z, lo, hi, tol: float, step_se: float, mask: np.ndarray) -
     1/E, is what the displacement is nearly linear in), so a Gauss--Newton step in E from below
     undershoots and converges over several solves; in ln E the response is much nearer linear.
     Measured: the calibration of E and k on the shipped B from E = 0.25 MPa took 4 approach
-    solves in E and 3 in ln E (E 0.25 -> 0.41 -> 0.54 -> 0.574 -> 0.5775 against 0.25 -> 0.48
+    steps in E and 3 in ln E (E 0.25 -> 0.41 -> 0.54 -> 0.574 -> 0.5775 against 0.25 -> 0.48
     -> 0.579 -> 0.5772)."""
     z = np.clip(np.asarray(z, float), lo, hi)
     if np.any(lo[mask] <= 0):
