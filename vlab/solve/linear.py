@@ -148,9 +148,12 @@ class TermSum:
             m.sum_duplicates()
         # the distinct patterns (a viscoelastic solid's branch stiffnesses share the elastic one's)
         distinct: list[sp.csc_array] = []
+        pattern_of = []  # each term's index among them
         for m in summed:
-            if not any(_same_pattern(m, d) for d in distinct):
+            k = next((i for i, d in enumerate(distinct) if _same_pattern(m, d)), len(distinct))
+            if k == len(distinct):
                 distinct.append(m)
+            pattern_of.append(k)
         ones = [sp.csc_array((np.ones(m.nnz), m.indices, m.indptr), shape=shape) for m in distinct]
         union = ones[0]
         for o in ones[1:]:
@@ -164,9 +167,9 @@ class TermSum:
             dc = np.repeat(np.arange(shape[1]), np.diff(d.indptr)).astype(np.int64) * shape[0] + d.indices
             where.append(np.searchsorted(keys, dc))
         self.data = []
-        for m in summed:
+        for m, k in zip(summed, pattern_of):
             d = np.zeros(keys.size)
-            d[where[next(i for i, p in enumerate(distinct) if _same_pattern(m, p))]] = m.data
+            d[where[k]] = m.data
             self.data.append(d)
 
     def __call__(self, coefs: list[float]) -> sp.csc_array:

@@ -32,6 +32,9 @@ import numpy as np
 
 LAMBDA0, LAMBDA_MIN, LAMBDA_MAX = 1e-3, 1e-9, 1e8
 MAX_ITERATIONS = 50
+# a fit's first approach (on its start's steps) stops within START_SE standard errors and then
+# takes the undamped step (:func:`last_step`), solved on the scene's own steps at its end
+START_SE = 3.0
 
 
 def white_stderr(a: np.ndarray, chisqr: float, n: int) -> np.ndarray:
@@ -66,6 +69,18 @@ def gauss_newton_point(r: np.ndarray, j: np.ndarray, z, lo, hi, ln_steps=None) -
     out = z + dw
     out[m] = z[m] * np.exp(dw[m])
     return np.clip(out, lo, hi)
+
+
+def last_step(rj, z, lo, hi, stop: dict, ln_steps=None) -> np.ndarray | None:
+    """The end of an approach's last, undamped Gauss--Newton step from z (where it ended, its
+    solve ``rj(z)`` the cached one), if it stopped on that step being within its standard
+    errors (``stop["within_se"]``); None after a stop on a jump of the forward map, a bound or a
+    tolerance, where an undamped step is not to be trusted (prony2's flat valley once took one
+    to a bound at about 200 times the chi-square)."""
+    if not stop["within_se"]:
+        return None
+    r, j = rj(z)
+    return gauss_newton_point(r, j, z, lo, hi, ln_steps)
 
 
 def minimize(

@@ -48,7 +48,7 @@ from vlab.workflows.calibration.profile import CI_PROBABILITY, profile_bound
 from vlab.workflows.calibration.statistics import information_criteria
 from vlab.workflows.pool import default_workers, pmap, process_pool
 
-# A fit approaches the optimum on the start's steps to within START_SE standard errors
+# A fit approaches the optimum on the start's steps to within levenberg.START_SE standard errors
 # (vlab.workflows.calibration.levenberg: the Gauss--Newton step against the standard errors, or
 # MINPACK's ftol and xtol at the *_TOL) and takes the undamped Gauss--Newton step from there; the
 # point it reaches is solved on its own (the scene's) steps, which stay frozen for the rest of
@@ -62,7 +62,7 @@ from vlab.workflows.pool import default_workers, pmap, process_pool
 FIT_TOL = 1e-6  # relative changes far below a standard error (~1e-3); lmfit's alone when the
 # steps are not frozen
 APPROACH_TOL = 1e-4
-START_SE, APPROACH_SE, FIT_SE = 3.0, 1.0, 0.1
+APPROACH_SE, FIT_SE = 1.0, 0.1
 RESULT_TOL = 1e-4
 MAX_POLISHES = 2
 
@@ -400,17 +400,11 @@ def _approach(cal: Calibration, start: dict[str, float], tol: float, step_se: fl
 
 
 def _last_step(cal: Calibration, values: dict[str, float], stop: dict) -> dict[str, float]:
-    """Where the approach that ended at ``values`` takes its last step: the point of the
-    undamped Gauss--Newton step from there if it stopped on that step being within its standard
-    errors (the solve at ``values`` is the forward model's cached one), else ``values`` (it
-    stopped on a jump of the forward map, a bound or a tolerance: an undamped step from there
-    is not to be trusted)."""
-    if not stop["within_se"]:
-        return values
-    z = fit_scale(cal.varied, values)
-    r, j = cal.stacked(z)
+    """Where the approach that ended at ``values`` (stopping as ``stop`` says) takes its last
+    step (:func:`.levenberg.last_step`): ``values`` itself if it takes none."""
     lo, hi = fit_bounds(cal.varied)
-    return scene_values(cal.varied, levenberg.gauss_newton_point(r, j, z, lo, hi, ln_steps(cal.varied)))
+    z = levenberg.last_step(cal.stacked, fit_scale(cal.varied, values), lo, hi, stop, ln_steps(cal.varied))
+    return values if z is None else scene_values(cal.varied, z)
 
 
 def _settled(cal: Calibration, values: dict[str, float]) -> bool:
@@ -423,9 +417,10 @@ def _settled(cal: Calibration, values: dict[str, float]) -> bool:
 
 
 def _first_approach(cal: Calibration, start: dict[str, float]) -> dict[str, float]:
-    """Approach on the start's steps to within START_SE; where its last step goes."""
+    """Approach on the start's steps to within :data:`.levenberg.START_SE`; where its last step
+    goes."""
     cal.forward.freeze_at({**{v.path: v.initial for v in cal.varied}, **start})
-    return _last_step(cal, *_approach(cal, start, APPROACH_TOL, START_SE))
+    return _last_step(cal, *_approach(cal, start, APPROACH_TOL, levenberg.START_SE))
 
 
 def _task_approach(args) -> tuple[dict[str, float], int]:

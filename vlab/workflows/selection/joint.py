@@ -37,8 +37,8 @@ from vlab.workflows.selection import criteria as crit
 APPROACH_TOL = 1e-3
 FIT_TOL = 1e-8  # of the polish, relative (1e-10 ran into the iteration cap on noisy data)
 # the Gauss--Newton step, in standard errors, at which the approach and the polish stop
-# (vlab.workflows.calibration.levenberg); the approach's last step is the undamped one
-START_SE, FIT_SE = 3.0, 0.1
+# (vlab.workflows.calibration.levenberg: the approach at its START_SE, then its undamped last step)
+FIT_SE = 0.1
 REFREEZE = 2  # polishes: on the approached point's steps, then on those of the point reached
 
 
@@ -96,21 +96,22 @@ class JointFit:
     def fit(self, start: dict[str, float] | None = None, levels=None) -> dict[str, float]:
         """The optimum over ``levels`` (default all) from ``start`` (default the class's initial
         values): approach on the start's steps (:meth:`ForwardModel.freeze_at
-        <vlab.workflows.calibration.problem.ForwardModel.freeze_at>`) to within :data:`START_SE`
-        standard errors; if it stopped on that, take the Gauss--Newton step from there (its end
-        is the first solve on the scene's own steps, not the approach's end solved again; after a
-        stop on a jump, a bound or a tolerance the approach's end stays); re-freeze to the scene's own
-        steps at its end and polish, twice at most (the steps of the point reached, until they no
-        longer change)."""
+        <vlab.workflows.calibration.problem.ForwardModel.freeze_at>`) to within
+        :data:`~vlab.workflows.calibration.levenberg.START_SE` standard errors and take the last,
+        undamped step (:func:`~vlab.workflows.calibration.levenberg.last_step`: its end is the
+        first solve on the scene's own steps); re-freeze to the scene's own steps at its end and
+        polish, twice at most (the steps of the point reached, until they no longer change)."""
         levels = list(levels or self.levels)
         values = dict(start or {v.path: v.initial for v in self.varied})
         for lv in levels:
             self.cals[lv].forward.freeze_at(values)
-        values = self._minimize(values, levels, APPROACH_TOL, START_SE)
-        if self.stops[-1]["within_se"]:  # the last step, solved on the steps of the point it reaches
-            z, (lo, hi) = self.z_of(values), fit_bounds(self.varied)
-            r, j = self._rj(z, levels)
-            values = self.values_at(lm.gauss_newton_point(r, j, z, lo, hi, ln_steps(self.varied)))
+        values = self._minimize(values, levels, APPROACH_TOL, lm.START_SE)
+        lo, hi = fit_bounds(self.varied)
+        z = lm.last_step(
+            lambda z: self._rj(z, levels), self.z_of(values), lo, hi, self.stops[-1], ln_steps(self.varied)
+        )
+        if z is not None:  # the last step, solved on the steps of the point it reaches
+            values = self.values_at(z)
         for k in range(REFREEZE):  # the steps of the point reached, until they no longer change
             if not any([self.cals[lv].forward.freeze_at(values) for lv in levels]) and k > 0:
                 break
