@@ -386,3 +386,79 @@ def test_the_one_standard_error_rule_needs_the_predictive_check(tmp_path):
     with pytest.raises(ConfigError) as exc:
         run_study(f, tmp_path / "out")
     assert exc.value.key == "selection.parsimony" and not (tmp_path / "out").exists()
+
+
+def test_a_rejected_trial_is_followed_by_one_at_most_half_its_length():
+    """A residual with a jump between the start and the Gauss--Newton point: after the rejected
+    trial, the damping grows (without a solve) until the next trial is at most SHRINK of the
+    rejected one's length, so no trial repeats a rejected one's point; it stops on a damped step
+    within its standard errors (a jump ahead), at the start, the lower side of the jump.  (A
+    tenfold damping alone tried 0.999, 0.99, 0.91 and 0.5 of the step.)"""
+    from vlab.workflows.calibration.levenberg import SHRINK, minimize
+
+    t = np.linspace(0.0, 1.0, 50)
+    trials = []
+
+    def rj(z):  # the optimum at z = 1 (SE 0.14), a jump of the residual past z = 0.001
+        trials.append(float(z[0]))
+        r = (z[0] - 1.0) * np.ones_like(t) + (30.0 if z[0] > 0.001 else 0.0) + 0.01 * np.sin(40 * t)
+        return r, np.ones((t.size, 1))
+
+    z, stop = minimize(rj, np.array([0.0]), np.array([-5.0]), np.array([5.0]), 1e-12, 0.1)
+    steps = np.abs(np.array(trials[1:]) - trials[0])  # every trial from the start: all rejected
+    assert steps[0] == pytest.approx(1.0, rel=1e-2)  # the Gauss--Newton step, barely damped
+    assert np.all(steps[1:] <= SHRINK * steps[:-1] * (1 + 1e-12)), steps
+    assert "a jump ahead" in stop["stop"] and z[0] == 0.0
+
+
+class _LinearJoint:
+    """A joint fit over three levels whose residuals are linear in z, each level with its own
+    optimum (the joint one their mean): JointFit's fitting logic on a stand-in for its solves."""
+
+    def __init__(self):
+        from types import SimpleNamespace
+
+        from vlab.workflows.calibration.problem import Varied
+        from vlab.workflows.selection.joint import JointFit
+
+        rng = np.random.default_rng(11)
+        self.x = np.column_stack([np.ones(100), np.linspace(0.0, 1.0, 100)])
+        self.targets = {0.75: np.array([0.9, 1.2]), 1.5: np.array([1.0, 1.5]), 2.25: np.array([1.1, 1.8])}
+        self.noise = {lv: 0.01 * rng.standard_normal(100) for lv in self.targets}
+        joint = object.__new__(JointFit)
+        joint.levels = sorted(self.targets)
+        joint.varied = [Varied("a", 0.2, -10.0, 10.0, False), Varied("b", 0.2, -10.0, 10.0, False)]
+        frozen = SimpleNamespace(freeze_at=lambda values: False)  # the steps never change
+        joint.cals = {lv: SimpleNamespace(forward=frozen) for lv in self.targets}
+        joint.stops = []
+        self.solved: list[tuple] = []  # the levels of each trial point
+        joint._rj = self._rj
+        self.joint = joint
+
+    def _rj(self, z, levels):
+        self.solved.append(tuple(levels))
+        r = [self.x @ (z - self.targets[lv]) + self.noise[lv] for lv in levels]
+        return np.concatenate(r), np.vstack([self.x] * len(levels))
+
+
+def test_a_cold_start_approaches_on_the_middle_level_and_polishes_on_all():
+    """From the class's initial values the approach solves the middle level only (a third of the
+    solves per trial point), the polish every level, and the fit ends at the joint optimum (within
+    the polish's 0.1 standard errors); from a given start (a class that starts from another's fit)
+    every trial solves every level."""
+    from vlab.workflows.calibration.levenberg import white_stderr
+
+    lin = _LinearJoint()
+    fitted = lin.joint.fit()
+    levels = tuple(lin.joint.levels)
+    first_all = lin.solved.index(levels)
+    assert first_all >= 2 and set(lin.solved[:first_all]) == {(1.5,)}
+    assert set(lin.solved[first_all:]) == {levels}
+    r, j = lin._rj(np.array([fitted["a"], fitted["b"]]), levels)
+    best = np.linalg.lstsq(j, -r, rcond=None)[0] + np.array([fitted["a"], fitted["b"]])
+    se = white_stderr(j.T @ j, float(r @ r), r.size)
+    assert np.all(np.abs(np.array([fitted["a"], fitted["b"]]) - best) <= 0.1 * se)
+    assert np.abs(best - np.mean(list(lin.targets.values()), axis=0)).max() < 0.01  # not the middle one's
+    warm = _LinearJoint()
+    warm.joint.fit({"a": 0.95, "b": 1.4})
+    assert set(warm.solved) == {levels}

@@ -19,9 +19,13 @@ in Marquardt's method", IMM-REP-1999-05, DTU): lambda is multiplied by max(1/3, 
 rho the achieved over the predicted decrease, where Marquardt's fixed /10 over-relaxed after a
 good step and then spent rejected trials (each a solve) on a sloppy model's curved valley (a
 two-exponential test problem took 38 and 99, the cap, trial points; now 19 and 35).  After a
-rejected trial lambda is still multiplied by 10: Nielsen's doubling factor took two more
-rejections to shrink a step to a jump of the forward map (the elastic class on B: 15 trial
-points instead of 13).
+rejected trial lambda is multiplied by 10 (Nielsen's doubling factor took two more rejections
+to shrink a step to a jump of the forward map: the elastic class on B, 15 trial points instead
+of 13), and again, without a solve, until the next step is at most half the rejected one's
+length: where lambda was small against the normal matrix after good steps, a tenfold lambda
+barely shortens the step, and the elastic class's polish on B solved three trials within 6 %
+of the rejected step's length before one was short enough to tell a jump (18 solves of the
+class's fit instead of 33; our measurement).
 """
 
 from __future__ import annotations
@@ -35,6 +39,8 @@ MAX_ITERATIONS = 50
 # a fit's first approach (on its start's steps) stops within START_SE standard errors and then
 # takes the undamped step (:func:`last_step`), solved on the scene's own steps at its end
 START_SE = 3.0
+# after a rejected trial the next is at most this fraction of its step (:func:`_shorter`)
+SHRINK = 0.5
 
 
 def white_stderr(a: np.ndarray, chisqr: float, n: int) -> np.ndarray:
@@ -83,6 +89,20 @@ def last_step(rj, z, lo, hi, stop: dict, ln_steps=None) -> np.ndarray | None:
     return gauss_newton_point(r, j, z, lo, hi, ln_steps)
 
 
+def _shorter(a, g, z, lo, hi, scale, lam: float, rejected: np.ndarray) -> float:
+    """The damping after a rejected trial: times 10 until the step is at most :data:`SHRINK` of
+    the rejected one's length (in the damping's metric; no solve in between)."""
+    d = np.sqrt(scale)
+    limit = SHRINK * np.linalg.norm(rejected * d)
+    while True:
+        lam *= 10.0
+        if lam > LAMBDA_MAX:
+            return lam
+        dz = np.clip(z - np.linalg.solve(a + lam * np.diag(scale), g), lo, hi) - z
+        if np.linalg.norm(dz * d) <= limit:
+            return lam
+
+
 def minimize(
     rj: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
     z: np.ndarray,
@@ -126,7 +146,7 @@ def minimize(
             chin = float(rn @ rn)
             if chin < chi:
                 break
-            lam *= 10.0
+            lam = _shorter(a, g, z, lo, hi, scale, lam, dz)
             if lam > LAMBDA_MAX:
                 return z, _stop(it, "damping above its cap")
         rho = (chi - chin) / predicted  # the decrease achieved over the one predicted
