@@ -442,17 +442,17 @@ class _LinearJoint:
 
 
 def test_a_cold_start_approaches_on_the_middle_level_and_polishes_on_all():
-    """From the class's initial values the approach solves the middle level only (a third of the
-    solves per trial point), the polish every level, and the fit ends at the joint optimum (within
-    the polish's 0.1 standard errors); from a given start (a class that starts from another's fit)
-    every trial solves every level."""
+    """From the class's initial values the approach starts on the middle level alone (a third of
+    the solves per trial point), then goes on over every level, as the polish does, and the fit
+    ends at the joint optimum (within the polish's 0.1 standard errors), not the middle level's;
+    from a given start (a class that starts from another's fit) every trial solves every level."""
     from vlab.workflows.calibration.levenberg import white_stderr
 
     lin = _LinearJoint()
     fitted = lin.joint.fit()
     levels = tuple(lin.joint.levels)
     first_all = lin.solved.index(levels)
-    assert first_all >= 2 and set(lin.solved[:first_all]) == {(1.5,)}
+    assert first_all >= 1 and set(lin.solved[:first_all]) == {(1.5,)}
     assert set(lin.solved[first_all:]) == {levels}
     r, j = lin._rj(np.array([fitted["a"], fitted["b"]]), levels)
     best = np.linalg.lstsq(j, -r, rcond=None)[0] + np.array([fitted["a"], fitted["b"]])

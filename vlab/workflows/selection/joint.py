@@ -9,12 +9,15 @@ frozen (as in :class:`~vlab.workflows.calibration.ForwardModel`): the fit approa
 start's steps to within three standard errors, takes the
 Gauss--Newton step from there, re-freezes to the scene's own steps at the point it reaches and
 polishes there, so the fitted model is the scene as it runs at the fitted values.  From the
-class's initial values the approach solves the middle level alone (one solve per trial point, not
-one per level): it only has to come near, and the polish over every level takes it to the joint
-optimum (measured on the shipped four-class study: maxwell 39 -> 22 fit solves, the same optimum
-to 0.001 standard errors).  A fit from another class's optimum approaches on every level: on the
-middle one alone, prony2 took 45 solves instead of 27 and layered_maxwell 24 instead of 18 (the
-middle level's optimum pulls a start that is already near the joint one away from it).
+class's initial values the approach first comes near on the middle level alone (one solve per
+trial point, not one per level), then goes on over every level.  Measured on the shipped
+four-class study: fit solves elastic 27 -> 14, maxwell 39 -> 27, the same optima to 0.001
+standard errors.  Without the second stage the middle level's optimum started the polish: on the
+tests' noise-free layered data a single level leaves the layers' factors so loosely determined
+that its approach stopped at the start, and the polish then ended on steps frozen too far from
+the truth (6e-5 off).  A fit from another class's optimum approaches on every level at once: on
+the middle one first, prony2 took 45 solves instead of 27 and layered_maxwell 24 instead of 18
+(the middle level's optimum pulls a start already near the joint one away from it).
 Both stages stop on a Gauss--Newton step small against the standard errors.
 
 Statistics at the optimum: chi-square, the white and the robust (Newey--West, per series: one
@@ -102,21 +105,22 @@ class JointFit:
     def fit(self, start: dict[str, float] | None = None, levels=None) -> dict[str, float]:
         """The optimum over ``levels`` (default all) from ``start`` (default the class's initial
         values): approach on the start's steps (:meth:`ForwardModel.freeze_at
-        <vlab.workflows.calibration.problem.ForwardModel.freeze_at>`; on the middle level
-        alone from the initial values, on every level from a given start) to within
+        <vlab.workflows.calibration.problem.ForwardModel.freeze_at>`; from the initial values
+        on the middle level first, then on every level) to within
         :data:`~vlab.workflows.calibration.levenberg.START_SE` standard errors and take the last,
         undamped step (:func:`~vlab.workflows.calibration.levenberg.last_step`: its end is the
         first solve on the scene's own steps); re-freeze to the scene's own steps at its end and
         polish, twice at most (the steps of the point reached, until they no longer change)."""
         levels = list(levels or self.levels)
         values = dict(start or {v.path: v.initial for v in self.varied})
-        approach = levels if start is not None else [levels[len(levels) // 2]]  # a cold start: one level
-        for lv in approach:
+        for lv in levels:
             self.cals[lv].forward.freeze_at(values)
-        values = self._minimize(values, approach, APPROACH_TOL, lm.START_SE)
+        if start is None and len(levels) > 1:  # from the initial values: near on the middle level
+            values = self._minimize(values, [levels[len(levels) // 2]], APPROACH_TOL, lm.START_SE)
+        values = self._minimize(values, levels, APPROACH_TOL, lm.START_SE)
         lo, hi = fit_bounds(self.varied)
         z = lm.last_step(
-            lambda z: self._rj(z, approach), self.z_of(values), lo, hi, self.stops[-1], ln_steps(self.varied)
+            lambda z: self._rj(z, levels), self.z_of(values), lo, hi, self.stops[-1], ln_steps(self.varied)
         )
         if z is not None:  # the last step, solved on the steps of the point it reaches
             values = self.values_at(z)
