@@ -462,3 +462,54 @@ def test_a_cold_start_approaches_on_the_middle_level_and_polishes_on_all():
     warm = _LinearJoint()
     warm.joint.fit({"a": 0.95, "b": 1.4})
     assert set(warm.solved) == {levels}
+
+
+def test_pmap_after_gives_a_freed_worker_the_first_ready_item_in_the_items_order():
+    """b waits on a; once a has finished, b goes before c and d, which were ready before it."""
+    from vlab.workflows.pool import pmap_after
+
+    ran = []
+
+    def task(item, prior):
+        ran.append(item)
+        return item
+
+    pmap_after(task, ["a", "b", "c", "d"], [None, 0, None, None], 1)
+    assert ran == ["a", "b", "c", "d"]
+
+
+def test_the_selection_tasks_wait_on_the_fits_they_need():
+    """The shipped four-class study as tasks: maxwell's fit first (prony2's and layered_maxwell's
+    fits start from it), every prediction after its class's fit; the 15 % meniscus (A) under the
+    study's rule only, the 10 % and 20 % menisci (C, D) under every rule, the study's rule with
+    the band."""
+    from pathlib import Path
+
+    from vlab.io.config import read_toml, validate
+    from vlab.workflows.correction_rules import RULES
+    from vlab.workflows.selection import study as st
+
+    path = Path(__file__).parents[1] / "rig_configs" / "study_classes.toml"
+    cfg = validate(read_toml(path), st.SCHEMA, str(path))
+    classes = parse_classes(cfg["classes"], str(path))
+    sel = cfg["selection"]
+    meas = type("M", (), {"meta": {"level_N": 1.5}})()
+    predictions = {n: (path.parent / p["scene"], meas, {}) for n, p in cfg["prediction"].items()}
+    items, after, keys = st.task_graph(classes, sel, path.parent / sel["scene"], {}, predictions)
+    fits = [args[0].name for kind, args in items if kind == "fit"]
+    assert fits[0] == "maxwell" and sorted(fits) == sorted(c.name for c in classes)
+    assert all(kind == "fit" for kind, _ in items[: len(fits)])  # the fits before the predictions
+    for i, (kind, args) in enumerate(items):
+        cls = args[0]
+        if kind == "fit":
+            assert after[i] == (fits.index(cls.start_from) if cls.start_from else None)
+        else:
+            assert items[after[i]] == ("fit", items[after[i]][1]) and items[after[i]][1][0] is cls
+            assert args[5] == (args[4] == sel["rule"])  # the band with the study's rule only
+    for c in classes:
+        rules = {conf: [r for (cn, cf, r) in keys if cn == c.name and cf == conf] for conf in predictions}
+        assert rules == {
+            "A": [sel["rule"]],
+            "C": [sel["rule"], *(r for r in RULES if r != sel["rule"])],
+            "D": [sel["rule"], *(r for r in RULES if r != sel["rule"])],
+        }

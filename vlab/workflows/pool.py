@@ -105,7 +105,7 @@ def pmap_after(
         while ready:
             i = ready.pop(0)
             out[i] = fn(items[i], None if after[i] is None else prior_of(out[after[i]]))
-            ready += [j for j in waiting if after[j] == i]
+            ready = sorted(ready + [j for j in waiting if after[j] == i])
         return out
     with process_pool(min(workers, len(items)), start_method) as pool:
         running = {}
@@ -118,5 +118,5 @@ def pmap_after(
             for f in finished:
                 i = running.pop(f)
                 out[i] = f.result()
-                ready += [j for j in waiting if after[j] == i]
+                ready = sorted(ready + [j for j in waiting if after[j] == i])
     return out

@@ -8,8 +8,10 @@ sample size, :mod:`.criteria`) and the leave-one-level-out predictive check, and
 configuration with its 95 % band and the rules' spread (:mod:`.predict`).  The class picked is
 the best by ``selection.criterion`` (default ``predictive``); with ``selection.parsimony =
 "one_se"`` (our choice of tie rule, the shipped study's), the class with the fewest parameters
-whose predictive error is within one standard error of the best one's.  The classes run on a
-process pool, a class with a ``start_from`` (:mod:`.classes`) once that class has finished.
+whose predictive error is within one standard error of the best one's.  Each class's fit and
+each of its predictions (one solve per configuration and rule) are tasks on one process pool
+(:func:`task_graph`): a fit waits on the fit of its ``start_from`` class (:mod:`.classes`), a
+prediction on its class's fit.
 
 Outputs: ``study.json`` (the record: classes, fits, ranking, the pick and why, coverage, timing),
 ``ranking.csv``, ``bands.csv`` (every class's prediction and bands per configuration, channel and
@@ -32,13 +34,14 @@ from vlab.io.folders import OutputFolder, write_record
 from vlab.io.output import config_hash, recorded_command, versions, write_csv
 from vlab.rig import TRACE_CHANNELS
 from vlab.rig.measurements import read_measurement
-from vlab.rig.repeats import average_repeats
+from vlab.rig.repeats import average_repeats, material_family
 from vlab.workflows.correction_rules import RULE_STATEMENT, RULES
 from vlab.workflows.pool import default_workers, pmap_after
+from vlab.workflows.runner import resolve
 from vlab.workflows.selection import criteria as crit
 from vlab.workflows.selection.classes import ModelClass, parse_classes
 from vlab.workflows.selection.joint import JointFit
-from vlab.workflows.selection.predict import band_frame, coverage, predict
+from vlab.workflows.selection.predict import band_frame, coverage, meniscus_template, predict
 from vlab.workflows.study import _rows
 
 CRITERIA = ("predictive", "aic", "bic")
@@ -86,17 +89,22 @@ def by_level(files: list[Path]) -> dict[float, object]:
     return {lv: average_repeats(ms) for lv, ms in sorted(groups.items())}
 
 
-def run_class(args, prior: dict | None = None) -> dict:
-    """Fit one class on B's levels, rank it and predict every configuration (a worker task);
-    ``prior``: the fitted values of the class it starts from (:attr:`ModelClass.start_from`)."""
-    cls, sel, scene, measured_b, predictions = args
+def class_overrides(cls: ModelClass, sel: dict) -> list[str]:
+    """The study's overrides of every scene, then the class's."""
+    return [override(k, v) for k, v in {**sel["overrides"], **cls.overrides}.items()]
+
+
+def fit_class(args, prior: dict | None = None) -> dict:
+    """Fit one class on B's levels and rank it (a worker task): the joint fit, its statistics,
+    the fitted B traces and the leave-one-level-out check; ``prior``: the hand-off
+    (:func:`_handoff`) of the class it starts from (:attr:`ModelClass.start_from`)."""
+    cls, sel, scene, measured_b, levels = args
     t0 = time.perf_counter()
-    base = [override(k, v) for k, v in {**sel["overrides"], **cls.overrides}.items()]
-    joint = JointFit(scene, measured_b, list(cls.vary), base, sel["fit_offsets"])
-    start = cls.start(joint.varied, prior)
+    joint = JointFit(scene, measured_b, list(cls.vary), class_overrides(cls, sel), sel["fit_offsets"])
+    start = cls.start(joint.varied, None if prior is None else prior["values"])
     values = joint.fit(start)
     stats = joint.statistics(values, sel["rel_se_bound"], sel["corr_bound"])
-    fits = []
+    fits, b_rows = [], []  # B's own fit residual at the predictions' levels, beside them (like with like)
     for lv, cal in joint.cals.items():
         tr = cal.forward.traces(values)
         fits.append(
@@ -104,53 +112,63 @@ def run_class(args, prior: dict | None = None) -> dict:
                 {"class": cls.name, "level_N": lv, "t_s": tr["t_s"], **{c: tr[c] for c in TRACE_CHANNELS}}
             )
         )
-    b_rows = []  # B's own fit residual at the predictions' level, beside them (like with like)
-    levels = {float(m.meta["level_N"]) for _, m, _ in predictions.values()}
-    for lv, cal in joint.cals.items():
         if lv in levels:
-            tr = cal.forward.traces(values)
             b_rows += [{"class": cls.name, **r} for r in _rows("B", "fit residual", cal.data, tr, {})]
     n_fit, fit_stops = joint.n_solves(), list(joint.stops)
     loo = joint.leave_one_out(values, sel["loo"])
-    cov = np.asarray(stats["covariance_robust_z"])
-    bands, errors, preds = [], [], {}
-    for name, (pscene, meas, pover) in predictions.items():
-        over = base + [override(k, v) for k, v in pover.items()]
-        main = predict(pscene, over, meas, joint.varied, values, sel["rule"], sel["reference_material"], cov)
-        under = {sel["rule"]: main}
-        if main["config"]["meniscus"]["present"] and not main["config"]["meniscus"]["material"].startswith(
-            sel["reference_material"]
-        ):
-            for r in RULES:
-                if r != sel["rule"]:
-                    under[r] = predict(pscene, over, meas, joint.varied, values, r, sel["reference_material"])
-        bands.append(band_frame(cls.name, name, meas.data, main, under))
-        preds[name] = {"level_N": float(meas.meta["level_N"]), "rules": list(under)}
-        errors.append((name, meas.data, main, under))
     return {
         "class": cls,
+        "varied": joint.varied,
         "values": values,
         "statistics": stats,
         "loo": loo,
         "fits": pd.concat(fits, ignore_index=True),
-        "bands": pd.concat(bands, ignore_index=True) if bands else pd.DataFrame(),
-        "errors": errors,
         "b_rows": b_rows,
-        "predictions": preds,
         "fit_stages": fit_stops,
         "start": {"from": cls.start_from if start else None, "values": start},
-        "forward_solves": {
-            "fit": n_fit,
-            "total": joint.n_solves() + sum(len(p["rules"]) for p in preds.values()),
-        },
+        "n_fit": n_fit,
+        "n_loo": joint.n_solves() - n_fit,
         "wall_s": time.perf_counter() - t0,
     }
 
 
-def _fitted_values(entry: dict) -> dict[str, float]:
-    """What a class that starts from ``entry``'s class needs of it (not the whole entry, which is
-    pickled to its worker)."""
-    return entry["values"]
+def predict_class(args, fitted: dict) -> dict:
+    """One configuration predicted by a fitted class under one rule (a worker task; one solve):
+    with ``band``, the traces' standard deviations from the robust covariance."""
+    cls, sel, _configuration, (pscene, meas, pover), rule, band = args
+    t0 = time.perf_counter()
+    over = class_overrides(cls, sel) + [override(k, v) for k, v in pover.items()]
+    cov = np.asarray(fitted["covariance_z"]) if band else None
+    ref = sel["reference_material"]
+    out = predict(pscene, over, meas, fitted["varied"], fitted["values"], rule, ref, cov)
+    return {**out, "wall_s": time.perf_counter() - t0}
+
+
+def _task(item, prior):
+    kind, args = item
+    return fit_class(args, prior) if kind == "fit" else predict_class(args, prior)
+
+
+def _handoff(entry: dict) -> dict:
+    """What a task that waits on a class's fit needs of it (not the whole entry, which is pickled
+    to its worker): a class that starts from it its values, a prediction also the covariance."""
+    return {
+        "values": entry["values"],
+        "varied": entry["varied"],
+        "covariance_z": entry["statistics"]["covariance_robust_z"],
+    }
+
+
+def prediction_rules(cls: ModelClass, sel: dict, pscene: Path, pover: dict) -> list[str]:
+    """The rules a class predicts a configuration under: the study's rule, and the others too
+    for a meniscus of another concentration than the rule's reference (their spread)."""
+    cfg, _ = resolve(pscene, class_overrides(cls, sel) + [override(k, v) for k, v in pover.items()])
+    if not cfg["meniscus"]["present"]:
+        return [sel["rule"]]
+    template = meniscus_template(cfg["disc"]["material"], material_family(cfg["meniscus"]["material"]))
+    if template.startswith(sel["reference_material"]):
+        return [sel["rule"]]
+    return [sel["rule"], *(r for r in RULES if r != sel["rule"])]
 
 
 def _cost_guess(cls: ModelClass) -> float:
@@ -159,6 +177,63 @@ def _cost_guess(cls: ModelClass) -> float:
         for k, v in cls.overrides.items()
     )
     return (1 + len(cls.vary)) * (2 if layered else 1)
+
+
+def task_graph(classes: list[ModelClass], sel: dict, scene: Path, measured_b: dict, predictions: dict):
+    """The study's tasks in the order of their priority, each task's prior (the index of the fit
+    it waits on, or None) and each prediction's (class, configuration, rule).
+
+    A class's fit waits on the fit of its ``start_from`` class; each of its predictions (one per
+    configuration and rule) on its own fit, so that a class that others start from hands over as
+    soon as its fit ends and the predictions fill the workers around the fits.  Priority: the
+    fits that others wait on, then the costliest fits (the cost is our guess: the sensitivities
+    per solve, doubled by surface layers, whose mesh is finer), then the predictions, the
+    costliest class's first.  Measured on the shipped four-class study, back to back on 2 cores:
+    94.7-95.9 s against 100.6-102.1 s with one task per class (its fit, then its predictions),
+    where the classes that start from maxwell waited for maxwell's predictions too."""
+    waited_on = {c.start_from for c in classes}
+    by_cost = sorted(classes, key=lambda c: (c.name not in waited_on, -_cost_guess(c)))
+    levels = {float(m.meta["level_N"]) for _, m, _ in predictions.values()}
+    items = [("fit", (c, sel, scene, measured_b, levels)) for c in by_cost]
+    fit_of = {c.name: k for k, c in enumerate(by_cost)}
+    after = [fit_of.get(c.start_from) for c in by_cost]
+    keys = []
+    for c in sorted(classes, key=lambda c: -_cost_guess(c)):
+        for name, p in predictions.items():
+            for r in prediction_rules(c, sel, p[0], p[2]):
+                items.append(("predict", (c, sel, name, p, r, r == sel["rule"])))
+                after.append(fit_of[c.name])
+                keys.append((c.name, name, r))
+    return items, after, keys
+
+
+def assemble(classes: list[ModelClass], fitted: list[dict], predicted: dict, predictions: dict, sel: dict):
+    """Each class's entry, in the study file's order: its fit and its predictions' bands and
+    errors (``predicted``: (class, configuration, rule) -> the prediction)."""
+    by_name = {e["class"].name: e for e in fitted}
+    entries = []
+    for cls in classes:
+        e = dict(by_name[cls.name])
+        bands, errors, preds, wall = [], [], {}, e["wall_s"]
+        for name, (_, meas, _) in predictions.items():
+            under = {r: p for (c, conf, r), p in predicted.items() if c == cls.name and conf == name}
+            wall += sum(p["wall_s"] for p in under.values())
+            main = under[sel["rule"]]
+            bands.append(band_frame(cls.name, name, meas.data, main, under))
+            preds[name] = {"level_N": float(meas.meta["level_N"]), "rules": list(under)}
+            errors.append((name, meas.data, main, under))
+        e.update(
+            bands=pd.concat(bands, ignore_index=True) if bands else pd.DataFrame(),
+            errors=errors,
+            predictions=preds,
+            forward_solves={
+                "fit": e["n_fit"],
+                "total": e["n_fit"] + e["n_loo"] + sum(len(p["rules"]) for p in preds.values()),
+            },
+            wall_s=wall,  # the class's tasks, summed (its fit and its predictions)
+        )
+        entries.append(e)
+    return entries
 
 
 def criterion_value(entry: dict, criterion: str) -> float:
@@ -277,18 +352,9 @@ def run_selection(path: Path | str, out_dir: Path | str) -> dict:
         predictions[name] = (base / p["scene"], next(iter(groups.values())), dict(p.get("overrides", {})))
         pred_files[name] = [display_path(f) for f in files]
     workers = default_workers(sel["workers"])
-    tasks = [(c, sel, base / sel["scene"], measured_b, predictions) for c in classes]
-    # classes that others start from first, then the costliest, so that the cheap ones fill the
-    # workers' tails (the cost is our guess: the sensitivities per solve, doubled by surface
-    # layers, whose mesh is finer); a class with a start_from runs once that class has finished
-    waited_on = {c.start_from for c in classes}
-    order = sorted(
-        range(len(tasks)), key=lambda i: (classes[i].name not in waited_on, -_cost_guess(classes[i]))
-    )
-    pos = {classes[i].name: k for k, i in enumerate(order)}
-    after = [pos.get(classes[i].start_from) for i in order]
-    done = pmap_after(run_class, [tasks[i] for i in order], after, workers, prior_of=_fitted_values)
-    entries = [done[order.index(i)] for i in range(len(tasks))]
+    items, after, keys = task_graph(classes, sel, base / sel["scene"], measured_b, predictions)
+    done = pmap_after(_task, items, after, workers, prior_of=_handoff)
+    entries = assemble(classes, done[: len(classes)], dict(zip(keys, done[len(classes) :])), predictions, sel)
     table, pick, why = rank(entries, sel["criterion"], sel["parsimony"])
     bands = pd.concat([e["bands"] for e in entries], ignore_index=True)
     cover = coverage(bands) if not bands.empty else pd.DataFrame()
