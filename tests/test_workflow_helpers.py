@@ -69,3 +69,20 @@ def test_pmap_keeps_the_order_and_runs_serially_for_one_worker(start_method):
     assert [r[1] for r in pooled] == [x * x for x in items]
     assert os.getpid() not in {r[0] for r in pooled}
     assert pmap(_pid_and_square, [3], 4, start_method) == [(os.getpid(), 9)]  # one item: no pool
+
+
+def _blas_threads(_x) -> list[int]:
+    import numpy  # noqa: F401  (its BLAS loaded in a spawned worker too)
+    from threadpoolctl import threadpool_info
+
+    return [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"]
+
+
+@pytest.mark.parametrize("start_method", ["fork", "spawn"])
+def test_a_pool_worker_runs_its_blas_on_one_thread(start_method):
+    """The pool's processes fill the cores; each worker's BLAS is limited to one thread (its
+    own threads contended for the cores: vlab.workflows.pool.WORKER_BLAS_THREADS)."""
+    from vlab.workflows.pool import WORKER_BLAS_THREADS
+
+    for threads in pmap(_blas_threads, [0, 1], 2, start_method):
+        assert threads and set(threads) == {WORKER_BLAS_THREADS}

@@ -19,6 +19,12 @@ from contextlib import contextmanager
 
 DEFAULT_START = "fork"
 MAX_WORKERS = 4  # the workflows' default cap on processes (calibration, study, selection)
+# A pool's processes already fill the cores, so each worker's BLAS (OpenBLAS: SuperLU's
+# supernodes, the dense steps) runs on one thread; with its own pool of threads per worker they
+# contended for the cores.  Measured back to back on 2 cores, the four-class study: 81.9 and
+# 87.8 s wall (152 and 163 s CPU) against 101.3 and 106.2 s (190 and 197 s), the same results to
+# the bit; a single process (``vlab run``) gains nothing from it and keeps the default.
+WORKER_BLAS_THREADS = 1
 
 
 def default_workers(workers: int | None = None) -> int:
@@ -35,9 +41,15 @@ def mp_context(start_method: str = DEFAULT_START):
 
 def _worker_start() -> None:
     """Workers leave SIGINT and SIGTERM to the parent (a Ctrl-C reaches the whole process group):
-    the parent stops them, and no worker prints a traceback."""
+    the parent stops them, and no worker prints a traceback.  Their BLAS runs on one thread
+    (:data:`WORKER_BLAS_THREADS`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # loaded hereafter (spawn)
+        os.environ[var] = str(WORKER_BLAS_THREADS)
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=WORKER_BLAS_THREADS, user_api="blas")  # loaded already (fork)
 
 
 @contextmanager
