@@ -24,8 +24,9 @@ to shrink a step to a jump of the forward map: the elastic class on B, 15 trial 
 of 13), and again, without a solve, until the next step is at most half the rejected one's
 length: where lambda was small against the normal matrix after good steps, a tenfold lambda
 barely shortens the step, and the elastic class's polish on B solved three trials within 6 %
-of the rejected step's length before one was short enough to tell a jump (18 solves of the
-class's fit instead of 33; our measurement).
+of the rejected step's length before one was short enough to tell a jump (the elastic class's
+joint fit: 14 solves instead of 23, the same optimum; maxwell's, prony2's and layered_maxwell's
+unchanged; our measurement).
 """
 
 from __future__ import annotations

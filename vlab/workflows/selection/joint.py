@@ -11,8 +11,9 @@ Gauss--Newton step from there, re-freezes to the scene's own steps at the point 
 polishes there, so the fitted model is the scene as it runs at the fitted values.  From the
 class's initial values the approach first comes near on the middle level alone (one solve per
 trial point, not one per level), then goes on over every level.  Measured on the shipped
-four-class study: fit solves elastic 27 -> 14, maxwell 39 -> 27, the same optima to 0.001
-standard errors.  Without the second stage the middle level's optimum started the polish: on the
+four-class study: fit solves maxwell 39 -> 27, elastic 27 -> 23 (14 with the shorter step after
+a rejection, :mod:`~vlab.workflows.calibration.levenberg`), the same optima to 0.001 standard
+errors.  Without the second stage the middle level's optimum started the polish: on the
 tests' noise-free layered data a single level leaves the layers' factors so loosely determined
 that its approach stopped at the start, and the polish then ended on steps frozen too far from
 the truth (6e-5 off).  A fit from another class's optimum approaches on every level at once: on

@@ -190,7 +190,8 @@ def task_graph(classes: list[ModelClass], sel: dict, scene: Path, measured_b: di
     per solve, doubled by surface layers, whose mesh is finer), then the predictions, the
     costliest class's first.  Measured on the shipped four-class study, back to back on 2 cores:
     94.7-95.9 s against 100.6-102.1 s with one task per class (its fit, then its predictions),
-    where the classes that start from maxwell waited for maxwell's predictions too."""
+    where the classes that start from maxwell waited for maxwell's predictions too (both before
+    the workers' BLAS ran on one thread, :data:`vlab.workflows.pool.WORKER_BLAS_THREADS`)."""
     waited_on = {c.start_from for c in classes}
     by_cost = sorted(classes, key=lambda c: (c.name not in waited_on, -_cost_guess(c)))
     levels = {float(m.meta["level_N"]) for _, m, _ in predictions.values()}
