@@ -144,7 +144,7 @@ def _row(job: str, m: dict, goal_s: float | None = None, goal_mb: float | None =
 
 
 def speed(out_dir: Path, quick: bool = False, configs: Path = CONFIGS) -> pd.DataFrame:
-    """One row per goal (whole process: median of 3 runs, 1 in quick mode and for the study)."""
+    """One row per goal (whole process: median of 3 runs, 1 in quick mode and for the studies)."""
     n = 1 if quick else 3
     out_dir.mkdir(parents=True, exist_ok=True)
     compile_package()
@@ -208,6 +208,10 @@ def speed(out_dir: Path, quick: bool = False, configs: Path = CONFIGS) -> pd.Dat
         )
         report = ["report", str(study), "--out", str(out_dir / "study.pdf")]
         rows.append(_row("vlab report (study)", _measure(report, 1), 15.0))
+        classes = configs / "study_classes.toml"  # the model-class study (issue 14), once: ~1.5 min
+        if classes.exists():
+            argv = ["study", str(classes), "--out", str(out_dir / "study_classes")]
+            rows.append(_row("vlab study study_classes.toml (four classes)", _measure(argv, 1), 90.0))
     report = ["report", str(out_dir / "run_B"), "--out", str(out_dir / "run_B.pdf")]
     rows.append(_row("vlab report (run of B)", _measure(report, n), 5.0))
     return pd.DataFrame(rows)
