@@ -441,7 +441,7 @@ class _LinearJoint:
         return np.concatenate(r), np.vstack([self.x] * len(levels))
 
 
-def test_a_cold_start_approaches_on_the_middle_level_and_polishes_on_all():
+def test_a_cold_start_approaches_first_on_the_middle_level_then_on_every_level():
     """From the class's initial values the approach starts on the middle level alone (a third of
     the solves per trial point), then goes on over every level, as the polish does, and the fit
     ends at the joint optimum (within the polish's 0.1 standard errors), not the middle level's;
@@ -504,7 +504,7 @@ def test_the_selection_tasks_wait_on_the_fits_they_need():
         if kind == "fit":
             assert after[i] == (fits.index(cls.start_from) if cls.start_from else None)
         else:
-            assert items[after[i]] == ("fit", items[after[i]][1]) and items[after[i]][1][0] is cls
+            assert items[after[i]][0] == "fit" and items[after[i]][1][0] is cls  # its class's fit
             assert args[5] == (args[4] == sel["rule"])  # the band with the study's rule only
     for c in classes:
         rules = {conf: [r for (cn, cf, r) in keys if cn == c.name and cf == conf] for conf in predictions}
