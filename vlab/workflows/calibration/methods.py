@@ -161,6 +161,10 @@ def fit(
                 approached = future.result()
             outs = [_task_fit((cal.spec, guesses[0]), approached)]
         else:
+            # loaded here once, before the workers fork, instead of once in each (0.4-0.55 s of
+            # CPU each); the shipped study back to back, 5 pairs: median 31.6 s against 32.6 s
+            import lmfit  # noqa: F401
+
             outs = pmap(_task_fit, [(cal.spec, g) for g in guesses], start_workers)
     runs = [o[0] for o in outs]
     solves = sum(r.nfev for r in runs)
