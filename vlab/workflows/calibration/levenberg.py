@@ -90,6 +90,12 @@ def last_step(rj, z, lo, hi, stop: dict, ln_steps=None) -> np.ndarray | None:
     return gauss_newton_point(r, j, z, lo, hi, ln_steps)
 
 
+def _damped_step(a, g, z, lo, hi, scale, lam: float) -> np.ndarray:
+    """The Levenberg--Marquardt step from z at damping ``lam`` (Marquardt's scaling ``scale``),
+    clipped to the bounds."""
+    return np.clip(z - np.linalg.solve(a + lam * np.diag(scale), g), lo, hi) - z
+
+
 def _shorter(a, g, z, lo, hi, scale, lam: float, rejected: np.ndarray) -> float:
     """The damping after a rejected trial: times 10 until the step is at most :data:`SHRINK` of
     the rejected one's length (in the damping's metric; no solve in between)."""
@@ -97,10 +103,7 @@ def _shorter(a, g, z, lo, hi, scale, lam: float, rejected: np.ndarray) -> float:
     limit = SHRINK * np.linalg.norm(rejected * d)
     while True:
         lam *= 10.0
-        if lam > LAMBDA_MAX:
-            return lam
-        dz = np.clip(z - np.linalg.solve(a + lam * np.diag(scale), g), lo, hi) - z
-        if np.linalg.norm(dz * d) <= limit:
+        if lam > LAMBDA_MAX or np.linalg.norm(_damped_step(a, g, z, lo, hi, scale, lam) * d) <= limit:
             return lam
 
 
@@ -137,7 +140,7 @@ def minimize(
         scale = np.diag(a).copy()
         scale[scale <= 0] = 1.0
         while True:
-            dz = np.clip(z - np.linalg.solve(a + lam * np.diag(scale), g), lo, hi) - z
+            dz = _damped_step(a, g, z, lo, hi, scale, lam)
             predicted = chi - float(np.sum((r + j @ dz) ** 2))
             if predicted <= tol * chi or np.all(np.abs(dz) <= tol * (np.abs(z) + tol)):
                 return z, _stop(it, f"predicted decrease or step below {tol:g}")

@@ -89,9 +89,11 @@ def by_level(files: list[Path]) -> dict[float, object]:
     return {lv: average_repeats(ms) for lv, ms in sorted(groups.items())}
 
 
-def class_overrides(cls: ModelClass, sel: dict) -> list[str]:
-    """The study's overrides of every scene, then the class's."""
-    return [override(k, v) for k, v in {**sel["overrides"], **cls.overrides}.items()]
+def class_overrides(cls: ModelClass, sel: dict, configuration: dict | None = None) -> list[str]:
+    """The study's overrides of every scene, then the class's, then a predicted configuration's
+    own (its ``[prediction.NAME] overrides``)."""
+    over = [override(k, v) for k, v in {**sel["overrides"], **cls.overrides}.items()]
+    return over + [override(k, v) for k, v in (configuration or {}).items()]
 
 
 def fit_class(args, prior: dict | None = None) -> dict:
@@ -137,7 +139,7 @@ def predict_class(args, fitted: dict) -> dict:
     with ``band``, the traces' standard deviations from the robust covariance."""
     cls, sel, _configuration, (pscene, meas, pover), rule, band = args
     t0 = time.perf_counter()
-    over = class_overrides(cls, sel) + [override(k, v) for k, v in pover.items()]
+    over = class_overrides(cls, sel, pover)
     cov = np.asarray(fitted["covariance_z"]) if band else None
     ref = sel["reference_material"]
     out = predict(pscene, over, meas, fitted["varied"], fitted["values"], rule, ref, cov)
@@ -162,7 +164,7 @@ def _handoff(entry: dict) -> dict:
 def prediction_rules(cls: ModelClass, sel: dict, pscene: Path, pover: dict) -> list[str]:
     """The rules a class predicts a configuration under: the study's rule, and the others too
     for a meniscus of another concentration than the rule's reference (their spread)."""
-    cfg, _ = resolve(pscene, class_overrides(cls, sel) + [override(k, v) for k, v in pover.items()])
+    cfg, _ = resolve(pscene, class_overrides(cls, sel, pover))
     if not cfg["meniscus"]["present"]:
         return [sel["rule"]]
     template = meniscus_template(cfg["disc"]["material"], material_family(cfg["meniscus"]["material"]))
