@@ -59,6 +59,18 @@ def test_import_round_trip_preserves_the_data(tmp_path, capsys):
     np.testing.assert_array_equal(again.data.to_numpy(), m.data.to_numpy())  # written, read back exactly
 
 
+def test_import_makes_missing_folders_and_leaves_none_behind_a_failure(tmp_path, capsys):
+    path, _ = _plain(tmp_path)
+    out = tmp_path / "new" / "deeper" / "B_mine.csv"
+    assert main(["import", str(path), *ARGS, "--out", str(out)]) == 0
+    assert read_measurement(out).meta["configuration"] == "B"
+    assert sorted(p.name for p in out.parent.iterdir()) == ["B_mine.csv"]  # no temporary left
+    bad = tmp_path / "other" / "B_bad.csv"  # a column the file does not have: nothing made
+    assert main(["import", str(path), *ARGS[:5], "t=time_ms,P1=nope", "--out", str(bad)]) == 2
+    assert "nope" in capsys.readouterr().err
+    assert not (tmp_path / "other").exists()
+
+
 def test_an_uneven_record_is_resampled(tmp_path):
     path, _ = _plain(tmp_path, jitter=0.2)
     m = vlab.read_csv_trace(

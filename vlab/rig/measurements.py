@@ -62,7 +62,7 @@ import pandas as pd
 
 from vlab.core.errors import MeasurementFileError
 from vlab.io.config import MAX_CSV_BYTES, display_path, read_text_file
-from vlab.io.output import write_text
+from vlab.io.folders import write_output_file
 from vlab.rig.instruments import INSTRUMENTS, default_instruments
 
 FORMAT_VERSION = 1
@@ -457,7 +457,8 @@ def format_measurement(meta: dict, data: pd.DataFrame) -> str:
 
 
 def write_measurement(path: str | Path, meta: dict, data: pd.DataFrame) -> Path:
-    """Write a measurement file atomically (temporary file beside it, then renamed).
+    """Write a measurement file atomically (temporary file beside it, then renamed), making
+    missing parent folders.
 
     ``data`` holds the columns of the file's ``units`` (volts: ``t_s, P1_V .. P4_V, V_V`` [+ F_N];
     engineering: ``t_s, P1_kPa .. P4_kPa, V_mm`` [+ F_N] [+ ``_sd`` columns with ``repeats``]).
@@ -467,8 +468,7 @@ def write_measurement(path: str | Path, meta: dict, data: pd.DataFrame) -> Path:
     path = Path(path)
     text = format_measurement(meta, data)
     _parse(text, str(path))  # the reader's checks; raises MeasurementFileError naming the file
-    write_text(path, text)
-    return path
+    return write_output_file(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))  # makes parents
 
 
 __all__ = [
