@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from functools import cache
 from pathlib import Path
 
@@ -242,6 +243,10 @@ def test_cli_calibrate_and_bad_inputs(tmpdir_module, tmp_path, capsys):
     assert rec["method"] == "two-point" and rec["forward_solves"] == 2
     assert rec["values"]["disc.E_MPa"] == pytest.approx(0.4, rel=1e-9)
     assert (out / "calibration_report.txt").read_text().startswith("[[Calibration]]")
+    for name in ("calibration.json", "calibration_report.txt"):  # paths given absolute: relative
+        text = (out / name).read_text()
+        for folder in (ROOT, tmpdir_module, tmp_path):  # "../../tmp/x" holds "/tmp/x": not after ".."
+            assert not re.search(r"(?<![\w.])" + re.escape(str(folder)), text), (name, folder)
     capsys.readouterr()
     # a scene that does not match the file's configuration (a meniscus where B has none)
     bad_out = tmp_path / "bad"

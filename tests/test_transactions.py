@@ -19,6 +19,7 @@ from conftest import ROOT, VERIFICATION
 
 from vlab.cli import main
 from vlab.core.errors import ConfigError, SolverError
+from vlab.io.config import display_argument
 from vlab.io.folders import held_signals, verify_folder
 from vlab.workflows import runner
 
@@ -43,6 +44,24 @@ def here(tmp_path: Path, monkeypatch) -> Path:
 
 
 # ------------------------------------------------------------------------------ one transaction
+
+
+def test_absolute_paths_are_recorded_relative_to_the_working_directory(here: Path, tmp_path_factory):
+    elsewhere = tmp_path_factory.mktemp("elsewhere")  # outside the working directory
+    scene = elsewhere / "creep.toml"
+    scene.write_text(CREEP.read_text())
+    for out in (here / "inside", elsewhere / "outside"):
+        assert main(["run", str(scene), "--out", str(out)]) == 0
+        text = (out / "run.json").read_text()
+        for folder in (here, elsewhere):
+            assert str(folder) not in text, f"{folder} written into {out.name}/run.json"
+        rec = json.loads(text)
+        assert rec["command"][2] == os.path.relpath(scene)  # the scene, relative (.. above here)
+        assert rec["command"][4] == os.path.relpath(out) and not os.path.isabs(rec["source"])
+    # in a KEY=VALUE or --opt=VALUE argument and in each item of a comma-separated list
+    csv = [str(elsewhere / "a.csv"), "b.csv"]
+    assert display_argument(f"--measured={','.join(csv)}") == f"--measured={os.path.relpath(csv[0])},b.csv"
+    assert display_argument("disc.E_MPa=0.4") == "disc.E_MPa=0.4"
 
 
 def test_a_reused_out_is_replaced_as_a_whole(here: Path):

@@ -40,17 +40,31 @@ MAX_EXTENDS = 16  # files in an extends chain (the shipped scenes use 2)
 
 
 def display_path(path: Path | str) -> str:
-    """``path`` as vlab writes it into outputs and messages: relative to the working directory
-    when it lies inside it, else as given; never made absolute."""
+    """``path`` as vlab writes it into outputs and messages: as given when relative, else relative
+    to the working directory (with ``..`` where it lies outside it); never absolute, so that no
+    output names a folder of the user's machine (the one exception: a path on another drive of a
+    Windows machine, which has no relative form)."""
     text = os.path.normpath(str(path))
     if os.path.isabs(text):
         try:
-            rel = os.path.relpath(text)
+            return os.path.relpath(text)
         except ValueError:  # another drive (Windows)
             return text
-        if not rel.startswith(os.pardir):
-            return rel
     return text
+
+
+def display_argument(arg: str) -> str:
+    """A command-line argument as a record writes it: every absolute path in it (the whole
+    argument, the value of ``KEY=VALUE`` or ``--opt=VALUE``, each item of a comma-separated
+    list) by :func:`display_path`, the rest unchanged."""
+    head, tail = "", arg
+    if not os.path.isabs(arg) and "=" in arg:
+        key, _, tail = arg.partition("=")
+        head = key + "="
+    parts = tail.split(",")
+    if not any(os.path.isabs(p) for p in parts):
+        return arg
+    return head + ",".join(display_path(p) if os.path.isabs(p) else p for p in parts)
 
 
 _KINDS = (

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from vlab.core.errors import OutputError
-from vlab.io.config import display_path
+from vlab.io.config import display_argument, display_path
 from vlab.io.table import as_table
 
 PACKAGES = ("vlab", "numpy", "scipy", "pandas", "matplotlib", "lmfit", "meshio")
@@ -155,9 +155,10 @@ _COMMAND: list[str] | None = None
 @contextmanager
 def command(argv: list[str]) -> Iterator[None]:
     """Record ``vlab <argv>`` as the command of what is written inside the block (the command line
-    sets it; paths stay as the user gave them)."""
+    sets it): as the user gave it, but with absolute paths relative to the working directory
+    (:func:`~vlab.io.config.display_argument`)."""
     global _COMMAND
-    before, _COMMAND = _COMMAND, ["vlab", *map(str, argv)]
+    before, _COMMAND = _COMMAND, ["vlab", *(display_argument(str(a)) for a in argv)]
     try:
         yield
     finally:
@@ -170,4 +171,4 @@ def recorded_command() -> list[str]:
     if _COMMAND is not None:
         return list(_COMMAND)
     prog = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "python"
-    return [prog or "python", *sys.argv[1:]]
+    return [prog or "python", *map(display_argument, sys.argv[1:])]

@@ -47,7 +47,7 @@ import numpy as np
 
 from vlab.core.errors import ConfigError
 from vlab.core.progress import stage as progress_stage
-from vlab.io.config import validate
+from vlab.io.config import display_path, validate
 from vlab.io.folders import FilesInto
 from vlab.io.output import config_hash, versions, write_json
 from vlab.rig import loading
@@ -209,7 +209,7 @@ def regenerate_command(
     out_dir: str | Path | None, configuration: str, level_N: float, repeats: int, t_end_s: float
 ) -> str:
     """The command that regenerates a file (without ``--out`` if ``out_dir`` is None)."""
-    cmd = "vlab synthesize" + (f" --out {out_dir}" if out_dir is not None else "")
+    cmd = "vlab synthesize" + (f" --out {display_path(out_dir)}" if out_dir is not None else "")
     cmd += f" --configurations {configuration} --levels {level_N!r} --repeats {repeats}"
     if t_end_s != DEFAULT_T_END_S:
         cmd += f" --t-end {t_end_s!r}"

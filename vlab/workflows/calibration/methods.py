@@ -32,6 +32,7 @@ import pandas as pd
 
 from vlab.core import progress
 from vlab.core.errors import CalibrationError
+from vlab.io.config import display_path
 from vlab.rig import COMPARISON_TIMES, V_TIME_S
 from vlab.rig.measurements import Measurement
 from vlab.workflows.calibration import levenberg
@@ -235,7 +236,7 @@ def fit(
     aic, bic = information_criteria(res.chisqr, res.ndata, res.nvarys)
     return CalibrationResult(
         "full",
-        str(cal.scene_path),
+        display_path(cal.scene_path),
         _label(cal.measured, cal.rate_note),
         tuple(cal.varied),
         values,
@@ -337,7 +338,7 @@ def two_point(cal: Calibration, e_path: str | None = None, k_path: str | None = 
     achieved = {"V_mm": float(tr["V_mm"].iloc[1]), "P1_kPa": float(tr["P1_kPa"].iloc[0])}
     return CalibrationResult(
         "two-point",
-        str(cal.scene_path),
+        display_path(cal.scene_path),
         _label(cal.measured, cal.rate_note),
         tuple(cal.varied),
         values,
@@ -383,9 +384,9 @@ def _label(m: Measurement, note: str | None = None) -> str:
     """The measured file, or the files behind an average of repeats (with how its rate was
     matched to the model's, if it differs)."""
     if m.path is not None:
-        text = str(m.path)
+        text = display_path(m.path)
     else:
-        text = " + ".join(str(s) for s in getattr(m, "sources", ())) or "(averaged repeats)"
+        text = " + ".join(display_path(s) for s in getattr(m, "sources", ())) or "(averaged repeats)"
     return f"{text} ({note})" if note else text
 
 
