@@ -287,3 +287,6 @@ def test_characterise_writes_the_record_and_its_page(tmp_path, capsys):
                 pix = page.get_pixmap(dpi=40)
                 img = np.frombuffer(pix.samples, np.uint8).reshape(pix.height, pix.width, pix.n)
                 assert np.mean(np.any(img[..., :3] < 200, axis=-1)) > 0.02, f"{name} page {i} is nearly empty"
+    with pymupdf.open(out / "characterisation.pdf") as doc:  # built in the staging folder
+        text = doc[0].get_text()
+    assert "char: virtual characterisation" in text and ".vlab-" not in text  # named as the folder it became

@@ -301,7 +301,7 @@ def _cmd_characterise(args: argparse.Namespace) -> int:
 
     with target.writing() as stage:  # the tests' folders, the record and the page: one transaction
         write_characterisation(stage, ch)
-        build_report_into(stage, "characterisation.pdf")
+        build_report_into(stage, "characterisation.pdf", Path(out).resolve().name)
         seal(stage, RECORD)
     r = ch.record
     print(

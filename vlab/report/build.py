@@ -68,21 +68,23 @@ def build_report(source_dir: Path | str, out_pdf: Path | str) -> Path:
     return write_output_file(out_pdf, lambda tmp: _save(tmp, pages, meta))
 
 
-def build_report_into(folder: Path | str, name: str) -> Path:
+def build_report_into(folder: Path | str, name: str, shown_as: str) -> Path:
     """The report of a folder being written (the staging folder of a transaction) as one of
-    its own files, ``name``; the caller lists it in the folder's record afterwards."""
+    its own files, ``name``; the pages call the folder ``shown_as`` (the name it gets when the
+    transaction ends, not the staging folder's).  The caller lists the file in the folder's
+    record afterwards."""
     folder = Path(folder)
-    pages, meta = _pages_of(folder)
+    pages, meta = _pages_of(folder, shown_as)
     return write_output_file(folder / name, lambda tmp: _save(tmp, pages, meta))
 
 
-def _pages_of(source_dir: Path) -> tuple[list[Callable], dict]:
+def _pages_of(source_dir: Path, shown_as: str | None = None) -> tuple[list[Callable], dict]:
     kind = source_kind(source_dir)
     if kind == "study":
         res = read_study(source_dir)
         return (PAGE_SETS["selection"] if "selection" in res.record else study_pages)(res)
     if kind == "characterisation":
-        return characterisation_pages(source_dir)
+        return characterisation_pages(source_dir, shown_as)
     return run_pages(read_run(source_dir))
 
 

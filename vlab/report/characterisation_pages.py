@@ -279,7 +279,7 @@ def _head_readings(res: RunFolder, rd, subtitle: str):
 # ---------------------------------------------------------------------------------- the record
 
 
-def characterisation_pages(folder: Path) -> tuple[list[Callable], dict]:
+def characterisation_pages(folder: Path, shown_as: str | None = None) -> tuple[list[Callable], dict]:
     """The page of a ``vlab characterise`` folder: the record and the two tests' readings."""
     from vlab.io.folders import verify_folder
 
@@ -289,13 +289,12 @@ def characterisation_pages(folder: Path) -> tuple[list[Callable], dict]:
     steps, perm = _readings(folder / "unconfined_steps"), _readings(folder / "falling_head")
     hashes = "/".join(str(r.get("config_hash")) for r in rec.get("runs", {}).values())
     meta = metadata(f"vlab characterisation: {rec.get('label')}", SYNTHETIC, hashes, "characterisation")
-    return [lambda: _record_page(folder, rec, steps, perm)], meta
+    return [lambda: _record_page(folder, shown_as or folder.name, rec, steps, perm)], meta
 
 
-def _record_page(folder: Path, rec: dict, steps, perm):
-    fig = rp.new_page(
-        f"Virtual characterisation of {rec.get('label')} (after 001 Table 1)", f"{folder.name}: {SYNTHETIC}"
-    )
+def _record_page(folder: Path, name: str, rec: dict, steps, perm):
+    title = f"Virtual characterisation of {rec.get('label')} (after 001 Table 1)"
+    fig = rp.new_page(title, f"{name}: {SYNTHETIC}")
     doc = rec.get("documents") or {}
     own = rec.get("own_values", {})
     bc = rec.get("boundary_conditions", {})
