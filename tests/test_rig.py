@@ -220,7 +220,11 @@ def test_traces_start_at_the_preloaded_equilibrium(tmp_path):
     assert list(tr.columns) == ["t_s", "F_N", "P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa", "V_mm"]
     assert tr.iloc[0].abs().max() == 0.0  # t = 0: no main load, no travel, no pressure yet
     assert np.allclose(np.diff(tr["t_s"]), 0.01)  # 100 Hz
-    m = pd.read_csv(out / "measured.csv")
+    m = pd.read_csv(out / "measured.csv", comment="#")
+    notice = (out / "measured.csv").read_text().splitlines()[0]  # the acquisition says it is virtual
+    assert notice.startswith("# SYNTHETIC: vlab's virtual acquisition") and "not a laboratory" in notice
+    assert json.loads((out / "run.json").read_text())["notices"] == {"measured.csv": notice[2:]}
+    assert "SYNTHETIC" not in (out / "traces.csv").read_text()  # the model's own traces: no notice line
     assert list(m.columns) == [
         "t_s",
         "P1_V",
@@ -248,7 +252,7 @@ def test_instruments_noise_switch_and_seed(tmp_path):
     assert main(common + ["--out", str(a)]) == 0
     assert main(common + ["--out", str(b)]) == 0
     assert main(common + ["--out", str(c), "--set", "instruments.noise=false"]) == 0
-    ma, mb, mc = (pd.read_csv(p / "measured.csv") for p in (a, b, c))
+    ma, mb, mc = (pd.read_csv(p / "measured.csv", comment="#") for p in (a, b, c))
     pd.testing.assert_frame_equal(ma, mb)  # same seed, same record
     tr = pd.read_csv(c / "traces.csv")
     for ch in ("P1_kPa", "P2_kPa", "P3_kPa", "P4_kPa"):

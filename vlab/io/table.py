@@ -69,7 +69,9 @@ class Table(Mapping[str, np.ndarray]):
 
     def to_csv_text(self) -> str:
         """CSV with 10 significant digits for floats (beyond any solver or instrument accuracy),
-        integers as integers, no "-0"."""
+        integers as integers, no "-0"; a table whose ``attrs`` carry a ``notice`` (the virtual
+        acquisition's: synthetic) says it on a first line ``# <notice>`` (read back with
+        ``pandas.read_csv(path, comment="#")``)."""
         cols = []
         for c in self._cols.values():
             if c.dtype.kind == "f":
@@ -78,7 +80,9 @@ class Table(Mapping[str, np.ndarray]):
                 cols.append(["True" if v else "False" for v in c.tolist()])
             else:
                 cols.append([_field(v) for v in c.tolist()])
-        lines = [",".join(_field(n) for n in self._cols)]
+        notice = self.attrs.get("notice")
+        lines = [f"# {notice}"] if notice else []
+        lines.append(",".join(_field(n) for n in self._cols))
         lines += [",".join(row) for row in zip(*cols)]
         return "\n".join(lines) + "\n"
 

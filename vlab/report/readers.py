@@ -76,27 +76,42 @@ def _csv(path: Path, folder: Path, required: bool = False) -> pd.DataFrame | Non
             raise folder_error(folder, f"{path.name} is missing")
         return None
     try:
-        return pd.read_csv(path)
+        return pd.read_csv(path, comment="#")  # a virtual acquisition's first line: its notice
     except (OSError, ValueError) as exc:
         raise folder_error(folder, f"{path.name} cannot be read as CSV ({exc})") from None
 
 
 def source_kind(folder: Path | str) -> str:
     """``"study"`` (a ``study.json``), ``"characterisation"`` (a ``characterisation.json``, what
-    ``vlab characterise`` writes) or ``"run"`` (a ``run.json``); anything else is a ConfigError
-    naming the folder."""
+    ``vlab characterise`` writes), ``"calibration"`` (a ``calibration.json``, what ``vlab
+    calibrate`` writes) or ``"run"`` (a ``run.json``); anything else is a ConfigError naming the
+    folder."""
     folder = Path(folder)
+    kinds = "a run, calibration, study or characterisation folder (run.json, calibration.json, ...)"
     if not folder.is_dir():
-        raise folder_error(
-            folder, "not a folder; expected a run folder (run.json) or a study folder (study.json)"
-        )
-    if (folder / "study.json").is_file():
-        return "study"
-    if (folder / "characterisation.json").is_file():
-        return "characterisation"
-    if (folder / "run.json").is_file():
-        return "run"
-    raise folder_error(folder, "neither a run folder (no run.json) nor a study folder (no study.json)")
+        raise folder_error(folder, f"not a folder; expected {kinds}")
+    for kind, record in SOURCE_RECORDS.items():
+        if (folder / record).is_file():
+            return kind
+    raise folder_error(folder, f"none of {', '.join(SOURCE_RECORDS.values())}: expected {kinds}")
+
+
+# the record that makes a folder a report source, by kind, in the order they are looked for (a
+# study folder holds calibration.json too)
+SOURCE_RECORDS = {
+    "study": "study.json",
+    "characterisation": "characterisation.json",
+    "calibration": "calibration.json",
+    "run": "run.json",
+}
+
+
+def read_calibration(folder: Path | str) -> StudyFolder:
+    """A ``vlab calibrate`` folder as the calibration part of a study folder (no predictions)."""
+    folder = Path(folder)
+    rec = _record(folder, "calibration.json", "values", "calibration")
+    traces = _csv(folder / "calibration_traces.csv", folder, required=True)
+    return StudyFolder(folder, {"calibration": rec}, traces, None, None, None, None)
 
 
 def read_study(folder: Path | str) -> StudyFolder:
@@ -146,6 +161,7 @@ __all__ = [
     "RunFolder",
     "StudyFolder",
     "folder_error",
+    "read_calibration",
     "ordered",
     "read_run",
     "read_study",

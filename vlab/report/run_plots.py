@@ -49,7 +49,11 @@ def _rig(fig: Figure, tr: dict, measured: dict | None, title: str) -> None:
     ax2.set_ylabel("indenter travel V (mm)")
     lines = ax.get_legend_handles_labels()
     lines2 = ax2.get_legend_handles_labels()
-    ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], loc="center right", fontsize=8)
+    handles, labels = lines[0] + lines2[0], lines[1] + lines2[1]
+    if measured is not None:  # one legend entry for the faint noisy lines: what they are
+        handles += ax.plot([], [], color="0.5", lw=0.6, alpha=0.6)
+        labels.append("virtual acquisition (synthetic noise)")
+    ax.legend(handles, labels, loc="center right", fontsize=8)
     ax.set_title(title, fontsize=10, pad=14)
 
 

@@ -351,6 +351,13 @@ def _zero_and_noise(
     return offset + rate * elapsed_s + noise_sd * rng.standard_normal(elapsed_s.size)
 
 
+# what every table of the virtual acquisition says of itself (the first line of measured.csv)
+ACQUISITION_NOTICE = (
+    "SYNTHETIC: vlab's virtual acquisition (the rig's gauges, LVDT and ADC with their calibration "
+    "and noise, simulated on the model's traces), not a laboratory measurement"
+)
+
+
 def acquire(
     physical,
     gauges: Sequence[PressureGauge],
@@ -392,7 +399,9 @@ def acquire(
     for c, v in volts.items():
         volts[c], clipped[c] = adc.quantise(v)
     values = {inst.column: volts[inst.voltage_column] * inst.per_V for inst in channels}
-    out = Table({"t_s": t, **volts, **values}, attrs={"clipped_samples": clipped})
+    out = Table(
+        {"t_s": t, **volts, **values}, attrs={"clipped_samples": clipped, "notice": ACQUISITION_NOTICE}
+    )
     if isinstance(physical, Table):
         return out
     df = out.to_pandas()  # a DataFrame in, a DataFrame out (same index)

@@ -12,7 +12,8 @@ Outputs (t = 0 at the start of the main load):
   noise-free; F the main-load increment on the indenter, V the indenter travel
   down since the preloaded equilibrium, P the pore pressure over each channel's
   opening at the disc bottom;
-* ``measured.csv``: the channel voltages and the converted values, with noise;
+* ``measured.csv``: the channel voltages and the converted values, with noise (synthetic:
+  its first line says so);
 * ``contact.csv``: contact radius, the share of the load carried through the
   meniscus and the global force balance over time.
 """
@@ -258,7 +259,7 @@ def _stacked(tables: list[Table]) -> Table:
     cols = tables[0].columns
     out = {c: np.concatenate([t[c] for t in tables]) for c in cols}
     out["repeat"] = np.concatenate([np.full(t.n_rows, i + 1) for i, t in enumerate(tables)])
-    return Table(out)
+    return Table(out, {"notice": tables[0].attrs["notice"]} if "notice" in tables[0].attrs else None)
 
 
 def scene_times(scene: RigScene) -> dict[str, float]:

@@ -134,7 +134,14 @@ def write_results(out_dir: Path, cfg: dict, source: str, result: RunResult, wall
         atomic_write(out_dir / "fields.xdmf", result.fields.write_xdmf)
     stats = result.stats.as_dict()
     stats["total_wall_s"] = wall_s
-    rec = run_record(cfg, source, stats, result.info, cfg.get("seed"))
+    notices = {
+        f"{n}.csv": result.table(n).attrs["notice"]
+        for n in result.table_names
+        if "notice" in result.table(n).attrs
+    }
+    rec = run_record(
+        cfg, source, stats, result.info, cfg.get("seed"), {"notices": notices} if notices else None
+    )
     return write_record(out_dir, "run.json", rec)
 
 

@@ -107,6 +107,7 @@ class CalibrationResult:
     fitted: pd.DataFrame | None = None
     stderr_robust: dict[str, float] = field(default_factory=dict)
     offsets: dict[str, float] = field(default_factory=dict)
+    fitted_solve: dict | None = None  # the fitted traces' solve: its resolved config and statistics
 
     def as_dict(self) -> dict:
         return {
@@ -136,6 +137,7 @@ class CalibrationResult:
             "targets": self.targets,
             "stderr_robust": self.stderr_robust,
             "offsets": self.offsets,
+            "fitted_solve": self.fitted_solve,
         }
 
 
@@ -259,6 +261,7 @@ def fit(
         fitted,
         robust,
         cal.offsets(values),
+        cal.forward.solve_record(values),
     )
 
 
@@ -358,6 +361,7 @@ def two_point(cal: Calibration, e_path: str | None = None, k_path: str | None = 
             **{f"model_{c}": v for c, v in achieved.items()},
         },
         fitted=fitted,
+        fitted_solve=cal.forward.solve_record(values),
     )
 
 

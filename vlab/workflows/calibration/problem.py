@@ -205,7 +205,7 @@ class ForwardModel:
         key = _key(values)
         hit = self._cache.get(key)
         if hit is not None and (hit[1] is not None or not jacobian):
-            return hit
+            return hit[0], hit[1]
         over = self.base + ([self.step_override] if self.step_override else [])
         cfg, source = resolve(self.scene_path, over + [override(p, float(v)) for p, v in values.items()])
         paths = [v.path for v in self.varied] if jacobian else []
@@ -232,7 +232,7 @@ class ForwardModel:
                         d = d / value
                     cols.append(d)
                 jac[c] = np.column_stack(cols)
-        self._cache[key] = (out, jac)
+        self._cache[key] = (out, jac, {"config": cfg, "solver": run.stats.as_dict()})
         return out, jac
 
     def traces(self, values: dict[str, float]) -> pd.DataFrame:
@@ -241,6 +241,11 @@ class ForwardModel:
     def cached(self, values: dict[str, float]):
         """The stored solve at ``values`` (None if there is none): to hand to another process."""
         return self._cache.get(_key(values))
+
+    def solve_record(self, values: dict[str, float]) -> dict | None:
+        """The stored solve's resolved configuration and solver statistics at ``values``."""
+        entry = self._cache.get(_key(values))
+        return None if entry is None else entry[2]
 
     def seed(self, values: dict[str, float], entry) -> None:
         """Store a solve made elsewhere (a worker's) at ``values``."""

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import platform
 from pathlib import Path
 
 import pandas as pd
 
 from vlab.io.folders import write_record
-from vlab.io.output import recorded_command, write_csv, write_text
+from vlab.io.output import config_hash, recorded_command, versions, write_csv, write_text
 from vlab.rig import TRACE_CHANNELS
 from vlab.workflows.calibration.methods import CalibrationResult
 from vlab.workflows.calibration.problem import Calibration
@@ -58,8 +59,11 @@ def report(res: CalibrationResult) -> str:
         for k, v in res.targets.items():
             lines.append(f"    {k:16s} = {v:.6g}")
     if res.starts:
+        agree = {True: "all reach the same optimum", False: "they do NOT all reach the same optimum"}
+        n = len(res.starts)
         lines.append(
-            f"[[Multi-start]] {len(res.starts)} starts; all reach the same optimum: {res.starts_agree}"
+            f"[[Multi-start]] {n} start{'s' if n > 1 else ''}"
+            + (f"; {agree[res.starts_agree]}" if n > 1 else "")
         )
         for s in res.starts:
             lines.append(
@@ -96,6 +100,15 @@ def write_calibration(out: Path, cal: Calibration, res: CalibrationResult) -> st
         out / "calibration_traces.csv",
         pd.concat([cal.data[["t_s", *chans]].reset_index(drop=True), fitted], axis=1),
     )
-    rec = {**res.as_dict(), "command": recorded_command()}
+    cfg = cal.config  # the scene resolved with the base overrides, before any varied value
+    rec = {
+        **res.as_dict(),
+        "command": recorded_command(),
+        "config_hash": config_hash(cfg),
+        "config": cfg,
+        "seed": cfg.get("seed"),
+        "versions": versions(),
+        "platform": platform.platform(),
+    }
     write_record(out, "calibration.json", rec, ["calibration_report.txt", "calibration_traces.csv"])
     return text
