@@ -243,6 +243,20 @@ def test_cli_calibrate_and_bad_inputs(tmpdir_module, tmp_path, capsys):
     assert rec["method"] == "two-point" and rec["forward_solves"] == 2
     assert rec["values"]["disc.E_MPa"] == pytest.approx(0.4, rel=1e-9)
     assert (out / "calibration_report.txt").read_text().startswith("[[Calibration]]")
+    assert (
+        rec["measured_synthetic"] is True
+        and rec["versions"]["vlab"]
+        and rec["config"]["kind"] == "indentation_rig"
+    )
+    assert rec["fitted_solve"]["solver"]["steps"] > 0 and rec["config_hash"] and "seed" in rec
+    assert "SYNTHETIC measurements" in (out / "calibration_report.txt").read_text()
+    pdf = tmp_path / "cal.pdf"  # the folder's report: summary, traces, parameters, multi-start
+    assert main(["report", str(out), "--out", str(pdf)]) == 0
+    pymupdf = pytest.importorskip("pymupdf")
+    with pymupdf.open(pdf) as doc:
+        titles = [page.get_text() for page in doc]
+    assert len(titles) == 4 and "Summary: calibration" in titles[0] and "SYNTHETIC" in titles[0]
+    assert "Traces: measured and fitted" in titles[1]
     for name in ("calibration.json", "calibration_report.txt"):  # paths given absolute: relative
         text = (out / name).read_text()
         for folder in (ROOT, tmpdir_module, tmp_path):  # "../../tmp/x" holds "/tmp/x": not after ".."

@@ -352,8 +352,17 @@ def _cmd_synthesize(args: argparse.Namespace) -> int:
 
 
 def _add_report(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("report", help="a multi-page PDF report of a run or study folder (nothing is solved)")
-    p.add_argument("folder", type=Path, help="a run folder (run.json) or a study folder (study.json)")
+    p = sub.add_parser(
+        "report",
+        help="a multi-page PDF report of a run, calibration, study or characterisation folder "
+        "(nothing is solved)",
+    )
+    p.add_argument(
+        "folder",
+        type=Path,
+        help="a folder of vlab run, calibrate, study or characterise "
+        "(run.json, calibration.json, study.json, characterisation.json)",
+    )
     p.add_argument("--out", type=Path, default=None, help="output PDF (default: reports/<folder name>.pdf)")
     p.set_defaults(func=_cmd_report)
 

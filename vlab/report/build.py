@@ -31,12 +31,13 @@ from vlab.core.registry import Registry
 from vlab.io.config import display_path
 from vlab.io.folders import check_output_file, write_output_file
 from vlab.report import layout as rp
+from vlab.report.calibration_folder import calibration_folder_pages
 from vlab.report.characterisation_pages import (
     characterisation_pages,
     falling_head_pages,
     unconfined_steps_pages,
 )
-from vlab.report.readers import RunFolder, folder_error, read_run, read_study, source_kind
+from vlab.report.readers import RunFolder, folder_error, read_calibration, read_run, read_study, source_kind
 from vlab.report.rig_pages import rig_pages
 from vlab.report.selection_pages import selection_pages
 from vlab.report.study_pages import study_pages
@@ -55,7 +56,8 @@ PAGE_SETS.add("selection", selection_pages)  # a study folder with candidate cla
 
 
 def build_report(source_dir: Path | str, out_pdf: Path | str) -> Path:
-    """Write the report of a run or study folder to ``out_pdf`` (atomically); return its path."""
+    """Write the report of a run, calibration, study or characterisation folder to ``out_pdf``
+    (atomically); return its path."""
     source_dir = Path(source_dir)
     out_pdf = check_output_file(out_pdf)
     src, dst = os.path.realpath(source_dir), os.path.realpath(out_pdf)
@@ -85,6 +87,8 @@ def _pages_of(source_dir: Path, shown_as: str | None = None) -> tuple[list[Calla
         return (PAGE_SETS["selection"] if "selection" in res.record else study_pages)(res)
     if kind == "characterisation":
         return characterisation_pages(source_dir, shown_as)
+    if kind == "calibration":
+        return calibration_folder_pages(read_calibration(source_dir))
     return run_pages(read_run(source_dir))
 
 

@@ -228,7 +228,13 @@ def calibration_map_page(res: StudyFolder):
         n = len(cmap["x"])
         ax.set_title(f"χ² map ({n} x {len(cmap['y'])} grid) with the optimum")
     else:
-        rp.note(fig, 0.55, 0.8, "No χ² map in this study (chi2_map = 0 or fewer than two parameters).")
+        rp.note(
+            fig,
+            0.55,
+            0.8,
+            "No χ² map: none asked for (the study's chi2_map = 0, no --map of vlab calibrate) "
+            "or fewer than two parameters.",
+        )
     return fig
 
 

@@ -108,6 +108,7 @@ class CalibrationResult:
     stderr_robust: dict[str, float] = field(default_factory=dict)
     offsets: dict[str, float] = field(default_factory=dict)
     fitted_solve: dict | None = None  # the fitted traces' solve: its resolved config and statistics
+    measured_synthetic: bool = False  # the measured files say they were made by a model
 
     def as_dict(self) -> dict:
         return {
@@ -138,6 +139,7 @@ class CalibrationResult:
             "stderr_robust": self.stderr_robust,
             "offsets": self.offsets,
             "fitted_solve": self.fitted_solve,
+            "measured_synthetic": self.measured_synthetic,
         }
 
 
@@ -262,6 +264,7 @@ def fit(
         robust,
         cal.offsets(values),
         cal.forward.solve_record(values),
+        _synthetic(cal.measured),
     )
 
 
@@ -362,6 +365,7 @@ def two_point(cal: Calibration, e_path: str | None = None, k_path: str | None = 
         },
         fitted=fitted,
         fitted_solve=cal.forward.solve_record(values),
+        measured_synthetic=_synthetic(cal.measured),
     )
 
 
@@ -382,6 +386,11 @@ def spread_starts(varied: list[Varied], n: int) -> list[dict[str, float]]:
         if k > 2 ** len(varied) + n:
             break
     return out[:n]
+
+
+def _synthetic(m: Measurement) -> bool:
+    """Whether the measured files say they are synthetic (any of the averaged repeats)."""
+    return bool(m.meta.get("synthetic", False))
 
 
 def _label(m: Measurement, note: str | None = None) -> str:

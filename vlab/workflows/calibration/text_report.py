@@ -20,6 +20,11 @@ def report(res: CalibrationResult) -> str:
         f"[[Calibration]] method {res.method}",
         f"    scene     {res.scene}",
         f"    measured  {res.measured}",
+        *(
+            ["    SYNTHETIC measurements: the files say a model made them, not a laboratory"]
+            if res.measured_synthetic
+            else []
+        ),
         f"    forward solves {res.n_solves}, wall time {res.wall_s:.1f} s "
         f"({res.wall_s / max(res.n_solves, 1):.2f} s per solve)",
         f"    success {res.success}: {res.message}",
