@@ -12,6 +12,7 @@ import pytest
 
 from vlab.cli import main
 from vlab.contact.solver import ContactStepSolver
+from vlab.rig.library import material_parameters
 from vlab.rig.rig_model import model_for
 from vlab.scenes import indentation as rig
 from vlab.scenes.common import RunResult
@@ -223,7 +224,12 @@ def test_traces_start_at_the_preloaded_equilibrium(tmp_path):
     m = pd.read_csv(out / "measured.csv", comment="#")
     notice = (out / "measured.csv").read_text().splitlines()[0]  # the acquisition says it is virtual
     assert notice.startswith("# SYNTHETIC: vlab's virtual acquisition") and "not a laboratory" in notice
-    assert json.loads((out / "run.json").read_text())["notices"] == {"measured.csv": notice[2:]}
+    rec = json.loads((out / "run.json").read_text())
+    assert rec["notices"] == {"measured.csv": notice[2:]}
+    # the config names its disc by material (E, k null there): the record has the values solved with
+    assert rec["config"]["disc"]["k_mm4_Ns"] is None and rec["config"]["disc"]["material"] == "PU15_truth"
+    assert rec["info"]["materials"]["disc"] == material_parameters("PU15_truth")
+    assert rec["info"]["materials"]["meniscus"] is None and rec["info"]["materials"]["preload_N"] > 0
     assert "SYNTHETIC" not in (out / "traces.csv").read_text()  # the model's own traces: no notice line
     assert list(m.columns) == [
         "t_s",

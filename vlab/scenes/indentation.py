@@ -365,6 +365,12 @@ def run(cfg: dict, source: str) -> RunResult:
     t2 = times["T2"]
     info = {
         **({"accuracy": first.info["accuracy"]} if "accuracy" in first.info else {}),
+        # the parameters solved with (the library entry a config names, with its overrides)
+        "materials": {
+            "disc": scene.disc_params,
+            "meniscus": scene.meniscus_params,
+            "preload_N": scene.preload_N,
+        },
         "preload": first.preload,
         "load": scene.history.describe(),
         "summary": _summary(first.table(), times),
