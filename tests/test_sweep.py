@@ -16,7 +16,8 @@ from conftest import ROOT, VERIFICATION
 
 from vlab.cli import main
 from vlab.core.errors import ConfigError, OutputError
-from vlab.io.config import parse_override, toml_literal
+from vlab.io.config import display_path, parse_override, toml_literal
+from vlab.io.output import config_hash
 from vlab.report.sweep_plots import plot_sweep
 from vlab.workflows import runner
 from vlab.workflows.sweep import (
@@ -118,6 +119,12 @@ def test_serial_process_pool_and_dask_give_the_same_table(tmp_path: Path):
     rec = json.loads((tmp_path / "serial" / "sweep.json").read_text())
     assert rec["status"] == "complete" and rec["counts"]["planned"] == 4
     assert "dask" in rec["versions"] and rec["throughput_runs_per_min"] > 0
+    base_cfg = rec["base_config"]
+    assert base_cfg["kind"] == "confined_compression" and base_cfg["output"]["n_times"] == 50
+    # each part records its run as run.json would: the resolved config, its seed, the solver's cost
+    part = json.loads((tmp_path / "serial" / "parts" / f"{row['run_id']}.json").read_text())
+    assert part["config"]["material"]["E_MPa"] == row["material.E_MPa"] and part["seed"] == cfg.get("seed")
+    assert part["config_hash"] == config_hash(cfg) and part["solver"]["steps"] > 0
     assert not list((tmp_path / "serial").rglob(".*tmp"))  # atomic writes left no temporaries
 
 
@@ -235,7 +242,7 @@ def test_bad_parameters_name_the_key(tmp_path: Path, line: str, key: str, what: 
     with pytest.raises(ConfigError) as err:
         load_sweep(sweep)
     assert err.value.key == key and what in err.value.message, str(err.value)
-    assert err.value.source == str(sweep)
+    assert err.value.source == display_path(sweep)  # never absolute
 
 
 BAD_RANDOM = [

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from vlab.core.errors import ConfigError
+from vlab.io.output import config_hash
 from vlab.workflows import runner
 from vlab.workflows.pool import process_pool
 from vlab.workflows.sweep.spec import Sweep
@@ -32,8 +33,9 @@ def run_one(task: Mapping[str, Any]) -> dict:
 
     ``task``: ``run_id``, ``base`` (scene file), ``source`` (its name in messages: the path as
     given, not the machine's), ``overrides`` (``--set`` items), ``times_s`` (None: every output
-    time).  Never raises an Exception: a failure is a result, whose ``traceback`` names the last
-    frames by file name and line only (no machine path).
+    time).  A finished run also carries its resolved ``config``, ``config_hash``, ``seed`` and
+    ``solver`` statistics.  Never raises an Exception: a failure is a result, whose ``traceback``
+    names the last frames by file name and line only (no machine path).
     """
     t0 = time.perf_counter()
     rec: dict[str, Any] = {"run_id": task["run_id"], "status": "ok", "error": None}
@@ -41,6 +43,8 @@ def run_one(task: Mapping[str, Any]) -> dict:
         cfg, src = runner.resolve(task["base"], list(task["overrides"]), source=task.get("source"))
         out = runner.execute(cfg, src)
         rec["columns"], rec["data"] = _at_times(out.traces, task["times_s"])
+        # what a run folder's run.json holds of it: the resolved config, its seed and the solver's cost
+        rec.update(config_hash=config_hash(cfg), seed=cfg.get("seed"), config=cfg, solver=out.stats.as_dict())
     except Exception as exc:
         rec.update(status="failed", error=error_message(exc), traceback=_frames(exc))
     rec["wall_s"] = time.perf_counter() - t0

@@ -37,7 +37,8 @@ from vlab.core import progress as solve_progress
 from vlab.core.errors import Interrupted, OutputError
 from vlab.io.config import display_path, read_text_file
 from vlab.io.folders import OutputFolder, read_record, verify_folder, write_record
-from vlab.io.output import atomic_write, recorded_command, versions, write_text
+from vlab.io.output import atomic_write, config_hash, recorded_command, versions, write_text
+from vlab.workflows import runner
 from vlab.workflows.sweep.design import Run, expand
 from vlab.workflows.sweep.executors import make_executor, run_one
 from vlab.workflows.sweep.spec import Sweep, load_sweep
@@ -228,11 +229,16 @@ def run_sweep(
     ]
     by_id = {r.run_id: r for r in todo}
     run_walls: list[float] = []
+    base_cfg = runner.resolve(sweep.base, list(sweep.fixed), source=sweep.base_label or None)[0]
     record = {
         "vlab_sweep": 1,
         "status": "running",
         "command": recorded_command(),
         "sweep": sweep.as_dict(),
+        # the base scene resolved with the fixed overrides (each part holds its run's own config)
+        "base_config_hash": config_hash(base_cfg),
+        "base_config": base_cfg,
+        "seed": base_cfg.get("seed"),
         "executor": executor.describe(),
         "versions": _versions(),
         "counts": counts,
