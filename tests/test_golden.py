@@ -1,5 +1,6 @@
 """Golden traces: models B, G, J, K and every verification scene reproduce their stored traces
-(and contact tables) to 1e-12 of each column's scale.  A refactor must leave them untouched; a
+(and contact tables) to 1e-10 of each column's scale (the spread of BLAS kernels' round-off between
+CPUs is up to 3e-12: ``goldens.REL_TOL``).  A refactor must leave them untouched; a
 deliberate change of the physics regenerates them (``python -m tests.golden.goldens``)."""
 
 from __future__ import annotations

@@ -2,8 +2,8 @@
 
 The traces (and, for the rig, ``contact.csv`` and ``measured.csv``) of models B, G, J and K and
 of every shipped verification scene are stored in ``tests/golden/*.npz`` (one compressed file per scene, one
-float64 array per column).  ``tests/test_golden.py`` recomputes them and compares to 1e-12 of
-each column's largest magnitude.
+float64 array per column).  ``tests/test_golden.py`` recomputes them and compares to
+:data:`REL_TOL` of each column's largest magnitude.
 
 When the physics changes on purpose, regenerate them and say why in the commit message::
 
@@ -48,7 +48,15 @@ SCENES: dict[str, tuple[Path, list[str]]] = {
         ],
     ),
 }
-REL_TOL = 1e-12
+# The tolerance covers the round-off of the BLAS kernels a CPU selects (SuperLU and numpy's
+# contractions call them), not any change of the computation.  Measured, with the same code and
+# packages (numpy 2.4.6, scipy 1.17.1): the goldens passed at 1e-12 on the machines of the
+# earlier sessions, which made them; on an AMD EPYC (AVX2) they differ by up to 1.7e-12 of a
+# column's scale with OpenBLAS's Haswell and Zen kernels, 2.7e-12 with Sandybridge's and 2.4e-12
+# with Nehalem's (OPENBLAS_CORETYPE=...).  1e-12 failed there (model B's P4,
+# confined_creep_newton's u_top); 1e-10 is 40x the largest of those and still 10^7 below the
+# discretisation error, so a changed step, tolerance or formula (1e-8 and up) is caught.
+REL_TOL = 1e-10
 
 
 def compute(name: str) -> dict[str, np.ndarray]:
