@@ -220,9 +220,12 @@ def test_the_command_writes_a_tidy_table(tmp_path):
 
     tab = pd.read_csv(out / "sensitivities.csv")
     tr = pd.read_csv(out / "traces.csv")
-    assert list(tab.columns) == ["t_s", "channel", "parameter", "per", "value"]
+    assert list(tab.columns) == ["t_s", "channel", "parameter", "per", "value", "unit"]
     assert len(tab) == len(tr) * (len(tr.columns) - 1) * 2
     assert set(tab["per"]) == {"d/d", "d/dln"}
+    units = dict(zip(zip(tab["channel"], tab["parameter"]), tab["unit"]))
+    assert units[("u_top_mm", "material.E_MPa")] == "mm/MPa"  # per MPa
+    assert units[("p_bottom_MPa", "material.k_mm4_Ns")] == "MPa"  # per ln k: the channel's own
     # E -> lambda E with k -> k / lambda scales K and 1/H, S (S ~ 1/H_A) alike: the discrete
     # displacements scale by 1/lambda and the pressures stay, at every time; so
     # du/dlnE - du/dlnk = -u and dp/dlnE - dp/dlnk = 0 exactly

@@ -98,24 +98,44 @@ def derivatives(
     return out
 
 
+# the units a name's suffix carries (vlab's naming rule); a name without one is dimensionless
+UNIT_SUFFIXES = (
+    ("_mm4_Ns", "mm^4/(N s)"),
+    ("_kPa", "kPa"),
+    ("_MPa", "MPa"),
+    ("_mm", "mm"),
+    ("_N", "N"),
+    ("_s", "s"),
+)
+
+
+def unit_of(name: str) -> str:
+    """The unit in a channel's or a parameter's name (``P1_kPa`` -> ``kPa``), ``1`` if none."""
+    return next((u for suffix, u in UNIT_SUFFIXES if name.endswith(suffix)), "1")
+
+
+def sensitivity_unit(channel: str, path: str) -> str:
+    """The unit of d(channel)/d(parameter): the channel's per the parameter's, or the channel's
+    alone per ln(parameter) or per a dimensionless one."""
+    per = unit_of(path.rsplit(".", 1)[-1])
+    return unit_of(channel) if log_scaled(path) or per == "1" else f"{unit_of(channel)}/{per}"
+
+
 def sensitivity_table(t, sensitivities: dict[str, np.ndarray], paths: list[str]) -> Table:
     """The tidy table of ``sensitivities.csv``: one row per output time, channel and parameter:
-    ``t_s, channel, parameter, per, value`` (``per``: ``d/d`` or ``d/dln``)."""
+    ``t_s, channel, parameter, per, value, unit`` (``per``: ``d/d`` or ``d/dln``; ``unit``: the
+    value's, :func:`sensitivity_unit`)."""
     t = np.asarray(t, float)
-    rows_t, rows_c, rows_p, rows_per, rows_v = [], [], [], [], []
+    rows: dict[str, list] = {k: [] for k in ("t_s", "channel", "parameter", "per", "value", "unit")}
     for channel, values in sensitivities.items():
         for j, path in enumerate(paths):
-            rows_t.append(t)
-            rows_c.append(np.full(t.size, channel, dtype=object))
-            rows_p.append(np.full(t.size, path, dtype=object))
-            rows_per.append(np.full(t.size, "d/dln" if log_scaled(path) else "d/d", dtype=object))
-            rows_v.append(values[:, j])
-    return Table(
-        {
-            "t_s": np.concatenate(rows_t),
-            "channel": np.concatenate(rows_c),
-            "parameter": np.concatenate(rows_p),
-            "per": np.concatenate(rows_per),
-            "value": np.concatenate(rows_v),
-        }
-    )
+            for key, v in (
+                ("t_s", t),
+                ("channel", channel),
+                ("parameter", path),
+                ("per", "d/dln" if log_scaled(path) else "d/d"),
+                ("value", values[:, j]),
+                ("unit", sensitivity_unit(channel, path)),
+            ):
+                rows[key].append(v if isinstance(v, np.ndarray) else np.full(t.size, v, dtype=object))
+    return Table({k: np.concatenate(v) for k, v in rows.items()})
