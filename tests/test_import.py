@@ -71,6 +71,18 @@ def test_import_makes_missing_folders_and_leaves_none_behind_a_failure(tmp_path,
     assert not (tmp_path / "other").exists()
 
 
+def test_import_never_overwrites_its_input_or_another_file(tmp_path, capsys):
+    path, _ = _plain(tmp_path)
+    before = path.read_bytes()
+    assert main(["import", str(path), *ARGS, "--out", str(path)]) == 2  # its own input
+    assert "is not a vlab measurement file; it is not replaced" in capsys.readouterr().err
+    assert path.read_bytes() == before
+    out = tmp_path / "B_mine.csv"
+    assert main(["import", str(path), *ARGS, "--out", str(out)]) == 0
+    assert main(["import", str(path), *ARGS, "--out", str(out)]) == 0  # an earlier import: replaced
+    assert read_measurement(out).meta["configuration"] == "B"
+
+
 def test_an_uneven_record_is_resampled(tmp_path):
     path, _ = _plain(tmp_path, jitter=0.2)
     m = vlab.read_csv_trace(

@@ -653,3 +653,18 @@ def test_bad_folders_exit_2(tmp_path: Path, capsys):
         err = capsys.readouterr().err
         assert str(folder) in err and err.startswith("vlab: error:")
         assert not out.exists()
+
+
+def test_out_replaces_an_earlier_pdf_but_no_other_file(run_f: Path, tmp_path: Path, capsys):
+    pdf = tmp_path / "again.pdf"
+    assert main(["report", str(run_f), "--out", str(pdf)]) == 0
+    first = pdf.read_bytes()
+    assert main(["report", str(run_f), "--out", str(pdf)]) == 0  # an earlier report: replaced
+    assert pdf.read_bytes()[:4] == b"%PDF" and pdf.stat().st_size > 0 and first[:4] == b"%PDF"
+    data = tmp_path / "data.csv"  # a measurement under a report's name: refused, untouched
+    data.write_text("t_s,P1_kPa\n0,1\n")
+    capsys.readouterr()
+    assert main(["report", str(run_f), "--out", str(data)]) == 2
+    err = capsys.readouterr().err
+    assert "is not a PDF; it is not replaced" in err and err.count("\n") == 1
+    assert data.read_text() == "t_s,P1_kPa\n0,1\n"

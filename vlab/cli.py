@@ -223,8 +223,9 @@ def _add_import(sub: argparse._SubParsersAction) -> None:
 def _cmd_import(args: argparse.Namespace) -> int:
     from vlab.api import import_csv
     from vlab.io.folders import check_output_file
+    from vlab.rig.measurements import MEASUREMENT_SIGNATURE
 
-    check_output_file(args.out)
+    check_output_file(args.out, ("a vlab measurement file", MEASUREMENT_SIGNATURE))  # never the input
     m = import_csv(
         args.csv,
         args.out,

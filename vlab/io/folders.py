@@ -391,9 +391,12 @@ def _staged(target: Path, label: str, finish: Callable[[Path, Path], None], fail
         raise
 
 
-def check_output_file(path: Path | str) -> Path:
-    """Check, creating nothing, that a single output file (a report PDF) can be written at
-    ``path``: not an existing folder or special file, in a location that can be written."""
+def check_output_file(path: Path | str, replaces: tuple[str, bytes] | None = None) -> Path:
+    """Check, creating nothing, that a single output file (a report PDF, an imported measurement)
+    can be written at ``path``: not an existing folder or special file, in a location that can be
+    written.  With ``replaces = (what, signature)`` an existing file is replaced only if it begins
+    with ``signature`` (it is an earlier output of the same kind: ``what``); any other file -- a
+    measurement under a report's name, the input of an import -- is refused, not overwritten."""
     path = Path(path)
     label = display_path(path)
     if os.path.lexists(path):
@@ -401,6 +404,17 @@ def check_output_file(path: Path | str) -> Path:
             raise OutputError(f"{label}: is a folder; expected the name of the file to write")
         if not path.is_file():
             raise OutputError(f"{label}: exists and is not a regular file; it is not replaced")
+        if replaces is not None:
+            what, signature = replaces
+            try:
+                with open(path, "rb") as fh:
+                    head = fh.read(len(signature))
+            except OSError as exc:
+                raise OutputError(f"{label}: exists and cannot be read ({exc.strerror or exc})") from None
+            if head != signature:
+                raise OutputError(
+                    f"{label}: exists and is not {what}; it is not replaced (remove it or give another name)"
+                )
         _writable_dir(Path(os.path.abspath(path)).parent, label)
     else:
         _writable_dir(_existing_ancestor(path, label), label)

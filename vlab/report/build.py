@@ -59,7 +59,7 @@ def build_report(source_dir: Path | str, out_pdf: Path | str) -> Path:
     """Write the report of a run, calibration, study or characterisation folder to ``out_pdf``
     (atomically); return its path."""
     source_dir = Path(source_dir)
-    out_pdf = check_output_file(out_pdf)
+    out_pdf = check_output_file(out_pdf, ("a PDF", b"%PDF"))  # an earlier report, nothing else
     src, dst = os.path.realpath(source_dir), os.path.realpath(out_pdf)
     if os.path.commonpath([src, dst]) == src:
         raise OutputError(

@@ -66,6 +66,7 @@ from vlab.io.folders import write_output_file
 from vlab.rig.instruments import INSTRUMENTS, default_instruments
 
 FORMAT_VERSION = 1
+MEASUREMENT_SIGNATURE = b"# vlab_measurement:"  # how every file of this format begins
 CONFIGURATIONS = ("A", "B", "C", "D")
 MENISCI = ("none", "PU10", "PU15", "PU20")
 CONFIGURATION_MENISCUS = {"A": "PU15", "B": "none", "C": "PU10", "D": "PU20"}  # 001 Table 2
@@ -476,6 +477,7 @@ __all__ = [
     "CONFIGURATION_MENISCUS",
     "HEADER_KEYS",
     "MENISCI",
+    "MEASUREMENT_SIGNATURE",
     "Measurement",
     "MeasurementFileError",
     "format_measurement",
