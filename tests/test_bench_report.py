@@ -121,3 +121,26 @@ def test_the_repository_scene_folder_has_what_every_part_needs():
     with pytest.raises(ConfigError, match="not a folder"):
         check_configs(ROOT / "no_such_folder", parts)
     assert check_configs(ROOT / "no_such_folder", ()) == ROOT / "no_such_folder"  # nothing to run
+
+
+def test_bench_out_must_be_a_bench_folder_and_stays_as_it_was_after_a_failure(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    mine = tmp_path / "mine"  # a folder of the user's: refused before anything runs
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep me")
+    assert main(["bench", "--out", str(mine), "--parts", ""]) == 2
+    err = capsys.readouterr().err
+    assert "is not a bench folder (it holds 'notes.txt')" in err and err.count("\n") == 1
+    assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
+    out = tmp_path / "bench"  # an earlier bench's parts: a failing report leaves them as they were
+    _earlier_results(out)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def broken(folder, rec):
+        raise OSError("disk full")
+
+    monkeypatch.setattr("vlab.report.bench_pages.write_bench_report", broken)
+    with pytest.raises(OSError, match="disk full"):
+        main(["bench", "--out", str(out), "--parts", ""])
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no staging folder left

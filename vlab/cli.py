@@ -407,8 +407,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     bad = [x for x in parts if x not in ("pareto", "stress", "skips", "speed")]
     if bad:
         raise ConfigError("--parts", ",".join(bad), "unknown part; allowed: pareto, stress, skips, speed")
-    rec = run_bench(args.out, args.quick, parts, args.repeat, configs=args.configs)
-    write_bench_report(args.out, rec)
+    rec = run_bench(args.out, args.quick, parts, args.repeat, configs=args.configs, report=write_bench_report)
     print(f"benchmarks done in {rec['wall_s']:.0f} s -> {args.out}/bench_report.pdf, {args.out}/*.csv")
     return 0
 

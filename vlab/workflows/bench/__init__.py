@@ -16,7 +16,9 @@ study) and writes, in DIR:
 * ``bench.json`` (everything, with versions).
 
 The command then draws ``bench_report.pdf`` (the tables and figure) and ``pareto.pdf`` from the
-record with :mod:`vlab.report.bench_pages`: this module measures and draws nothing.
+record with :mod:`vlab.report.bench_pages`: this module measures and draws nothing.  DIR is
+written as one transaction (new, or an earlier bench folder whose parts not rerun are kept); a
+failure or an interruption leaves it as it was.
 
 A benchmark measures; tests check correctness.  Times are best of ``repeat`` runs on
 whatever machine runs it (see ``bench.json`` for the platform).
@@ -27,14 +29,19 @@ from __future__ import annotations
 import os
 import platform
 import resource
+import shutil
+import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
 
-from vlab.core.errors import ConfigError
+from vlab.core.errors import ConfigError, OutputError
 from vlab.core.progress import stage
-from vlab.io.output import check_writable, versions, write_csv, write_json
+from vlab.io.config import display_path
+from vlab.io.folders import OutputFolder
+from vlab.io.output import versions, write_csv, write_json
 from vlab.workflows.bench.accuracy import _pareto_scenes, mark_pareto, pareto
 from vlab.workflows.bench.common import CONFIGS, progress, rig_error, verification_error
 from vlab.workflows.bench.goals import speed
@@ -44,6 +51,7 @@ from vlab.workflows.bench.stability import stress
 __all__ = [
     "CONFIGS",
     "PARTS",
+    "bench_folder",
     "check_configs",
     "mark_pareto",
     "needed_scene_files",
@@ -101,49 +109,83 @@ def check_configs(configs: Path | str, parts: tuple[str, ...], quick: bool = Fal
     return configs
 
 
+# what a bench folder holds; --out must be new, empty or hold nothing else (the final swap
+# replaces the folder as a whole, so it drops no file of anyone else); speed_runs/ only in the
+# folders of earlier versions, which kept the speed part's runs there
+BENCH_ENTRIES = ("bench.json", "bench_report.pdf", "pareto.pdf", "speed_runs", *(f"{p}.csv" for p in PARTS))
+
+
+def _speed_elsewhere(quick: bool, configs: Path) -> pd.DataFrame:
+    """The speed part, its commands' folders in a temporary folder removed afterwards (they are
+    by-products: the times are the result, and folders named after the staging folder would be
+    stale once it is put in place)."""
+    with tempfile.TemporaryDirectory(prefix="vlab-bench-speed-") as tmp:
+        return speed(Path(tmp), quick, configs)
+
+
+def bench_folder(folder: Path, label: str) -> None:
+    """Refuse (OutputError) an existing ``--out`` that is not a bench folder."""
+    other = sorted(e for e in os.listdir(folder) if e not in BENCH_ENTRIES)
+    if other:
+        raise OutputError(
+            f"{label}: exists and is not a bench folder (it holds {other[0]!r}); give a new or empty "
+            "folder, or the folder of an earlier vlab bench"
+        )
+
+
 def run_bench(
     out_dir: Path | str,
     quick: bool = False,
     parts: tuple[str, ...] = PARTS,
     repeat: int = 1,
     configs: Path | str = CONFIGS,
+    report: Callable[[Path, dict], object] | None = None,
 ) -> dict:
     """Run the benchmark ``parts`` on the scene files in ``configs``; write each part's CSV and
     ``bench.json`` into ``out_dir`` and return the record (``results``: each part's rows, also
-    those of earlier runs of parts not rerun).  Draws nothing: :mod:`vlab.report.bench_pages`
-    turns the record into ``bench_report.pdf`` and ``pareto.pdf``."""
+    those of earlier runs of parts not rerun, whose files are kept).  Draws nothing itself:
+    ``report(folder, record)`` (the CLI passes :func:`vlab.report.bench_pages.write_bench_report`)
+    draws ``bench_report.pdf`` and ``pareto.pdf`` into the folder before it is put in place.
+
+    The folder is written as one transaction: it holds this run's parts and the earlier ones it
+    kept, or, after a failure or an interruption, is as it was."""
     configs = check_configs(configs, parts, quick)
-    out = check_writable(Path(out_dir))
+    target = OutputFolder(out_dir, own=bench_folder)  # checked before anything runs
+    old = Path(out_dir)
     t0 = time.perf_counter()
-    runners = {
-        "pareto": lambda: pareto(quick, repeat, configs),
-        "stress": lambda: stress(quick, configs),
-        "skips": lambda: skips(repeat=max(repeat, 2), configs=configs),
-        "speed": lambda: speed(out / "speed_runs", quick, configs),
-    }
     results: dict[str, pd.DataFrame] = {}
     failures: dict[str, str] = {}
-    for name in runners:
-        if name in parts:
-            try:  # each part is written when it is done; a failing part does not lose the others
-                with stage(f"bench: part {name}"):
-                    results[name] = runners[name]()
-                write_csv(out / f"{name}.csv", results[name].fillna(""))
-            except Exception as exc:
-                failures[name] = f"{type(exc).__name__}: {exc}"
-                progress(f"part {name} failed: {failures[name]}")
-        elif (out / f"{name}.csv").exists():  # earlier results of parts not rerun go into the report
-            results[name] = pd.read_csv(out / f"{name}.csv")
-    rec = {
-        "versions": versions(),
-        "platform": platform.platform(),
-        "cpus": os.cpu_count(),
-        "quick": quick,
-        "configs": str(configs),
-        "wall_s": time.perf_counter() - t0,
-        "results": {k: v.to_dict(orient="records") for k, v in results.items()},
-        "failures": failures,
-        "max_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-    }
-    write_json(out / "bench.json", rec)
+    with target.writing() as out:
+        runners = {
+            "pareto": lambda: pareto(quick, repeat, configs),
+            "stress": lambda: stress(quick, configs),
+            "skips": lambda: skips(repeat=max(repeat, 2), configs=configs),
+            "speed": lambda: _speed_elsewhere(quick, configs),
+        }
+        for name in runners:
+            if name in parts:
+                try:  # a failing part does not lose the others
+                    with stage(f"bench: part {name}"):
+                        results[name] = runners[name]()
+                    write_csv(out / f"{name}.csv", results[name].fillna(""))
+                except Exception as exc:
+                    failures[name] = f"{type(exc).__name__}: {exc}"
+                    progress(f"part {name} failed: {failures[name]}")
+            elif (old / f"{name}.csv").is_file():  # an earlier run's part, not rerun: kept, reported
+                shutil.copy2(old / f"{name}.csv", out / f"{name}.csv")
+                results[name] = pd.read_csv(out / f"{name}.csv")
+        rec = {
+            "versions": versions(),
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+            "quick": quick,
+            "configs": display_path(configs),
+            "wall_s": time.perf_counter() - t0,
+            "results": {k: v.to_dict(orient="records") for k, v in results.items()},
+            "failures": failures,
+            "max_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        }
+        write_json(out / "bench.json", rec)
+        if report is not None:
+            report(out, rec)
     return rec
