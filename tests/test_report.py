@@ -668,3 +668,28 @@ def test_out_replaces_an_earlier_pdf_but_no_other_file(run_f: Path, tmp_path: Pa
     err = capsys.readouterr().err
     assert "is not a PDF; it is not replaced" in err and err.count("\n") == 1
     assert data.read_text() == "t_s,P1_kPa\n0,1\n"
+
+
+@pytest.mark.parametrize("edit", ["text", "nan", "drop"])
+def test_a_table_edited_and_sealed_again_is_refused_not_drawn(run_f: Path, tmp_path: Path, capsys, edit):
+    import shutil
+
+    folder = tmp_path / "edited"
+    shutil.copytree(run_f, folder)
+    tr = pd.read_csv(folder / "traces.csv")
+    if edit == "drop":  # a rig run without the LVDT channel
+        tr = tr.drop(columns=["V_mm"])
+    else:
+        tr["P2_kPa"] = tr["P2_kPa"].astype(object)
+        tr.loc[3, "P2_kPa"] = "abc" if edit == "text" else float("nan")
+    tr.to_csv(folder / "traces.csv", index=False)
+    seal(folder, "run.json")  # the record matches the edited files: only the tables' check catches it
+    capsys.readouterr()
+    assert main(["report", str(folder), "--out", str(tmp_path / "x.pdf")]) == 2
+    err = capsys.readouterr().err
+    want = (
+        "has no column 'V_mm'"
+        if edit == "drop"
+        else "column 'P2_kPa' holds a non-numeric or non-finite value (row 4)"
+    )
+    assert want in err and err.count("\n") == 1 and not (tmp_path / "x.pdf").exists()

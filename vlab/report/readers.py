@@ -22,6 +22,7 @@ import pandas as pd
 from vlab.core.errors import ConfigError
 from vlab.io.config import display_path
 from vlab.io.folders import read_record, verify_folder
+from vlab.rig import TRACE_CHANNELS
 
 CONFIG_ORDER = ("B", "A", "C", "D")  # the study's configurations in the documents' order
 
@@ -138,15 +139,39 @@ def read_study(folder: Path | str) -> StudyFolder:
     )
 
 
+def _numbers(df: pd.DataFrame | None, name: str, folder: Path, required: tuple[str, ...] = ("t_s",)):
+    """``df`` (a table of numbers, as vlab writes it) checked: the ``required`` columns, every
+    column numeric and finite; a folder edited by hand and sealed again fails here, not in a page."""
+    if df is None:
+        return None
+    missing = [c for c in required if c not in df.columns]
+    if missing:
+        raise folder_error(folder, f"{name} has no column {missing[0]!r}: not a vlab table of this run")
+    for c in df.columns:
+        col = pd.to_numeric(df[c], errors="coerce")
+        if not col.notna().all() or not col.abs().lt(float("inf")).all():
+            row = int((~(col.notna() & col.abs().lt(float("inf")))).to_numpy().argmax()) + 1
+            raise folder_error(
+                folder, f"{name}: column {c!r} holds a non-numeric or non-finite value (row {row})"
+            )
+    return df
+
+
 def read_run(folder: Path | str) -> RunFolder:
     folder = Path(folder)
     rec = _record(folder, "run.json", "config", "run")
+    rig = (rec.get("config") or {}).get("kind") == "indentation_rig"
     return RunFolder(
         folder,
         rec,
-        _csv(folder / "traces.csv", folder, required=True),
-        _csv(folder / "measured.csv", folder),
-        _csv(folder / "contact.csv", folder),
+        _numbers(
+            _csv(folder / "traces.csv", folder, required=True),
+            "traces.csv",
+            folder,
+            ("t_s", *TRACE_CHANNELS) if rig else ("t_s",),
+        ),
+        _numbers(_csv(folder / "measured.csv", folder), "measured.csv", folder),
+        _numbers(_csv(folder / "contact.csv", folder), "contact.csv", folder),
     )
 
 
