@@ -23,6 +23,7 @@ the study folder:
 
 from __future__ import annotations
 
+import glob
 import math
 import time
 from pathlib import Path
@@ -36,14 +37,18 @@ from vlab.io.config import Field, display_path, override, read_toml, validate
 from vlab.io.folders import OutputFolder, write_record
 from vlab.io.output import config_hash, recorded_command, versions, write_csv, write_json
 from vlab.rig import COMPARISON_TIMES, TRACE_CHANNELS, V_TIME_S
-from vlab.rig.library import material_parameters
+from vlab.rig.library import library, material_parameters
 from vlab.rig.measurements import read_measurement
 from vlab.rig.repeats import average_repeats, check_scene
+from vlab.scenes import KINDS
 from vlab.scenes import indentation as rig
 from vlab.workflows.calibration import Calibration, Windows, write_calibration
 from vlab.workflows.correction_rules import RULE_STATEMENT, RULES, accuracy_of, derived_meniscus, rule_factors
 from vlab.workflows.pool import default_workers, pmap
 from vlab.workflows.runner import resolve
+
+# the chi-square map's grid: 0 (none) or N x N points, N in [MAP_MIN, MAP_MAX] (the CLI's --map)
+MAP_MIN, MAP_MAX = 2, 25
 
 # the documents' qualitative facts (001 §2.5)
 DOCUMENT_P1_RATIO_BA = 2.5
@@ -59,7 +64,10 @@ SCHEMA = {
         "method": Field("str", "full", choices=("full", "two-point")),
         "starts": Field("int", 3, lo=1, hi=16),
         "confidence_intervals": Field("bool", True),
-        "chi2_map": Field("int", 5, lo=0, hi=25),
+        # 0 or N in [MAP_MIN, MAP_MAX], as the command line's --map (checked in load_study)
+        "chi2_map": Field(
+            "int", 5, doc=f"0 (none) or N in [{MAP_MIN}, {MAP_MAX}]: the chi-square map's N x N grid"
+        ),
         "fit_offsets": Field("bool", False, doc="fit each channel's zero offset (see calibration.Windows)"),
         "reference_material": Field("str", "PU15", doc="the material the fit starts from (the 15 %)"),
         "start": Field(
@@ -83,27 +91,169 @@ SCHEMA = {
         "table", {}, doc="name -> {scene, measured, meniscus_material, overrides (dotted key -> value)}"
     ),
 }
+# each [prediction.NAME] table
+PREDICTION_SCHEMA = {
+    "scene": Field("str", doc="the configuration's scene file (relative to the study file)"),
+    "measured": Field("str", doc="glob of its measured files (repeats are averaged)"),
+    "meniscus_material": Field(
+        "str",
+        None,
+        nullable=True,
+        doc="the meniscus's library material (default: calibration.reference_material)",
+    ),
+    "overrides": Field("table", {}, doc="dotted key -> value for the configuration's scene"),
+}
+# what the rule needs of a reference or meniscus material (correction_rules.derived_meniscus)
+RULE_KEYS = ("E_MPa", "k_mm4_Ns", "nu")
 
 
-def _override_list(table: dict) -> list[str]:
-    return [override(k, v) for k, v in table.items()]
+def _override_list(table: dict, source: str = "", key: str = "", scene: Path | None = None) -> list[str]:
+    """``--set`` items of a table of overrides; a value that is not a finite number or does not
+    survive ``--set`` formatting is refused naming ``source`` and ``key.<dotted key>`` (with the
+    scene key's allowed range when ``scene`` is given)."""
+    out = []
+    for k, v in table.items():
+        where = f"{key}.{k}" if key else k
+        if isinstance(v, float) and not math.isfinite(v):
+            allowed = _scene_allowed(scene, k) if scene is not None else None
+            raise ConfigError(
+                source, where, f"expected a finite number{f' ({allowed})' if allowed else ''}, got {v!r}"
+            )
+        try:
+            out.append(override(k, v))
+        except ConfigError as exc:
+            raise ConfigError(source, where, exc.message) from None
+    return out
+
+
+def _scene_allowed(scene: Path, dotted: str) -> str | None:
+    """What the scene file's schema allows at ``dotted`` (None if that cannot be told)."""
+    try:
+        spec = KINDS[read_toml(scene)["kind"]].schema()
+        for part in dotted.split("."):
+            spec = spec[part]
+        return spec.allowed() if isinstance(spec, Field) else None
+    except (ConfigError, KeyError, TypeError):
+        return None
+
+
+def _material(name: str, source: str, key: str, rule_keys: bool = True) -> None:
+    """Refuse a material not in the library or (``rule_keys``) without the E, k and nu the
+    correction rule needs, naming ``source``, ``key`` and the materials allowed."""
+    lib = library()
+    usable = sorted(n for n, p in lib.items() if all(k in p for k in RULE_KEYS)) if rule_keys else sorted(lib)
+    if name not in lib:
+        raise ConfigError(source, key, f"unknown material {name!r}; allowed: {', '.join(usable)}")
+    if name not in usable:
+        raise ConfigError(
+            source,
+            key,
+            f"{name!r} ({lib[name].get('solid', 'elastic')} solid) has no {', '.join(RULE_KEYS)} for the "
+            f"correction rule; allowed: {', '.join(usable)}",
+        )
 
 
 def load_study(path: Path | str) -> tuple[dict, str]:
     source = str(path)
     cfg = validate(read_toml(Path(path)), SCHEMA, source)
+    cal = cfg["calibration"]
+    if cal["chi2_map"] != 0 and not MAP_MIN <= cal["chi2_map"] <= MAP_MAX:
+        raise ConfigError(
+            source,
+            "calibration.chi2_map",
+            f"{cal['chi2_map']!r} is not allowed; expected 0 or an integer in [{MAP_MIN}, {MAP_MAX}]",
+        )
+    _material(cal["reference_material"], source, "calibration.reference_material")
     for name, p in cfg["prediction"].items():
-        for key in ("scene", "measured"):
-            if key not in p:
-                raise ConfigError(source, f"prediction.{name}.{key}", "missing required key")
+        key = f"prediction.{name}"
+        if not isinstance(p, dict):
+            raise ConfigError(
+                source, key, f"expected a table [{key}] with keys {', '.join(PREDICTION_SCHEMA)}, got {p!r}"
+            )
+        p = cfg["prediction"][name] = validate(p, PREDICTION_SCHEMA, source, key + ".")
+        if p["meniscus_material"] is None:
+            p["meniscus_material"] = cal["reference_material"]
+        _material(p["meniscus_material"], source, f"{key}.meniscus_material")
     return cfg, source
 
 
-def _measured(pattern: str, base: Path, source: str, key: str):
-    files = sorted(base.glob(pattern))
+def measured_files(pattern: str, base: Path, source: str, key: str) -> list[Path]:
+    """The files a study file's glob ``pattern`` matches, relative to ``base`` (the study file's
+    folder) or absolute; refused naming ``source`` and ``key`` if it matches none."""
+    try:
+        if Path(pattern).is_absolute():
+            files = sorted(Path(f) for f in glob.glob(pattern, recursive=True))
+        else:
+            files = sorted(base.glob(pattern))
+    except (ValueError, NotImplementedError) as exc:
+        raise ConfigError(source, key, f"{pattern!r} is not a usable glob: {exc}") from None
     if not files:
-        raise ConfigError(source, key, f"no measured file matches {pattern!r} (in {base})")
+        raise ConfigError(source, key, f"no measured file matches {pattern!r} (in {display_path(base)})")
+    return files
+
+
+def _measured(pattern: str, base: Path, source: str, key: str):
+    files = measured_files(pattern, base, source, key)
     return average_repeats([read_measurement(f) for f in files]), files
+
+
+def _prediction_scene(name: str, p: dict, over: list[str], meas, base: Path, source: str):
+    """A prediction's scene resolved with ``over`` and checked against its measured files; an
+    error names the study file and the prediction's key (and the scene's own)."""
+    key = f"prediction.{name}"
+    try:
+        scfg, ssrc = resolve(base / p["scene"], over)
+    except ConfigError as exc:
+        if exc.key in p["overrides"]:
+            raise ConfigError(
+                source, f"{key}.overrides.{exc.key}", f"{exc.message} (in {exc.source})"
+            ) from None
+        raise ConfigError(source, f"{key}.scene", str(exc)) from None
+    try:
+        check_scene(meas, scfg, ssrc)
+    except ConfigError as exc:
+        raise ConfigError(source, key, f"the scene does not match its measured files: {exc}") from None
+    return scfg, ssrc
+
+
+def _prediction_jobs(
+    cfg: dict, source: str, base: Path, measured: dict, e_disc: float, k_disc: float, char_of: dict
+):
+    """Every prediction resolved under every rule with the disc at ``e_disc``, ``k_disc``: (jobs
+    (name, rule) -> (config, source), the chosen rule's scenes, the derived materials)."""
+    cal_cfg = cfg["calibration"]
+    ref_name, rule = cal_cfg["reference_material"], cal_cfg["rule"]
+    disc_over = [
+        override("disc.material", ref_name),
+        override("disc.E_MPa", float(e_disc)),
+        override("disc.k_mm4_Ns", float(k_disc)),
+    ]
+    jobs, scenes, derived = {}, {}, {}
+    for name, p in cfg["prediction"].items():
+        meas = measured[name][0]
+        mat_name = p["meniscus_material"]
+        own = _override_list(p["overrides"], source, f"prediction.{name}.overrides", base / p["scene"])
+        under = {}
+        for r in RULES:  # the chosen rule predicts; the others give the spread
+            men = derived_meniscus(r, mat_name, e_disc, k_disc, ref_name, char_of.get(name))
+            over = (
+                own
+                + disc_over
+                + [
+                    override("meniscus.material", mat_name),
+                    override("meniscus.E_MPa", float(men["E_MPa"])),
+                    override("meniscus.k_mm4_Ns", float(men["k_mm4_Ns"])),
+                    "instruments.noise=false",
+                ]
+            )
+            scfg, ssrc = _prediction_scene(name, p, over, meas, base, source)
+            if r == rule:
+                scenes[name] = {"config": scfg, "source": p["scene"]}
+                derived[name] = {"meniscus_material": mat_name, "rule": rule, **men}
+            jobs[(name, r)] = (scfg, ssrc)
+            under[r] = men
+        derived[name]["under_rules"] = under
+    return jobs, scenes, derived
 
 
 def _at(df: pd.DataFrame, col: str, t: float) -> float:
@@ -126,12 +276,22 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
     target = OutputFolder(out_dir)  # checked now, written as one transaction at the end
     cal_cfg = cfg["calibration"]
     measured_b, files_b = _measured(cal_cfg["measured"], base, source, "calibration.measured")
+    measured = {
+        n: _measured(p["measured"], base, source, f"prediction.{n}.measured")
+        for n, p in cfg["prediction"].items()
+    }
+    cal_over = _override_list(cal_cfg["overrides"], source, "calibration.overrides", base / cal_cfg["scene"])
+    # every prediction checked before any solve (the fit takes 10-60 s): its scene with its
+    # overrides and meniscus material, resolved with the reference material's disc (the fitted
+    # values are not known yet) and compared with its measured files
+    ref0 = material_parameters(cal_cfg["reference_material"])
+    _prediction_jobs(cfg, source, base, measured, ref0["E_MPa"], ref0["k_mm4_Ns"], {})
     char, start = None, []
     if cal_cfg["start"] == "characterised":  # characterise -> calibrate -> predict
         from vlab.workflows.characterise import characterise_truths
 
-        globbed = {n: sorted(base.glob(p["measured"])) for n, p in cfg["prediction"].items()}
-        pred_files = {n: f for n, f in globbed.items() if f}  # no files: _measured says so below
+        check_scene(measured_b, *resolve(base / cal_cfg["scene"], cal_over))  # before characterising
+        pred_files = {n: files for n, (_, files) in measured.items()}
         with progress.stage("study: virtual characterisation of the materials"):
             char = characterise_truths(files_b, pred_files, source)
         d = char["materials"]["disc"]
@@ -141,7 +301,7 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
         measured_b,
         cal_cfg["vary"].split(","),
         Windows(offsets=cal_cfg["fit_offsets"]),
-        _override_list(cal_cfg["overrides"]) + start,
+        cal_over + start,
     )
     # every scene the study runs, resolved, with its path as the study file gives it
     scenes = {"B": {"config": cal.config, "source": cal_cfg["scene"]}}
@@ -166,48 +326,17 @@ def run_study(path: Path | str, out_dir: Path | str) -> dict:
         for n in (char["materials"] if char else {})
         if n != "disc"
     }
-    derived = {}
-    disc_over = [
-        override("disc.material", cal_cfg["reference_material"]),
-        override("disc.E_MPa", float(e_fit)),
-        override("disc.k_mm4_Ns", float(k_fit)),
-    ]
     rows, trace_rows, summary = [], [], {}
     b_fit = result.fitted
     summary["B"] = {"measured": _key_values(measured_b.data), "predicted": _key_values(b_fit)}
     rows += _rows("B", "fit residual", measured_b.data, b_fit, {})
     # every forward run after the fit (the predictions under each rule, the convergence
     # evidence) is independent of the others: resolved here, solved together on the cores
-    plans, jobs = [], {}
-    for name, p in cfg["prediction"].items():
-        meas, files = _measured(p["measured"], base, source, f"prediction.{name}.measured")
-        mat_name = p.get("meniscus_material", cal_cfg["reference_material"])
-        under = {}
-        for r in RULES:  # the chosen rule predicts; the others give the spread
-            men = derived_meniscus(
-                r, mat_name, e_fit, k_fit, cal_cfg["reference_material"], char_of.get(name)
-            )
-            over = (
-                _override_list(p.get("overrides", {}))
-                + disc_over
-                + [
-                    override("meniscus.material", mat_name),
-                    override("meniscus.E_MPa", float(men["E_MPa"])),
-                    override("meniscus.k_mm4_Ns", float(men["k_mm4_Ns"])),
-                    "instruments.noise=false",
-                ]
-            )
-            scfg, ssrc = resolve(base / p["scene"], over)
-            check_scene(meas, scfg, ssrc)
-            if r == rule:
-                scenes[name] = {"config": scfg, "source": p["scene"]}
-                derived[name] = {"meniscus_material": mat_name, "rule": rule, **men}
-            jobs[(name, r)] = (scfg, ssrc)
-            under[r] = men
-        derived[name]["under_rules"] = under
-        plans.append((name, meas, files))
+    jobs, pred_scenes, derived = _prediction_jobs(cfg, source, base, measured, e_fit, k_fit, char_of)
+    scenes.update(pred_scenes)
+    plans = [(name, *measured[name]) for name in cfg["prediction"]]
     fitted = [override(path, float(v)) for path, v in result.values.items()]
-    fitted_over = _override_list(cal_cfg["overrides"]) + fitted
+    fitted_over = cal_over + fitted
     for key, extra in CONVERGENCE_RUNS.items():
         jobs[("convergence", key)] = resolve(
             base / cal_cfg["scene"], fitted_over + ["instruments.noise=false", *extra]
@@ -319,10 +448,13 @@ LEVELS = ((0.75, 750), (1.5, 1500), (2.25, 2250))  # (N, the measured files' mN)
 
 def _level_files(base: Path, cal_cfg: dict) -> dict[float, list[Path]]:
     """B's measured files at each of :data:`LEVELS` (empty if a level has none)."""
-    files = {
-        level: sorted(base.glob(cal_cfg["measured"].replace("1500mN", f"{mn:04d}mN"))) for level, mn in LEVELS
-    }
-    return files if all(files.values()) else {}
+    files = {}
+    for level, mn in LEVELS:
+        try:
+            files[level] = measured_files(cal_cfg["measured"].replace("1500mN", f"{mn:04d}mN"), base, "", "")
+        except ConfigError:  # no file at this level
+            return {}
+    return files
 
 
 def _level_facts(by_level: dict[float, list[Path]], traces: dict[float, pd.DataFrame]) -> list[dict]:
