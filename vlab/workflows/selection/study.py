@@ -42,7 +42,7 @@ from vlab.workflows.selection import criteria as crit
 from vlab.workflows.selection.classes import ModelClass, parse_classes
 from vlab.workflows.selection.joint import JointFit
 from vlab.workflows.selection.predict import band_frame, coverage, meniscus_template, predict
-from vlab.workflows.study import _rows
+from vlab.workflows.study import _material, _override_list, _prediction_scene, _rows, measured_files
 
 CRITERIA = ("predictive", "aic", "bic")
 PARSIMONY = ("none", "one_se")
@@ -77,6 +77,12 @@ SCHEMA = {
     },
     "classes": Field("table", doc="name -> {preset, description, overrides, vary}"),
     "prediction": Field("table", {}, doc="name -> {scene, measured, overrides}"),
+}
+# each [prediction.NAME] table (the meniscus material is the scene's: the classes override the disc)
+PREDICTION_SCHEMA = {
+    "scene": Field("str", doc="the configuration's scene file (relative to the study file)"),
+    "measured": Field("str", doc="glob of its measured files, of one level (repeats are averaged)"),
+    "overrides": Field("table", {}, doc="dotted key -> value for the configuration's scene"),
 }
 
 
@@ -333,26 +339,30 @@ def run_selection(path: Path | str, out_dir: Path | str) -> dict:
             f"'one_se' needs criterion = 'predictive' (the standard error is the predictive check's); "
             f"got criterion = {sel['criterion']!r}: use parsimony = 'none' or criterion = 'predictive'",
         )
-    files_b = sorted(base.glob(sel["measured"]))
-    if not files_b:
-        raise ConfigError(
-            source, "selection.measured", f"no measured file matches {sel['measured']!r} (in {base})"
-        )
+    _material(sel["reference_material"], source, "selection.reference_material", rule_keys=False)
+    _override_list(sel["overrides"], source, "selection.overrides", base / sel["scene"])
+    files_b = measured_files(sel["measured"], base, source, "selection.measured")
     measured_b = by_level(files_b)
     predictions, pred_files = {}, {}
     for name, p in cfg["prediction"].items():
-        for key in ("scene", "measured"):
-            if key not in p:
-                raise ConfigError(source, f"prediction.{name}.{key}", "missing required key")
-        files = sorted(base.glob(p["measured"]))
-        if not files:
+        key = f"prediction.{name}"
+        if not isinstance(p, dict):
             raise ConfigError(
-                source, f"prediction.{name}.measured", f"no measured file matches {p['measured']!r}"
+                source, key, f"expected a table [{key}] with keys {', '.join(PREDICTION_SCHEMA)}, got {p!r}"
             )
+        p = cfg["prediction"][name] = validate(p, PREDICTION_SCHEMA, source, key + ".")
+        _override_list(p["overrides"], source, f"{key}.overrides", base / p["scene"])
+        files = measured_files(p["measured"], base, source, f"{key}.measured")
         groups = by_level(files)
         if len(groups) != 1:
-            raise ConfigError(source, f"prediction.{name}.measured", "expected the files of one level")
-        predictions[name] = (base / p["scene"], next(iter(groups.values())), dict(p.get("overrides", {})))
+            raise ConfigError(source, f"{key}.measured", "expected the files of one level")
+        meas = next(iter(groups.values()))
+        # the scene checked against its files now, not in a worker after the fits (predict
+        # resolves it at the measured level with the fitted disc, a meniscus of the same family)
+        level = override("load.level_N", float(meas.meta["level_N"]))
+        over = [*_override_list(sel["overrides"]), *_override_list(p["overrides"]), level]
+        _prediction_scene(name, p, over, meas, base, source)
+        predictions[name] = (base / p["scene"], meas, dict(p["overrides"]))
         pred_files[name] = [display_path(f) for f in files]
     workers = default_workers(sel["workers"])
     items, after, keys = task_graph(classes, sel, base / sel["scene"], measured_b, predictions)
