@@ -180,6 +180,13 @@ def calibrate(
         raise ConfigError(
             "--channels", ",".join(bad), f"unknown channel; allowed: {', '.join(TRACE_CHANNELS)}"
         )
+    twice = sorted({c for i, c in enumerate(channels or ()) if c in list(channels)[:i]})
+    if twice:
+        raise ConfigError(
+            "--channels",
+            ",".join(channels),
+            f"{', '.join(twice)} named twice (its residuals would count double); name each channel once",
+        )
     if method == "two-point":
         extra = [o for o, on in (("--starts", starts != 1), ("--ci", ci), ("--map", chi2_map)) if on]
         extra += [o for o, on in (("--channels", channels), ("--offsets", offsets)) if on]

@@ -6,6 +6,7 @@ their windows, each channel's weight and the weighted residuals that lmfit minim
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -15,12 +16,14 @@ import numpy as np
 import pandas as pd
 
 from vlab.core.errors import CalibrationError, ConfigError, ScenePathError
-from vlab.io.config import get, override
+from vlab.core.ranges import Range
+from vlab.io.config import Field, get, override
 from vlab.rig import TRACE_CHANNELS, V_TIME_S
 from vlab.rig.instruments import sensor_sd
 from vlab.rig.library import scene_value
 from vlab.rig.measurements import Measurement
 from vlab.rig.repeats import check_scene, resample_to_scene
+from vlab.scenes import KINDS
 from vlab.scenes import indentation as rig
 from vlab.scenes.sensitivities import LOG_SUFFIXES, log_scaled
 from vlab.workflows.calibration import statistics
@@ -93,13 +96,44 @@ def _scene_value(cfg: dict, path: str) -> float | None:
     return None if v is None else float(v)
 
 
-def parse_vary(items: list[str], cfg: dict) -> list[Varied]:
+def _allowed_range(cfg: dict, path: str) -> Range:
+    """The range the scene's schema allows at ``path`` (a material parameter's is its law's
+    declaration, :func:`vlab.scenes.common.law_fields`); unbounded where the schema has none."""
+    node = KINDS[cfg["kind"]].schema()
+    for part in path.split("."):
+        node = node.get(part) if isinstance(node, dict) else None
+    return node.range if isinstance(node, Field) else Range()
+
+
+def _check_sensitive(out: list[Varied], cfg: dict, source: str) -> None:
+    """The fit's Jacobian is the trace sensitivities, so each varied path must be a parameter the
+    scene differentiates (:func:`vlab.scenes.indentation.check_rig_parameters`); checked before
+    any solve, naming the allowed ones."""
+    probe = copy.deepcopy(cfg)
+    probe["output"]["sensitivities"] = [v.path for v in out]
+    try:
+        rig.check_rig_parameters(rig.scene_from_config(probe, source))
+    except ConfigError as exc:
+        if not exc.key.startswith("output.sensitivities["):
+            raise
+        i = int(exc.key[len("output.sensitivities[") : -1])
+        raise CalibrationError(
+            f"--vary {out[i].path}: {exc.message} (the fit needs its trace sensitivities)"
+        ) from None
+
+
+def parse_vary(items: list[str], cfg: dict, source: str = "") -> list[Varied]:
     """``PATH`` or ``PATH=initial:lower:upper`` (any part may be empty); ``:log``/``:lin`` appended
-    chooses the scale (default log for permeabilities).  Default bounds: initial / 10 .. x 10."""
+    chooses the scale (default log for permeabilities).  Default bounds: initial / 10 .. x 10.
+
+    Each path must be named once and be a parameter with trace sensitivities, and its initial
+    value and bounds must lie in the range the scene allows there; all checked before any solve."""
     out = []
     for item in items:
         path, _, spec = item.partition("=")
         path = path.strip()
+        if path in [v.path for v in out]:
+            raise CalibrationError(f"--vary {item}: {path} is varied twice; name each path once")
         parts = [p.strip() for p in spec.split(":")] if spec else []
         scale = None
         if parts and parts[-1] in ("log", "lin"):
@@ -122,9 +156,22 @@ def parse_vary(items: list[str], cfg: dict) -> list[Varied]:
             )
         if log and lower <= 0:
             raise CalibrationError(f"--vary {item}: a log-scale parameter needs positive bounds")
+        allowed = _allowed_range(cfg, path)
+        for what, value, given in (
+            ("initial", initial, nums[0]),
+            ("lower", lower, nums[1]),
+            ("upper", upper, nums[2]),
+        ):
+            if value not in allowed:
+                how = "" if given is not None or what == "initial" else " (the default: initial / 10 .. x 10)"
+                raise CalibrationError(
+                    f"--vary {item}: {what} = {value:g}{how} is outside {path}'s allowed range "
+                    f"{allowed.interval()}"
+                )
         out.append(Varied(path, initial, lower, upper, log))
     if not out:
         raise CalibrationError("nothing to calibrate: give at least one --vary PATH")
+    _check_sensitive(out, cfg, source)
     return out
 
 
@@ -337,7 +384,7 @@ class Calibration:
         self.data = data[mask].reset_index(drop=True)
         self.windows = windows
         try:
-            self.varied = parse_vary(vary, cfg)
+            self.varied = parse_vary(vary, cfg, source)
         except CalibrationError as exc:
             raise ConfigError(source, "--vary", str(exc)) from None
         self.forward = ForwardModel(

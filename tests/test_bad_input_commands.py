@@ -1,0 +1,70 @@
+"""Bad command-line values and sweep-file keys that an audit found accepted or answered with a
+traceback: each exits with status 2 and one line naming the option (or the file and key) and
+what is allowed, before anything is solved and without making ``--out``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from conftest import ROOT
+
+from vlab.cli import main
+
+SCENE_B = str(ROOT / "rig_configs" / "model_B.toml")
+B_FILE = str(ROOT / "measurements" / "B_1500mN_r1.csv")
+
+
+def _refused(capsys, argv: list[str], out: Path, *needles: str) -> str:
+    """``main(argv)`` exits 2 with one line holding every needle, no traceback, ``out`` not made."""
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert err.startswith("vlab: error: ") and err.count("\n") == 1, err
+    for n in needles:
+        assert n in err, (n, err)
+    assert not out.exists()
+    return err
+
+
+def _calibrate(out: Path, *extra: str) -> list[str]:
+    return ["calibrate", "--scene", SCENE_B, "--measured", B_FILE, "--out", str(out), *extra]
+
+
+# ----------------------------------------------------------------------------- calibrate --vary
+
+
+def test_calibrate_refuses_a_channel_named_twice(tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = _calibrate(out, "--vary", "disc.k_mm4_Ns=40:1:100", "--channels", "P1_kPa,P1_kPa")
+    _refused(capsys, argv, out, "--channels", "P1_kPa named twice")
+
+
+def test_calibrate_refuses_a_path_varied_twice(tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = _calibrate(out, "--vary", "disc.k_mm4_Ns=40:1:100,disc.k_mm4_Ns=40:1:100")
+    _refused(capsys, argv, out, "model_B.toml", "--vary", "disc.k_mm4_Ns is varied twice")
+
+
+@pytest.mark.parametrize("vary", ["load.t_end_s=12:6:20", "instruments.rate_Hz", "load.level_N=1.5:1:3"])
+def test_calibrate_refuses_a_path_without_sensitivities(tmp_path, capsys, vary):
+    out = tmp_path / "out"
+    err = _refused(capsys, _calibrate(out, "--vary", vary), out, "model_B.toml", "--vary", vary.split("=")[0])
+    assert "not a material parameter" in err and "allowed: disc.<" in err and "k_mm4_Ns" in err
+
+
+@pytest.mark.parametrize(
+    ("vary", "needle"),
+    [
+        ("disc.nu=0.38:0.1:0.7", "upper = 0.7 is outside disc.nu's allowed range (-1, 0.5)"),
+        ("disc.nu=0.6:0.1:0.7", "outside disc.nu's allowed range (-1, 0.5)"),
+        ("disc.nu=0.3:-1:0.45", "lower = -1 is outside disc.nu's allowed range (-1, 0.5)"),
+        ("disc.nu", "(the default: initial / 10 .. x 10) is outside disc.nu's allowed range"),
+        ("load.level_N=1.5:0:1e300", "lower = 0 is outside load.level_N's allowed range (0, inf)"),
+        ("disc.E_MPa=0.4:0:1", "lower = 0 is outside disc.E_MPa's allowed range (0, inf)"),
+        ("disc.layer_E_factor=1:0:2", "outside disc.layer_E_factor's allowed range (0, inf)"),
+    ],
+)
+def test_calibrate_refuses_values_outside_the_parameters_range(tmp_path, capsys, vary, needle):
+    out = tmp_path / "out"
+    _refused(capsys, _calibrate(out, "--vary", vary), out, "model_B.toml", "--vary", needle)
