@@ -68,3 +68,72 @@ def test_calibrate_refuses_a_path_without_sensitivities(tmp_path, capsys, vary):
 def test_calibrate_refuses_values_outside_the_parameters_range(tmp_path, capsys, vary, needle):
     out = tmp_path / "out"
     _refused(capsys, _calibrate(out, "--vary", vary), out, "model_B.toml", "--vary", needle)
+
+
+# ----------------------------------------------------------------------------- sweep files
+
+
+def _sweep(tmp_path: Path, body: str, mode: str = "factorial") -> str:
+    base = (ROOT / "rig_configs" / "model_G.toml").as_posix()
+    f = tmp_path / "study.toml"
+    f.write_text(f'base = "{base}"\nmode = "{mode}"\n{body}')
+    return str(f)
+
+
+@pytest.mark.parametrize(
+    ("spec", "key", "needle"),
+    [
+        ('distribution = "uniform", low = -1e308, high = 1e308', ".high", "overflows a float"),
+        ('distribution = "normal", mean = 0.4, sd = 1e307', ".sd", "the draws overflow"),
+        ('distribution = "lognormal", median = 1e307, cv = 1.0', ".median", "the draws overflow"),
+        ('distribution = "integers", low = 0, high = 99999999999999999999', ".high", "64-bit integers"),
+        ('distribution = "uniform", low = -inf, high = 1.0', ".low", "finite number"),
+    ],
+)
+def test_sweep_refuses_a_distribution_that_overflows(tmp_path, capsys, spec, key, needle):
+    out = tmp_path / "out"
+    sweep = _sweep(tmp_path, f'[random]\nn = 3\n[parameters]\n"disc.E_MPa" = {{ {spec} }}\n', "random")
+    _refused(
+        capsys,
+        ["sweep", sweep, "--out", str(out)],
+        out,
+        "study.toml",
+        f'parameters."disc.E_MPa"{key}',
+        needle,
+    )
+
+
+def test_sweep_refuses_output_times_after_the_record(tmp_path, capsys):
+    out = tmp_path / "out"
+    sweep = _sweep(
+        tmp_path, '[parameters]\n"meniscus.E_MPa" = [0.2, 0.4]\n[output]\ntimes_s = [1.0, 1000.0]\n'
+    )
+    _refused(
+        capsys,
+        ["sweep", sweep, "--out", str(out)],
+        out,
+        "study.toml: output.times_s[1]: 1000 s",
+        "[0, 12] s",
+        "load.t_end_s = 12.0",
+    )
+
+
+def test_sweep_refuses_output_times_after_a_varied_end(tmp_path, capsys):
+    out = tmp_path / "out"
+    sweep = _sweep(tmp_path, '[parameters]\n"load.t_end_s" = [12.0, 6.0]\n[output]\ntimes_s = [1.0, 8.0]\n')
+    _refused(capsys, ["sweep", sweep, "--out", str(out)], out, "output.times_s[1]: 8 s", "[0, 6] s")
+
+
+def test_sweep_names_the_file_for_its_scheduler(tmp_path, capsys):
+    pytest.importorskip("dask.distributed")
+    out = tmp_path / "out"
+    sweep = _sweep(
+        tmp_path, 'scheduler = "nonsense://nowhere"\n[parameters]\n"meniscus.E_MPa" = [0.2, 0.4]\n'
+    )
+    err = _refused(
+        capsys, ["sweep", sweep, "--out", str(out)], out, "study.toml: scheduler: 'nonsense://nowhere'"
+    )
+    assert "--scheduler" not in err
+    _refused(
+        capsys, ["sweep", sweep, "--scheduler", "foo://x", "--out", str(out)], out, "--scheduler: foo://x"
+    )

@@ -139,9 +139,12 @@ class DaskExecutor(_Executor):
     The workers must be able to import vlab and read the scene files (a shared file system).
     """
 
-    def __init__(self, scheduler: Any):
+    def __init__(self, scheduler: Any, origin: tuple[str, str] | None = None):
+        """``origin``: (file, key) when the address came from a sweep file (errors name them),
+        else it is the command line's ``--scheduler``."""
         self.scheduler = scheduler  # an address, or a dask.distributed.Client
         self.client = None if isinstance(scheduler, str) else scheduler
+        self.origin = origin
 
     def describe(self) -> dict:
         if isinstance(self.scheduler, str):
@@ -155,6 +158,10 @@ class DaskExecutor(_Executor):
             try:
                 self.client = Client(self.scheduler, timeout=DASK_CONNECT_TIMEOUT_S)
             except Exception as exc:
+                if self.origin is not None:
+                    raise ConfigError(
+                        *self.origin, f"{self.scheduler!r}: cannot connect to the Dask scheduler: {exc}"
+                    ) from None
                 raise ConfigError(
                     "--scheduler", self.scheduler, f"cannot connect to the Dask scheduler: {exc}"
                 ) from None
@@ -198,7 +205,7 @@ def make_executor(sweep: Sweep | None = None, workers: int | None = None, schedu
         return DaskExecutor(scheduler)
     if workers is None and sweep is not None:
         if sweep.scheduler:
-            return DaskExecutor(sweep.scheduler)
+            return DaskExecutor(sweep.scheduler, (sweep.source, "scheduler"))
         workers = sweep.workers
     if workers is None:
         workers = _cpus()
