@@ -137,3 +137,45 @@ def test_sweep_names_the_file_for_its_scheduler(tmp_path, capsys):
     _refused(
         capsys, ["sweep", sweep, "--scheduler", "foo://x", "--out", str(out)], out, "--scheduler: foo://x"
     )
+
+
+# ----------------------------------------------------------------------------- empty lists, columns
+
+
+@pytest.mark.parametrize("value", ["", ",,,", " , "])
+def test_run_refuses_an_empty_sensitivities_list(tmp_path, capsys, value):
+    out = tmp_path / "out"
+    argv = ["run", SCENE_B, "--sensitivities", value, "--out", str(out)]
+    _refused(capsys, argv, out, "--sensitivities", "non-empty comma-separated list")
+
+
+def test_bench_refuses_an_empty_parts_list(tmp_path, capsys):
+    out = tmp_path / "out"
+    _refused(
+        capsys, ["bench", "--parts", "", "--out", str(out)], out, "--parts", "non-empty comma-separated list"
+    )
+
+
+@pytest.mark.parametrize(
+    ("columns", "needle"),
+    [
+        ("t=time,P1=p1,P1=p2", "--columns: 'P1' is given twice"),
+        ("t=t_s,P1=P1_kPa,P1_kPa=P2_kPa", "columns: 'P1_kPa' maps P1_kPa a second time"),
+        ("t=t_s,P1=P1_kPa,P2=P1_kPa", "columns: the file column 'P1_kPa' is mapped twice"),
+    ],
+)
+def test_import_refuses_a_column_mapped_twice(tmp_path, capsys, columns, needle):
+    out = tmp_path / "out.csv"
+    argv = [
+        "import",
+        B_FILE,
+        "--configuration",
+        "B",
+        "--level",
+        "1.5",
+        "--columns",
+        columns,
+        "--out",
+        str(out),
+    ]
+    _refused(capsys, argv, out, needle)

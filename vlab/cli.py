@@ -40,6 +40,7 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--sensitivities",
         default=None,
+        type=_names,
         metavar="PATH[,PATH...]",
         help="material parameters whose trace sensitivities are computed along the solve "
         "(sensitivities.csv), e.g. disc.E_MPa,disc.k_mm4_Ns",
@@ -54,7 +55,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = args.out or Path("runs") / args.scene.stem
     sens = None
     if args.sensitivities is not None:
-        sens = [p.strip() for p in args.sensitivities.split(",") if p.strip()]
+        sens = list(args.sensitivities)
     result = load_scene(args.scene, args.overrides).run(out, plot=args.plot, sensitivities=sens)
     print(f"{args.scene}:")
     print(result.summary(), end="")
@@ -392,6 +393,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--parts",
         default="pareto,stress,skips,speed",
+        type=_names,
         help="comma-separated subset of pareto, stress, skips, speed",
     )
     p.add_argument("--repeat", type=_int_in(1, 100), default=1, help="best of N timings")
@@ -402,7 +404,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from vlab.report.bench_pages import write_bench_report
     from vlab.workflows.bench import run_bench
 
-    parts = tuple(x.strip() for x in args.parts.split(",") if x.strip())
+    parts = args.parts
     bad = [x for x in parts if x not in ("pareto", "stress", "skips", "speed")]
     if bad:
         raise ConfigError("--parts", ",".join(bad), "unknown part; allowed: pareto, stress, skips, speed")

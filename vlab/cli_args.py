@@ -57,5 +57,7 @@ def _window(text: str) -> tuple[float, float]:
 def _names(text: str) -> tuple[str, ...]:
     items = tuple(x.strip() for x in text.split(",") if x.strip())
     if not items:
-        raise argparse.ArgumentTypeError(f"{text!r} is not allowed; expected a comma-separated list")
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not allowed; expected a non-empty comma-separated list"
+        )
     return items

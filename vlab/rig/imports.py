@@ -77,6 +77,8 @@ def parse_pairs(text: str, what: str) -> dict[str, str]:
             out[str(i)] = key
         elif not key.strip() or not value.strip():
             raise MeasurementFileError(f"{what}: {item!r} is not allowed; expected KEY=VALUE")
+        elif key.strip() in out:
+            raise MeasurementFileError(f"{what}: {key.strip()!r} is given twice; give each key once")
         else:
             out[key.strip()] = value.strip()
     return out
@@ -91,6 +93,10 @@ def _column_map(label: str, columns: Mapping[str, str] | None) -> dict[str, str]
     for key, file_col in columns.items():
         if key not in names:
             raise _fail(label, f"columns: unknown key {key!r}; allowed: {', '.join(names)}")
+        if names[key] in out:
+            raise _fail(label, f"columns: {key!r} maps {names[key]} a second time; map each vlab name once")
+        if str(file_col) in out.values():
+            raise _fail(label, f"columns: the file column {file_col!r} is mapped twice; map each column once")
         out[names[key]] = str(file_col)
     if "t_s" not in out:
         raise _fail(label, "columns: no time column given; allowed: t=<file column> (or t_s=...)")
