@@ -122,7 +122,7 @@ def test_bad_input_is_one_clear_error(tmp_path, capsys, edit, key, fragment):
     assert main(["run", str(scene), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0, err  # one line, no traceback
-    assert str(scene) in err and key in err and fragment in err, err
+    assert display_path(scene) in err and key in err and fragment in err, err
     assert not out.exists() or not any(out.iterdir())
 
 
@@ -139,7 +139,7 @@ def test_unwritable_output_folder(tmp_path, capsys):
     blocker.write_text("not a folder")
     assert main(["run", str(CONFINED), "--out", str(blocker / "out")]) == 2
     err = capsys.readouterr().err
-    assert "output folder cannot be written" in err and str(blocker / "out") in err
+    assert "output folder cannot be written" in err and display_path(blocker / "out") in err
 
 
 def test_missing_scene_file(tmp_path, capsys):
