@@ -225,6 +225,43 @@ CASES = [
 ]
 
 
+# bounded keys: (case id, argv, the output location, what the one line must name: the file, the
+# key and the allowed range); each was a runaway, a traceback or NaN in an output before its bound
+FH = "rig_configs/characterisation/falling_head.toml"
+F = "rig_configs/model_F.toml"
+
+
+def _run(scene: str, *sets: str) -> list[str]:
+    return ["run", scene, *(x for kv in sets for x in ("--set", kv)), "--out", "o"]
+
+
+RANGE_CASES = [
+    ("run-E-1e308", _run(F, "disc.E_MPa=1e308"), "o", (F, "disc.E_MPa", "[0.0001, 100000]")),
+    ("run-E-1e-300", _run(F, "disc.E_MPa=1e-300"), "o", (F, "disc.E_MPa", "[0.0001, 100000]")),
+    ("run-creep-E-1e308", _run(CREEP, "material.E_MPa=1e308"), "o", (CREEP, "material.E_MPa", "[0.0001")),
+    (
+        "run-layer-E-factor",
+        _run(F, "disc.layer_E_factor=1e10", "disc.top_layer_mm=1"),
+        "o",
+        (F, "disc.layer_E_factor", "[0.0001, 100000]"),
+    ),
+    ("run-level-1e300", _run(F, "load.level_N=1e300"), "o", (F, "load.level_N", "(0, 100]")),
+    ("run-preload-1e300", _run(F, "load.preload_N=1e300"), "o", (F, "load.preload_N", "[0, 100]")),
+]
+CASES += [c[:3] for c in RANGE_CASES]
+
+
+@pytest.mark.parametrize("argv,out,names", [c[1:] for c in RANGE_CASES], ids=[c[0] for c in RANGE_CASES])
+def test_a_bounded_key_names_file_key_and_range(lab: Path, monkeypatch, capsys, argv, out, names):
+    monkeypatch.chdir(lab)
+    before = _state(lab / out)
+    rc = main(list(argv))
+    err = capsys.readouterr().err
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert all(n in err for n in names), (names, err)
+    assert _state(lab / out) == before
+
+
 def _state(path: Path):
     """What is at ``path``: None, or every entry below it with its kind and content hash."""
     if not os.path.lexists(path):

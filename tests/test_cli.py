@@ -103,7 +103,7 @@ BASE = CONFINED.read_text()
         (("E_MPa = 0.5\n", ""), "material.E_MPa", "missing required key"),
         (("nu = 0.1", "nu = 0.5"), "material.nu", "(-1, 0.5)"),
         (("nu = 0.1", "nu = -1.0"), "material.nu", "(-1, 0.5)"),
-        (("E_MPa = 0.5", "E_MPa = 0.0"), "material.E_MPa", "(0, inf)"),
+        (("E_MPa = 0.5", "E_MPa = 0.0"), "material.E_MPa", "[0.0001, 100000]"),
         (("k_mm4_Ns = 1e-3", "k_mm4_Ns = -1e-3"), "material.k_mm4_Ns", "(0, inf)"),
         (("radius_mm = 3.0", "radius_mm = 0.0"), "specimen.radius_mm", "(0, inf)"),
         (("height_mm = 1.0", "height_mm = -1.0"), "specimen.height_mm", "(0, inf)"),

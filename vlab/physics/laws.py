@@ -135,6 +135,11 @@ def modulus_keys() -> tuple[str, ...]:
 
 
 # shared declarations
+# Every modulus, MPa.  The bounds are ours (an assumption of vlab's, not from the documents): the
+# rig's polyurethane discs have E ~ 0.1-1 MPa; [1e-4, 1e5] MPa is generous on both sides and keeps
+# the solver's round-off far from the results (at E = 1e-300 or 1e308 the stiffness matrix
+# under- or overflows and the solve gives NaN or does not end).
+MODULUS = Range(1e-4, 1e5)
 NU = Param("nu", "", "drained Poisson ratio", Range(-1.0, 0.5, lo_open=True, hi_open=True))
 K0 = Param("k_mm4_Ns", "mm^4/(N s)", "Darcy permeability (the reference value k0)")
 STRAIN_M = Param("M", "", "strain coefficient of the permeability", Range(0.0, None))

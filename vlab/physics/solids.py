@@ -9,7 +9,7 @@ import numpy as np
 
 from vlab.core.errors import ParameterError
 from vlab.core.ranges import ANY, Range
-from vlab.physics.laws import NU, SOLIDS, Law, Param
+from vlab.physics.laws import MODULUS, NU, SOLIDS, Law, Param
 
 VOIGT_M = np.array([1.0, 1.0, 1.0, 0.0])
 
@@ -52,7 +52,7 @@ class SolidLaw(Law):
 class LinearElastic(SolidLaw):
     """Isotropic linear elastic solid matrix (drained Young's modulus and Poisson ratio)."""
 
-    PARAMS = (Param("E_MPa", "MPa", "drained Young's modulus", modulus=True), NU)
+    PARAMS = (Param("E_MPa", "MPa", "drained Young's modulus", range=MODULUS, modulus=True), NU)
     E_MPa: float
     nu: float
 
@@ -121,8 +121,8 @@ class Maxwell(ViscoelasticSolid):
     lambda1 = eta1 / E1 = tau1 (001 §2.3)."""
 
     PARAMS = (
-        Param("E0_MPa", "MPa", "maxwell: equilibrium modulus", modulus=True),
-        Param("E1_MPa", "MPa", "maxwell: branch modulus", modulus=True),
+        Param("E0_MPa", "MPa", "maxwell: equilibrium modulus", range=MODULUS, modulus=True),
+        Param("E1_MPa", "MPa", "maxwell: branch modulus", range=MODULUS, modulus=True),
         Param("tau1_s", "s", "maxwell: relaxation time eta1/E1"),
         NU,
     )
@@ -146,8 +146,8 @@ class Prony(ViscoelasticSolid):
     """A generalised Maxwell solid with any number of branches (E_i, tau_i)."""
 
     PARAMS = (
-        Param("E_inf_MPa", "MPa", "prony: equilibrium modulus", modulus=True),
-        Param("branch_E_MPa", "MPa", "prony: branch moduli", kind="floats", modulus=True),
+        Param("E_inf_MPa", "MPa", "prony: equilibrium modulus", range=MODULUS, modulus=True),
+        Param("branch_E_MPa", "MPa", "prony: branch moduli", kind="floats", range=MODULUS, modulus=True),
         Param("branch_tau_s", "s", "prony: branch relaxation times", kind="floats"),
         NU,
     )
@@ -180,7 +180,7 @@ class Prony2(ViscoelasticSolid):
         Prony.PARAMS[0],
         Maxwell.PARAMS[1],
         Maxwell.PARAMS[2],
-        Param("E2_MPa", "MPa", "prony2: second branch modulus", modulus=True),
+        Param("E2_MPa", "MPa", "prony2: second branch modulus", range=MODULUS, modulus=True),
         Param("tau2_s", "s", "prony2: second branch relaxation time"),
         NU,
     )
@@ -213,8 +213,12 @@ class TransverselyIsotropic(SolidLaw):
     """
 
     PARAMS = (
-        Param("E_L_MPa", "MPa", "transversely isotropic: modulus along the fibres", modulus=True),
-        Param("E_T_MPa", "MPa", "transversely isotropic: modulus across the fibres", modulus=True),
+        Param(
+            "E_L_MPa", "MPa", "transversely isotropic: modulus along the fibres", range=MODULUS, modulus=True
+        ),
+        Param(
+            "E_T_MPa", "MPa", "transversely isotropic: modulus across the fibres", range=MODULUS, modulus=True
+        ),
         Param("nu_L", "", "transverse / longitudinal strain, fibre load", ANY),
         Param("nu_T", "", "ratio of the two transverse strains", Range(-1.0, 1.0, True, True)),
         Param(
@@ -230,6 +234,7 @@ class TransverselyIsotropic(SolidLaw):
             "G_L_MPa",
             "MPa",
             "longitudinal shear modulus (fibres in the r-z plane)",
+            range=MODULUS,
             modulus=True,
             required=False,
         ),

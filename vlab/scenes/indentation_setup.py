@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from vlab.core.errors import ConfigError, GeometryError, MaterialLookupError
+from vlab.core.errors import ConfigError, GeometryError, MaterialLookupError, ParameterError
 from vlab.io.config import Field
 from vlab.physics.laws import all_params
 from vlab.physics.materials import from_parameters, parameter_keys
@@ -22,10 +22,15 @@ from vlab.rig.rig_model import (
     RIMS,
     SEPARATED_FACES,
     RigScene,
+    layer_parameters,
 )
 from vlab.scenes.common import OUTPUT_SCHEMA, SOLVER_SCHEMA, law_fields
 from vlab.solve.integrators import INTEGRATORS
 
+# the largest preload and main-load increment, N.  Ours (an assumption of vlab's, not from the
+# documents): the rig's loads are ~1-3 N (0.25 N indenter, sand stream up to 2.25 N); 100 N is
+# generous and keeps the solver's round-off far from the results (at 1e300 N the solve gives NaN)
+MAX_LOAD_N = 100.0
 STEPS_PER_LEVEL = 4  # time error ~0.4 % of the P1 peak, 0.2 % of V (benchmarks/bench_rig.py)
 
 
@@ -103,10 +108,11 @@ def schema() -> dict:
                 "float",
                 None,
                 lo=0.0,
+                hi=MAX_LOAD_N,
                 nullable=True,
                 doc="default: indenter weight 0.25 N, plus 1 N with a meniscus",
             ),
-            "level_N": Field("float", 1.5, lo=0.0, lo_open=True, doc="main-load increment"),
+            "level_N": Field("float", 1.5, lo=0.0, lo_open=True, hi=MAX_LOAD_N, doc="main-load increment"),
             "ramp_s": Field(
                 "float",
                 1.72,
@@ -131,7 +137,7 @@ def schema() -> dict:
             "fall_height_mm": Field("float", 30.0, lo=0.0),
             "open_s": Field("float", 0.05, lo=0.0, lo_open=True),
             "close_s": Field("float", 0.05, lo=0.0, lo_open=True),
-            "counterweight_imbalance_N": Field("float", 0.0),
+            "counterweight_imbalance_N": Field("float", 0.0, lo=-MAX_LOAD_N, hi=MAX_LOAD_N),
             "flow_cv": Field("float", 0.03, lo=0.0, hi=0.2, doc="repeat scatter of the sand flow"),
             "mass_cv": Field("float", 0.01, lo=0.0, hi=0.2, doc="repeat scatter of the sand mass"),
         },
@@ -282,6 +288,12 @@ def scene_from_config(cfg: dict, source: str) -> RigScene:
             "(the disc radius)",
         )
     disc = _material(cfg, "disc", source)
+    if d["top_layer_mm"] > 0 or d["bottom_layer_mm"] > 0:  # the layers' scaled moduli and k in range
+        try:
+            from_parameters(layer_parameters(disc, d["layer_E_factor"], d["layer_k_factor"]))
+        except ParameterError as exc:
+            key = "disc.layer_k_factor" if exc.key == "k_mm4_Ns" else "disc.layer_E_factor"
+            raise ConfigError(source, key, f"the surface layers' {exc}") from None
     menp = _material(cfg, "meniscus", source) if men["present"] else None
     for name, params in (("disc", disc), ("meniscus", menp)):
         if params is None:

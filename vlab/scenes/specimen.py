@@ -125,7 +125,8 @@ def disc_from_config(sec: dict, source: str) -> Disc:
         try:
             layer = from_parameters(layer_parameters(params, sec["layer_E_factor"], sec["layer_k_factor"]))
         except ParameterError as exc:
-            raise ConfigError(source, "disc.layer_E_factor", f"the surface layers' {exc}") from None
+            key = "disc.layer_k_factor" if exc.key == "k_mm4_Ns" else "disc.layer_E_factor"
+            raise ConfigError(source, key, f"the surface layers' {exc}") from None
         if bottom > 0:
             layers.append((0.0, bottom, "disc_bottom_layer", layer))
         layers.append((bottom, h - top, "disc", core))
