@@ -247,6 +247,28 @@ RANGE_CASES = [
     ),
     ("run-level-1e300", _run(F, "load.level_N=1e300"), "o", (F, "load.level_N", "(0, 100]")),
     ("run-preload-1e300", _run(F, "load.preload_N=1e300"), "o", (F, "load.preload_N", "[0, 100]")),
+    (
+        "run-fh-readings-1e-6",
+        _run(FH, "permeameter.reading_interval_mm=1e-6"),
+        "o",
+        (FH, "permeameter.reading_interval_mm", "[0.5, 500]"),
+    ),
+    ("run-fh-dt-max-1e-9", _run(FH, "solver.dt_max_rel=1e-9"), "o", (FH, "solver.dt_max_rel", "budget")),
+    ("run-fh-head-1e15", _run(FH, "permeameter.h_start_mm=1e15"), "o", (FH, "h_start_mm", "(0, 100000]")),
+    ("run-fh-tube-1e6", _run(FH, "permeameter.tube_mm=1e6"), "o", (FH, "permeameter.tube_mm", "(0, 1000]")),
+    (
+        "run-fh-first-step-1e-300",
+        _run(FH, "solver.first_step_rel=1e-300"),
+        "o",
+        (FH, "solver.first_step_rel", "[4.69e-09, 1]"),
+    ),
+    (
+        "run-steps-budget-unconfined-steps",
+        _run("rig_configs/characterisation/unconfined_steps.toml", "solver.time_refine=10")
+        + ["--set", "solver.steps_per_level=1024"],
+        "o",
+        ("unconfined_steps.toml", "solver.time_refine", "budget"),
+    ),
 ]
 CASES += [c[:3] for c in RANGE_CASES]
 

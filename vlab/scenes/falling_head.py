@@ -32,6 +32,7 @@ filter and a drained edge), ``dV_mm3_s`` (drawn by the disc's deformation), ``u_
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -43,9 +44,9 @@ from vlab.physics.analytic.characterisation import (
     falling_head_time_constant_s,
     oil_weight_N_mm3,
 )
-from vlab.scenes.common import RunResult
+from vlab.scenes.common import Estimate, RunResult, dofs_at, peak_memory
 from vlab.scenes.registry import SceneKind, register
-from vlab.scenes.reservoir import HeadSteps, permeameter_model, steady_flow_factor
+from vlab.scenes.reservoir import HeadSteps, permeameter_mesh, permeameter_model, steady_flow_factor
 from vlab.scenes.specimen import Disc, disc_from_config, disc_schema, own_values
 from vlab.solve.integrators import INTEGRATORS
 from vlab.solve.linear import SolverSettings
@@ -57,16 +58,38 @@ from vlab.solve.stepper import TimeStepper
 OIL_DENSITY_KG_M3 = 0.882e3  # Shell Ondina 33 (001 App. C.2; RIG_FACTS)
 DT_MAX_REL = {"bdf2": 0.01, "backward_euler": 5e-4}  # of the head's time constant: ~1e-4 in k
 TIME_LIMIT_FACTOR = 10.0
+# Bounds of ours (assumptions of vlab's, not from the documents), generous around the documents'
+# 1 m column in a 10 mm tube over a 20 mm opening: heads up to 100 m, bores up to 1 m, and at most
+# MAX_READINGS readings per fill (001: 6); beyond them the time integration loses the head's fall
+# to round-off (a 1 km tube: a zero step) or the readings alone fill the memory
+MAX_HEAD_MM = 1e5
+MAX_BORE_MM = 1e3
+MAX_READINGS = 1000
+# the first step after a fill, relative to the time of the last fill: far above round-off
+# (1e-16; at 1e-300 the step vanished and BDF2 divided by zero)
+MIN_STEP_REL_TO_TIME = 1e-12
 
 PERMEAMETER_SCHEMA = {
-    "opening_mm": Field("float", 20.0, lo=0.0, lo_open=True, doc="D: the tubes' bore over the disc (001)"),
-    "tube_mm": Field("float", 10.0, lo=0.0, lo_open=True, doc="d: the standpipe (001)"),
-    "h_start_mm": Field(
-        "float", 1000.0, lo=0.0, lo_open=True, doc="head above the disc at the fill (001: 1 m)"
+    "opening_mm": Field(
+        "float", 20.0, lo=0.0, lo_open=True, hi=MAX_BORE_MM, doc="D: the tubes' bore over the disc (001)"
     ),
-    "h_end_mm": Field("float", 500.0, lo=0.0, lo_open=True, doc="last reading (001: 50 cm)"),
+    "tube_mm": Field("float", 10.0, lo=0.0, lo_open=True, hi=MAX_BORE_MM, doc="d: the standpipe (001)"),
+    "h_start_mm": Field(
+        "float",
+        1000.0,
+        lo=0.0,
+        lo_open=True,
+        hi=MAX_HEAD_MM,
+        doc="head above the disc at the fill (001: 1 m)",
+    ),
+    "h_end_mm": Field("float", 500.0, lo=0.0, lo_open=True, hi=MAX_HEAD_MM, doc="last reading (001: 50 cm)"),
     "reading_interval_mm": Field(
-        "float", 100.0, lo=0.0, lo_open=True, doc="fall between readings (001: 10 cm)"
+        "float",
+        100.0,
+        lo=0.0,
+        lo_open=True,
+        hi=MAX_HEAD_MM,
+        doc=f"fall between readings (001: 10 cm; at most {MAX_READINGS} readings per fill)",
     ),
     "repeats": Field("int", 5, lo=1, hi=50, doc="fills of the column (001: 5)"),
     "rim": Field(
@@ -127,6 +150,13 @@ def reading_heads(pm: dict, source: str) -> np.ndarray:
             f"{h1:g} mm: the last reading must be below the fill, in (0, {h0:g})",
         )
     n = (h0 - h1) / dh
+    if n > MAX_READINGS:
+        raise ConfigError(
+            source,
+            "permeameter.reading_interval_mm",
+            f"{dh:g} mm gives {n:.3g} readings per fill; at most {MAX_READINGS}: a number in "
+            f"[{(h0 - h1) / MAX_READINGS:g}, {h0 - h1:g}] mm",
+        )
     if abs(n - round(n)) > 1e-9 * max(1.0, n) or round(n) < 1:
         raise ConfigError(
             source,
@@ -174,27 +204,93 @@ def prepare(cfg: dict, source: str) -> tuple[Disc, np.ndarray]:
     return disc, reading_heads(cfg["permeameter"], source)
 
 
-def run(cfg: dict, source: str) -> RunResult:
-    disc, heads = prepare(cfg, source)
+@dataclass(frozen=True)
+class Plan:
+    """What a run steps with, computed before anything is solved: the oil's weight, the head's
+    time constant and the fall's duration (s, on the disc's reference permeability), the steps
+    per doubling, the first and the largest step (s)."""
+
+    rho_g: float
+    tau_s: float
+    fall_s: float
+    spl: int
+    dt_first: float
+    dt_max: float
+
+
+STEP_KEYS = ("solver.dt_max_rel", "solver.first_step_rel", "solver.steps_per_level", "permeameter.repeats")
+
+
+def plan(cfg: dict, source: str, disc: Disc, heads: np.ndarray) -> Plan:
+    """The run's steps; a first step lost to round-off at the last fill is a ConfigError."""
     pm, sc = cfg["permeameter"], cfg["solver"]
     rho_g = oil_weight_N_mm3(pm["oil_density_kg_m3"], pm["g_m_s2"])
+    tau = falling_head_time_constant_s(
+        disc.series_k_mm4_Ns, disc.height_mm, pm["opening_mm"], pm["tube_mm"], rho_g
+    )
+    fall_s = tau * np.log(heads[0] / heads[-1])
+    spl = sc["steps_per_level"] or STEPS_PER_LEVEL[sc["time_integration"]]
+    dt_max = (sc["dt_max_rel"] or DT_MAX_REL[sc["time_integration"]]) * tau
+    tc = disc.characteristic_time_s()
+    first = sc["first_step_rel"] * tc
+    t_last_fill = pm["repeats"] * fall_s
+    if first < dt_max and not first >= MIN_STEP_REL_TO_TIME * t_last_fill:
+        lo = MIN_STEP_REL_TO_TIME * t_last_fill / tc
+        raise ConfigError(
+            source,
+            "solver.first_step_rel",
+            f"{sc['first_step_rel']:g} is outside the allowed range [{lo:.3g}, 1] with this column: "
+            f"a first step of {first:.3g} s after a fill is lost to round-off at the last fill, "
+            f"about {t_last_fill:.3g} s (the fall's time follows permeameter.tube_mm, opening_mm, "
+            "h_start_mm, h_end_mm)",
+        )
+    return Plan(rho_g, tau, fall_s, spl, min(first, dt_max), dt_max)
+
+
+def estimate(cfg: dict, source: str) -> Estimate:
+    """The unknowns, time steps and trace rows a run needs (nothing solved): per fill, the steps
+    doubling from the first step to the largest and the fall at the largest step."""
+    disc, heads = prepare(cfg, source)
+    p = plan(cfg, source, disc, heads)
+    pm = cfg["permeameter"]
+    levels = max(0.0, np.ceil(np.log2(p.dt_max / p.dt_first)))
+    steps = int(min(pm["repeats"] * (p.spl * levels + p.fall_s / p.dt_max + 1), 1e18))
+    mesh0 = permeameter_mesh(disc, pm["opening_mm"], pm["rim"], 0)
+    dofs = dofs_at(mesh0, cfg["solver"]["refine"])
+    return Estimate(
+        dofs,
+        steps,
+        steps,  # a trace row per step
+        peak_memory(dofs, steps, LU_BYTES, BYTES_PER_SAMPLE),
+        step_keys=STEP_KEYS,
+        sample_keys=STEP_KEYS,
+    )
+
+
+# peak memory: the confined creep scene's fit (vlab.scenes.verification; the models are of a
+# size), and per step the recorded values (seven floats in lists, the readings' crossings)
+LU_BYTES = (1028.0, 1.247)
+BYTES_PER_SAMPLE = 500.0
+
+
+def run(cfg: dict, source: str) -> RunResult:
+    disc, heads = prepare(cfg, source)
+    p = plan(cfg, source, disc, heads)
+    pm, sc = cfg["permeameter"], cfg["solver"]
+    rho_g, tau, fall_s = p.rho_g, p.tau_s, p.fall_s
     D, d, L = pm["opening_mm"], pm["tube_mm"], disc.height_mm
     capacity = 0.25 * np.pi * d**2 / rho_g
     model = permeameter_model(disc, D, pm["rim"], pm["edge"], pm["filter"], capacity, sc["refine"])
     integrator = INTEGRATORS[sc["time_integration"]]
-    tau = falling_head_time_constant_s(disc.series_k_mm4_Ns, L, D, d, rho_g)
-    fall_s = tau * np.log(heads[0] / heads[-1])
-    spl = sc["steps_per_level"] or STEPS_PER_LEVEL[sc["time_integration"]]
-    dt_max = (sc["dt_max_rel"] or DT_MAX_REL[sc["time_integration"]]) * tau
     control = HeadSteps(
         model,
         integrator,
         rho_g * heads[0],
         rho_g * heads[-1],
         pm["repeats"],
-        min(sc["first_step_rel"] * disc.characteristic_time_s(), dt_max),
-        spl,
-        dt_max,
+        p.dt_first,
+        p.spl,
+        p.dt_max,
         TIME_LIMIT_FACTOR * fall_s,
     )
     stats = SolverStats()
@@ -276,5 +372,6 @@ register(
         run,
         "falling_head",
         "the documents' falling-head permeameter (001 App. C.2): k from the times of a falling oil column",
+        estimate,
     )
 )

@@ -32,7 +32,7 @@ from vlab.io.table import Table
 from vlab.physics.analytic.characterisation import line_fit
 from vlab.physics.loads import PiecewiseLinear
 from vlab.physics.model import BiphasicModel, BoundaryConditions, PrescribedDisplacement
-from vlab.scenes.common import OUTPUT_SCHEMA, SOLVER_SCHEMA, RunResult
+from vlab.scenes.common import OUTPUT_SCHEMA, SOLVER_SCHEMA, Estimate, RunResult, dofs_at, peak_memory
 from vlab.scenes.registry import SceneKind, register
 from vlab.scenes.specimen import Disc, disc_from_config, disc_schema, own_values, z_layout
 from vlab.solve.integrate import integrate
@@ -138,7 +138,8 @@ def check(cfg: dict, source: str, disc: Disc) -> None:
         )
 
 
-def build_model(disc: Disc, history: PiecewiseLinear, refine: int):
+def build_mesh_for(disc: Disc, refine: int):
+    """The disc's mesh: radial elements graded to the draining rim, the layers through the thickness."""
     a = disc.radius_mm
     blocks = []
     layout = z_layout(disc, NZ_CORE, NZ_LAYER) if disc.layered else [(0.0, disc.height_mm, 1, 1.0, "disc")]
@@ -152,7 +153,11 @@ def build_model(disc: Disc, history: PiecewiseLinear, refine: int):
             ((0, z0), (a, z0), (a, z1), (0, z1)), NR, nz, R_GRADING, grade, names=names, region=region
         )
         blocks.append(blk.refined(refine))
-    mesh = build_mesh(blocks)
+    return build_mesh(blocks)
+
+
+def build_model(disc: Disc, history: PiecewiseLinear, refine: int):
+    mesh = build_mesh_for(disc, refine)
     dofs = DofMap.for_mesh(mesh)
     top, bottom = mesh.boundary_nodes("top"), mesh.boundary_nodes("bottom")
     bcs = BoundaryConditions()
@@ -214,13 +219,53 @@ def prepare(cfg: dict, source: str) -> Disc:
     return disc
 
 
+def _time_scale(disc: Disc) -> float:
+    """The slowest radial consolidation (or relaxation) time of the disc's materials."""
+    return max(m.characteristic_time_s(disc.radius_mm) for m in disc.materials.values())
+
+
+def estimate(cfg: dict, source: str) -> Estimate:
+    """The unknowns, time steps and output rows a run needs (nothing solved)."""
+    disc = prepare(cfg, source)
+    st, solver_cfg = cfg["steps"], cfg["solver"]
+    history, _, t_read = protocol(st)
+    steps = None
+    if solver_cfg.get("local_tolerance") is None:  # else chosen by the error control
+        t_end = history.times[-1]
+        sched = make_schedule(
+            [history],
+            t_end,
+            _time_scale(disc),
+            solver_cfg,
+            STEP_FIRST_REL,
+            forced=list(t_read),
+            source=source,
+        )
+        steps = sched.n_steps
+    dofs = dofs_at(build_mesh_for(disc, 0), solver_cfg["refine"])
+    samples = cfg["output"]["n_times"] + 2 * st["n_steps"]
+    return Estimate(
+        dofs,
+        steps,
+        samples,
+        peak_memory(dofs, samples, LU_BYTES, BYTES_PER_SAMPLE),
+        step_keys=("solver.time_refine", "solver.steps_per_level", "solver.dt_max_rel", "steps.n_steps"),
+        sample_keys=("output.n_times",),
+    )
+
+
+# peak memory: the confined creep scene's fit (vlab.scenes.verification; the models are of a size)
+LU_BYTES = (1028.0, 1.247)
+BYTES_PER_SAMPLE = 1000.0
+
+
 def run(cfg: dict, source: str) -> RunResult:
     disc = prepare(cfg, source)
     st, solver_cfg = cfg["steps"], cfg["solver"]
     history, starts, t_read = protocol(st)
     model, probes = build_model(disc, history, solver_cfg["refine"])
     t_end = history.times[-1]
-    tc = max(m.characteristic_time_s(disc.radius_mm) for m in disc.materials.values())
+    tc = _time_scale(disc)
     forced = list(t_read)
     schedule = make_schedule([history], t_end, tc, solver_cfg, STEP_FIRST_REL, forced=forced, source=source)
     t_before = starts  # the ramp of each step starts here
@@ -263,5 +308,6 @@ register(
         run,
         "unconfined_steps",
         "the documents' unconfined step test (Zwick, 001 App. C.1): E from stress-strain readings",
+        estimate,
     )
 )
