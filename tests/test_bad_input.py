@@ -262,6 +262,23 @@ RANGE_CASES = [
         "o",
         (FH, "solver.first_step_rel", "[4.69e-09, 1]"),
     ),
+    ("run-creep-hold-1e300", _run(CREEP, "load.hold_s=1e300"), "o", (CREEP, "load.hold_s", "(0, 1e+08]")),
+    ("run-creep-r-1e-300", _run(CREEP, "specimen.radius_mm=1e-300"), "o", (CREEP, "radius_mm", "[0.001")),
+    ("run-creep-target-1e300", _run(CREEP, "load.target=1e300"), "o", (CREEP, "load.target", "(0, 1000]")),
+    (
+        "run-unconfined-aspect-1e7",
+        _run("rig_configs/verification/unconfined_relaxation.toml", "specimen.height_mm=1e4")
+        + ["--set", "specimen.radius_mm=1e-3"],
+        "o",
+        ("unconfined_relaxation.toml", "specimen.radius_mm, specimen.height_mm", "cannot be meshed"),
+    ),
+    (
+        "run-steps-hold-1e300",
+        _run("rig_configs/characterisation/unconfined_steps.toml", "steps.hold_s=1e300"),
+        "o",
+        ("unconfined_steps.toml", "steps.hold_s", "(0, 1e+08]"),
+    ),
+    ("synthesize-t-end-1e9", ["synthesize", "--t-end", "1e9", "--out", "m"], "m", ("t_end_s", "[2, 3600]")),
     (
         "run-steps-budget-unconfined-steps",
         _run("rig_configs/characterisation/unconfined_steps.toml", "solver.time_refine=10")

@@ -47,6 +47,10 @@ NZ_CORE, NZ_LAYER = 4, 2  # through the thickness of a layered disc (a homogeneo
 STEP_FIRST_REL = 1e-4  # first step after a load change / the radial consolidation time
 OUTPUT_FIRST_REL = 1e-3
 
+# the longest hold or ramp, s: ours (an assumption of vlab's; the documents hold 300 s), generous;
+# a hold of 1e300 s gave non-finite traces
+MAX_TIME_S = 1e8
+
 STEPS_SCHEMA = {
     "initial_mm": Field("float", 0.5, lo=0.0, doc="initial displacement, for full contact (001 App. C.1)"),
     "initial_hold_s": Field(
@@ -54,19 +58,28 @@ STEPS_SCHEMA = {
         300.0,
         lo=0.0,
         lo_open=True,
+        hi=MAX_TIME_S,
         doc="hold after the initial displacement (ours: as after a step)",
     ),
     "step_mm": Field("float", 0.2, lo=0.0, lo_open=True, doc="displacement of each step (001: 0.2 mm)"),
     "n_steps": Field("int", 5, lo=2, hi=100, doc="steps, each read once (001: 5)"),
-    "hold_s": Field("float", 300.0, lo=0.0, lo_open=True, doc="hold of each step (001: 300 s)"),
+    "hold_s": Field(
+        "float", 300.0, lo=0.0, lo_open=True, hi=MAX_TIME_S, doc="hold of each step (001: 300 s)"
+    ),
     "read_s": Field(
-        "float", 270.0, lo=0.0, lo_open=True, doc="reading time after each step's start (001: 270 s)"
+        "float",
+        270.0,
+        lo=0.0,
+        lo_open=True,
+        hi=MAX_TIME_S,
+        doc="reading time after each step's start (001: 270 s)",
     ),
     "ramp_s": Field(
         "float",
         1.0,
         lo=0.0,
         lo_open=True,
+        hi=MAX_TIME_S,
         doc="duration of each displacement change (ours: 1 s, 0.2 mm at 12 mm/min; the documents "
         "give no speed)",
     ),

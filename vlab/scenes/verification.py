@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vlab.core.errors import ConfigError
+from vlab.core.errors import ConfigError, MeshError
 from vlab.fem.assembly import DofMap
 from vlab.fem.mesh import Block, BoundaryLayer, Mesh, build_mesh
 from vlab.io.config import Field
@@ -76,6 +76,15 @@ OUTPUT_FIRST_REL = 1e-4
 # members of the creep and relaxation scenes at mesh levels -2 to 4: within 40 %)
 COST = CostModel(run=0.03, step=2.3e-5, solve=1.1e-7, factorization=2.2e-8, dof=1.4e-5)
 
+# Bounds of ours (assumptions of vlab's, not from the documents), generous around the shipped
+# cases (a 3 x 1 mm specimen, 0.02 MPa or 2 %, held 4000 s), so that the solver's round-off stays
+# far from the results: a hold of 1e300 s gave non-finite traces, a target of 1e300 overflow, a
+# radius of 1e-300 mm inverted elements
+MAX_SIZE_MM = 1e4
+MIN_SIZE_MM = 1e-3
+MAX_TIME_S = 1e8  # about three years
+MAX_TARGET = 1e3  # MPa of stress, or an axial strain (a strain of at most 1 is the physical one)
+
 _LOAD = {
     "control": Field(
         "str",
@@ -86,10 +95,11 @@ _LOAD = {
         "float",
         lo=0.0,
         lo_open=True,
+        hi=MAX_TARGET,
         doc="compressive stress in MPa (stress control) or compressive axial strain",
     ),
-    "ramp_s": Field("float", lo=0.0, doc="ramp duration; 0 means a step"),
-    "hold_s": Field("float", lo=0.0, lo_open=True, doc="time held after the ramp"),
+    "ramp_s": Field("float", lo=0.0, hi=MAX_TIME_S, doc="ramp duration; 0 means a step"),
+    "hold_s": Field("float", lo=0.0, lo_open=True, hi=MAX_TIME_S, doc="time held after the ramp"),
 }
 
 
@@ -98,8 +108,8 @@ def _schema(kind: str) -> dict:
         "kind": Field("str", choices=(kind,)),
         "description": Field("str", ""),
         "specimen": {
-            "radius_mm": Field("float", lo=0.0, lo_open=True),
-            "height_mm": Field("float", lo=0.0, lo_open=True),
+            "radius_mm": Field("float", lo=MIN_SIZE_MM, hi=MAX_SIZE_MM),
+            "height_mm": Field("float", lo=MIN_SIZE_MM, hi=MAX_SIZE_MM),
         },
         "material": dict(material_schema()),
         "load": dict(_LOAD),
@@ -392,7 +402,15 @@ def estimate(cfg: dict, source: str) -> Estimate:
     """The unknowns, time steps and output rows a run needs (nothing solved)."""
     scene = scene_from_config(cfg, source)
     solver_cfg = cfg["solver"]
-    dofs = dofs_at(mesh_for(scene, 0), solver_cfg["refine"])
+    try:
+        mesh0 = mesh_for(scene, 0)
+    except MeshError as exc:  # a bound alone does not exclude it: the aspect ratio of two bounded keys
+        raise ConfigError(
+            source,
+            "specimen.radius_mm, specimen.height_mm",
+            f"= {scene.radius_mm:g}, {scene.height_mm:g} mm cannot be meshed: {exc}",
+        ) from None
+    dofs = dofs_at(mesh0, solver_cfg["refine"])
     if cfg["output"]["equilibrium_only"]:
         return Estimate(dofs, 0, 1, peak_memory(dofs, 1, LU_BYTES, BYTES_PER_SAMPLE))
     steps = None

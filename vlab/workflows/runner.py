@@ -18,7 +18,7 @@ import os
 import time
 from pathlib import Path
 
-from vlab.core.errors import ConfigError
+from vlab.core.errors import ConfigError, MeshError
 from vlab.io.config import apply_overrides, display_path, get, read_toml, validate
 from vlab.io.folders import OutputFolder, write_record
 from vlab.io.output import atomic_write, run_record, write_csv
@@ -107,7 +107,16 @@ def resolve(
 
 
 def execute(cfg: dict, source: str) -> RunResult:
-    return KINDS[cfg["kind"]].run(cfg, source)
+    """Run a resolved scene; a mesh its sizes cannot make (MeshError: inverted or degenerate
+    elements, e.g. at an extreme aspect ratio only a finer level reaches) is a ConfigError."""
+    try:
+        return KINDS[cfg["kind"]].run(cfg, source)
+    except MeshError as exc:
+        raise ConfigError(
+            source,
+            "solver.refine",
+            f"= {get(cfg, 'solver.refine')!r}: the scene's sizes cannot be meshed: {exc}",
+        ) from None
 
 
 def timed_run(path: Path | str, overrides: list[str], repeat: int = 1) -> tuple[dict, RunResult, float]:

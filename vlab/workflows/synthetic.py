@@ -71,6 +71,9 @@ MAX_REPEATS = 9  # the seed formula keeps one digit for the repeat
 # The largest level: B's P1 reaches 8.75 V of the ADC's 10 V at 4.0 N and clips at 5.0 N
 # (measured on the truth); 4 N keeps ~13 % for the repeats' load scatter and the noise.
 MAX_LEVEL_N = 4.0
+# the longest record, s: ours (an assumption of vlab's; the documents record 12 s), generous; a
+# record of 1e9 s at 100 Hz asked for 745 GiB of sample times before anything was checked
+MAX_T_END_S = 3600.0
 
 TRUTH_DISC = {
     "material": "PU15_truth",
@@ -196,11 +199,12 @@ def _check_args(
         raise ConfigError(
             SOURCE, "repeats", f"{repeats!r} is not allowed; expected an integer in [1, {MAX_REPEATS}]"
         )
-    if not (np.isfinite(t_end_s) and t_end_s >= 2.0):
+    if not (np.isfinite(t_end_s) and 2.0 <= t_end_s <= MAX_T_END_S):
         raise ConfigError(
             SOURCE,
             "t_end_s",
-            f"{t_end_s!r} is not allowed; expected a number >= 2 s (the record must cover the load's stream)",
+            f"{t_end_s!r} is not allowed; expected a number in [2, {MAX_T_END_S:g}] s (the record must "
+            "cover the load's stream)",
         )
     return confs, lv
 
