@@ -14,6 +14,7 @@ import pandas as pd
 import pytest
 
 from vlab.cli import main
+from vlab.io.config import display_path
 from vlab.io.folders import seal
 from vlab.report.build import build_report, default_output
 
@@ -651,5 +652,5 @@ def test_bad_folders_exit_2(tmp_path: Path, capsys):
         out = tmp_path / "x.pdf"
         assert main(["report", str(folder), "--out", str(out)]) == 2
         err = capsys.readouterr().err
-        assert str(folder) in err and err.startswith("vlab: error:")
+        assert display_path(folder) in err and err.startswith("vlab: error:")
         assert not out.exists()

@@ -12,6 +12,7 @@ import pandas as pd
 import pytest
 
 from vlab.cli import main
+from vlab.io.config import display_path
 from vlab.io.folders import seal
 from vlab.report import layout as rp
 from vlab.report.build import PAGE_SETS, build_report
@@ -56,7 +57,7 @@ def _refused(folder: Path, tmp_path: Path, capsys) -> str:
     err = capsys.readouterr().err
     assert not out.exists()
     assert err.startswith("vlab: error:") and err.count("\n") == 1, err
-    assert str(folder) in err
+    assert display_path(folder) in err
     return err
 
 

@@ -313,7 +313,7 @@ def test_bad_sweep_files_exit_2_via_the_cli(tmp_path: Path, capsys, text: str, k
     out = tmp_path / "out"
     assert main(["sweep", str(sweep), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and f"{sweep}: {key}:" in err[0], err
+    assert len(err) == 1 and f"{display_path(sweep)}: {key}:" in err[0], err
     assert not out.exists()  # checked before anything is written
 
 
