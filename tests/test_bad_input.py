@@ -225,6 +225,82 @@ CASES = [
 ]
 
 
+# bounded keys: (case id, argv, the output location, what the one line must name: the file, the
+# key and the allowed range); each was a runaway, a traceback or NaN in an output before its bound
+FH = "rig_configs/characterisation/falling_head.toml"
+F = "rig_configs/model_F.toml"
+
+
+def _run(scene: str, *sets: str) -> list[str]:
+    return ["run", scene, *(x for kv in sets for x in ("--set", kv)), "--out", "o"]
+
+
+RANGE_CASES = [
+    ("run-E-1e308", _run(F, "disc.E_MPa=1e308"), "o", (F, "disc.E_MPa", "[0.0001, 100000]")),
+    ("run-E-1e-300", _run(F, "disc.E_MPa=1e-300"), "o", (F, "disc.E_MPa", "[0.0001, 100000]")),
+    ("run-creep-E-1e308", _run(CREEP, "material.E_MPa=1e308"), "o", (CREEP, "material.E_MPa", "[0.0001")),
+    (
+        "run-layer-E-factor",
+        _run(F, "disc.layer_E_factor=1e10", "disc.top_layer_mm=1"),
+        "o",
+        (F, "disc.layer_E_factor", "[0.0001, 100000]"),
+    ),
+    ("run-level-1e300", _run(F, "load.level_N=1e300"), "o", (F, "load.level_N", "(0, 100]")),
+    ("run-preload-1e300", _run(F, "load.preload_N=1e300"), "o", (F, "load.preload_N", "[0, 100]")),
+    (
+        "run-fh-readings-1e-6",
+        _run(FH, "permeameter.reading_interval_mm=1e-6"),
+        "o",
+        (FH, "permeameter.reading_interval_mm", "[0.5, 500]"),
+    ),
+    ("run-fh-dt-max-1e-9", _run(FH, "solver.dt_max_rel=1e-9"), "o", (FH, "solver.dt_max_rel", "budget")),
+    ("run-fh-head-1e15", _run(FH, "permeameter.h_start_mm=1e15"), "o", (FH, "h_start_mm", "(0, 100000]")),
+    ("run-fh-tube-1e6", _run(FH, "permeameter.tube_mm=1e6"), "o", (FH, "permeameter.tube_mm", "(0, 1000]")),
+    (
+        "run-fh-first-step-1e-300",
+        _run(FH, "solver.first_step_rel=1e-300"),
+        "o",
+        (FH, "solver.first_step_rel", "[4.69e-09, 1]"),
+    ),
+    ("run-creep-hold-1e300", _run(CREEP, "load.hold_s=1e300"), "o", (CREEP, "load.hold_s", "(0, 1e+08]")),
+    ("run-creep-r-1e-300", _run(CREEP, "specimen.radius_mm=1e-300"), "o", (CREEP, "radius_mm", "[0.001")),
+    ("run-creep-target-1e300", _run(CREEP, "load.target=1e300"), "o", (CREEP, "load.target", "(0, 1000]")),
+    (
+        "run-unconfined-aspect-1e7",
+        _run("rig_configs/verification/unconfined_relaxation.toml", "specimen.height_mm=1e4")
+        + ["--set", "specimen.radius_mm=1e-3"],
+        "o",
+        ("unconfined_relaxation.toml", "specimen.radius_mm, specimen.height_mm", "cannot be meshed"),
+    ),
+    (
+        "run-steps-hold-1e300",
+        _run("rig_configs/characterisation/unconfined_steps.toml", "steps.hold_s=1e300"),
+        "o",
+        ("unconfined_steps.toml", "steps.hold_s", "(0, 1e+08]"),
+    ),
+    ("synthesize-t-end-1e9", ["synthesize", "--t-end", "1e9", "--out", "m"], "m", ("t_end_s", "[2, 3600]")),
+    (
+        "run-steps-budget-unconfined-steps",
+        _run("rig_configs/characterisation/unconfined_steps.toml", "solver.time_refine=10")
+        + ["--set", "solver.steps_per_level=1024"],
+        "o",
+        ("unconfined_steps.toml", "solver.time_refine", "budget"),
+    ),
+]
+CASES += [c[:3] for c in RANGE_CASES]
+
+
+@pytest.mark.parametrize("argv,out,names", [c[1:] for c in RANGE_CASES], ids=[c[0] for c in RANGE_CASES])
+def test_a_bounded_key_names_file_key_and_range(lab: Path, monkeypatch, capsys, argv, out, names):
+    monkeypatch.chdir(lab)
+    before = _state(lab / out)
+    rc = main(list(argv))
+    err = capsys.readouterr().err
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert all(n in err for n in names), (names, err)
+    assert _state(lab / out) == before
+
+
 def _state(path: Path):
     """What is at ``path``: None, or every entry below it with its kind and content hash."""
     if not os.path.lexists(path):

@@ -32,7 +32,7 @@ from vlab.io.table import Table
 from vlab.physics.analytic.characterisation import line_fit
 from vlab.physics.loads import PiecewiseLinear
 from vlab.physics.model import BiphasicModel, BoundaryConditions, PrescribedDisplacement
-from vlab.scenes.common import OUTPUT_SCHEMA, SOLVER_SCHEMA, RunResult
+from vlab.scenes.common import OUTPUT_SCHEMA, SOLVER_SCHEMA, Estimate, RunResult, dofs_at, peak_memory
 from vlab.scenes.registry import SceneKind, register
 from vlab.scenes.specimen import Disc, disc_from_config, disc_schema, own_values, z_layout
 from vlab.solve.integrate import integrate
@@ -47,6 +47,10 @@ NZ_CORE, NZ_LAYER = 4, 2  # through the thickness of a layered disc (a homogeneo
 STEP_FIRST_REL = 1e-4  # first step after a load change / the radial consolidation time
 OUTPUT_FIRST_REL = 1e-3
 
+# the longest hold or ramp, s: ours (an assumption of vlab's; the documents hold 300 s), generous;
+# a hold of 1e300 s gave non-finite traces
+MAX_TIME_S = 1e8
+
 STEPS_SCHEMA = {
     "initial_mm": Field("float", 0.5, lo=0.0, doc="initial displacement, for full contact (001 App. C.1)"),
     "initial_hold_s": Field(
@@ -54,19 +58,28 @@ STEPS_SCHEMA = {
         300.0,
         lo=0.0,
         lo_open=True,
+        hi=MAX_TIME_S,
         doc="hold after the initial displacement (ours: as after a step)",
     ),
     "step_mm": Field("float", 0.2, lo=0.0, lo_open=True, doc="displacement of each step (001: 0.2 mm)"),
     "n_steps": Field("int", 5, lo=2, hi=100, doc="steps, each read once (001: 5)"),
-    "hold_s": Field("float", 300.0, lo=0.0, lo_open=True, doc="hold of each step (001: 300 s)"),
+    "hold_s": Field(
+        "float", 300.0, lo=0.0, lo_open=True, hi=MAX_TIME_S, doc="hold of each step (001: 300 s)"
+    ),
     "read_s": Field(
-        "float", 270.0, lo=0.0, lo_open=True, doc="reading time after each step's start (001: 270 s)"
+        "float",
+        270.0,
+        lo=0.0,
+        lo_open=True,
+        hi=MAX_TIME_S,
+        doc="reading time after each step's start (001: 270 s)",
     ),
     "ramp_s": Field(
         "float",
         1.0,
         lo=0.0,
         lo_open=True,
+        hi=MAX_TIME_S,
         doc="duration of each displacement change (ours: 1 s, 0.2 mm at 12 mm/min; the documents "
         "give no speed)",
     ),
@@ -138,7 +151,8 @@ def check(cfg: dict, source: str, disc: Disc) -> None:
         )
 
 
-def build_model(disc: Disc, history: PiecewiseLinear, refine: int):
+def build_mesh_for(disc: Disc, refine: int):
+    """The disc's mesh: radial elements graded to the draining rim, the layers through the thickness."""
     a = disc.radius_mm
     blocks = []
     layout = z_layout(disc, NZ_CORE, NZ_LAYER) if disc.layered else [(0.0, disc.height_mm, 1, 1.0, "disc")]
@@ -152,7 +166,11 @@ def build_model(disc: Disc, history: PiecewiseLinear, refine: int):
             ((0, z0), (a, z0), (a, z1), (0, z1)), NR, nz, R_GRADING, grade, names=names, region=region
         )
         blocks.append(blk.refined(refine))
-    mesh = build_mesh(blocks)
+    return build_mesh(blocks)
+
+
+def build_model(disc: Disc, history: PiecewiseLinear, refine: int):
+    mesh = build_mesh_for(disc, refine)
     dofs = DofMap.for_mesh(mesh)
     top, bottom = mesh.boundary_nodes("top"), mesh.boundary_nodes("bottom")
     bcs = BoundaryConditions()
@@ -214,13 +232,53 @@ def prepare(cfg: dict, source: str) -> Disc:
     return disc
 
 
+def _time_scale(disc: Disc) -> float:
+    """The slowest radial consolidation (or relaxation) time of the disc's materials."""
+    return max(m.characteristic_time_s(disc.radius_mm) for m in disc.materials.values())
+
+
+def estimate(cfg: dict, source: str) -> Estimate:
+    """The unknowns, time steps and output rows a run needs (nothing solved)."""
+    disc = prepare(cfg, source)
+    st, solver_cfg = cfg["steps"], cfg["solver"]
+    history, _, t_read = protocol(st)
+    steps = None
+    if solver_cfg.get("local_tolerance") is None:  # else chosen by the error control
+        t_end = history.times[-1]
+        sched = make_schedule(
+            [history],
+            t_end,
+            _time_scale(disc),
+            solver_cfg,
+            STEP_FIRST_REL,
+            forced=list(t_read),
+            source=source,
+        )
+        steps = sched.n_steps
+    dofs = dofs_at(build_mesh_for(disc, 0), solver_cfg["refine"])
+    samples = cfg["output"]["n_times"] + 2 * st["n_steps"]
+    return Estimate(
+        dofs,
+        steps,
+        samples,
+        peak_memory(dofs, samples, LU_BYTES, BYTES_PER_SAMPLE),
+        step_keys=("solver.time_refine", "solver.steps_per_level", "solver.dt_max_rel", "steps.n_steps"),
+        sample_keys=("output.n_times",),
+    )
+
+
+# peak memory: the confined creep scene's fit (vlab.scenes.verification; the models are of a size)
+LU_BYTES = (1028.0, 1.247)
+BYTES_PER_SAMPLE = 1000.0
+
+
 def run(cfg: dict, source: str) -> RunResult:
     disc = prepare(cfg, source)
     st, solver_cfg = cfg["steps"], cfg["solver"]
     history, starts, t_read = protocol(st)
     model, probes = build_model(disc, history, solver_cfg["refine"])
     t_end = history.times[-1]
-    tc = max(m.characteristic_time_s(disc.radius_mm) for m in disc.materials.values())
+    tc = _time_scale(disc)
     forced = list(t_read)
     schedule = make_schedule([history], t_end, tc, solver_cfg, STEP_FIRST_REL, forced=forced, source=source)
     t_before = starts  # the ramp of each step starts here
@@ -263,5 +321,6 @@ register(
         run,
         "unconfined_steps",
         "the documents' unconfined step test (Zwick, 001 App. C.1): E from stress-strain readings",
+        estimate,
     )
 )
