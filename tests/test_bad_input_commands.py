@@ -59,9 +59,8 @@ def test_calibrate_refuses_a_path_without_sensitivities(tmp_path, capsys, vary):
         ("disc.nu=0.38:0.1:0.7", "upper = 0.7 is outside disc.nu's allowed range (-1, 0.5)"),
         ("disc.nu=0.6:0.1:0.7", "outside disc.nu's allowed range (-1, 0.5)"),
         ("disc.nu=0.3:-1:0.45", "lower = -1 is outside disc.nu's allowed range (-1, 0.5)"),
-        ("disc.nu", "(the default: initial / 10 .. x 10) is outside disc.nu's allowed range"),
-        ("load.level_N=1.5:0:1e300", "lower = 0 is outside load.level_N's allowed range (0, inf)"),
-        ("disc.E_MPa=0.4:0:1", "lower = 0 is outside disc.E_MPa's allowed range (0, inf)"),
+        ("load.level_N=1.5:0:1e300", "lower = 0 is outside load.level_N's allowed range (0, 100]"),
+        ("disc.E_MPa=0.4:0:1", "lower = 0 is outside disc.E_MPa's allowed range [0.0001, 100000]"),
         ("disc.layer_E_factor=1:0:2", "outside disc.layer_E_factor's allowed range (0, inf)"),
     ],
 )
@@ -149,10 +148,14 @@ def test_run_refuses_an_empty_sensitivities_list(tmp_path, capsys, value):
     _refused(capsys, argv, out, "--sensitivities", "non-empty comma-separated list")
 
 
-def test_bench_refuses_an_empty_parts_list(tmp_path, capsys):
-    out = tmp_path / "out"
+def test_bench_refuses_an_empty_parts_list_without_earlier_parts(tmp_path, capsys):
+    out = tmp_path / "out"  # '' redraws an earlier bench's report: here there is none
     _refused(
-        capsys, ["bench", "--parts", "", "--out", str(out)], out, "--parts", "non-empty comma-separated list"
+        capsys,
+        ["bench", "--parts", "", "--out", str(out)],
+        out,
+        "--parts",
+        "holds no earlier parts to report",
     )
 
 
@@ -179,3 +182,13 @@ def test_import_refuses_a_column_mapped_twice(tmp_path, capsys, columns, needle)
         str(out),
     ]
     _refused(capsys, argv, out, needle)
+
+
+def test_default_bounds_stay_inside_the_parameters_range():
+    from vlab.workflows.calibration.varied import parse_vary
+    from vlab.workflows.runner import resolve
+
+    cfg, src = resolve(SCENE_B.replace("model_B", "model_F"), [])
+    nu, e = parse_vary(["disc.nu", "disc.E_MPa"], cfg, src)
+    assert (nu.lower, nu.initial) == (0.038, 0.38) and 0.49 < nu.upper < 0.5  # x 10 would be 3.8
+    assert (e.lower, e.upper) == (e.initial / 10, e.initial * 10)  # inside [1e-4, 1e5]: as given

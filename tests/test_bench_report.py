@@ -128,7 +128,8 @@ def test_bench_out_must_be_a_bench_folder_and_stays_as_it_was_after_a_failure(tm
     mine = tmp_path / "mine"  # a folder of the user's: refused before anything runs
     mine.mkdir()
     (mine / "notes.txt").write_text("keep me")
-    assert main(["bench", "--out", str(mine), "--parts", ""]) == 2
+    configs = str(ROOT / "rig_configs")
+    assert main(["bench", "--out", str(mine), "--parts", "stress", "--configs", configs]) == 2
     err = capsys.readouterr().err
     assert "is not a bench folder (it holds 'notes.txt')" in err and err.count("\n") == 1
     assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"]

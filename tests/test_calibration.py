@@ -130,7 +130,7 @@ def test_reported_optimum_is_settled(noisy_fit):
     short of that is polished and refitted).  The check reads the solve the fit made there."""
     from vlab.workflows.calibration import levenberg
     from vlab.workflows.calibration.methods import FIT_SE
-    from vlab.workflows.calibration.problem import fit_bounds, fit_scale
+    from vlab.workflows.calibration.varied import fit_bounds, fit_scale
 
     cal, res = noisy_fit
     n_before = cal.forward.n_solves

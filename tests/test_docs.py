@@ -52,7 +52,7 @@ def test_the_documented_scene_examples_are_valid_scenes():
     import shlex
 
     from vlab.api import load_scene
-    from vlab.workflows.calibration.problem import parse_vary
+    from vlab.workflows.calibration.varied import parse_vary
     from vlab.workflows.runner import resolve
 
     checked, failures = 0, []

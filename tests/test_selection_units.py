@@ -97,7 +97,7 @@ def test_a_class_starts_from_another_class_fit():
     clipped to this class's bounds, the rest at their initial values; a preset's start_from
     lapses when its class is not in the study; a user's must name a class of the study, and
     the starts may not form a cycle."""
-    from vlab.workflows.calibration.problem import Varied
+    from vlab.workflows.calibration.varied import Varied
 
     cls = {c.name: c for c in parse_classes({"maxwell": {}, "prony2": {}, "layered_maxwell": {}}, "s.toml")}
     assert cls["prony2"].start_from == "maxwell" and cls["layered_maxwell"].start_from == "maxwell"
@@ -418,7 +418,7 @@ class _LinearJoint:
     def __init__(self):
         from types import SimpleNamespace
 
-        from vlab.workflows.calibration.problem import Varied
+        from vlab.workflows.calibration.varied import Varied
         from vlab.workflows.selection.joint import JointFit
 
         rng = np.random.default_rng(11)

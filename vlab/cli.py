@@ -394,21 +394,29 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--parts",
         default="pareto,stress,skips,speed",
-        type=_names,
-        help="comma-separated subset of pareto, stress, skips, speed",
+        help="comma-separated subset of pareto, stress, skips, speed ('' redraws the report of the "
+        "parts an earlier bench left in --out)",
     )
     p.add_argument("--repeat", type=_int_in(1, 100), default=1, help="best of N timings")
     p.set_defaults(func=_cmd_bench)
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    from vlab.io.config import display_path
     from vlab.report.bench_pages import write_bench_report
-    from vlab.workflows.bench import run_bench
+    from vlab.workflows.bench import PARTS, run_bench
 
-    parts = args.parts
-    bad = [x for x in parts if x not in ("pareto", "stress", "skips", "speed")]
+    parts = tuple(x.strip() for x in args.parts.split(",") if x.strip())
+    bad = [x for x in parts if x not in PARTS]
     if bad:
-        raise ConfigError("--parts", ",".join(bad), "unknown part; allowed: pareto, stress, skips, speed")
+        raise ConfigError("--parts", ",".join(bad), f"unknown part; allowed: {', '.join(PARTS)}")
+    if not parts and not any((args.out / f"{p}.csv").is_file() for p in PARTS):
+        raise ConfigError(
+            "--parts",
+            "",
+            f"empty, and {display_path(args.out)} holds no earlier parts to report; "
+            f"allowed: {', '.join(PARTS)}",
+        )
     rec = run_bench(args.out, args.quick, parts, args.repeat, configs=args.configs, report=write_bench_report)
     print(f"benchmarks done in {rec['wall_s']:.0f} s -> {args.out}/bench_report.pdf, {args.out}/*.csv")
     return 0

@@ -8,6 +8,7 @@ samples 10 ms apart share the sensors' drift and interference and the white-nois
 optimistic; :mod:`.statistics`), and the text report and output files (:mod:`.report`).
 """
 
+from vlab.scenes.sensitivities import LOG_SUFFIXES
 from vlab.workflows.calibration.methods import (
     CI_PROBABILITY,
     CalibrationResult,
@@ -17,16 +18,10 @@ from vlab.workflows.calibration.methods import (
     spread_starts,
     two_point,
 )
-from vlab.workflows.calibration.problem import (
-    LOG_SUFFIXES,
-    Calibration,
-    ForwardModel,
-    Varied,
-    Windows,
-    parse_vary,
-)
+from vlab.workflows.calibration.problem import Calibration, ForwardModel, Windows
 from vlab.workflows.calibration.statistics import information_criteria, newey_west_covariance, robust_stderr
 from vlab.workflows.calibration.text_report import report, write_calibration
+from vlab.workflows.calibration.varied import Varied, parse_vary
 
 __all__ = [
     "CI_PROBABILITY",

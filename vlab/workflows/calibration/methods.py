@@ -36,17 +36,10 @@ from vlab.io.config import display_path
 from vlab.rig import COMPARISON_TIMES, V_TIME_S
 from vlab.rig.measurements import Measurement
 from vlab.workflows.calibration import levenberg
-from vlab.workflows.calibration.problem import (
-    Calibration,
-    ForwardModel,
-    Varied,
-    fit_bounds,
-    fit_scale,
-    ln_steps,
-    scene_values,
-)
+from vlab.workflows.calibration.problem import Calibration, ForwardModel
 from vlab.workflows.calibration.profile import CI_PROBABILITY, profile_bound
 from vlab.workflows.calibration.statistics import information_criteria
+from vlab.workflows.calibration.varied import Varied, fit_bounds, fit_scale, ln_steps, scene_values
 from vlab.workflows.pool import default_workers, pmap, process_pool
 
 # A fit approaches the optimum on the start's steps to within levenberg.START_SE standard errors

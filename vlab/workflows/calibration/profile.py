@@ -9,7 +9,8 @@ import math
 import numpy as np
 
 from vlab.workflows.calibration import levenberg
-from vlab.workflows.calibration.problem import Calibration, fit_bounds
+from vlab.workflows.calibration.problem import Calibration
+from vlab.workflows.calibration.varied import fit_bounds
 
 CI_PROBABILITY = 0.6826894921370859  # profile-likelihood intervals at 1 sigma, erf(1 / sqrt 2)
 PROFILE_ITERATIONS = 20  # points (one solve each) of one end of a profile interval (2-5; a jump more)

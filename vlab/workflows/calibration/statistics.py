@@ -58,7 +58,7 @@ def robust_stderr(
     """Standard errors that allow for correlated sensor errors (drift, interference): the
     Newey--West covariance of the fit's score at ``values`` from the weighted residuals'
     Jacobians per channel (``jacobians[c]`` (n, k) in the parameters' fit scale; ``varied``: the
-    :class:`~vlab.workflows.calibration.problem.Varied` parameters); errors of log-scale
+    :class:`~vlab.workflows.calibration.varied.Varied` parameters); errors of log-scale
     parameters mapped back by the delta method."""
     cov = newey_west_covariance(dict(jacobians), residuals)
     out = {}

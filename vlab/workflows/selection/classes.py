@@ -61,7 +61,7 @@ class ModelClass:
 
     def start(self, varied: list, fitted: dict[str, float] | None) -> dict[str, float] | None:
         """The fit's start from the values ``fitted`` by :attr:`start_from` (None without them):
-        each varied parameter (:class:`~vlab.workflows.calibration.problem.Varied`) at the
+        each varied parameter (:class:`~vlab.workflows.calibration.varied.Varied`) at the
         fitted value of its own path or its :attr:`start_map` path, clipped to its bounds, else
         at its initial value."""
         if fitted is None:

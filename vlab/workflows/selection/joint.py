@@ -39,7 +39,7 @@ from vlab.rig.loading import REFERENCE_FLOW_N_S
 from vlab.rig.measurements import Measurement
 from vlab.workflows.calibration import Calibration, Windows, newey_west_covariance
 from vlab.workflows.calibration import levenberg as lm
-from vlab.workflows.calibration.problem import fit_bounds, fit_scale, ln_steps, scene_values
+from vlab.workflows.calibration.varied import fit_bounds, fit_scale, ln_steps, scene_values
 from vlab.workflows.correction_rules import accuracy_of
 from vlab.workflows.runner import resolve
 from vlab.workflows.selection import criteria as crit

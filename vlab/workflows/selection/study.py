@@ -42,7 +42,8 @@ from vlab.workflows.selection import criteria as crit
 from vlab.workflows.selection.classes import ModelClass, parse_classes
 from vlab.workflows.selection.joint import JointFit
 from vlab.workflows.selection.predict import band_frame, coverage, meniscus_template, predict
-from vlab.workflows.study import _material, _override_list, _prediction_scene, _rows, measured_files
+from vlab.workflows.study import _rows
+from vlab.workflows.study_file import _material, _override_list, _prediction_scene, measured_files
 
 CRITERIA = ("predictive", "aic", "bic")
 PARSIMONY = ("none", "one_se")
