@@ -140,6 +140,9 @@ def modulus_keys() -> tuple[str, ...]:
 # the solver's round-off far from the results (at E = 1e-300 or 1e308 the stiffness matrix
 # under- or overflows and the solve gives NaN or does not end).
 MODULUS = Range(1e-4, 1e5)
+# A viscous branch's modulus may vanish (the law then tends to the elastic one); the equilibrium
+# modulus keeps the matrix regular, so only the upper bound applies.  Ours, as MODULUS.
+BRANCH_MODULUS = Range(0.0, 1e5)
 NU = Param("nu", "", "drained Poisson ratio", Range(-1.0, 0.5, lo_open=True, hi_open=True))
 K0 = Param("k_mm4_Ns", "mm^4/(N s)", "Darcy permeability (the reference value k0)")
 STRAIN_M = Param("M", "", "strain coefficient of the permeability", Range(0.0, None))

@@ -9,7 +9,7 @@ import numpy as np
 
 from vlab.core.errors import ParameterError
 from vlab.core.ranges import ANY, Range
-from vlab.physics.laws import MODULUS, NU, SOLIDS, Law, Param
+from vlab.physics.laws import BRANCH_MODULUS, MODULUS, NU, SOLIDS, Law, Param
 
 VOIGT_M = np.array([1.0, 1.0, 1.0, 0.0])
 
@@ -122,7 +122,7 @@ class Maxwell(ViscoelasticSolid):
 
     PARAMS = (
         Param("E0_MPa", "MPa", "maxwell: equilibrium modulus", range=MODULUS, modulus=True),
-        Param("E1_MPa", "MPa", "maxwell: branch modulus", range=MODULUS, modulus=True),
+        Param("E1_MPa", "MPa", "maxwell: branch modulus", range=BRANCH_MODULUS, modulus=True),
         Param("tau1_s", "s", "maxwell: relaxation time eta1/E1"),
         NU,
     )
@@ -147,7 +147,9 @@ class Prony(ViscoelasticSolid):
 
     PARAMS = (
         Param("E_inf_MPa", "MPa", "prony: equilibrium modulus", range=MODULUS, modulus=True),
-        Param("branch_E_MPa", "MPa", "prony: branch moduli", kind="floats", range=MODULUS, modulus=True),
+        Param(
+            "branch_E_MPa", "MPa", "prony: branch moduli", kind="floats", range=BRANCH_MODULUS, modulus=True
+        ),
         Param("branch_tau_s", "s", "prony: branch relaxation times", kind="floats"),
         NU,
     )
@@ -180,7 +182,7 @@ class Prony2(ViscoelasticSolid):
         Prony.PARAMS[0],
         Maxwell.PARAMS[1],
         Maxwell.PARAMS[2],
-        Param("E2_MPa", "MPa", "prony2: second branch modulus", range=MODULUS, modulus=True),
+        Param("E2_MPa", "MPa", "prony2: second branch modulus", range=BRANCH_MODULUS, modulus=True),
         Param("tau2_s", "s", "prony2: second branch relaxation time"),
         NU,
     )
