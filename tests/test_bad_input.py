@@ -240,6 +240,13 @@ RANGE_CASES = [
     ("run-E-1e-300", _run(F, "disc.E_MPa=1e-300"), "o", (F, "disc.E_MPa", "[0.0001, 100000]")),
     ("run-creep-E-1e308", _run(CREEP, "material.E_MPa=1e308"), "o", (CREEP, "material.E_MPa", "[0.0001")),
     (
+        "run-creep-k-1e-300",
+        _run(CREEP, "material.k_mm4_Ns=1e-300"),
+        "o",
+        (CREEP, "material.k_mm4_Ns", "[1e-08, 1e+08]"),
+    ),
+    ("run-k-1e300", _run(F, "disc.k_mm4_Ns=1e300"), "o", (F, "disc.k_mm4_Ns", "[1e-08, 1e+08]")),
+    (
         "run-layer-E-factor",
         _run(F, "disc.layer_E_factor=1e10", "disc.top_layer_mm=1"),
         "o",

@@ -104,7 +104,7 @@ BASE = CONFINED.read_text()
         (("nu = 0.1", "nu = 0.5"), "material.nu", "(-1, 0.5)"),
         (("nu = 0.1", "nu = -1.0"), "material.nu", "(-1, 0.5)"),
         (("E_MPa = 0.5", "E_MPa = 0.0"), "material.E_MPa", "[0.0001, 100000]"),
-        (("k_mm4_Ns = 1e-3", "k_mm4_Ns = -1e-3"), "material.k_mm4_Ns", "(0, inf)"),
+        (("k_mm4_Ns = 1e-3", "k_mm4_Ns = -1e-3"), "material.k_mm4_Ns", "[1e-08, 1e+08]"),
         (("radius_mm = 3.0", "radius_mm = 0.0"), "specimen.radius_mm", "[0.001, 10000]"),
         (("height_mm = 1.0", "height_mm = -1.0"), "specimen.height_mm", "[0.001, 10000]"),
         (("hold_s = 4000.0", "hold_s = 0.0"), "load.hold_s", "(0, 1e+08]"),

@@ -144,6 +144,11 @@ MODULUS = Range(1e-4, 1e5)
 # modulus keeps the matrix regular, so only the upper bound applies.  Ours, as MODULUS.
 BRANCH_MODULUS = Range(0.0, 1e5)
 NU = Param("nu", "", "drained Poisson ratio", Range(-1.0, 0.5, lo_open=True, hi_open=True))
-K0 = Param("k_mm4_Ns", "mm^4/(N s)", "Darcy permeability (the reference value k0)")
+# Every permeability, mm^4/(N s).  The bounds are ours (an assumption of vlab's, not from the
+# documents): the rig's PU discs have k ~ 20-100, the verification scenes 1e-3-1e-2, the stress
+# tests 1e-4-1e4; [1e-8, 1e8] is generous on both sides (at 1e-300 the consolidation time is
+# 1e300 s and the run's steps collapse to one: exit 0 with traces of nothing).
+PERMEABILITY = Range(1e-8, 1e8)
+K0 = Param("k_mm4_Ns", "mm^4/(N s)", "Darcy permeability (the reference value k0)", PERMEABILITY)
 STRAIN_M = Param("M", "", "strain coefficient of the permeability", Range(0.0, None))
 NU_ANY = ANY
