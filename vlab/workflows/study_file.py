@@ -121,6 +121,16 @@ def _material(name: str, source: str, key: str, rule_keys: bool = True) -> None:
         )
 
 
+def prediction_table(cfg: dict, name: str, schema: dict, source: str) -> dict:
+    """``[prediction.NAME]`` of a study file validated against ``schema`` (a table, its keys
+    known), stored back into ``cfg`` and returned."""
+    key, p = f"prediction.{name}", cfg["prediction"][name]
+    if not isinstance(p, dict):
+        raise ConfigError(source, key, f"expected a table [{key}] with keys {', '.join(schema)}, got {p!r}")
+    cfg["prediction"][name] = validate(p, schema, source, key + ".")
+    return cfg["prediction"][name]
+
+
 def load_study(path: Path | str) -> tuple[dict, str]:
     source = str(path)
     cfg = validate(read_toml(Path(path)), SCHEMA, source)
@@ -132,13 +142,9 @@ def load_study(path: Path | str) -> tuple[dict, str]:
             f"{cal['chi2_map']!r} is not allowed; expected 0 or an integer in [{MAP_MIN}, {MAP_MAX}]",
         )
     _material(cal["reference_material"], source, "calibration.reference_material")
-    for name, p in cfg["prediction"].items():
+    for name in cfg["prediction"]:
         key = f"prediction.{name}"
-        if not isinstance(p, dict):
-            raise ConfigError(
-                source, key, f"expected a table [{key}] with keys {', '.join(PREDICTION_SCHEMA)}, got {p!r}"
-            )
-        p = cfg["prediction"][name] = validate(p, PREDICTION_SCHEMA, source, key + ".")
+        p = prediction_table(cfg, name, PREDICTION_SCHEMA, source)
         if p["meniscus_material"] is None:
             p["meniscus_material"] = cal["reference_material"]
         _material(p["meniscus_material"], source, f"{key}.meniscus_material")

@@ -43,7 +43,13 @@ from vlab.workflows.selection.classes import ModelClass, parse_classes
 from vlab.workflows.selection.joint import JointFit
 from vlab.workflows.selection.predict import band_frame, coverage, meniscus_template, predict
 from vlab.workflows.study import _rows
-from vlab.workflows.study_file import _material, _override_list, _prediction_scene, measured_files
+from vlab.workflows.study_file import (
+    _material,
+    _override_list,
+    _prediction_scene,
+    measured_files,
+    prediction_table,
+)
 
 CRITERIA = ("predictive", "aic", "bic")
 PARSIMONY = ("none", "one_se")
@@ -345,13 +351,9 @@ def run_selection(path: Path | str, out_dir: Path | str) -> dict:
     files_b = measured_files(sel["measured"], base, source, "selection.measured")
     measured_b = by_level(files_b)
     predictions, pred_files = {}, {}
-    for name, p in cfg["prediction"].items():
+    for name in cfg["prediction"]:
         key = f"prediction.{name}"
-        if not isinstance(p, dict):
-            raise ConfigError(
-                source, key, f"expected a table [{key}] with keys {', '.join(PREDICTION_SCHEMA)}, got {p!r}"
-            )
-        p = cfg["prediction"][name] = validate(p, PREDICTION_SCHEMA, source, key + ".")
+        p = prediction_table(cfg, name, PREDICTION_SCHEMA, source)
         _override_list(p["overrides"], source, f"{key}.overrides", base / p["scene"])
         files = measured_files(p["measured"], base, source, f"{key}.measured")
         groups = by_level(files)
