@@ -48,6 +48,7 @@ from vlab.scenes.common import Estimate, RunResult, dofs_at, peak_memory
 from vlab.scenes.registry import SceneKind, register
 from vlab.scenes.reservoir import HeadSteps, permeameter_mesh, permeameter_model, steady_flow_factor
 from vlab.scenes.specimen import Disc, disc_from_config, disc_schema, own_values
+from vlab.scenes.verification import LU_BYTES  # the confined creep scene's memory fit
 from vlab.solve.integrators import INTEGRATORS
 from vlab.solve.linear import SolverSettings
 from vlab.solve.schedules import STEPS_PER_LEVEL, Schedule
@@ -267,9 +268,8 @@ def estimate(cfg: dict, source: str) -> Estimate:
     )
 
 
-# peak memory: the confined creep scene's fit (vlab.scenes.verification; the models are of a
-# size), and per step the recorded values (seven floats in lists, the readings' crossings)
-LU_BYTES = (1028.0, 1.247)
+# peak memory: the confined creep scene's fit (LU_BYTES, imported: the models are of a size),
+# and per step the recorded values (seven floats in lists, the readings' crossings)
 BYTES_PER_SAMPLE = 500.0
 
 

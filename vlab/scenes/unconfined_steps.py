@@ -35,6 +35,7 @@ from vlab.physics.model import BiphasicModel, BoundaryConditions, PrescribedDisp
 from vlab.scenes.common import OUTPUT_SCHEMA, SOLVER_SCHEMA, Estimate, RunResult, dofs_at, peak_memory
 from vlab.scenes.registry import SceneKind, register
 from vlab.scenes.specimen import Disc, disc_from_config, disc_schema, own_values, z_layout
+from vlab.scenes.verification import LU_BYTES  # the confined creep scene's memory fit
 from vlab.solve.integrate import integrate
 from vlab.solve.integrators import INTEGRATORS
 from vlab.solve.linear import SolverSettings
@@ -267,8 +268,7 @@ def estimate(cfg: dict, source: str) -> Estimate:
     )
 
 
-# peak memory: the confined creep scene's fit (vlab.scenes.verification; the models are of a size)
-LU_BYTES = (1028.0, 1.247)
+# peak memory: the confined creep scene's fit (LU_BYTES, imported: the models are of a size)
 BYTES_PER_SAMPLE = 1000.0
 
 
