@@ -312,6 +312,15 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
     return out
 
 
+def schema_field(schema: Mapping, dotted: str) -> Field | None:
+    """The :class:`Field` a schema declares at a dotted key (None where it declares none, or a
+    table)."""
+    node: Any = schema
+    for part in dotted.split("."):
+        node = node.get(part) if isinstance(node, Mapping) else None
+    return node if isinstance(node, Field) else None
+
+
 def get(data: Mapping, dotted: str) -> Any:
     node: Any = data
     for p in dotted.split("."):

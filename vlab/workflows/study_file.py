@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 
 from vlab.core.errors import ConfigError
-from vlab.io.config import Field, display_path, override, read_toml, validate
+from vlab.io.config import Field, display_path, override, read_toml, schema_field, validate
 from vlab.rig.library import library
 from vlab.rig.measurements import read_measurement
 from vlab.rig.repeats import average_repeats, check_scene
@@ -97,12 +97,10 @@ def _override_list(table: dict, source: str = "", key: str = "", scene: Path | N
 def _scene_allowed(scene: Path, dotted: str) -> str | None:
     """What the scene file's schema allows at ``dotted`` (None if that cannot be told)."""
     try:
-        spec = KINDS[read_toml(scene)["kind"]].schema()
-        for part in dotted.split("."):
-            spec = spec[part]
-        return spec.allowed() if isinstance(spec, Field) else None
+        spec = schema_field(KINDS[read_toml(scene)["kind"]].schema(), dotted)
     except (ConfigError, KeyError, TypeError):
         return None
+    return spec.allowed() if spec is not None else None
 
 
 def _material(name: str, source: str, key: str, rule_keys: bool = True) -> None:

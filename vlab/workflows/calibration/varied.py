@@ -13,7 +13,7 @@ import numpy as np
 
 from vlab.core.errors import CalibrationError, ConfigError, ScenePathError
 from vlab.core.ranges import Range
-from vlab.io.config import Field, get
+from vlab.io.config import get, schema_field
 from vlab.rig.library import scene_value
 from vlab.scenes import KINDS
 from vlab.scenes import indentation as rig
@@ -84,10 +84,8 @@ def _scene_value(cfg: dict, path: str) -> float | None:
 def _allowed_range(cfg: dict, path: str) -> Range:
     """The range the scene's schema allows at ``path`` (a material parameter's is its law's
     declaration, :func:`vlab.scenes.common.law_fields`); unbounded where the schema has none."""
-    node = KINDS[cfg["kind"]].schema()
-    for part in path.split("."):
-        node = node.get(part) if isinstance(node, dict) else None
-    return node.range if isinstance(node, Field) else Range()
+    spec = schema_field(KINDS[cfg["kind"]].schema(), path)
+    return spec.range if spec is not None else Range()
 
 
 def _inside(value: float, allowed: Range) -> float:
