@@ -430,6 +430,21 @@ LU_BYTES = (1541.0, 1.34)
 BYTES_PER_SAMPLE = 1500.0
 
 
+def record_span(cfg: dict) -> tuple[float, float, tuple[str, ...]]:
+    """The record a run samples: [0, load.t_end_s] at instruments.rate_Hz
+    (:func:`vlab.rig.instruments.sample_times`, as :func:`run` samples it)."""
+    t = ins.sample_times(float(cfg["load"]["t_end_s"]), float(cfg["instruments"]["rate_Hz"]))
+    return 0.0, float(t[-1]), ("load.t_end_s", "instruments.rate_Hz")
+
+
 register(
-    SceneKind("indentation_rig", schema, run, "rig", "the indentation rig: a virtual experiment", estimate)
+    SceneKind(
+        "indentation_rig",
+        schema,
+        run,
+        "rig",
+        "the indentation rig: a virtual experiment",
+        estimate,
+        record_span,
+    )
 )

@@ -25,7 +25,10 @@ class SceneKind:
     :class:`~vlab.scenes.common.RunResult`), ``report`` (the name of the report's page set for a
     run of this kind), a one-line ``doc`` and ``estimate`` (validated configuration and source ->
     :class:`~vlab.scenes.common.Estimate` of the unknowns, steps and samples a run needs, computed
-    without solving; the runner refuses a run beyond its budgets; None: not estimated)."""
+    without solving; the runner refuses a run beyond its budgets; None: not estimated) and
+    ``record_span`` (validated configuration -> (first, last time of a run's record, the keys that
+    set them), so that a sweep's output times are checked before it runs; None: known only after
+    the run)."""
 
     name: str
     schema: Callable[[], dict]
@@ -33,6 +36,7 @@ class SceneKind:
     report: str
     doc: str
     estimate: Callable[[dict, str], Estimate] | None = None
+    record_span: Callable[[dict], tuple[float, float, tuple[str, ...]]] | None = None
 
 
 KINDS: Registry[SceneKind] = Registry("scene kind")

@@ -436,6 +436,14 @@ LU_BYTES = (1028.0, 1.247)
 BYTES_PER_SAMPLE = 1000.0
 
 
+def record_span(cfg: dict) -> tuple[float, float, tuple[str, ...]]:
+    """The record a run writes: [0, load.ramp_s + load.hold_s], or its own output.times_s."""
+    own = cfg["output"].get("times_s")
+    if own:
+        return float(own[0]), float(own[-1]), ("output.times_s",)
+    return 0.0, float(cfg["load"]["ramp_s"] + cfg["load"]["hold_s"]), ("load.ramp_s", "load.hold_s")
+
+
 register(
     SceneKind(
         "confined_compression",
@@ -444,6 +452,7 @@ register(
         "verification",
         "confined compression (Terzaghi) creep or relaxation",
         estimate,
+        record_span,
     )
 )
 register(
@@ -454,5 +463,6 @@ register(
         "verification",
         "unconfined compression relaxation (Armstrong et al. 1984)",
         estimate,
+        record_span,
     )
 )

@@ -4,13 +4,13 @@ draws would overflow, and output times outside the runs' record (:func:`.spec.lo
 
 from __future__ import annotations
 
-import copy
 import itertools
 import math
 import sys
 
 from vlab.core.errors import ConfigError
-from vlab.io.config import get
+from vlab.io.config import apply_overrides, get, override
+from vlab.scenes import KINDS
 
 INT64 = (-(2**63), 2**63 - 1)  # the integers numpy draws
 TAIL_SD = 40.0  # standard deviations beyond which no normal draw comes (float64: p < 1e-300)
@@ -55,23 +55,11 @@ def _check_representable(dist: str, args: dict, source: str, key: str) -> None:
 
 
 def _record_span(cfg: dict) -> tuple[float, float, tuple[str, ...]] | None:
-    """(first, last time, the keys that set them) of a run's record, for the scene kinds where
-    the configuration alone says it: the rig samples [0, load.t_end_s] at instruments.rate_Hz
-    (:func:`vlab.rig.instruments.sample_times`, as its runs do); the verification scenes run
-    [0, load.ramp_s + load.hold_s], or their own output.times_s.  None for the other kinds (their
-    runs check the times after solving)."""
-    kind = cfg["kind"]
-    if kind == "indentation_rig":
-        from vlab.rig.instruments import sample_times
-
-        t = sample_times(float(cfg["load"]["t_end_s"]), float(cfg["instruments"]["rate_Hz"]))
-        return 0.0, float(t[-1]), ("load.t_end_s", "instruments.rate_Hz")
-    if kind in ("confined_compression", "unconfined_compression"):
-        own = cfg["output"].get("times_s")
-        if own:
-            return float(own[0]), float(own[-1]), ("output.times_s",)
-        return 0.0, float(cfg["load"]["ramp_s"] + cfg["load"]["hold_s"]), ("load.ramp_s", "load.hold_s")
-    return None
+    """(first, last time, the keys that set them) of a run's record, where the scene kind says it
+    from the configuration alone (:attr:`vlab.scenes.registry.SceneKind.record_span`); None for
+    the other kinds (their runs check the times after solving)."""
+    span = KINDS[cfg["kind"]].record_span
+    return None if span is None else span(cfg)
 
 
 def _check_times(source, times, cfg, params, base_label) -> None:
@@ -86,14 +74,7 @@ def _check_times(source, times, cfg, params, base_label) -> None:
         return
     combos = itertools.islice(itertools.product(*(p.values for p in varied)), 1000)  # a few at most
     for combo in combos:
-        point = dict(zip([p.path for p in varied], combo))
-        run_cfg = copy.deepcopy(cfg)
-        for vpath, v in point.items():
-            node = run_cfg
-            *head, last = vpath.split(".")
-            for part in head:
-                node = node[part]
-            node[last] = v
+        run_cfg = apply_overrides(cfg, [override(p.path, v) for p, v in zip(varied, combo)])
         try:
             t0, t1, keys = _record_span(run_cfg)
         except (TypeError, ValueError, KeyError):
