@@ -4,6 +4,7 @@ immutable results."""
 from __future__ import annotations
 
 import copy
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -180,7 +181,7 @@ def calibrate(
         raise ConfigError(
             "--channels", ",".join(bad), f"unknown channel; allowed: {', '.join(TRACE_CHANNELS)}"
         )
-    twice = sorted({c for i, c in enumerate(channels or ()) if c in list(channels)[:i]})
+    twice = sorted(c for c, n in Counter(channels or ()).items() if n > 1)
     if twice:
         raise ConfigError(
             "--channels",

@@ -17,6 +17,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from vlab.core.errors import ConfigError
@@ -148,9 +149,9 @@ def _numbers(df: pd.DataFrame | None, name: str, folder: Path, required: tuple[s
     if missing:
         raise folder_error(folder, f"{name} has no column {missing[0]!r}: not a vlab table of this run")
     for c in df.columns:
-        col = pd.to_numeric(df[c], errors="coerce")
-        if not col.notna().all() or not col.abs().lt(float("inf")).all():
-            row = int((~(col.notna() & col.abs().lt(float("inf")))).to_numpy().argmax()) + 1
+        bad = ~np.isfinite(pd.to_numeric(df[c], errors="coerce").to_numpy(float))  # text: NaN
+        if bad.any():
+            row = int(bad.argmax()) + 1
             raise folder_error(
                 folder, f"{name}: column {c!r} holds a non-numeric or non-finite value (row {row})"
             )
