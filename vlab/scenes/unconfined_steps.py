@@ -238,6 +238,13 @@ def _time_scale(disc: Disc) -> float:
     return max(m.characteristic_time_s(disc.radius_mm) for m in disc.materials.values())
 
 
+def _schedule(history: PiecewiseLinear, t_read: np.ndarray, tc: float, solver_cfg: dict, source: str):
+    """The steps of a run (forced through every reading), as the run and its estimate make them."""
+    return make_schedule(
+        [history], history.times[-1], tc, solver_cfg, STEP_FIRST_REL, forced=list(t_read), source=source
+    )
+
+
 def estimate(cfg: dict, source: str) -> Estimate:
     """The unknowns, time steps and output rows a run needs (nothing solved)."""
     disc = prepare(cfg, source)
@@ -245,17 +252,7 @@ def estimate(cfg: dict, source: str) -> Estimate:
     history, _, t_read = protocol(st)
     steps = None
     if solver_cfg.get("local_tolerance") is None:  # else chosen by the error control
-        t_end = history.times[-1]
-        sched = make_schedule(
-            [history],
-            t_end,
-            _time_scale(disc),
-            solver_cfg,
-            STEP_FIRST_REL,
-            forced=list(t_read),
-            source=source,
-        )
-        steps = sched.n_steps
+        steps = _schedule(history, t_read, _time_scale(disc), solver_cfg, source).n_steps
     dofs = dofs_at(build_mesh_for(disc, 0), solver_cfg["refine"])
     samples = cfg["output"]["n_times"] + 2 * st["n_steps"]
     return Estimate(
@@ -280,7 +277,7 @@ def run(cfg: dict, source: str) -> RunResult:
     t_end = history.times[-1]
     tc = _time_scale(disc)
     forced = list(t_read)
-    schedule = make_schedule([history], t_end, tc, solver_cfg, STEP_FIRST_REL, forced=forced, source=source)
+    schedule = _schedule(history, t_read, tc, solver_cfg, source)
     t_before = starts  # the ramp of each step starts here
     t_out = np.union1d(
         output_times(history.breakpoints(), t_end, cfg["output"]["n_times"], OUTPUT_FIRST_REL * tc),
