@@ -38,7 +38,6 @@ from vlab.core.errors import Interrupted, OutputError
 from vlab.io.config import display_path, read_text_file
 from vlab.io.folders import OutputFolder, read_record, verify_folder, write_record
 from vlab.io.output import atomic_write, config_hash, recorded_command, versions, write_text
-from vlab.workflows import runner
 from vlab.workflows.sweep.design import Run, expand
 from vlab.workflows.sweep.executors import make_executor, run_one
 from vlab.workflows.sweep.spec import Sweep, load_sweep
@@ -229,7 +228,7 @@ def run_sweep(
     ]
     by_id = {r.run_id: r for r in todo}
     run_walls: list[float] = []
-    base_cfg = runner.resolve(sweep.base, list(sweep.fixed), source=sweep.base_label or None)[0]
+    base_cfg = sweep.base_config  # resolved with the fixed settings by load_sweep
     record = {
         "vlab_sweep": 1,
         "status": "running",
