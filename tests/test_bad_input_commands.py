@@ -40,6 +40,24 @@ def test_calibrate_refuses_a_channel_named_twice(tmp_path, capsys):
     _refused(capsys, argv, out, "--channels", "P1_kPa named twice")
 
 
+@pytest.mark.parametrize("plain", [False, True])
+@pytest.mark.parametrize("copy", [False, True])
+def test_calibrate_refuses_a_record_given_twice(tmp_path, capsys, plain, copy):
+    """The same record twice would be averaged as two repeats and halve their scatter; vlab's
+    files carry a repeat number, plain CSVs (``--columns``) and copies are compared by content."""
+    second = B_FILE
+    if copy:
+        second = str(tmp_path / "copy.csv")
+        Path(second).write_bytes(Path(B_FILE).read_bytes())
+    out = tmp_path / "out"
+    argv = _calibrate(out, "--vary", "disc.E_MPa")
+    argv[argv.index(B_FILE)] = f"{B_FILE},{second}"
+    if plain:
+        argv += ["--columns", "t=t_s,P1=P1_kPa"]
+    how = "the same content as" if copy else "the same file"
+    _refused(capsys, argv, out, "--measured", "given twice", how)
+
+
 def test_calibrate_refuses_a_path_varied_twice(tmp_path, capsys):
     out = tmp_path / "out"
     argv = _calibrate(out, "--vary", "disc.k_mm4_Ns=40:1:100,disc.k_mm4_Ns=40:1:100")

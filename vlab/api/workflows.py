@@ -43,6 +43,7 @@ def _measurement(measured, scene: Scene, columns, units):
     files = [measured] if isinstance(measured, (str, Path)) else list(measured)
     if any(isinstance(f, Measurement) for f in files):
         return average_repeats(files)
+    _refuse_same_file_twice(files)
     if columns is not None or units is not None:
         cfg = scene._config
         conf, level = _configuration_of(cfg), float(cfg["load"]["level_N"])
@@ -53,6 +54,39 @@ def _measurement(measured, scene: Scene, columns, units):
     else:
         ms = [read_measurement(f) for f in files]
     return average_repeats(ms)
+
+
+def _refuse_same_file_twice(files) -> None:
+    """Repeats are averaged, and their scatter weights the fit: one record given twice (by the same
+    path, or a copy of it) would count double and understate the scatter.  vlab's own files also
+    say their repeat number; a plain CSV does not, so the files themselves are compared."""
+    import hashlib
+    import os
+
+    from vlab.core.errors import ConfigError
+    from vlab.io.config import display_path
+
+    by_path: dict[str, object] = {}
+    by_content: dict[str, object] = {}
+    for f in files:
+        try:
+            digest = hashlib.sha256(Path(f).read_bytes()).hexdigest()
+        except OSError:
+            continue  # the reader names a missing or unreadable file
+        path = os.path.realpath(f)
+        if path in by_path or digest in by_content:
+            how = (
+                "the same file"
+                if path in by_path
+                else f"the same content as {display_path(by_content[digest])}"
+            )
+            raise ConfigError(
+                "--measured",
+                display_path(f),
+                f"given twice ({how}); repeats are averaged and their scatter weights the fit, "
+                "so give each record once",
+            )
+        by_path[path] = by_content[digest] = f
 
 
 @dataclass(frozen=True)
