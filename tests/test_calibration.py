@@ -250,6 +250,8 @@ def test_cli_calibrate_and_bad_inputs(tmpdir_module, tmp_path, capsys):
     )
     assert rec["fitted_solve"]["solver"]["steps"] > 0 and rec["config_hash"] and "seed" in rec
     assert "SYNTHETIC measurements" in (out / "calibration_report.txt").read_text()
+    first, header = (out / "calibration_traces.csv").read_text().splitlines()[:2]
+    assert first.startswith("# SYNTHETIC: ") and header.startswith("t_s,")  # the table says it too
     pdf = tmp_path / "cal.pdf"  # the folder's report: summary, traces, parameters, multi-start
     assert main(["report", str(out), "--out", str(pdf)]) == 0
     pymupdf = pytest.importorskip("pymupdf")

@@ -93,6 +93,13 @@ def report(res: CalibrationResult) -> str:
     return "\n".join(lines) + "\n"
 
 
+# the first line of calibration_traces.csv when the measured files were made by a model
+SYNTHETIC_TRACES_NOTICE = (
+    "SYNTHETIC: the measured columns are the mean of synthetic files (made by a model, not a "
+    "laboratory measurement); the *_model columns are vlab's model at the fitted values"
+)
+
+
 def write_calibration(out: Path, cal: Calibration, res: CalibrationResult) -> str:
     """Write ``calibration_report.txt``, ``calibration_traces.csv`` (measured beside fitted,
     ``*_model``) and, last, ``calibration.json`` listing both with their sha256 into ``out``;
@@ -101,10 +108,10 @@ def write_calibration(out: Path, cal: Calibration, res: CalibrationResult) -> st
     write_text(out / "calibration_report.txt", text)
     chans = [c for c in TRACE_CHANNELS if c in cal.data]  # a record may lack channels
     fitted = res.fitted[chans].rename(columns={c: f"{c}_model" for c in chans})
-    write_csv(
-        out / "calibration_traces.csv",
-        pd.concat([cal.data[["t_s", *chans]].reset_index(drop=True), fitted], axis=1),
-    )
+    traces = pd.concat([cal.data[["t_s", *chans]].reset_index(drop=True), fitted], axis=1)
+    if res.measured_synthetic:  # the table says it of itself, as a virtual acquisition's does
+        traces.attrs["notice"] = SYNTHETIC_TRACES_NOTICE
+    write_csv(out / "calibration_traces.csv", traces)
     cfg = cal.config  # the scene resolved with the base overrides, before any varied value
     rec = {
         **res.as_dict(),
