@@ -20,11 +20,10 @@ from pathlib import Path
 
 from vlab.cli_args import UsageError, _int_in, _names, _Parser, _positive_float, _window
 from vlab.core.errors import INPUT_ERRORS, ConfigError, Interrupted, SolverError
+from vlab.core.ranges import CHI2_MAP, STARTS
 
 EXIT_USAGE = 2
 EXIT_SOLVER = 1  # the input was valid but the solver stopped (a step failed after its cut-backs)
-MAX_STARTS = 16  # --starts (as the study file's calibration.starts)
-MAX_MAP = 25  # --map N: N x N forward solves (as the study file's calibration.chi2_map)
 
 
 def _add_set(p: argparse.ArgumentParser, help: str) -> None:
@@ -141,12 +140,15 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
         help="time window of the fit, s (needed to fit a record shorter than the scene)",
     )
     p.add_argument(
-        "--starts", type=_int_in(1, MAX_STARTS), default=1, help="multi-start: number of initial guesses"
+        "--starts",
+        type=_int_in(int(STARTS.lo), int(STARTS.hi)),
+        default=1,
+        help="multi-start: number of initial guesses",
     )
     p.add_argument("--ci", action="store_true", help="profile-likelihood confidence intervals")
     p.add_argument(
         "--map",
-        type=_int_in(2, MAX_MAP, zero=True),
+        type=_int_in(int(CHI2_MAP.lo), int(CHI2_MAP.hi), zero=True),
         default=0,
         metavar="N",
         help="chi-square map on an N x N grid (two --vary parameters)",

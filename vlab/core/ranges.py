@@ -56,3 +56,10 @@ POSITIVE = Range(0.0, None, lo_open=True)
 NON_NEGATIVE = Range(0.0, None)
 FRACTION = Range(0.0, 1.0, lo_open=True, hi_open=True)
 POISSON = Range(-1.0, 0.5, lo_open=True, hi_open=True)
+
+
+# Bounds of ours that the command line and the study file share (vlab calibrate's --starts and
+# --map, the study file's calibration.starts and calibration.chi2_map): here, where the CLI can
+# import them without loading a workflow.
+STARTS = Range(1, 16)  # multi-start: initial guesses
+CHI2_MAP = Range(2, 25)  # the chi-square map's N x N grid (0: none): N^2 forward solves

@@ -11,6 +11,7 @@ import math
 from pathlib import Path
 
 from vlab.core.errors import ConfigError
+from vlab.core.ranges import CHI2_MAP, STARTS
 from vlab.io.config import Field, display_path, override, read_toml, schema_field, validate
 from vlab.rig.library import library
 from vlab.rig.measurements import read_measurement
@@ -19,8 +20,8 @@ from vlab.scenes import KINDS
 from vlab.workflows.correction_rules import RULES, derived_meniscus
 from vlab.workflows.runner import resolve
 
-# the chi-square map's grid: 0 (none) or N x N points, N in [MAP_MIN, MAP_MAX] (the CLI's --map)
-MAP_MIN, MAP_MAX = 2, 25
+# the chi-square map's grid: 0 (none) or N x N points, N in [MAP_MIN, MAP_MAX], as the CLI's --map
+MAP_MIN, MAP_MAX = int(CHI2_MAP.lo), int(CHI2_MAP.hi)
 
 SCHEMA = {
     "description": Field("str", ""),
@@ -30,7 +31,7 @@ SCHEMA = {
         "measured": Field("str", doc="glob of the measured files (repeats are averaged)"),
         "vary": Field("str", "disc.E_MPa,disc.k_mm4_Ns"),
         "method": Field("str", "full", choices=("full", "two-point")),
-        "starts": Field("int", 3, lo=1, hi=16),
+        "starts": Field("int", 3, lo=STARTS.lo, hi=STARTS.hi),  # as the CLI's --starts
         "confidence_intervals": Field("bool", True),
         # 0 or N in [MAP_MIN, MAP_MAX], as the command line's --map (checked in load_study)
         "chi2_map": Field(
