@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from vlab.cli import main
-from vlab.io.config import display_path
+from vlab.io.config import Field, display_path
 from vlab.io.folders import seal
 from vlab.report import layout as rp
 from vlab.report.build import PAGE_SETS, build_report
@@ -21,16 +21,17 @@ from vlab.scenes import KINDS, SceneKind
 
 pymupdf = pytest.importorskip("pymupdf")
 
+TOY_SCHEMA = {"kind": Field("str"), "description": Field("str", "")}
 TOY = SceneKind(
-    "toy_kind", lambda: {}, lambda cfg, source: None, "toy_pages", "a toy kind for the report tests"
+    "toy_kind", lambda: TOY_SCHEMA, lambda cfg, source: None, "toy_pages", "a toy kind for the report tests"
 )
 
 
-def _toy_run(folder: Path, kind: str = "toy_kind") -> Path:
+def _toy_run(folder: Path, kind: str = "toy_kind", **extra) -> Path:
     """A minimal run folder: run.json and traces.csv."""
     folder.mkdir(parents=True)
     rec = {
-        "config": {"kind": kind, "description": "a toy run"},
+        "config": {"kind": kind, "description": "a toy run", **extra},
         "config_hash": "toyhash42",
         "source": "toy.toml",
     }
@@ -70,6 +71,15 @@ def test_a_run_of_an_unknown_kind_is_refused(tmp_path: Path, capsys):
     folder = _toy_run(tmp_path / "unknown", kind="no_such_kind")
     err = _refused(folder, tmp_path, capsys)
     assert "'no_such_kind'" in err and "not a registered scene kind" in err
+
+
+def test_a_record_whose_config_is_not_of_its_kind_is_refused(tmp_path: Path, capsys):
+    """A run.json whose kind was changed (another kind's config under it) is refused with the key
+    its kind does not know; its pages would only say "could not be drawn"."""
+    folder = _toy_run(tmp_path / "relabelled", specimen={"height_mm": 1.0})
+    with KINDS.temporarily(TOY.name, TOY), PAGE_SETS.temporarily("toy_pages", _toy_pages):
+        err = _refused(folder, tmp_path, capsys)
+    assert "its config is not a 'toy_kind' scene" in err and "specimen: unknown key" in err
 
 
 def test_a_kind_without_a_registered_page_set_is_refused(tmp_path: Path, capsys):

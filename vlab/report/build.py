@@ -8,8 +8,9 @@ pages (:mod:`vlab.report.study_pages`).  A run folder gets the page set that its
 (:mod:`vlab.report.rig_pages`) and ``"verification"`` (:mod:`vlab.report.verification_pages`) are
 registered here, and so are the characterisation tests' ``"unconfined_steps"`` and
 ``"falling_head"`` (:mod:`vlab.report.characterisation_pages`, which also draws the folder of
-``vlab characterise``); a kind that is not registered, or whose page set is not, is a ConfigError
-naming the folder.  A new scene kind's pages are one ``PAGE_SETS.add(name, function)`` away.
+``vlab characterise``); a kind that is not registered, or whose page set is not, or a record whose
+config does not validate against its kind's schema (a record relabelled with another kind), is a
+ConfigError naming the folder.  A new scene kind's pages are one ``PAGE_SETS.add(name, function)`` away.
 
 The PDF's metadata carry the Title, Author ``vlab``, Subject and Keywords with the
 configuration hash.  ``--out`` is checked before anything is read or drawn (not a folder, not
@@ -19,6 +20,7 @@ inside the source folder, writable); the PDF is written atomically
 
 from __future__ import annotations
 
+import copy
 import os
 import warnings
 from collections.abc import Callable
@@ -26,9 +28,9 @@ from pathlib import Path
 
 import matplotlib
 
-from vlab.core.errors import OutputError
+from vlab.core.errors import ConfigError, OutputError
 from vlab.core.registry import Registry
-from vlab.io.config import display_path
+from vlab.io.config import display_path, validate
 from vlab.io.folders import check_output_file, write_output_file
 from vlab.report import layout as rp
 from vlab.report.calibration_folder import calibration_folder_pages
@@ -128,6 +130,13 @@ def run_pages(res: RunFolder) -> tuple[list[Callable], dict]:
             f"run.json: scene kind {kind!r} is not a registered scene kind "
             f"({', '.join(KINDS)}); no report for it",
         )
+    try:  # a record's config validates against its own kind's schema; another kind's does not
+        validate(copy.deepcopy(res.record["config"]), KINDS[kind].schema(), "run.json")
+    except ConfigError as exc:
+        raise folder_error(
+            res.folder,
+            f"run.json: its config is not a {kind!r} scene ({exc.key}: {exc.message}); no report for it",
+        ) from None
     name = KINDS[kind].report
     if name not in PAGE_SETS:
         raise folder_error(
