@@ -229,6 +229,7 @@ CASES = [
 # key and the allowed range); each was a runaway, a traceback or NaN in an output before its bound
 FH = "rig_configs/characterisation/falling_head.toml"
 F = "rig_configs/model_F.toml"
+B = "rig_configs/model_B.toml"
 
 
 def _run(scene: str, *sets: str) -> list[str]:
@@ -286,6 +287,12 @@ RANGE_CASES = [
         ("unconfined_steps.toml", "steps.hold_s", "(0, 1e+08]"),
     ),
     ("synthesize-t-end-1e9", ["synthesize", "--t-end", "1e9", "--out", "m"], "m", ("t_end_s", "[2, 3600]")),
+    # the rig's lengths, times and sand flow (bounds of ours: vlab.scenes.common, indentation_setup)
+    ("run-flow-1e-300", _run(B, "load.flow_N_s=1e-300"), "o", (B, "load.flow_N_s", "[0.0001, 10000]")),
+    ("run-disc-r-1e7", _run(F, "geometry.disc_radius_mm=1e7"), "o", (F, "disc_radius_mm", "[0.001, 10000]")),
+    ("run-t-end-1e300", _run(F, "load.t_end_s=1e300"), "o", (F, "load.t_end_s", "(0, 1e+08]")),
+    ("run-meniscus-r-1e-9", _run(F, "meniscus.r_inner_mm=1e-9"), "o", (F, "r_inner_mm", "[0.001, 10000]")),
+    ("run-lever-1e9", _run(B, "load.lever_ratio=1e9"), "o", (B, "load.lever_ratio", "[0.001, 1000]")),
     (
         "run-steps-budget-unconfined-steps",
         _run("rig_configs/characterisation/unconfined_steps.toml", "solver.time_refine=10")

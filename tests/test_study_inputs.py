@@ -185,7 +185,7 @@ CASES = {
         "prediction/A/overrides/meniscus.r_inner_mm",
         float("nan"),
         "prediction.A.overrides.meniscus.r_inner_mm",
-        "(0, inf)",
+        "[0.001, 10000]",
     ),
     "prediction-unknown-scene-key": (
         "prediction/A/overrides/meniscus.colour",
@@ -257,7 +257,7 @@ SELECTION_CASES = {
         "prediction/A/overrides/meniscus.r_inner_mm",
         float("nan"),
         "prediction.A.overrides.meniscus.r_inner_mm",
-        "(0, inf)",
+        "[0.001, 10000]",
     ),
     "selection-glob-absolute-empty": (
         "selection/measured",

@@ -63,16 +63,16 @@ def _refuse_same_file_twice(files) -> None:
     import hashlib
     import os
 
-    from vlab.core.errors import ConfigError
-    from vlab.io.config import display_path
+    from vlab.core.errors import ConfigError, InputFileError
+    from vlab.io.config import MAX_CSV_BYTES, display_path, read_text_file
 
     by_path: dict[str, object] = {}
     by_content: dict[str, object] = {}
     for f in files:
-        try:
-            digest = hashlib.sha256(Path(f).read_bytes()).hexdigest()
-        except OSError:
-            continue  # the reader names a missing or unreadable file
+        try:  # as the reader reads it: a regular file of bounded size, a FIFO never blocks
+            digest = hashlib.sha256(read_text_file(f, MAX_CSV_BYTES).encode()).hexdigest()
+        except InputFileError:
+            continue  # the reader names the problem
         path = os.path.realpath(f)
         if path in by_path or digest in by_content:
             how = (

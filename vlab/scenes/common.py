@@ -16,6 +16,14 @@ from vlab.physics.materials import Biphasic, from_parameters
 from vlab.solve.integrators import INTEGRATORS
 from vlab.solve.stats import SolverStats
 
+# Bounds of ours (assumptions of vlab's, not from the documents) on every scene kind's lengths and
+# times, generous around the rig and the test specimens (a 26 mm disc, a 3 x 1 mm specimen,
+# records of seconds to hours), so that the solver's round-off stays far from the results: a hold
+# of 1e300 s gave non-finite traces, a radius of 1e-300 mm inverted elements
+MIN_SIZE_MM = 1e-3
+MAX_SIZE_MM = 1e4
+MAX_TIME_S = 1e8  # about three years
+
 
 def law_fields(choice_defaults: bool = True) -> dict[str, Field]:
     """A nullable schema field for every parameter of every registered material law (the laws'

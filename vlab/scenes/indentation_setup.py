@@ -24,13 +24,27 @@ from vlab.rig.rig_model import (
     RigScene,
     layer_parameters,
 )
-from vlab.scenes.common import OUTPUT_SCHEMA, SOLVER_SCHEMA, law_fields
+from vlab.scenes.common import (
+    MAX_SIZE_MM,
+    MAX_TIME_S,
+    MIN_SIZE_MM,
+    OUTPUT_SCHEMA,
+    SOLVER_SCHEMA,
+    law_fields,
+)
 from vlab.solve.integrators import INTEGRATORS
 
 # the largest preload and main-load increment, N.  Ours (an assumption of vlab's, not from the
 # documents): the rig's loads are ~1-3 N (0.25 N indenter, sand stream up to 2.25 N); 100 N is
 # generous and keeps the solver's round-off far from the results (at 1e300 N the solve gives NaN)
 MAX_LOAD_N = 100.0
+# More bounds of ours, as generous (the sizes and times are every scene kind's, MAX_SIZE_MM and
+# MAX_TIME_S): the sand flow in [1e-4, 1e4] N/s, around the 1.5 N step's 0.87 N/s (1.5 N in
+# 1.72 s; a flow of 1e-300 N/s overflowed the stream's time), the balance arm's lever ratio (2 on
+# the rig) within a factor 1e3 of 1.  (The surface layers' factors need none: the layers' moduli
+# and permeability they give are checked against the laws' ranges.)
+MIN_FLOW_N_S, MAX_FLOW_N_S = 1e-4, 1e4
+MAX_LEVER_RATIO = 1e3
 STEPS_PER_LEVEL = 4  # time error ~0.4 % of the P1 peak, 0.2 % of V (benchmarks/bench_rig.py)
 
 
@@ -51,20 +65,32 @@ def schema() -> dict:
         "seed": Field("int", 1, lo=0, doc="random seed of the instruments and of the repeats"),
         "repeats": Field("int", 1, lo=1, hi=100, doc="re-runs with run-to-run scatter in the sand flow"),
         "geometry": {
-            "disc_radius_mm": Field("float", 26.0, lo=0.0, lo_open=True),
-            "disc_height_mm": Field("float", 10.0, lo=0.0, lo_open=True),
-            "indenter_radius_mm": Field("float", 30.0, lo=0.0, lo_open=True),
-            "indenter_center_z_mm": Field("float", 40.0),
+            "disc_radius_mm": Field("float", 26.0, lo=MIN_SIZE_MM, hi=MAX_SIZE_MM),
+            "disc_height_mm": Field("float", 10.0, lo=MIN_SIZE_MM, hi=MAX_SIZE_MM),
+            "indenter_radius_mm": Field("float", 30.0, lo=MIN_SIZE_MM, hi=MAX_SIZE_MM),
+            "indenter_center_z_mm": Field("float", 40.0, lo=-2 * MAX_SIZE_MM, hi=2 * MAX_SIZE_MM),
         },
         "disc": {
             **_material_section(),
-            "top_layer_mm": Field("float", 0.0, lo=0.0, doc="surface layer under the indenter"),
-            "bottom_layer_mm": Field("float", 0.0, lo=0.0, doc="surface layer on the foundation"),
+            "top_layer_mm": Field(
+                "float", 0.0, lo=0.0, hi=MAX_SIZE_MM, doc="surface layer under the indenter"
+            ),
+            "bottom_layer_mm": Field(
+                "float", 0.0, lo=0.0, hi=MAX_SIZE_MM, doc="surface layer on the foundation"
+            ),
             "layer_E_factor": Field(
-                "float", 1.0, lo=0.0, lo_open=True, doc="surface layers' moduli / the core's"
+                "float",
+                1.0,
+                lo=0.0,
+                lo_open=True,
+                doc="surface layers' moduli / the core's",
             ),
             "layer_k_factor": Field(
-                "float", 1.0, lo=0.0, lo_open=True, doc="surface layers' permeability / the core's"
+                "float",
+                1.0,
+                lo=0.0,
+                lo_open=True,
+                doc="surface layers' permeability / the core's",
             ),
             "base": Field(
                 "str",
@@ -78,22 +104,24 @@ def schema() -> dict:
                 "float", 0.0, lo=0.0, doc="adhesive base: tensile strength of the bond (ours, not given)"
             ),
             "rim": Field("str", "sealed", choices=RIMS, doc="draining: the bottom's outer ring drains"),
-            "rim_width_mm": Field("float", 2.0, lo=0.0, lo_open=True, doc="width of a draining rim"),
+            "rim_width_mm": Field(
+                "float", 2.0, lo=MIN_SIZE_MM, hi=MAX_SIZE_MM, doc="width of a draining rim"
+            ),
         },
         "meniscus": {
             "present": Field("bool", False),
             **_material_section(),
-            "r_inner_mm": Field("float", 10.0, lo=0.0, lo_open=True),
-            "r_outer_mm": Field("float", 20.0, lo=0.0, lo_open=True),
+            "r_inner_mm": Field("float", 10.0, lo=MIN_SIZE_MM, hi=MAX_SIZE_MM),
+            "r_outer_mm": Field("float", 20.0, lo=MIN_SIZE_MM, hi=MAX_SIZE_MM),
             "inner_height_mm": Field(
                 "float",
                 None,
-                lo=0.0,
-                lo_open=True,
+                lo=MIN_SIZE_MM,
+                hi=MAX_SIZE_MM,
                 nullable=True,
                 doc="default: the indenter sphere's height at r_inner",
             ),
-            "outer_height_mm": Field("float", None, lo=0.0, lo_open=True, nullable=True),
+            "outer_height_mm": Field("float", None, lo=MIN_SIZE_MM, hi=MAX_SIZE_MM, nullable=True),
             "separated_faces": Field(
                 "str",
                 "draining",
@@ -118,25 +146,26 @@ def schema() -> dict:
                 1.72,
                 lo=0.0,
                 lo_open=True,
+                hi=MAX_TIME_S,
                 doc="ramp duration (load.model = 'ramp'; the balance arm's stream time follows from "
                 "load.flow_N_s and the level)",
             ),
             "flow_N_s": Field(
                 "float",
                 loading.REFERENCE_FLOW_N_S,
-                lo=0.0,
-                lo_open=True,
+                lo=MIN_FLOW_N_S,
+                hi=MAX_FLOW_N_S,
                 doc="balance arm: constant sand flow as a weight rate at the indenter (default the "
                 "1.5 N step's, 1.5 N in 1.72 s)",
             ),
-            "t_end_s": Field("float", 12.0, lo=0.0, lo_open=True, doc="end of the record"),
+            "t_end_s": Field("float", 12.0, lo=0.0, lo_open=True, hi=MAX_TIME_S, doc="end of the record"),
             "csv_file": Field(
                 "str", "", doc="force history t_s, F_N (load.model = 'csv'), relative to the scene file"
             ),
-            "lever_ratio": Field("float", 2.0, lo=0.0, lo_open=True),
-            "fall_height_mm": Field("float", 30.0, lo=0.0),
-            "open_s": Field("float", 0.05, lo=0.0, lo_open=True),
-            "close_s": Field("float", 0.05, lo=0.0, lo_open=True),
+            "lever_ratio": Field("float", 2.0, lo=1 / MAX_LEVER_RATIO, hi=MAX_LEVER_RATIO),
+            "fall_height_mm": Field("float", 30.0, lo=0.0, hi=MAX_SIZE_MM),
+            "open_s": Field("float", 0.05, lo=0.0, lo_open=True, hi=MAX_TIME_S),
+            "close_s": Field("float", 0.05, lo=0.0, lo_open=True, hi=MAX_TIME_S),
             "counterweight_imbalance_N": Field("float", 0.0, lo=-MAX_LOAD_N, hi=MAX_LOAD_N),
             "flow_cv": Field("float", 0.03, lo=0.0, hi=0.2, doc="repeat scatter of the sand flow"),
             "mass_cv": Field("float", 0.01, lo=0.0, hi=0.2, doc="repeat scatter of the sand mass"),

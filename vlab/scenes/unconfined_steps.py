@@ -32,7 +32,15 @@ from vlab.io.table import Table
 from vlab.physics.analytic.characterisation import line_fit
 from vlab.physics.loads import PiecewiseLinear
 from vlab.physics.model import BiphasicModel, BoundaryConditions, PrescribedDisplacement
-from vlab.scenes.common import OUTPUT_SCHEMA, SOLVER_SCHEMA, Estimate, RunResult, dofs_at, peak_memory
+from vlab.scenes.common import (
+    MAX_TIME_S,  # the longest hold or ramp (the documents hold 300 s)
+    OUTPUT_SCHEMA,
+    SOLVER_SCHEMA,
+    Estimate,
+    RunResult,
+    dofs_at,
+    peak_memory,
+)
 from vlab.scenes.registry import SceneKind, register
 from vlab.scenes.specimen import Disc, disc_from_config, disc_schema, own_values, z_layout
 from vlab.scenes.verification import LU_BYTES  # the confined creep scene's memory fit
@@ -48,9 +56,6 @@ NZ_CORE, NZ_LAYER = 4, 2  # through the thickness of a layered disc (a homogeneo
 STEP_FIRST_REL = 1e-4  # first step after a load change / the radial consolidation time
 OUTPUT_FIRST_REL = 1e-3
 
-# the longest hold or ramp, s: ours (an assumption of vlab's; the documents hold 300 s), generous;
-# a hold of 1e300 s gave non-finite traces
-MAX_TIME_S = 1e8
 
 STEPS_SCHEMA = {
     "initial_mm": Field("float", 0.5, lo=0.0, doc="initial displacement, for full contact (001 App. C.1)"),

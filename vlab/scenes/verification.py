@@ -34,6 +34,9 @@ from vlab.physics.model import (
 )
 from vlab.scenes.accuracy import TimeFamily, mesh_levels, run_to_tolerance
 from vlab.scenes.common import (
+    MAX_SIZE_MM,
+    MAX_TIME_S,
+    MIN_SIZE_MM,
     OUTPUT_SCHEMA,
     SOLVER_SCHEMA,
     Estimate,
@@ -76,13 +79,9 @@ OUTPUT_FIRST_REL = 1e-4
 # members of the creep and relaxation scenes at mesh levels -2 to 4: within 40 %)
 COST = CostModel(run=0.03, step=2.3e-5, solve=1.1e-7, factorization=2.2e-8, dof=1.4e-5)
 
-# Bounds of ours (assumptions of vlab's, not from the documents), generous around the shipped
-# cases (a 3 x 1 mm specimen, 0.02 MPa or 2 %, held 4000 s), so that the solver's round-off stays
-# far from the results: a hold of 1e300 s gave non-finite traces, a target of 1e300 overflow, a
-# radius of 1e-300 mm inverted elements
-MAX_SIZE_MM = 1e4
-MIN_SIZE_MM = 1e-3
-MAX_TIME_S = 1e8  # about three years
+# the largest target, ours (an assumption of vlab's), generous around the shipped cases (0.02 MPa
+# or 2 %) so that the solver's round-off stays far from the results (a target of 1e300 overflowed);
+# the sizes and times are bounded as every scene kind's (vlab.scenes.common.MAX_SIZE_MM, ...)
 MAX_TARGET = 1e3  # MPa of stress, or an axial strain (a strain of at most 1 is the physical one)
 
 _LOAD = {
