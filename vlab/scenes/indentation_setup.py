@@ -184,7 +184,8 @@ def _material(cfg: dict, section: str, source: str) -> dict:
     except MaterialLookupError as exc:
         raise ConfigError(source, f"{section}.material", str(exc)) from None
     used = parameter_keys(params)
-    overrides = {k: v for k, v in sec.items() if k in all_params()}
+    declared = all_params()
+    overrides = {k: v for k, v in sec.items() if k in declared}
     for key, value in overrides.items():  # an override the material's law does not read would be ignored
         if value is not None and key not in used:
             raise ConfigError(
