@@ -45,7 +45,7 @@ from vlab.physics.analytic.characterisation import (
     oil_weight_N_mm3,
 )
 from vlab.scenes.common import Estimate, RunResult, dofs_at, peak_memory
-from vlab.scenes.registry import SceneKind, register
+from vlab.scenes.registry import RecordSpan, SceneKind, register
 from vlab.scenes.reservoir import HeadSteps, permeameter_mesh, permeameter_model, steady_flow_factor
 from vlab.scenes.specimen import Disc, disc_from_config, disc_schema, own_values
 from vlab.scenes.verification import LU_BYTES  # the confined creep scene's memory fit
@@ -365,6 +365,27 @@ def run(cfg: dict, source: str) -> RunResult:
     )
 
 
+# what sets a record's first row (the first step after the first fill) and the latest its end
+SPAN_KEYS = ("disc", "permeameter", "solver.first_step_rel", "solver.dt_max_rel", "solver.time_integration")
+
+
+def record_span(cfg: dict) -> RecordSpan:
+    """What is known of a run's record before it runs: its first row is the first step after the
+    first fill (the fill itself, at 0 s, has no flows and is no row); its end, the step on which
+    the head falls to its last reading on the last fill, is known only after solving, but no later
+    than ``repeats`` x ``TIME_LIMIT_FACTOR`` x the fall's time on the reference permeability (a
+    repeat that lasts longer stops the run, :class:`~vlab.scenes.reservoir.HeadSteps`)."""
+    disc, heads = prepare(cfg, "")
+    p = plan(cfg, "", disc, heads)
+    latest = cfg["permeameter"]["repeats"] * TIME_LIMIT_FACTOR * p.fall_s
+    note = (
+        "the record starts at the first step after the fill; it ends when the head has fallen on the "
+        "last fill, known only after solving, at the latest permeameter.repeats x "
+        f"{TIME_LIMIT_FACTOR:g} x the fall's time on the reference permeability"
+    )
+    return RecordSpan(float(p.dt_first), float(latest), SPAN_KEYS, note)
+
+
 register(
     SceneKind(
         "falling_head",
@@ -373,5 +394,6 @@ register(
         "falling_head",
         "the documents' falling-head permeameter (001 App. C.2): k from the times of a falling oil column",
         estimate,
+        record_span,
     )
 )

@@ -48,7 +48,7 @@ from vlab.rig.rig_model import (
 from vlab.scenes.accuracy import TimeFamily, mesh_levels, run_to_tolerance
 from vlab.scenes.common import Estimate, RunResult, dofs_at, field_subset, peak_memory
 from vlab.scenes.indentation_setup import scene_from_config, schema  # noqa: F401 (the kind's API)
-from vlab.scenes.registry import SceneKind, register
+from vlab.scenes.registry import RecordSpan, SceneKind, register
 from vlab.scenes.sensitivities import check_parameters, derivatives, sensitivity_table
 from vlab.solve.accuracy import CostModel
 from vlab.solve.integrate import integrate
@@ -430,11 +430,11 @@ LU_BYTES = (1541.0, 1.34)
 BYTES_PER_SAMPLE = 1500.0
 
 
-def record_span(cfg: dict) -> tuple[float, float, tuple[str, ...]]:
+def record_span(cfg: dict) -> RecordSpan:
     """The record a run samples: [0, load.t_end_s] at instruments.rate_Hz
     (:func:`vlab.rig.instruments.sample_times`, as :func:`run` samples it)."""
     t = ins.sample_times(float(cfg["load"]["t_end_s"]), float(cfg["instruments"]["rate_Hz"]))
-    return 0.0, float(t[-1]), ("load.t_end_s", "instruments.rate_Hz")
+    return RecordSpan(0.0, float(t[-1]), ("load.t_end_s", "instruments.rate_Hz"))
 
 
 register(

@@ -9,12 +9,25 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 from vlab.core.registry import Registry
 
 if TYPE_CHECKING:
     from vlab.scenes.common import Estimate, RunResult
+
+
+class RecordSpan(NamedTuple):
+    """The times a run's record covers, known from its configuration alone: [first, last] s and
+    the keys (or tables, whose every key counts) that set them.  ``note`` is empty where these are
+    the record's own ends; else it says what they are instead (bounds: a kind whose record ends at
+    an event of the solve, the falling-head permeameter's last fill, knows only where the end
+    lies at the latest), and a time between them may still lie outside the record."""
+
+    first: float
+    last: float
+    keys: tuple[str, ...]
+    note: str = ""
 
 
 @dataclass(frozen=True)
@@ -26,9 +39,9 @@ class SceneKind:
     run of this kind), a one-line ``doc`` and ``estimate`` (validated configuration and source ->
     :class:`~vlab.scenes.common.Estimate` of the unknowns, steps and samples a run needs, computed
     without solving; the runner refuses a run beyond its budgets; None: not estimated) and
-    ``record_span`` (validated configuration -> (first, last time of a run's record, the keys that
-    set them), so that a sweep's output times are checked before it runs; None: known only after
-    the run)."""
+    ``record_span`` (validated configuration -> :class:`RecordSpan`, the times a run's record
+    covers as far as they are known before it runs, so that a sweep's output times are checked
+    before anything runs; None: known only after the run)."""
 
     name: str
     schema: Callable[[], dict]
@@ -36,7 +49,7 @@ class SceneKind:
     report: str
     doc: str
     estimate: Callable[[dict, str], Estimate] | None = None
-    record_span: Callable[[dict], tuple[float, float, tuple[str, ...]]] | None = None
+    record_span: Callable[[dict], RecordSpan] | None = None
 
 
 KINDS: Registry[SceneKind] = Registry("scene kind")

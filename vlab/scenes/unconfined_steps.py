@@ -33,7 +33,7 @@ from vlab.physics.analytic.characterisation import line_fit
 from vlab.physics.loads import PiecewiseLinear
 from vlab.physics.model import BiphasicModel, BoundaryConditions, PrescribedDisplacement
 from vlab.scenes.common import OUTPUT_SCHEMA, SOLVER_SCHEMA, Estimate, RunResult, dofs_at, peak_memory
-from vlab.scenes.registry import SceneKind, register
+from vlab.scenes.registry import RecordSpan, SceneKind, register
 from vlab.scenes.specimen import Disc, disc_from_config, disc_schema, own_values, z_layout
 from vlab.scenes.verification import LU_BYTES  # the confined creep scene's memory fit
 from vlab.solve.integrate import integrate
@@ -311,6 +311,13 @@ def run(cfg: dict, source: str) -> RunResult:
     return RunResult(traces, stats, info, tables={"readings": table})
 
 
+def record_span(cfg: dict) -> RecordSpan:
+    """The record a run writes: from 0 to the end of the last step's hold, initial_hold_s +
+    n_steps x hold_s (the schedule's end, :func:`protocol`; :func:`run` outputs both ends)."""
+    end = float(protocol(cfg["steps"])[0].times[-1])
+    return RecordSpan(0.0, end, ("steps.initial_hold_s", "steps.hold_s", "steps.n_steps"))
+
+
 register(
     SceneKind(
         "unconfined_steps",
@@ -319,5 +326,6 @@ register(
         "unconfined_steps",
         "the documents' unconfined step test (Zwick, 001 App. C.1): E from stress-strain readings",
         estimate,
+        record_span,
     )
 )

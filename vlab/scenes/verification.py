@@ -45,7 +45,7 @@ from vlab.scenes.common import (
     material_schema,
     peak_memory,
 )
-from vlab.scenes.registry import SceneKind, register
+from vlab.scenes.registry import RecordSpan, SceneKind, register
 from vlab.scenes.sensitivities import check_parameters, derivatives, sensitivity_table
 from vlab.scenes.verification_analytic import (  # noqa: F401 (re-exported: the kind's API)
     analytic_errors,
@@ -436,12 +436,13 @@ LU_BYTES = (1028.0, 1.247)
 BYTES_PER_SAMPLE = 1000.0
 
 
-def record_span(cfg: dict) -> tuple[float, float, tuple[str, ...]]:
+def record_span(cfg: dict) -> RecordSpan:
     """The record a run writes: [0, load.ramp_s + load.hold_s], or its own output.times_s."""
     own = cfg["output"].get("times_s")
     if own:
-        return float(own[0]), float(own[-1]), ("output.times_s",)
-    return 0.0, float(cfg["load"]["ramp_s"] + cfg["load"]["hold_s"]), ("load.ramp_s", "load.hold_s")
+        return RecordSpan(float(own[0]), float(own[-1]), ("output.times_s",))
+    t_end = float(cfg["load"]["ramp_s"] + cfg["load"]["hold_s"])
+    return RecordSpan(0.0, t_end, ("load.ramp_s", "load.hold_s"))
 
 
 register(

@@ -7,10 +7,12 @@ from __future__ import annotations
 import itertools
 import math
 import sys
+from collections.abc import Sequence
 
 from vlab.core.errors import ConfigError
 from vlab.io.config import apply_overrides, get, override
 from vlab.scenes import KINDS
+from vlab.scenes.registry import RecordSpan
 
 INT64 = (-(2**63), 2**63 - 1)  # the integers numpy draws
 TAIL_SD = 40.0  # standard deviations beyond which no normal draw comes (float64: p < 1e-300)
@@ -54,12 +56,17 @@ def _check_representable(dist: str, args: dict, source: str, key: str) -> None:
                 )
 
 
-def _record_span(cfg: dict) -> tuple[float, float, tuple[str, ...]] | None:
-    """(first, last time, the keys that set them) of a run's record, where the scene kind says it
-    from the configuration alone (:attr:`vlab.scenes.registry.SceneKind.record_span`); None for
-    the other kinds (their runs check the times after solving)."""
+def _record_span(cfg: dict) -> RecordSpan | None:
+    """What the scene kind knows of a run's record from the configuration alone
+    (:attr:`vlab.scenes.registry.SceneKind.record_span`); None for a kind that knows nothing (its
+    runs check the times after solving)."""
     span = KINDS[cfg["kind"]].record_span
     return None if span is None else span(cfg)
+
+
+def _sets(keys: Sequence[str], path: str) -> bool:
+    """Whether ``path`` is one of ``keys`` or lies in a table among them."""
+    return any(path == k or path.startswith(k + ".") for k in keys)
 
 
 def _check_times(source, times, cfg, params, base_label) -> None:
@@ -69,23 +76,34 @@ def _check_times(source, times, cfg, params, base_label) -> None:
     span = _record_span(cfg)
     if span is None:
         return
-    varied = [p for p in params if p.path in span[2]]
+    varied = [p for p in params if _sets(span.keys, p.path)]
     if any(p.distribution is not None for p in varied):
         return
     combos = itertools.islice(itertools.product(*(p.values for p in varied)), 1000)  # a few at most
     for combo in combos:
         run_cfg = apply_overrides(cfg, [override(p.path, v) for p, v in zip(varied, combo)])
         try:
-            t0, t1, keys = _record_span(run_cfg)
-        except (TypeError, ValueError, KeyError):
+            t0, t1, keys, note = _record_span(run_cfg)
+        except (TypeError, ValueError, KeyError, ArithmeticError):
             continue  # a value the scene refuses: its run fails on it
         for i, t in enumerate(times):
             if not t0 <= t <= t1:  # as the runs check it (executors._at_times)
-                at = ", ".join(f"{k} = {get(run_cfg, k)!r}" for k in keys)
-                where = f"{base_label} ({at})"
+                at = {k: f"{k} = {get(run_cfg, k)!r}" for k in keys if _is_value(run_cfg, k)}
+                for p, v in zip(varied, combo):
+                    at[p.path] = f"{p.path} = {v!r}"
+                where = f"{base_label} ({', '.join(at.values())})" if at else base_label
+                what = f"the record of the runs, [{t0:g}, {t1:g}] s in {where}"
+                if note:
+                    what = f"[{t0:g}, {t1:g}] s in {where}: {note}"
                 raise ConfigError(
                     source,
                     f"output.times_s[{i}]",
-                    f"{t:g} s lies outside the record of the runs, [{t0:g}, {t1:g}] s in {where}; "
-                    f"allowed: times in [{t0:g}, {t1:g}] s",
+                    f"{t:g} s lies outside {what}; allowed: times in [{t0:g}, {t1:g}] s",
                 )
+
+
+def _is_value(cfg: dict, key: str) -> bool:
+    try:
+        return not isinstance(get(cfg, key), dict) and get(cfg, key) is not None
+    except (KeyError, TypeError):
+        return False
