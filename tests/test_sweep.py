@@ -15,7 +15,7 @@ import pytest
 from conftest import ROOT, VERIFICATION
 
 from vlab.cli import main
-from vlab.core.errors import ConfigError, OutputError
+from vlab.core.errors import ConfigError, OutputError, SolverError
 from vlab.io.config import display_path, parse_override, toml_literal
 from vlab.io.output import config_hash
 from vlab.report.sweep_plots import plot_sweep
@@ -180,21 +180,28 @@ mode = "one_at_a_time"
 [fixed]
 "output.n_times" = 50
 [parameters]
-"material.nu" = [0.1, 0.3, 0.6]
+"material.nu" = [0.1, 0.3, 0.45]
 [output]
 times_s = [200.0, 4200.0]
 """,
     )
+    counting = runner.execute
+
+    def diverging(cfg, source):  # a solve that fails (input the scene refuses stops the sweep before)
+        if cfg["material"]["nu"] == 0.45:
+            raise SolverError("no convergence at t = 12 s")
+        return counting(cfg, source)
+
+    monkeypatch.setattr(runner, "execute", diverging)
     out = tmp_path / "out"
     assert main(["sweep", str(sweep), "--out", str(out), "--workers", "1"]) == 1  # some runs failed
     table = read_table(out / "results.csv")
     failures = pd.read_csv(out / "failures.csv")
     assert sorted(table["material.nu"].unique()) == [0.1, 0.3]
-    assert len(failures) == 1 and failures["material.nu"].iloc[0] == 0.6
-    msg = failures["error"].iloc[0]
-    assert "material.nu" in msg and "0.6 is outside the allowed range" in msg
-    assert failures["run_id"].iloc[0] == run_id(["material.nu=0.6"])
-    assert count_runs["n"] == 2  # the bad value never reached the solver
+    assert len(failures) == 1 and failures["material.nu"].iloc[0] == 0.45
+    assert failures["error"].iloc[0] == "SolverError: no convergence at t = 12 s"
+    assert failures["run_id"].iloc[0] == run_id(["material.nu=0.45"])
+    assert count_runs["n"] == 2  # the two runs that solved
 
     # a rerun retries the failure only (and records it again); --no-retry skips it
     res = run_sweep(sweep, out, workers=1, progress=False)
@@ -210,7 +217,7 @@ times_s = [200.0, 4200.0]
     monkeypatch.setattr(runner, "execute", broken)
     res = run_sweep(sweep, tmp_path / "broken", workers=1, progress=False)
     assert len(res.table) == 0 and len(res.failures) == 3
-    assert (res.failures["error"].str.contains("RuntimeError: solver diverged")).sum() == 2
+    assert (res.failures["error"] == "RuntimeError: solver diverged").all()
 
 
 BAD = [
@@ -223,6 +230,16 @@ BAD = [
     ('"material.E_MPa" = { valeus = [1.0] }', 'parameters."material.E_MPa".valeus', "unknown key"),
     ('"material.E_MPa" = { values = [1.0], factors = [2.0] }', 'parameters."material.E_MPa"', "either"),
     ('"material.E_MPa" = { values = [1.0, 1.0] }', 'parameters."material.E_MPa"', "duplicate"),
+    (
+        '"material.E_MPa" = { values = [0.5, -1.0] }',
+        'parameters."material.E_MPa"',
+        "-1.0 is outside the allowed range: a number in [0.0001, 100000]",
+    ),
+    (
+        '"material.nu" = [0.1, 0.6]\n"material.E_MPa" = [0.4]',
+        'parameters."material.nu"',
+        "0.6 is outside the allowed range: a number in (-1, 0.5)",
+    ),
     (
         '"material.E_MPa" = { distribution = "normal", mean = 1.0, sd = 0.1 }',
         'parameters."material.E_MPa".distribution',
@@ -302,6 +319,12 @@ def test_bad_distributions_name_the_key(tmp_path: Path, line: str, key: str, wha
             'fixed."material.nu"',
         ),
         ('mode = "factorial"\n[parameters]\n"material.nu" = [0.1]\n[output]\ntimes_s = []', "output.times_s"),
+        ('mode = "one_at_a_time"\n[parameters]\n"material.nu" = [0.1, 0.6]', 'parameters."material.nu"'),
+        (
+            'mode = "random"\n[random]\nn = 20\n[parameters]\n'
+            '"material.nu" = { distribution = "normal", mean = 0.45, sd = 0.1 }',
+            'parameters."material.nu".distribution',
+        ),
         (
             'mode = "factorial"\n[parameters]\n"material.nu" = [0.1]\n[output]\nformat = "xlsx"',
             "output.format",

@@ -311,17 +311,25 @@ def test_a_short_record_is_fitted_only_inside_an_explicit_window(tmp_path: Path)
 # ------------------------------------------------------------------------------ no machine paths
 
 
-def test_outputs_carry_no_path_of_the_machine(here: Path):
+def test_outputs_carry_no_path_of_the_machine(here: Path, monkeypatch):
     assert main(["run", "scene.toml", "--out", "o", "--set", "output.n_times=20"]) == 0
     text = (here / "o" / "run.json").read_text()
     rec = json.loads(text)
     assert rec["command"] == ["vlab", "run", "scene.toml", "--out", "o", "--set", "output.n_times=20"]
     assert rec["source"] == "scene.toml"
+    real = runner.execute
+
+    def refusing(cfg, source):  # a check a run makes after its scene resolved (a sweep cannot see it)
+        if cfg["material"]["nu"] == 0.45:
+            raise ConfigError(source, "material.nu", "0.45 is refused by the run")
+        return real(cfg, source)
+
+    monkeypatch.setattr(runner, "execute", refusing)
     (here / "sweep.toml").write_text(
         'base = "scene.toml"\nmode = "factorial"\nworkers = 1\n[fixed]\n"output.n_times" = 20\n'
-        '[parameters]\n"material.nu" = [0.1, 0.7]\n[output]\ntimes_s = [100.0]\n'
+        '[parameters]\n"material.nu" = [0.1, 0.45]\n[output]\ntimes_s = [100.0]\n'
     )
-    assert main(["sweep", "sweep.toml", "--out", "s"]) == 1  # nu = 0.7 is out of range: a failure
+    assert main(["sweep", "sweep.toml", "--out", "s"]) == 1  # the run at nu = 0.45 failed: recorded
     outputs = [here / "o" / "run.json", *sorted((here / "s").rglob("*.*"))]
     machine = [str(here), str(ROOT), os.path.expanduser("~"), "site-packages"]
     for path in outputs:

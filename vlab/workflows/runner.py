@@ -93,7 +93,13 @@ def resolve(
     return (config, source name: ``source``, else the path as given or relative to the working
     directory)."""
     source = source or display_path(path)
-    raw = apply_overrides(read_toml(Path(path)), overrides or [])
+    return validate_scene(apply_overrides(read_toml(Path(path)), overrides or []), source), source
+
+
+def validate_scene(raw: dict, source: str) -> dict:
+    """A scene read and overridden (:func:`resolve`'s first steps) validated against its kind's
+    schema and checked against the budgets, as :func:`resolve` does it: what a sweep checks of
+    its runs before any of them runs (nothing solved)."""
     kind = raw.get("kind")
     if kind is None:
         raise ConfigError(source, "kind", "missing required key; one of " + ", ".join(map(repr, KINDS)))
@@ -103,7 +109,7 @@ def resolve(
         )
     cfg = validate(raw, KINDS[kind].schema(), source)
     check_budget(cfg, source)
-    return cfg, source
+    return cfg
 
 
 def execute(cfg: dict, source: str) -> RunResult:

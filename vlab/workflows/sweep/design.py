@@ -6,15 +6,17 @@ from __future__ import annotations
 import hashlib
 import itertools
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from vlab.core.errors import ConfigError
 from vlab.io.config import override
-from vlab.workflows.sweep.spec import Parameter, Sweep
+
+if TYPE_CHECKING:  # spec's checks expand points with this module's functions
+    from vlab.workflows.sweep.spec import Parameter, Sweep
 
 RUN_ID_LENGTH = 12  # hex digits of the sha256 of the sorted override list
 
@@ -61,24 +63,46 @@ def sample(param: Parameter, n: int, seed: int) -> list:
     return [float(v) for v in x]
 
 
+def draws(params: Sequence[Parameter], n: int, seed: int) -> dict[str, list]:
+    """The ``n`` draws of every random parameter, by path."""
+    return {p.path: sample(p, n, seed) for p in params if p.distribution is not None}
+
+
+def points(mode: str, params: Sequence[Parameter], drawn: Mapping[str, list] | None = None) -> Iterator[dict]:
+    """The points of a sweep (values by path) in run order, made as they are asked for; a repeated
+    point (the centre of a one-at-a-time sweep) comes once per line.  ``drawn``: the random
+    parameters' :func:`draws`."""
+    paths = [p.path for p in params]
+    if mode == "factorial":
+        for combo in itertools.product(*(p.values for p in params)):
+            yield dict(zip(paths, combo))
+    elif mode == "one_at_a_time":
+        centre = {p.path: p.reference for p in params}
+        for p in params:
+            for v in p.values:
+                yield {**centre, p.path: v}
+    else:
+        n = len(drawn[paths[0]]) if paths else 0
+        for i in range(n):
+            yield {path: drawn[path][i] for path in paths}
+
+
+def overrides(source: str, point: Mapping[str, Any]) -> tuple[str, ...]:
+    """A point's values as ``--set`` items (a ConfigError naming the sweep's key for a value that
+    does not survive the formatting)."""
+    try:
+        return tuple(override(path, v) for path, v in point.items())
+    except ConfigError as exc:
+        raise ConfigError(source, f'parameters."{exc.key}"', exc.message) from None
+
+
 def expand(sweep: Sweep) -> list[Run]:
     """The runs of a sweep, each once (a repeated point, like the centre of a one-at-a-time
     sweep, is one run), in a deterministic order."""
-    params = sweep.parameters
-    if sweep.mode == "factorial":
-        points = [dict(zip(sweep.paths, combo)) for combo in itertools.product(*(p.values for p in params))]
-    elif sweep.mode == "one_at_a_time":
-        centre = {p.path: p.reference for p in params}
-        points = [{**centre, p.path: v} for p in params for v in p.values]
-    else:
-        draws = {p.path: sample(p, sweep.n, sweep.seed) for p in params}
-        points = [{path: draws[path][i] for path in sweep.paths} for i in range(sweep.n)]
+    drawn = draws(sweep.parameters, sweep.n, sweep.seed) if sweep.mode == "random" else None
     runs, seen = [], set()
-    for point in points:
-        try:
-            items = tuple(override(path, v) for path, v in point.items())
-        except ConfigError as exc:
-            raise ConfigError(sweep.source, f'parameters."{exc.key}"', exc.message) from None
+    for point in points(sweep.mode, sweep.parameters, drawn):
+        items = overrides(sweep.source, point)
         rid = run_id(items)
         if rid not in seen:
             seen.add(rid)

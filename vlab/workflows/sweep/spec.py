@@ -31,9 +31,16 @@ paths of ``vlab run --set``), as grids or as seeded random samples::
 (base) values, the shared centre point once; ``factorial`` runs the full
 product; ``random`` draws ``n`` samples, each parameter from its own stream
 seeded by (seed, path), so adding a parameter leaves the others' samples as
-they were.  Every dotted path is checked against the base scene before
-anything runs; a run whose values the scene rejects (out of range) or whose
-solve fails is recorded as a failure, and the sweep goes on.
+they were.
+
+Before anything runs, every dotted path is checked against the base scene, every grid value
+and every draw against the scene's field at its path (type, allowed range), and the scenes of
+the runs are resolved as their runs resolve them, nothing solved (every run of a sweep of up to
+:data:`~.checks.MAX_RESOLVES` runs; of a larger one, runs that take every grid value, then the
+first ones): a value the scene refuses is a ConfigError naming the sweep file, the parameter and
+the scene's own message, and nothing runs.  A run whose solve fails (or, beyond the resolved
+runs, whose values the scene refuses only together) is recorded as a failure, and the sweep goes
+on.
 """
 
 from __future__ import annotations
@@ -50,7 +57,8 @@ from vlab.io.config import Field, display_path, get, override, read_toml, valida
 from vlab.io.output import config_hash
 from vlab.rig.library import scene_value
 from vlab.workflows import runner
-from vlab.workflows.sweep.checks import _check_representable, _check_times
+from vlab.workflows.sweep.checks import _check_representable, _check_runs, _check_times, _check_values
+from vlab.workflows.sweep.design import draws
 
 MODES = ("one_at_a_time", "factorial", "random")
 FORMATS = ("csv", "parquet")
@@ -306,7 +314,9 @@ def _random_parameter(path: str, spec: dict, cfg: dict, source: str, base: Path)
 
 
 def load_sweep(path: Path | str) -> Sweep:
-    """Read and validate a sweep file, and check every path against the base scene."""
+    """Read and validate a sweep file, and check it against the base scene before anything runs:
+    every path, every grid value and draw, the output times and the runs' scenes (module
+    docstring); a ConfigError naming the file and the key if anything is refused."""
     path = Path(path)
     source = display_path(path)
     raw = read_toml(path)
@@ -374,7 +384,6 @@ def load_sweep(path: Path | str) -> Sweep:
             if t in times[:i]:
                 raise ConfigError(source, f"output.times_s[{i}]", f"duplicate time {t!r}")
         times = tuple(times)
-        _check_times(source, times, cfg, params, base_label)
     _check_size(source, mode, params, data, times, cfg, base_label)
     if out["format"] == "parquet" and importlib.util.find_spec("pyarrow") is None:
         raise ConfigError(
@@ -383,6 +392,11 @@ def load_sweep(path: Path | str) -> Sweep:
             "'parquet' needs pyarrow, which is not installed: "
             "pip install 'vlab[parquet]', or use format = 'csv'",
         )
+    drawn = draws(params, data["random"]["n"], data["random"]["seed"]) if mode == "random" else None
+    _check_values(source, cfg, params, drawn, base_label)
+    if times is not None:
+        _check_times(source, times, cfg, params, base_label)
+    _check_runs(source, base, base_label, fixed, mode, params, drawn)
     return Sweep(
         source,
         base,
