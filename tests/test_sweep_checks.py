@@ -204,6 +204,23 @@ def test_draws_outside_the_range_are_refused_naming_the_distribution_and_their_c
     assert solves == []
 
 
+def test_output_times_are_checked_against_the_smallest_drawn_end(tmp_path: Path, capsys, solves):
+    body = (
+        '[random]\nn = 20\nseed = 1\n[parameters]\n"load.t_end_s" = '
+        '{ distribution = "uniform", low = 2.0, high = 12.0 }\n[output]\ntimes_s = [1.0, TIME]'
+    )
+    drawn = sample(Parameter("load.t_end_s", distribution="uniform", args={"low": 2.0, "high": 12.0}), 20, 1)
+    shortest = min(drawn)
+    assert 2.0 < shortest < 11.0
+    sweep = write_sweep(tmp_path, MODEL_G, body.replace("TIME", repr(shortest + 0.5)), "random")
+    line = refused_line(capsys, sweep, tmp_path / "out")
+    assert f"{display_path(sweep)}: output.times_s[1]: {shortest + 0.5:g} s lies outside" in line
+    assert f"load.t_end_s = {shortest!r} (the smallest of its 20 draws)" in line
+    # a time inside every drawn record passes
+    load_sweep(write_sweep(tmp_path, MODEL_G, body.replace("TIME", repr(shortest - 0.1)), "random"))
+    assert solves == []
+
+
 def test_a_value_the_base_alone_refuses_but_no_run_does_is_accepted(tmp_path: Path):
     # 0.5 + 5 x 2 mm (the base's 5 steps) would compress the 10 mm disc through itself; no run has 5
     sweep = load_sweep(

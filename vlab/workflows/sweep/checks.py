@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from vlab.core.errors import ConfigError
-from vlab.io.config import apply_overrides, get, override, read_toml, schema_field
+from vlab.io.config import apply_overrides, get, read_toml, schema_field
 from vlab.scenes import KINDS
 from vlab.scenes.registry import RecordSpan
 from vlab.workflows import runner
@@ -186,28 +186,34 @@ def _sets(keys: Sequence[str], path: str) -> bool:
     return any(path == k or path.startswith(k + ".") for k in keys)
 
 
-def _check_times(source, times, cfg, params, base_label) -> None:
-    """Refuse output times outside the record of a run, before anything runs: of the base
-    scene, and of every grid value of a varied path that sets the record's ends (a random one
-    is checked by its runs)."""
+def _check_times(source, times, cfg, params, base_label, drawn: Mapping[str, list] | None = None) -> None:
+    """Refuse output times outside the record of a run, before anything runs: of the base scene,
+    and of every grid value of a varied path that sets the record's ends (combinations of them, a
+    few at most); a random one at its smallest and largest draw (the record's end follows each
+    key one way: the smallest drawn end is the shortest record)."""
     span = _record_span(cfg)
     if span is None:
         return
     varied = [p for p in params if _sets(span.keys, p.path)]
-    if any(p.distribution is not None for p in varied):
-        return
-    combos = itertools.islice(itertools.product(*(p.values for p in varied)), 1000)  # a few at most
-    for combo in combos:
-        run_cfg = apply_overrides(cfg, [override(p.path, v) for p, v in zip(varied, combo)])
+    choices = [
+        p.values if p.distribution is None else sorted({min(drawn[p.path]), max(drawn[p.path])})
+        for p in varied
+    ]
+    for combo in itertools.islice(itertools.product(*choices), 1000):
+        point = {p.path: v for p, v in zip(varied, combo)}
+        run_cfg = apply_overrides(cfg, list(overrides(source, point)))
         try:
             t0, t1, keys, note = _record_span(run_cfg)
         except (TypeError, ValueError, KeyError, ArithmeticError):
-            continue  # a value the scene refuses: its run fails on it
+            continue  # a value the scene refuses: the checks of the runs name it
         for i, t in enumerate(times):
             if not t0 <= t <= t1:  # as the runs check it (executors._at_times)
                 at = {k: f"{k} = {get(run_cfg, k)!r}" for k in keys if _is_value(run_cfg, k)}
                 for p, v in zip(varied, combo):
                     at[p.path] = f"{p.path} = {v!r}"
+                    if p.distribution is not None:
+                        end = "smallest" if v == min(drawn[p.path]) else "largest"
+                        at[p.path] += f" (the {end} of its {len(drawn[p.path])} draws)"
                 where = f"{base_label} ({', '.join(at.values())})" if at else base_label
                 what = f"the record of the runs, [{t0:g}, {t1:g}] s in {where}"
                 if note:

@@ -395,7 +395,7 @@ def load_sweep(path: Path | str) -> Sweep:
     drawn = draws(params, data["random"]["n"], data["random"]["seed"]) if mode == "random" else None
     _check_values(source, cfg, params, drawn, base_label)
     if times is not None:
-        _check_times(source, times, cfg, params, base_label)
+        _check_times(source, times, cfg, params, base_label, drawn)
     _check_runs(source, base, base_label, fixed, mode, params, drawn)
     return Sweep(
         source,
