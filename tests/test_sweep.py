@@ -24,6 +24,7 @@ from vlab.workflows.sweep import (
     DaskExecutor,
     ProcessExecutor,
     SerialExecutor,
+    checks,
     expand,
     load_sweep,
     read_table,
@@ -350,7 +351,9 @@ def test_unknown_base_and_bad_workers_exit_2(tmp_path: Path, capsys):
 
 
 @pytest.mark.slow
-def test_random_samples_are_seeded_and_follow_their_distributions(tmp_path: Path):
+def test_random_samples_are_seeded_and_follow_their_distributions(tmp_path: Path, monkeypatch):
+    monkeypatch.setattr(checks, "MAX_RESOLVES", 4)  # the samples, not the runs' scenes (test_sweep_checks)
+
     def sweep_file(seed: int, n: int, extra: str = "") -> Path:
         return write(
             tmp_path,

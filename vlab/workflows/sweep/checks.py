@@ -137,13 +137,14 @@ def _check_runs(
     mode: str,
     params: Sequence,
     drawn: Mapping[str, list] | None,
-    limit: int = MAX_RESOLVES,
+    limit: int | None = None,
 ) -> int:
     """Resolve the scenes of the runs as each run resolves its own (the base scene with the fixed
     settings and the run's values, :func:`vlab.workflows.runner.validate_scene`; nothing solved):
     first runs that take every grid value (:func:`_covering`), then the runs in their order, at
-    most ``limit`` of them (:data:`MAX_RESOLVES`).  A refused one is a ConfigError naming the
+    most ``limit`` of them (default :data:`MAX_RESOLVES`).  A refused one is a ConfigError naming the
     sweep's key and the scene's own message.  Returns how many were resolved."""
+    limit = MAX_RESOLVES if limit is None else limit
     raw = read_toml(base)
     seen: set[tuple[str, ...]] = set()
     for point in itertools.chain(_covering(mode, params), points(mode, params, drawn)):
