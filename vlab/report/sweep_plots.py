@@ -1,6 +1,8 @@
 """The figure of a parameter sweep's results table (:mod:`vlab.workflows.sweep` runs the sweep and
 writes the table): one panel per trace column against a varied path, one line per value of a
-grouping path.  The study report draws the meniscus sweep with it.
+grouping path.  :func:`sweep_panel` draws one panel; :func:`plot_sweep` (the study report's
+meniscus sweep, ``vlab.sweep(...).plot``) and the pages of a sweep folder's report
+(:mod:`vlab.report.sweep_pages`) draw with it.
 """
 
 from __future__ import annotations
@@ -9,6 +11,8 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import pandas as pd
+
+MAX_VALUE_TICKS = 12  # a log axis is ticked at the x values when there are no more of them
 
 
 def plot_sweep(
@@ -42,37 +46,70 @@ def plot_sweep(
         at = table[table["t_s"] == t]
         if at.empty:
             raise ValueError(f"no rows at t_s = {t!r}; the table has t_s = {sorted(table['t_s'].unique())}")
-        groups = [(None, at)] if group is None else list(at.groupby(group, sort=True))
-        for i, (g, sub) in enumerate(groups):  # markers and dashes tell overlapping lines apart
-            sub = sub.sort_values(path_x)
-            ax.plot(
-                sub[path_x],
-                sub[y],
-                marker="os^vD"[i % 5],
-                linestyle=("-", "--", ":", "-.")[i % 4],
-                markerfacecolor="none",
-                label=None if group is None else f"{group} = {g:g}",
-            )
-        for name, point in (labels or {}).items():
-            hit = at
-            for k, v in point.items():
-                hit = hit[hit[k] == v]
-            for _, row in hit.iterrows():
-                ax.annotate(name, (row[path_x], row[y]), textcoords="offset points", xytext=(5, 5))
-        if logx:
-            ax.set_xscale("log", base=2)
-            xs = sorted(at[path_x].unique())
-            ax.set_xticks(xs, [f"{x:g}" for x in xs])
-            ax.minorticks_off()
-        ax.margins(x=0.08, y=0.12)
-        ax.set_xlabel(path_x)
-        ax.set_ylabel(f"{y} at t = {t:g} s")
-        ax.grid(True, alpha=0.3)
-        if group is not None:
-            ax.legend(fontsize="small")
+        sweep_panel(ax, at, path_x, y, t_s=t, group=group, logx=logx, labels=labels)
     if title:
         fig.suptitle(title)
     return fig
 
 
-__all__ = ["plot_sweep"]
+def sweep_panel(
+    ax,
+    at: pd.DataFrame,
+    path_x: str,
+    y: str,
+    *,
+    t_s: float,
+    group: str | None = None,
+    lines: bool = True,
+    logx: bool = False,
+    labels: Mapping[str, Mapping[str, Any]] | None = None,
+    legend: bool = True,
+    markersize: float | None = None,
+) -> None:
+    """One panel on ``ax``: the column ``y`` of ``at`` (the table's rows at the output time
+    ``t_s``) against ``path_x``, one series per value of ``group`` (sorted by x); joined by
+    lines, or markers alone (``lines=False``: where a line through the points would mean
+    nothing, e.g. random samples); ``labels`` names points as in :func:`plot_sweep`."""
+    groups = [(None, at)] if group is None else list(at.groupby(group, sort=True))
+    for i, (g, sub) in enumerate(groups):  # markers and dashes tell overlapping lines apart
+        sub = sub.sort_values(path_x)
+        ax.plot(
+            sub[path_x],
+            sub[y],
+            marker="os^vD"[i % 5],
+            linestyle=("-", "--", ":", "-.")[i % 4] if lines else "none",
+            markerfacecolor="none",
+            markersize=markersize,
+            label=None if group is None else f"{group} = {_value(g)}",
+        )
+    for name, point in (labels or {}).items():
+        hit = at
+        for k, v in point.items():
+            hit = hit[hit[k] == v]
+        for _, row in hit.iterrows():
+            ax.annotate(name, (row[path_x], row[y]), textcoords="offset points", xytext=(5, 5))
+    if logx:
+        xs = sorted(at[path_x].unique())
+        if len(xs) <= MAX_VALUE_TICKS:
+            ax.set_xscale("log", base=2)
+            ax.set_xticks(xs, [f"{x:g}" for x in xs])
+            ax.minorticks_off()
+        else:  # many values (random samples): a decade axis, its own ticks
+            ax.set_xscale("log")
+    ax.margins(x=0.08, y=0.12)
+    ax.set_xlabel(path_x)
+    ax.set_ylabel(f"{y} at t = {t_s:g} s")
+    ax.grid(True, alpha=0.3)
+    if group is not None and legend:
+        ax.legend(fontsize="small")
+
+
+def _value(v) -> str:
+    """A group's value in a legend: numbers as ``:g``, anything else as written."""
+    try:
+        return f"{v:g}"
+    except (TypeError, ValueError):
+        return str(v)
+
+
+__all__ = ["MAX_VALUE_TICKS", "plot_sweep", "sweep_panel"]
