@@ -1,9 +1,11 @@
-"""Reading what a run or a study wrote into its folder, for the report pages.
+"""Reading what a run, a study or a sweep wrote into its folder, for the report pages.
 
 :func:`read_run` reads a run folder (``run.json``, ``traces.csv``, optional ``measured.csv`` and
 ``contact.csv``) into a :class:`RunFolder`; :func:`read_study` a study folder (``study.json``,
 ``calibration_traces.csv``, ``predictions.csv``, ``prediction_traces.csv``, optional
-``convergence.json`` and ``meniscus_study/results.csv``) into a :class:`StudyFolder`.  (The
+``convergence.json`` and ``meniscus_study/results.csv``) into a :class:`StudyFolder`;
+:func:`read_sweep_folder` a ``vlab sweep`` folder (``sweep.json``, ``results.csv`` or
+``results.parquet``, ``failures.csv``, ``parts/``) into a :class:`SweepFolder`.  (The
 in-memory result of a scene run is :class:`vlab.scenes.common.RunResult`; these are what its
 folder holds.)  A folder that is not one of them, a folder whose files do not match the list in
 its record (a file missing, changed, half-written or left from another run:
@@ -14,6 +16,7 @@ or a file that cannot be read, is a :class:`~vlab.core.errors.ConfigError` namin
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -52,6 +55,34 @@ class RunFolder:
     contact: pd.DataFrame | None
 
 
+@dataclass(frozen=True)
+class SweepFolder:
+    """What a sweep folder holds: its record, the results table (one row per successful run and
+    output time) and the failures table (one row per failed run), both checked."""
+
+    folder: Path
+    record: dict
+    table: pd.DataFrame
+    failures: pd.DataFrame
+    table_name: str  # results.csv or results.parquet
+
+    @property
+    def sweep(self) -> dict:
+        """The resolved sweep file (``sweep.json``'s ``sweep``)."""
+        return self.record["sweep"]
+
+    @property
+    def paths(self) -> list[str]:
+        """The varied dotted paths, in the sweep file's order."""
+        return list(self.sweep["parameters"])
+
+    @property
+    def trace_columns(self) -> list[str]:
+        """The table's columns of the runs' traces (not run_id, a varied path or t_s)."""
+        skip = {"run_id", "t_s", *self.paths}
+        return [c for c in self.table.columns if c not in skip]
+
+
 def folder_error(folder: Path, message: str) -> ConfigError:
     """The one-line error of a folder the report cannot use: ``<folder>: <message>``."""
     return ConfigError(display_path(folder), "", message)
@@ -86,10 +117,10 @@ def _csv(path: Path, folder: Path, required: bool = False) -> pd.DataFrame | Non
 def source_kind(folder: Path | str) -> str:
     """``"study"`` (a ``study.json``), ``"characterisation"`` (a ``characterisation.json``, what
     ``vlab characterise`` writes), ``"calibration"`` (a ``calibration.json``, what ``vlab
-    calibrate`` writes) or ``"run"`` (a ``run.json``); anything else is a ConfigError naming the
-    folder."""
+    calibrate`` writes), ``"sweep"`` (a ``sweep.json``, what ``vlab sweep`` writes) or ``"run"``
+    (a ``run.json``); anything else is a ConfigError naming the folder."""
     folder = Path(folder)
-    kinds = "a run, calibration, study or characterisation folder (run.json, calibration.json, ...)"
+    kinds = "a run, calibration, study, sweep or characterisation folder (run.json, sweep.json, ...)"
     if not folder.is_dir():
         raise folder_error(folder, f"not a folder; expected {kinds}")
     for kind, record in SOURCE_RECORDS.items():
@@ -104,6 +135,7 @@ SOURCE_RECORDS = {
     "study": "study.json",
     "characterisation": "characterisation.json",
     "calibration": "calibration.json",
+    "sweep": "sweep.json",  # a study's nested meniscus_study/ is a sweep, the study is not
     "run": "run.json",
 }
 
@@ -140,15 +172,23 @@ def read_study(folder: Path | str) -> StudyFolder:
     )
 
 
-def _numbers(df: pd.DataFrame | None, name: str, folder: Path, required: tuple[str, ...] = ("t_s",)):
+def _numbers(
+    df: pd.DataFrame | None,
+    name: str,
+    folder: Path,
+    required: tuple[str, ...] = ("t_s",),
+    columns: Sequence[str] | None = None,
+    what: str = "run",
+):
     """``df`` (a table of numbers, as vlab writes it) checked: the ``required`` columns, every
-    column numeric and finite; a folder edited by hand and sealed again fails here, not in a page."""
+    column (or those of ``columns``) numeric and finite; a folder edited by hand and sealed again
+    fails here, not in a page."""
     if df is None:
         return None
     missing = [c for c in required if c not in df.columns]
     if missing:
-        raise folder_error(folder, f"{name} has no column {missing[0]!r}: not a vlab table of this run")
-    for c in df.columns:
+        raise folder_error(folder, f"{name} has no column {missing[0]!r}: not a vlab table of this {what}")
+    for c in df.columns if columns is None else columns:
         bad = ~np.isfinite(pd.to_numeric(df[c], errors="coerce").to_numpy(float))  # text: NaN
         if bad.any():
             row = int(bad.argmax()) + 1
@@ -176,6 +216,56 @@ def read_run(folder: Path | str) -> RunFolder:
     )
 
 
+def read_sweep_folder(folder: Path | str) -> SweepFolder:
+    """A ``vlab sweep`` folder: ``sweep.json`` checked against the folder's files
+    (:func:`vlab.workflows.sweep.read_sweep`), then its two tables: the results (run_id, the
+    varied paths, t_s and the trace columns, numeric and finite) and the failures (run_id, the
+    varied paths, error)."""
+    from vlab.workflows.sweep import read_sweep, read_table
+
+    folder = Path(folder)
+    rec = read_sweep(folder)
+    sweep = rec.get("sweep")
+    params = sweep.get("parameters") if isinstance(sweep, dict) else None
+    if not isinstance(params, dict) or not params or not all(isinstance(v, dict) for v in params.values()):
+        raise folder_error(folder, "sweep.json has no 'sweep' with its 'parameters': not a vlab sweep record")
+    paths = list(sweep["parameters"])
+    outputs = rec.get("outputs") or {}
+    files = rec.get("files") or {}
+
+    def table(name: str) -> pd.DataFrame:
+        if name not in files:
+            raise folder_error(folder, f"{name}, the sweep's table, is not listed in sweep.json")
+        try:
+            return read_table(folder / name)
+        except (OSError, ValueError, ImportError) as exc:  # ImportError: parquet without pyarrow
+            raise folder_error(folder, f"{name} cannot be read ({type(exc).__name__}: {exc})") from None
+
+    name = outputs.get("table", "results.csv")
+    results = table(name)
+    numeric = [p for p, spec in sweep["parameters"].items() if _numeric_parameter(spec)]
+    trace = [c for c in results.columns if c not in ("run_id", "t_s", *paths)]
+    _numbers(results, name, folder, ("run_id", *paths, "t_s"), ("t_s", *numeric, *trace), "sweep")
+    failures = table(outputs.get("failures", "failures.csv"))
+    _numbers(failures, "failures.csv", folder, ("run_id", *paths, "error"), numeric, "sweep")
+    for df, label in ((results, name), (failures, "failures.csv")):
+        missing = (df["run_id"].isna() | df[paths].isna().any(axis=1)).to_numpy(bool)
+        if missing.any():
+            row = int(missing.argmax()) + 1
+            raise folder_error(folder, f"{label}: a run without its run_id or a varied value (row {row})")
+    return SweepFolder(folder, rec, results, failures, name)
+
+
+def _numeric_parameter(spec) -> bool:
+    """A varied path whose values are numbers: a distribution, or a grid of numbers only."""
+    if not isinstance(spec, dict):
+        return False
+    if "distribution" in spec:
+        return True
+    values = spec.get("values") or []
+    return bool(values) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+
+
 def ordered(names) -> list[str]:
     """Configuration names in :data:`CONFIG_ORDER`, then any others sorted."""
     names = list(names)
@@ -186,10 +276,12 @@ __all__ = [
     "CONFIG_ORDER",
     "RunFolder",
     "StudyFolder",
+    "SweepFolder",
     "folder_error",
     "read_calibration",
     "ordered",
     "read_run",
     "read_study",
+    "read_sweep_folder",
     "source_kind",
 ]
