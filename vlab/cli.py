@@ -356,14 +356,14 @@ def _cmd_synthesize(args: argparse.Namespace) -> int:
 def _add_report(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "report",
-        help="a multi-page PDF report of a run, calibration, study or characterisation folder "
+        help="a multi-page PDF report of a run, calibration, study, sweep or characterisation folder "
         "(nothing is solved)",
     )
     p.add_argument(
         "folder",
         type=Path,
-        help="a folder of vlab run, calibrate, study or characterise "
-        "(run.json, calibration.json, study.json, characterisation.json)",
+        help="a folder of vlab run, calibrate, study, sweep or characterise "
+        "(run.json, calibration.json, study.json, sweep.json, characterisation.json)",
     )
     p.add_argument("--out", type=Path, default=None, help="output PDF (default: reports/<folder name>.pdf)")
     p.set_defaults(func=_cmd_report)

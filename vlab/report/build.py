@@ -1,10 +1,13 @@
-"""Validation report PDFs of a run or a study folder: ``vlab report DIR [--out reports/NAME.pdf]``.
+"""Validation report PDFs of a run, calibration, study, sweep or characterisation folder:
+``vlab report DIR [--out reports/NAME.pdf]``.
 
-:func:`build_report` reads what a run or a study wrote into its folder
-(:mod:`vlab.report.readers`) and lays it out as a multi-page vector PDF (matplotlib's PdfPages,
-Agg, no window) that a reviewer reads without running anything.  A study folder gets the study
-pages (:mod:`vlab.report.study_pages`).  A run folder gets the page set that its scene kind names
-(``vlab.scenes.KINDS[kind].report``), looked up in :data:`PAGE_SETS`: ``"rig"``
+:func:`build_report` reads what a command wrote into its folder (:mod:`vlab.report.readers`;
+the kind of folder is the record it holds, :data:`vlab.report.readers.SOURCE_RECORDS`) and lays it
+out as a multi-page vector PDF (matplotlib's PdfPages, Agg, no window) that a reviewer reads
+without running anything.  A study folder gets the study pages (:mod:`vlab.report.study_pages`),
+a calibration folder those of :mod:`vlab.report.calibration_folder`, a sweep folder (``vlab
+sweep``) those of :mod:`vlab.report.sweep_pages`.  A run folder gets the page set that its scene
+kind names (``vlab.scenes.KINDS[kind].report``), looked up in :data:`PAGE_SETS`: ``"rig"``
 (:mod:`vlab.report.rig_pages`) and ``"verification"`` (:mod:`vlab.report.verification_pages`) are
 registered here, and so are the characterisation tests' ``"unconfined_steps"`` and
 ``"falling_head"`` (:mod:`vlab.report.characterisation_pages`, which also draws the folder of
@@ -12,9 +15,9 @@ registered here, and so are the characterisation tests' ``"unconfined_steps"`` a
 naming the folder.  A new scene kind's pages are one ``PAGE_SETS.add(name, function)`` away.
 
 The PDF's metadata carry the Title, Author ``vlab``, Subject and Keywords with the
-configuration hash.  ``--out`` is checked before anything is read or drawn (not a folder, not
-inside the source folder, writable); the PDF is written atomically
-(:func:`vlab.io.output.write_output_file`).
+configuration hash (a sweep's: its base configuration's).  ``--out`` is checked before anything
+is read or drawn (not a folder, not inside the source folder, writable); the PDF is written
+atomically (:func:`vlab.io.output.write_output_file`).
 """
 
 from __future__ import annotations
@@ -37,10 +40,19 @@ from vlab.report.characterisation_pages import (
     falling_head_pages,
     unconfined_steps_pages,
 )
-from vlab.report.readers import RunFolder, folder_error, read_calibration, read_run, read_study, source_kind
+from vlab.report.readers import (
+    RunFolder,
+    folder_error,
+    read_calibration,
+    read_run,
+    read_study,
+    read_sweep_folder,
+    source_kind,
+)
 from vlab.report.rig_pages import rig_pages
 from vlab.report.selection_pages import selection_pages
 from vlab.report.study_pages import study_pages
+from vlab.report.sweep_pages import sweep_pages
 from vlab.report.verification_pages import verification_pages
 from vlab.scenes import KINDS
 
@@ -56,8 +68,8 @@ PAGE_SETS.add("selection", selection_pages)  # a study folder with candidate cla
 
 
 def build_report(source_dir: Path | str, out_pdf: Path | str) -> Path:
-    """Write the report of a run, calibration, study or characterisation folder to ``out_pdf``
-    (atomically); return its path."""
+    """Write the report of a run, calibration, study, sweep or characterisation folder to
+    ``out_pdf`` (atomically); return its path."""
     source_dir = Path(source_dir)
     out_pdf = check_output_file(out_pdf, ("a PDF", b"%PDF"))  # an earlier report, nothing else
     src, dst = os.path.realpath(source_dir), os.path.realpath(out_pdf)
@@ -89,6 +101,8 @@ def _pages_of(source_dir: Path, shown_as: str | None = None) -> tuple[list[Calla
         return characterisation_pages(source_dir, shown_as)
     if kind == "calibration":
         return calibration_folder_pages(read_calibration(source_dir))
+    if kind == "sweep":
+        return sweep_pages(read_sweep_folder(source_dir))
     return run_pages(read_run(source_dir))
 
 

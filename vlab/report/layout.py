@@ -456,8 +456,18 @@ def chi2_contour(
 
 
 def axis_label(path: str) -> str:
-    """``disc.E_MPa`` -> ``disc.E_MPa: E (MPa)`` and so on, for parameter paths."""
-    units = {"MPa": "MPa", "mm4_Ns": "mm^4/(N s)", "mm": "mm", "s": "s", "N": "N"}
+    """``disc.E_MPa`` -> ``disc.E_MPa (MPa)`` and so on, for parameter paths and table columns
+    (``P1_kPa`` -> ``P1_kPa (kPa)``)."""
+    units = {
+        "MPa": "MPa",
+        "kPa": "kPa",
+        "Pa": "Pa",
+        "mm4_Ns": "mm^4/(N s)",
+        "mm": "mm",
+        "s": "s",
+        "N": "N",
+        "Hz": "Hz",
+    }
     leaf = path.rsplit(".", 1)[-1]
     for suffix, unit in units.items():
         if leaf.endswith("_" + suffix):
