@@ -72,12 +72,6 @@ def select_times(times: Sequence[float], k: int = MAX_TIME_PAGES) -> list[float]
     return [times[i] for i in np.unique(np.round(np.linspace(0, len(times) - 1, k)).astype(int))]
 
 
-def _constant(values: np.ndarray) -> bool:
-    """The same in every run, to :data:`SAME` of its size (the solver's rounding differs by run)."""
-    values = np.asarray(values, float)
-    return values.size == 0 or np.ptp(values) <= SAME * np.max(np.abs(values))
-
-
 @dataclass(frozen=True)
 class ResultPlan:
     """The output times of the result pages: ``drawn`` (each with the trace columns that vary
@@ -108,21 +102,33 @@ class ResultPlan:
 
 
 def result_plan(res: SweepFolder) -> ResultPlan:
-    """Which output times the result pages draw, and with which panels (:class:`ResultPlan`)."""
-    table = res.table
-    varying_at, flat, single = {}, [], []
-    for t, at in table.groupby("t_s", sort=True) if len(table) else ():
-        if at["run_id"].nunique() < 2:
-            single.append(float(t))
-            continue
-        varying = [c for c in res.trace_columns if not _constant(at[c].to_numpy(float))]
-        if varying:
-            varying_at[float(t)] = (varying, [c for c in res.trace_columns if c not in varying])
-        else:
-            flat.append(float(t))
-    drawn = select_times(list(varying_at))
+    """Which output times the result pages draw, and with which panels (:class:`ResultPlan`).
+
+    A column varies at a time if its spread over the runs there exceeds :data:`SAME` of its size
+    (the solver's rounding differs from run to run).  Vectorised over the times: a sweep without
+    ``output.times_s`` may hold millions of them, most of one run each."""
+    table, cols = res.table, res.trace_columns
+    if table.empty:
+        return ResultPlan([], [], [], [])
+    by_t = table.groupby("t_s", sort=True)
+    runs = by_t["run_id"].nunique()
+    if cols:
+        spread = by_t[cols].max() - by_t[cols].min()
+        varies = spread > SAME * table[cols].abs().groupby(table["t_s"]).max()
+    else:
+        varies = pd.DataFrame(index=runs.index)
+    shared = runs.index[runs.to_numpy() >= 2]
+    some = varies.loc[shared].any(axis=1).to_numpy(bool)
+    times = [float(t) for t in shared[some]]
+    drawn = set(select_times(times))
     return ResultPlan(
-        [(t, *varying_at[t]) for t in drawn], [t for t in varying_at if t not in drawn], flat, single
+        [
+            (t, [c for c in cols if varies.at[t, c]], [c for c in cols if not varies.at[t, c]])
+            for t in sorted(drawn)
+        ],
+        [t for t in times if t not in drawn],
+        [float(t) for t in shared[~some]],
+        [float(t) for t in runs.index[runs.to_numpy() < 2]],
     )
 
 
@@ -167,11 +173,10 @@ def _with_varied(res: SweepFolder, at: pd.DataFrame) -> pd.DataFrame:
     """``at`` with the column :data:`VARIED`: the path a one-at-a-time run moves off its reference."""
     refs = {p: spec.get("reference") for p, spec in res.sweep["parameters"].items()}
 
-    def off(row) -> str:
-        moved = [p for p in res.paths if row[p] != refs[p]]
-        return moved[0] if moved else CENTRE
-
-    return at.assign(**{VARIED: at.apply(off, axis=1) if len(at) else []})
+    moved = np.full(len(at), CENTRE, dtype=object)
+    for p in reversed(res.paths):  # the first path off its reference names the run
+        moved[(at[p] != refs[p]).to_numpy(bool)] = p
+    return at.assign(**{VARIED: moved})
 
 
 # ---------------------------------------------------------------------------------- pages
@@ -280,7 +285,7 @@ def summary_page(res: SweepFolder, plan: ResultPlan | None = None):
         ("command", _short(" ".join(map(str, rec.get("command", []))))),
         (
             "tables",
-            f"{res.table_name} ({len(res.table)} rows: {ok} runs x {n_times} output times), "
+            f"{res.table_name} ({len(res.table)} rows: {ok} runs, {n_times} distinct output times), "
             f"failures.csv ({failed} rows), parts/ (one record per finished run)",
         ),
         ("result pages", drawn),
