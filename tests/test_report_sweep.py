@@ -20,12 +20,14 @@ import pytest
 from conftest import ROOT, VERIFICATION
 
 from vlab.cli import main
+from vlab.core.errors import SolverError
 from vlab.io.config import display_path
 from vlab.io.folders import seal
 from vlab.report import layout as rp
 from vlab.report.build import build_report
 from vlab.report.readers import read_sweep_folder, source_kind
 from vlab.report.sweep_pages import PANELS_PER_PAGE, result_page, result_plan, sweep_pages
+from vlab.workflows import runner
 from vlab.workflows.sweep import expand, load_sweep, read_sweep, read_table, run_id, run_sweep, write_table
 
 pymupdf = pytest.importorskip("pymupdf")
@@ -65,24 +67,37 @@ mode = "one_at_a_time"
 [fixed]
 "output.n_times" = 50
 [parameters]
-"material.nu" = [0.1, 0.3, 0.6]
+"material.nu" = [0.1, 0.3, 0.45]
 [output]
 times_s = [200.0, 4200.0]
 """
 SAME = 1e-8  # relative spread under which a column is the same in every run (the pages' rule)
 
 
+FAILED_NU = 0.45  # the failing sweep's run whose solve fails (made to: input the scene refuses
+# stops a sweep before any run)
+
+
 def _sweep(base: Path, name: str, text: str) -> Path:
     base.mkdir(parents=True, exist_ok=True)
     (base / f"{name}.toml").write_text(text, encoding="utf-8")
     out = base / name
-    run_sweep(base / f"{name}.toml", out, workers=1, progress=False)
+    solve = runner.execute
+
+    def diverging(cfg, source):
+        if cfg["kind"] == "confined_compression" and cfg["material"]["nu"] == FAILED_NU:
+            raise SolverError("no convergence at t = 12 s")
+        return solve(cfg, source)
+
+    with pytest.MonkeyPatch.context() as mp:  # the runs are in this process (workers=1)
+        mp.setattr(runner, "execute", diverging)
+        run_sweep(base / f"{name}.toml", out, workers=1, progress=False)
     return out
 
 
 @pytest.fixture(scope="module")
 def sweeps(tmp_path_factory) -> dict[str, Path]:
-    """The three small verification sweeps (10 solves in all, one of them refused before solving)."""
+    """The three small verification sweeps (9 solves in all, one more that fails)."""
     base = tmp_path_factory.mktemp("sweeps")
     return {
         name: _sweep(base, name, text)
@@ -210,9 +225,9 @@ def test_a_failed_run_gets_the_failures_page(sweeps, tmp_path: Path):
     failures = pd.read_csv(folder / "failures.csv", dtype={"run_id": str})
     assert len(failures) == 1
     assert len(texts) == _expected_pages(folder)
-    bad = run_id(["material.nu=0.6"])
+    bad = run_id([f"material.nu={FAILED_NU}"])
     assert failures["run_id"].iloc[0] == bad
-    assert "Failed runs" in texts[-1] and bad in texts[-1] and "outside the allowed range" in texts[-1]
+    assert "Failed runs" in texts[-1] and bad in texts[-1] and "no convergence at t = 12 s" in texts[-1]
     assert "1 failed run" in texts[-1]
     assert bad in texts[1] and "failed:" in texts[1]  # the runs page too
     assert "3 planned: 2 succeeded, 1 failed" in texts[0]
