@@ -290,6 +290,12 @@ RANGE_CASES = [
     # the rig's lengths, times and sand flow (bounds of ours: vlab.scenes.common, indentation_setup)
     ("run-flow-1e-300", _run(B, "load.flow_N_s=1e-300"), "o", (B, "load.flow_N_s", "[0.0001, 10000]")),
     ("run-disc-r-1e7", _run(F, "geometry.disc_radius_mm=1e7"), "o", (F, "disc_radius_mm", "[0.001, 10000]")),
+    (
+        "run-disc-under-channel",
+        _run(F, "geometry.disc_radius_mm=0.01"),
+        "o",
+        (F, "geometry.disc_radius_mm", "does not fit under a disc of radius 0.01 mm"),
+    ),
     ("run-t-end-1e300", _run(F, "load.t_end_s=1e300"), "o", (F, "load.t_end_s", "(0, 1e+08]")),
     ("run-meniscus-r-1e-9", _run(F, "meniscus.r_inner_mm=1e-9"), "o", (F, "r_inner_mm", "[0.001, 10000]")),
     ("run-lever-1e9", _run(B, "load.lever_ratio=1e9"), "o", (B, "load.lever_ratio", "[0.001, 1000]")),

@@ -266,6 +266,13 @@ def scene_from_config(cfg: dict, source: str) -> RigScene:
             source, "instruments.channels_r_mm", f"expected {len(gauges)} radii ({names}), got {len(radii)}"
         )
     r_max = geo.disc_radius_mm - 0.5 * inst["channel_diameter_mm"]
+    if r_max < 0:  # no opening fits under the disc: the disc (or the opening) is what is wrong
+        raise ConfigError(
+            source,
+            "geometry.disc_radius_mm, instruments.channel_diameter_mm",
+            f"a gauge channel's opening ({inst['channel_diameter_mm']:g} mm across) does not fit under "
+            f"a disc of radius {geo.disc_radius_mm:g} mm; allowed: disc_radius_mm >= channel_diameter_mm / 2",
+        )
     for i, r in enumerate(radii):
         if r > r_max:
             raise ConfigError(
