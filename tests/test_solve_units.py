@@ -374,3 +374,23 @@ def test_a_contact_step_starts_from_the_last_ones_end_bit_for_bit(monkeypatch):
     np.testing.assert_array_equal(reused, recomputed)
     np.testing.assert_array_equal(reused, restored)
     assert n_reused < n_recomputed == n_restored  # a restored state is never taken for the cached one
+
+
+@pytest.mark.parametrize("refine", [0, 1, 3])
+@pytest.mark.parametrize("explicit", [False, True])
+def test_count_steps_is_the_number_of_steps_make_schedule_makes(refine, explicit):
+    """The budget check counts the steps without making them (an estimate built 5e7 steps in 28 s
+    before refusing the run); the count must be the schedule's own, refined or explicit."""
+    from vlab.physics.loads import PiecewiseLinear
+    from vlab.solve.schedules import count_steps, make_schedule
+
+    hist = PiecewiseLinear((0.0, 0.0, 100.0, 100.0, 250.0, 4000.0), (0.0, 1.0, 1.0, 1.5, 2.0, 2.0))
+    cfg = {"time_refine": refine, "time_integration": "bdf2", "steps_per_level": 4, "dt_max_rel": 0.05}
+    if explicit:
+        cfg["step_times_s"] = [50.0, 100.0, 150.0, 1000.0, 4000.0]
+    forced = [10.0, 333.0]
+    made = make_schedule([hist], 4000.0, 900.0, cfg, 1e-3, forced=forced)
+    assert count_steps([hist], 4000.0, 900.0, cfg, 1e-3, forced=forced) == made.n_steps
+    if not explicit:  # the refined schedule: each step of the unrefined one split in 2^refine
+        base = make_schedule([hist], 4000.0, 900.0, {**cfg, "time_refine": 0}, 1e-3, forced=forced)
+        assert made.n_steps == base.n_steps * 2**refine > 2**refine

@@ -54,7 +54,7 @@ from vlab.solve.accuracy import CostModel
 from vlab.solve.integrate import integrate
 from vlab.solve.integrators import INTEGRATORS
 from vlab.solve.linear import SolverSettings
-from vlab.solve.schedules import Schedule, adaptive_control, make_schedule
+from vlab.solve.schedules import Schedule, adaptive_control, count_steps, make_schedule
 from vlab.solve.sensitivity import StepSensitivity
 from vlab.solve.stats import SolverStats
 
@@ -409,8 +409,8 @@ def estimate(cfg: dict, source: str) -> Estimate:
     if solver_cfg.get("tolerance") is None:
         tc = from_parameters(scene.disc_params).characteristic_time_s(scene.geometry.disc_height_mm)
         hist = _StepHistory(scene.history)
-        schedule = make_schedule([hist], scene.t_end_s, tc, solver_cfg, FIRST_STEP_REL, source=scene.source)
-        steps = schedule.n_steps * repeats
+        steps = count_steps([hist], scene.t_end_s, tc, solver_cfg, FIRST_STEP_REL, source=scene.source)
+        steps *= repeats
     samples = (math.floor(scene.t_end_s * cfg["instruments"]["rate_Hz"] + 1e-9) + 1) * repeats
     return Estimate(
         dofs,

@@ -47,7 +47,7 @@ from vlab.scenes.verification import LU_BYTES  # the confined creep scene's memo
 from vlab.solve.integrate import integrate
 from vlab.solve.integrators import INTEGRATORS
 from vlab.solve.linear import SolverSettings
-from vlab.solve.schedules import adaptive_control, make_schedule, output_times
+from vlab.solve.schedules import adaptive_control, count_steps, make_schedule, output_times
 from vlab.solve.stats import SolverStats
 
 NR = 48  # radial elements at refine 0, graded to the draining rim
@@ -243,9 +243,17 @@ def _time_scale(disc: Disc) -> float:
     return max(m.characteristic_time_s(disc.radius_mm) for m in disc.materials.values())
 
 
-def _schedule(history: PiecewiseLinear, t_read: np.ndarray, tc: float, solver_cfg: dict, source: str):
-    """The steps of a run (forced through every reading), as the run and its estimate make them."""
-    return make_schedule(
+def _schedule(
+    history: PiecewiseLinear,
+    t_read: np.ndarray,
+    tc: float,
+    solver_cfg: dict,
+    source: str,
+    count: bool = False,
+):
+    """The steps of a run (forced through every reading), as the run makes them; with ``count``,
+    their number, as the estimate counts them (:func:`~vlab.solve.schedules.count_steps`)."""
+    return (count_steps if count else make_schedule)(
         [history], history.times[-1], tc, solver_cfg, STEP_FIRST_REL, forced=list(t_read), source=source
     )
 
@@ -257,7 +265,7 @@ def estimate(cfg: dict, source: str) -> Estimate:
     history, _, t_read = protocol(st)
     steps = None
     if solver_cfg.get("local_tolerance") is None:  # else chosen by the error control
-        steps = _schedule(history, t_read, _time_scale(disc), solver_cfg, source).n_steps
+        steps = _schedule(history, t_read, _time_scale(disc), solver_cfg, source, count=True)
     dofs = dofs_at(build_mesh_for(disc, 0), solver_cfg["refine"])
     samples = cfg["output"]["n_times"] + 2 * st["n_steps"]
     return Estimate(

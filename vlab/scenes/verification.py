@@ -60,7 +60,7 @@ from vlab.solve.accuracy import CostModel
 from vlab.solve.integrate import drained_solve, integrate
 from vlab.solve.integrators import INTEGRATORS
 from vlab.solve.linear import SolverSettings
-from vlab.solve.schedules import adaptive_control, make_schedule, output_times
+from vlab.solve.schedules import adaptive_control, count_steps, make_schedule, output_times
 from vlab.solve.sensitivity import StepSensitivity
 from vlab.solve.stats import SolverStats
 
@@ -416,7 +416,7 @@ def estimate(cfg: dict, source: str) -> Estimate:
     if solver_cfg.get("tolerance") is None:
         history = load_history(scene.ramp_s, scene.hold_s)
         tc = scene.characteristic_time_s
-        steps = make_schedule([history], scene.t_end, tc, solver_cfg, STEP_FIRST_REL, source=source).n_steps
+        steps = count_steps([history], scene.t_end, tc, solver_cfg, STEP_FIRST_REL, source=source)
     samples = cfg["output"]["n_times"]
     return Estimate(
         dofs,

@@ -197,6 +197,25 @@ def make_schedule(
     )
 
 
+def count_steps(
+    histories: list[PiecewiseLinear],
+    t_end: float,
+    t_char: float,
+    solver_cfg: dict,
+    default_first_rel: float,
+    **kwargs,
+) -> int:
+    """``make_schedule(...).n_steps`` without making the refined steps: every step of the
+    unrefined schedule is split into 2^time_refine (:func:`build_schedule`'s ``substeps``; an
+    explicit schedule is not split).  For the budget check before a run, which built the steps it
+    counted: 5e7 of them took 28 s and 0.4 GB before the run was refused."""
+    explicit = bool(solver_cfg.get("step_times_s"))
+    base = make_schedule(
+        histories, t_end, t_char, {**solver_cfg, "time_refine": 0}, default_first_rel, **kwargs
+    )
+    return base.n_steps * (1 if explicit else 2 ** solver_cfg["time_refine"])
+
+
 MIN_STEPS_PER_RUN = 200  # the step cap never forces more steps than this over the run
 
 
