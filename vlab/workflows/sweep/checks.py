@@ -11,11 +11,10 @@ import itertools
 import math
 import sys
 from collections.abc import Iterator, Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
 from vlab.core.errors import ConfigError
-from vlab.io.config import apply_overrides, get, read_toml, schema_field
+from vlab.io.config import apply_overrides, get, schema_field
 from vlab.scenes import KINDS
 from vlab.scenes.registry import RecordSpan
 from vlab.workflows import runner
@@ -131,7 +130,7 @@ def _covering(mode: str, params: Sequence) -> Iterator[dict]:
 
 def _check_runs(
     source: str,
-    base: Path,
+    base_raw: dict,
     base_label: str,
     fixed: Sequence[str],
     mode: str,
@@ -140,12 +139,12 @@ def _check_runs(
     limit: int | None = None,
 ) -> int:
     """Resolve the scenes of the runs as each run resolves its own (the base scene with the fixed
-    settings and the run's values, :func:`vlab.workflows.runner.validate_scene`; nothing solved):
+    settings and the run's values; ``base_raw``: the base file as read, :func:`read_toml`;
+    :func:`vlab.workflows.runner.validate_scene`; nothing solved):
     first runs that take every grid value (:func:`_covering`), then the runs in their order, at
     most ``limit`` of them (default :data:`MAX_RESOLVES`).  A refused one is a ConfigError naming the
     sweep's key and the scene's own message.  Returns how many were resolved."""
     limit = MAX_RESOLVES if limit is None else limit
-    raw = read_toml(base)
     seen: set[tuple[str, ...]] = set()
     for point in itertools.chain(_covering(mode, params), points(mode, params, drawn)):
         if len(seen) >= limit:
@@ -155,7 +154,7 @@ def _check_runs(
             continue
         seen.add(items)
         try:
-            runner.validate_scene(apply_overrides(raw, [*fixed, *items]), base_label)
+            runner.validate_scene(apply_overrides(base_raw, [*fixed, *items]), base_label)
         except ConfigError as exc:
             raise _refused(source, point, exc) from None
     return len(seen)

@@ -53,7 +53,7 @@ from pathlib import Path
 from typing import Any
 
 from vlab.core.errors import ConfigError, ScenePathError
-from vlab.io.config import Field, display_path, get, override, read_toml, validate
+from vlab.io.config import Field, apply_overrides, display_path, get, override, read_toml, validate
 from vlab.io.output import config_hash
 from vlab.rig.library import scene_value
 from vlab.workflows import runner
@@ -333,7 +333,8 @@ def load_sweep(path: Path | str) -> Sweep:
             source, "random.n", "missing required key for mode = 'random' (an integer in [1, inf))"
         )
 
-    base_cfg, _ = runner.resolve(base, source=base_label)
+    base_raw = read_toml(base)  # read once: the base, the fixed settings and the runs' checks
+    base_cfg = runner.validate_scene(apply_overrides(base_raw, []), base_label)
     fixed: list[str] = []
     fixed_paths = []
     for fpath, value in _flatten(data["fixed"]):
@@ -345,7 +346,7 @@ def load_sweep(path: Path | str) -> Sweep:
             raise ConfigError(source, key, f"expected a TOML value, got {value!r}") from None
         fixed_paths.append(fpath)
     try:
-        cfg, _ = runner.resolve(base, fixed, source=base_label)
+        cfg = runner.validate_scene(apply_overrides(base_raw, fixed), base_label)
     except ConfigError as exc:
         if exc.key in fixed_paths:
             raise ConfigError(source, f'fixed."{exc.key}"', exc.message) from None
@@ -396,7 +397,7 @@ def load_sweep(path: Path | str) -> Sweep:
     _check_values(source, cfg, params, drawn, base_label)
     if times is not None:
         _check_times(source, times, cfg, params, base_label, drawn)
-    _check_runs(source, base, base_label, fixed, mode, params, drawn)
+    _check_runs(source, base_raw, base_label, fixed, mode, params, drawn)
     return Sweep(
         source,
         base,
