@@ -17,10 +17,17 @@ import matplotlib
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import ROOT, VERIFICATION
+from conftest import (
+    CREEP_FAILING_SWEEP,
+    CREEP_SWEEP,
+    CREEP_SWEEP_SCENE,
+    CREEP_SWEEP_TIMES,
+    FAILING_NU,
+    ROOT,
+    failing_at_nu,
+)
 
 from vlab.cli import main
-from vlab.core.errors import SolverError
 from vlab.io.config import display_path
 from vlab.io.folders import seal
 from vlab.report import layout as rp
@@ -34,20 +41,7 @@ pymupdf = pytest.importorskip("pymupdf")
 # a page that cannot be drawn becomes a placeholder page and a warning: here that is a failure
 pytestmark = pytest.mark.filterwarnings("error:report page")
 
-CREEP = VERIFICATION / "confined_ramp_creep.toml"
-TIMES = [10.0, 150.0, 200.0, 1000.0, 4200.0]
-SMALL = f"""
-base = "{CREEP.as_posix()}"
-mode = "factorial"
-description = "E and k of the confined creep"
-[fixed]
-"output.n_times" = 50
-[parameters]
-"material.E_MPa" = {{ values = [0.4, 0.5] }}
-"material.k_mm4_Ns" = {{ factors = [1.0, 2.0] }}
-[output]
-times_s = {TIMES}
-"""
+CREEP, TIMES, SMALL = CREEP_SWEEP_SCENE, CREEP_SWEEP_TIMES, CREEP_SWEEP
 RANDOM = f"""
 base = "{CREEP.as_posix()}"
 mode = "random"
@@ -61,36 +55,16 @@ seed = 5
 [output]
 times_s = [200.0, 4200.0]
 """
-FAILING = f"""
-base = "{CREEP.as_posix()}"
-mode = "one_at_a_time"
-[fixed]
-"output.n_times" = 50
-[parameters]
-"material.nu" = [0.1, 0.3, 0.45]
-[output]
-times_s = [200.0, 4200.0]
-"""
+FAILING = CREEP_FAILING_SWEEP
 SAME = 1e-8  # relative spread under which a column is the same in every run (the pages' rule)
-
-
-FAILED_NU = 0.45  # the failing sweep's run whose solve fails (made to: input the scene refuses
-# stops a sweep before any run)
 
 
 def _sweep(base: Path, name: str, text: str) -> Path:
     base.mkdir(parents=True, exist_ok=True)
     (base / f"{name}.toml").write_text(text, encoding="utf-8")
     out = base / name
-    solve = runner.execute
-
-    def diverging(cfg, source):
-        if cfg["kind"] == "confined_compression" and cfg["material"]["nu"] == FAILED_NU:
-            raise SolverError("no convergence at t = 12 s")
-        return solve(cfg, source)
-
     with pytest.MonkeyPatch.context() as mp:  # the runs are in this process (workers=1)
-        mp.setattr(runner, "execute", diverging)
+        mp.setattr(runner, "execute", failing_at_nu(runner.execute))
         run_sweep(base / f"{name}.toml", out, workers=1, progress=False)
     return out
 
@@ -225,7 +199,7 @@ def test_a_failed_run_gets_the_failures_page(sweeps, tmp_path: Path):
     failures = pd.read_csv(folder / "failures.csv", dtype={"run_id": str})
     assert len(failures) == 1
     assert len(texts) == _expected_pages(folder)
-    bad = run_id([f"material.nu={FAILED_NU}"])
+    bad = run_id([f"material.nu={FAILING_NU}"])
     assert failures["run_id"].iloc[0] == bad
     assert "Failed runs" in texts[-1] and bad in texts[-1] and "no convergence at t = 12 s" in texts[-1]
     assert "1 failed run" in texts[-1]

@@ -12,10 +12,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import ROOT, VERIFICATION
+from conftest import (
+    CREEP_FAILING_SWEEP,
+    CREEP_SWEEP,
+    CREEP_SWEEP_SCENE,
+    CREEP_SWEEP_TIMES,
+    ROOT,
+    failing_at_nu,
+)
 
 from vlab.cli import main
-from vlab.core.errors import ConfigError, OutputError, SolverError
+from vlab.core.errors import ConfigError, OutputError
 from vlab.io.config import display_path, parse_override, toml_literal
 from vlab.io.output import config_hash
 from vlab.report.sweep_plots import plot_sweep
@@ -32,20 +39,7 @@ from vlab.workflows.sweep import (
     run_sweep,
 )
 
-CREEP = VERIFICATION / "confined_ramp_creep.toml"
-TIMES = [10.0, 150.0, 200.0, 1000.0, 4200.0]  # the scene's ramp ends at 200 s, the record at 4200 s
-
-SMALL = f"""
-base = "{CREEP.as_posix()}"
-mode = "factorial"
-[fixed]
-"output.n_times" = 50
-[parameters]
-"material.E_MPa" = {{ values = [0.4, 0.5] }}
-"material.k_mm4_Ns" = {{ factors = [1.0, 2.0] }}
-[output]
-times_s = {TIMES}
-"""
+CREEP, TIMES, SMALL = CREEP_SWEEP_SCENE, CREEP_SWEEP_TIMES, CREEP_SWEEP
 
 
 def write(folder: Path, text: str, name: str = "sweep.toml") -> Path:
@@ -173,27 +167,8 @@ def test_resume_after_interruption_loses_nothing_and_repeats_nothing(tmp_path: P
 
 @pytest.mark.slow
 def test_a_failing_run_is_recorded_and_the_others_complete(tmp_path: Path, count_runs, monkeypatch):
-    sweep = write(
-        tmp_path,
-        f"""
-base = "{CREEP.as_posix()}"
-mode = "one_at_a_time"
-[fixed]
-"output.n_times" = 50
-[parameters]
-"material.nu" = [0.1, 0.3, 0.45]
-[output]
-times_s = [200.0, 4200.0]
-""",
-    )
-    counting = runner.execute
-
-    def diverging(cfg, source):  # a solve that fails (input the scene refuses stops the sweep before)
-        if cfg["material"]["nu"] == 0.45:
-            raise SolverError("no convergence at t = 12 s")
-        return counting(cfg, source)
-
-    monkeypatch.setattr(runner, "execute", diverging)
+    sweep = write(tmp_path, CREEP_FAILING_SWEEP)
+    monkeypatch.setattr(runner, "execute", failing_at_nu(runner.execute))  # the counting one
     out = tmp_path / "out"
     assert main(["sweep", str(sweep), "--out", str(out), "--workers", "1"]) == 1  # some runs failed
     table = read_table(out / "results.csv")
