@@ -577,6 +577,7 @@ def test_study_facts_hold_or_fail_from_the_data(study_pdf):
     assert [w[4] for w in outcomes] == ["holds" if f["holds"] else "fails" for f in rec["facts"]]
 
 
+@pytest.mark.slow  # the study PDF fixture: 15-20 s on two cores
 def test_study_metadata_and_rendering(study_pdf):
     pdf, _ = study_pdf
     with pymupdf.open(pdf) as doc:
@@ -599,6 +600,7 @@ def test_study_without_convergence_or_sweep(tmp_path: Path):
     assert not any("Meniscus study" in t for t in texts)
 
 
+@pytest.mark.slow
 def test_pdf_is_vector(study_pdf):
     pdf, _ = study_pdf
     with pymupdf.open(pdf) as doc:
@@ -658,10 +660,11 @@ def test_bad_folders_exit_2(tmp_path: Path, capsys):
 
 def test_out_replaces_an_earlier_pdf_but_no_other_file(run_f: Path, tmp_path: Path, capsys):
     pdf = tmp_path / "again.pdf"
-    assert main(["report", str(run_f), "--out", str(pdf)]) == 0
-    first = pdf.read_bytes()
+    earlier = b"%PDF-1.4\n% an earlier report\n"  # what the check reads of a PDF: its magic bytes
+    pdf.write_bytes(earlier)
     assert main(["report", str(run_f), "--out", str(pdf)]) == 0  # an earlier report: replaced
-    assert pdf.read_bytes()[:4] == b"%PDF" and pdf.stat().st_size > 0 and first[:4] == b"%PDF"
+    now = pdf.read_bytes()
+    assert now[:4] == b"%PDF" and now != earlier and b"%%EOF" in now[-32:]
     data = tmp_path / "data.csv"  # a measurement under a report's name: refused, untouched
     data.write_text("t_s,P1_kPa\n0,1\n")
     capsys.readouterr()

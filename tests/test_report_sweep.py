@@ -193,6 +193,7 @@ def test_random_sweep_report_draws_markers_at_the_samples(sweeps, tmp_path: Path
         assert any("markers alone, no lines" in t.get_text() for t in fig.texts)
 
 
+@pytest.mark.slow  # draws a whole sweep report: ~2.5 s
 def test_a_failed_run_gets_the_failures_page(sweeps, tmp_path: Path):
     folder = sweeps["failing"]
     texts = _report(folder, tmp_path)
@@ -322,6 +323,7 @@ def fake_sweep(
     return folder
 
 
+@pytest.mark.slow  # 8-15 s: a 40-run sweep's pages
 def test_a_large_sweep_is_shown_in_bounded_pages(tmp_path: Path):
     rng = np.random.default_rng(3)
     paths = {p: {"distribution": "uniform", "low": 1.0, "high": 3.0} for p in ("a.x_mm", "b.y_MPa")}

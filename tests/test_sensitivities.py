@@ -61,8 +61,13 @@ def check_against_finite_differences(scene, params, extra=()):
             ["material.E_MPa", "material.k_mm4_Ns"],
             ['solver.time_integration="bdf2"'],
         ),
-        ("unconfined_relaxation.toml", ["material.E_MPa", "material.nu", "material.k_mm4_Ns"], []),
-        (
+        pytest.param(  # 7 solves: ~2 s, the slow tier
+            "unconfined_relaxation.toml",
+            ["material.E_MPa", "material.nu", "material.k_mm4_Ns"],
+            [],
+            marks=pytest.mark.slow,
+        ),
+        pytest.param(  # 9 solves with a viscous branch: ~4 s, the slow tier
             "unconfined_relaxation.toml",
             ["material.E0_MPa", "material.E1_MPa", "material.tau1_s", "material.k_mm4_Ns"],
             [
@@ -72,6 +77,7 @@ def check_against_finite_differences(scene, params, extra=()):
                 "material.tau1_s=50.0",
                 'solver.time_integration="bdf2"',
             ],
+            marks=pytest.mark.slow,
         ),
         pytest.param(
             "unconfined_relaxation.toml",

@@ -87,6 +87,7 @@ def _confined_profile_errors(cfg, sc, model, x, t):
     return ep, eu
 
 
+@pytest.mark.slow  # three mesh levels at time_refine 3: 8-9 s
 def test_mesh_convergence_orders():
     """L2 errors of p(z) and u_z(z) fall as O(h^2) (ramp creep at the ramp end).
 
@@ -112,7 +113,13 @@ def test_mesh_convergence_orders():
 
 
 @pytest.mark.parametrize("integrator,order", [("backward_euler", 1), ("bdf2", 2)])
-@pytest.mark.parametrize("scene", ["confined_ramp_creep.toml", "unconfined_relaxation.toml"])
+@pytest.mark.parametrize(
+    "scene",
+    [
+        "confined_ramp_creep.toml",
+        pytest.param("unconfined_relaxation.toml", marks=pytest.mark.slow),  # 5 s each
+    ],
+)
 def test_time_step_convergence_order(scene, integrator, order):
     """Halving every step reduces the time error by 2^order (reference: 64x finer steps)."""
     key = "u_top_mm" if scene.startswith("confined") else "F_N"
