@@ -26,6 +26,8 @@ nav:
       - theory/viscoelastic.md
       - theory/sensitivities.md
       - theory/characterisation.md
+      - theory/accuracy.md
+      - theory/selection.md
 hooks:
   - docs/hooks.py
 markdown_extensions:

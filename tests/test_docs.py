@@ -30,6 +30,19 @@ def test_docs_build_strict(tmp_path):
     shutil.rmtree(site)
 
 
+def test_every_docs_page_is_in_the_nav():
+    """Every page under docs/ is reachable from the site's navigation: MkDocs only informs, even
+    with --strict, of a page it builds but links from nowhere (theory/accuracy.md and
+    theory/selection.md were such pages)."""
+    import re
+
+    nav = (ROOT / "mkdocs.yml").read_text(encoding="utf-8").split("\nnav:\n", 1)[1].split("\nhooks:", 1)[0]
+    listed = set(re.findall(r"([\w/]+\.md)\s*$", nav, flags=re.M))
+    pages = {p.relative_to(ROOT / "docs").as_posix() for p in (ROOT / "docs").rglob("*.md")}
+    assert pages - listed == set(), "pages missing from mkdocs.yml's nav"
+    assert listed - pages == set(), "nav entries without a page"
+
+
 def _fenced_blocks() -> list[tuple[str, str]]:
     """(file, code) of every fenced block of the README and the docs, continuation lines joined."""
     import re
