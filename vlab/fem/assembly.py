@@ -8,8 +8,8 @@ so forces come out in N and volumes in mm^3):
 * conductivity H_ij = int  grad M_i . k grad M_j     (Darcy)
 
 with Voigt order (rr, zz, tt, rz), engineering shear strain, and the hoop strain
-u_r / r.  No Python loop runs over elements: everything is an einsum over
-(element, Gauss point) arrays followed by one COO -> CSR conversion.
+u_r / r.  No Python loop runs over elements: everything is an einsum or a batched matrix
+product over (element, Gauss point) arrays, summed into CSR on a pattern found once.
 """
 
 from __future__ import annotations
@@ -89,21 +89,27 @@ class Basis:
         inv[..., 1, 1] = jac[..., 0, 0] / det
         inv[..., 0, 1] = -jac[..., 0, 1] / det
         inv[..., 1, 0] = -jac[..., 1, 0] / det
-        self.x = np.einsum("gk,eka->ega", n, x)  # Gauss point coordinates
+        self.x = np.matmul(n, x)  # Gauss point coordinates (e, g, 2)
         self.r = self.x[..., 0]
         self.dV = det * self.rule.weights[None, :] * TWO_PI * self.r  # (e, g)
         self.N = n  # (g, 9)
-        self.dNdx = np.einsum("gkb,egba->egka", dn, inv)  # (e, g, 9, 2)
+        self.dNdx = np.matmul(dn[None], inv)  # (e, g, 9, 2); the einsum "gkb,egba->egka", 8x faster
         self.M = npr  # (g, 4)
-        self.dMdx = np.einsum("gkb,egba->egka", dnp, inv)  # (e, g, 4, 2)
+        self.dMdx = np.matmul(dnp[None], inv)  # (e, g, 4, 2)
+
+        self._b: np.ndarray | None = None
 
     @property
     def n_cells(self) -> int:
         return self.mesh.n_cells
 
     def strain_operator(self) -> np.ndarray:
-        """B with shape (e, g, 4, 18): strains (rr, zz, tt, rz) from element dofs."""
-        return strain_operator(self.N[None, :, :], self.dNdx, self.r)
+        """B with shape (e, g, 4, 18): strains (rr, zz, tt, rz) from element dofs; made once per
+        basis (a model's stiffness, its branches' and its sensitivities' all read it), read-only."""
+        if self._b is None:
+            self._b = strain_operator(self.N[None, :, :], self.dNdx, self.r)
+            self._b.setflags(write=False)
+        return self._b
 
     def divergence_operator(self) -> np.ndarray:
         """div u at Gauss points from element dofs, shape (e, g, 18)."""
@@ -130,10 +136,26 @@ def strain_operator(n: np.ndarray, dndx: np.ndarray, r: np.ndarray) -> np.ndarra
     return b
 
 
-def stiffness_local(basis: Basis, d: np.ndarray) -> np.ndarray:
-    """Element stiffness (e, 18, 18) for constitutive matrices ``d`` of shape (e, 4, 4)."""
-    b = basis.strain_operator()
-    return np.einsum("egik,eij,egjl,eg->ekl", b, d, b, basis.dV, optimize=True)
+def stiffness_local(basis: Basis, d: np.ndarray, cells: np.ndarray | None = None) -> np.ndarray:
+    """Element stiffness (e, 18, 18) for constitutive matrices ``d`` of shape (e, 4, 4), or (4, 4)
+    for one matrix on every cell.  With ``cells`` (indices), only those cells' blocks are
+    integrated (``d`` then per those cells, or one matrix) and the others are zero: the stiffness
+    of a region, such as one of its viscous branches.
+
+    Two batched matrix products, sum_g dV_g B_g^T (d B_g): the same sums as the einsum
+    ``egik,eij,egjl,eg->ekl`` in another order (round-off), in about half its time."""
+    b, dv = basis.strain_operator(), basis.dV
+    if cells is not None:
+        b, dv = b[cells], dv[cells]
+    e, g = b.shape[:2]
+    d = np.broadcast_to(d, (e, 4, 4))
+    db = np.matmul(d[:, None], b) * dv[:, :, None, None]  # (e, g, 4, 18)
+    local = np.matmul(b.reshape(e, 4 * g, 18).transpose(0, 2, 1), db.reshape(e, 4 * g, 18))
+    if cells is None:
+        return local
+    out = np.zeros((basis.n_cells, 18, 18))
+    out[cells] = local
+    return out
 
 
 def coupling_local(basis: Basis) -> np.ndarray:

@@ -100,11 +100,8 @@ class BiphasicModel:
         branches = []
         for ir, mat in enumerate(regions):
             cells = np.nonzero(mesh.cell_region == ir)[0]
-            for d_i, tau in mat.solid.branches():
-                local = stiffness_local(self.basis, np.broadcast_to(d_i, (mesh.n_cells, 4, 4)))
-                keep = np.zeros(mesh.n_cells)
-                keep[cells] = 1.0
-                branches.append((assemble(local * keep[:, None, None], cu, cu, (nu, nu)), tau))
+            for d_i, tau in mat.solid.branches():  # the branch's stiffness: its region's cells
+                branches.append((assemble(stiffness_local(self.basis, d_i, cells), cu, cu, (nu, nu)), tau))
         self.viscoelastic = ViscoelasticHistory(branches, nu) if branches and transient else None
         if transient:
             self.Q = assemble(coupling_local(self.basis), cu, cp, (nu, npr))

@@ -65,10 +65,10 @@ def model_derivative(
         ba, bb = a.solid.branches(), b.solid.branches()
         if len(ba) != len(bb) or len(ba) != len(model.materials[regions[ir]].solid.branches()):
             raise ValueError(f"{name}: the parameter changes the number of viscous branches")
-        keep = (mesh.cell_region == ir).astype(float)
+        cells = np.nonzero(mesh.cell_region == ir)[0]
         for (da, ta), (db, tb) in zip(ba, bb):
-            local = stiffness_local(basis, np.broadcast_to((da - db) / (2 * h), (mesh.n_cells, 4, 4)))
-            branches.append(assemble(local * keep[:, None, None], cu, cu, (nu, nu)))
+            local = stiffness_local(basis, (da - db) / (2 * h), cells)
+            branches.append(assemble(local, cu, cu, (nu, nu)))
             dtau.append((ta - tb) / (2 * h))
     if not model.transient:
         zero = sp.csr_array((npr, npr))
