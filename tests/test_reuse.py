@@ -1,11 +1,13 @@
 """What a forward solve reuses from the solves before it, and what it makes faster itself: the
-stiffness of one region.  Each must give what the plain computation gives."""
+stiffness of one region and the contact surfaces' quadrature.  Each must give what the plain
+computation gives."""
 
 from __future__ import annotations
 
 import numpy as np
 from conftest import ROOT
 
+from vlab.contact.surfaces import SurfaceQuadrature
 from vlab.fem.assembly import Basis, assemble, stiffness_local
 from vlab.rig.rig_model import model_for
 from vlab.scenes import indentation as rig
@@ -41,3 +43,16 @@ def test_the_stiffness_of_a_region_is_the_full_stiffness_on_its_cells():
     assert np.allclose(full, ref, rtol=0, atol=1e-13 * np.abs(ref).max())
     K = assemble(full, model._cu, model._cu, model.K.shape)
     assert abs(K - K.T).max() <= 1e-13 * abs(K).max()
+
+
+def test_the_surface_quadrature_integrates_the_disc_top_and_its_hats_partition_unity():
+    """Model B's disc top (r 0-26 mm, flat): the points' areas add up to pi r^2, the hats
+    sum to one at every point, and each point lies on its edge's chord."""
+    mesh = _model_B().mesh
+    q = SurfaceQuadrature.on(mesh, mesh.boundary_edges("disc_top"))
+    r_max = mesh.points[:, 0].max()
+    assert np.isclose(q.q_dA.sum(), np.pi * r_max**2, rtol=1e-13)
+    assert np.allclose(q.q_hat.sum(axis=1), 1.0, rtol=0, atol=1e-15)
+    assert np.allclose(q.weights().sum(), q.q_dA.sum(), rtol=1e-14)
+    assert np.allclose(q.q_X[:, 1], mesh.points[:, 1].max(), rtol=0, atol=1e-12)
+    assert np.all(np.diff(mesh.points[q.nodes, 0]) < 0)  # the chain runs inward (counter-clockwise)

@@ -42,38 +42,33 @@ class SurfaceQuadrature:
 
     @classmethod
     def on(cls, mesh: Mesh, edges: np.ndarray) -> SurfaceQuadrature:
+        edges = np.asarray(edges)
         nodes = chain_edges(edges)
-        pos = {int(v): i for i, v in enumerate(nodes)}
+        pos = np.full(mesh.n_nodes, -1)
+        pos[nodes] = np.arange(nodes.size)
         s, w = gauss_legendre(HALF_EDGE_POINTS)
-        halves = []
+        X = mesh.points[edges]  # (E, 3, 2)
+        en, nn, hp, hv, xx, da = [], [], [], [], [], []  # per half, (E, q, ...)
         for lo, hi in ((-1.0, 0.0), (0.0, 1.0)):
             xi = lo + (s + 1.0) * 0.5 * (hi - lo)
-            halves.append((xi, w * 0.5 * (hi - lo), lo))
-        en, nn, hp, hv, xx, da = [], [], [], [], [], []
-        for e in np.asarray(edges):
-            X = mesh.points[e]
-            for xi, wq, lo in halves:
-                n, dn = edge_quadratic(xi)
-                x = n @ X
-                t = dn @ X
-                if lo < 0:  # half a-m: hats of a (1 at xi=-1) and m (1 at xi=0)
-                    hpos, hval = (pos[e[0]], pos[e[1]]), np.stack([-xi, 1 + xi], -1)
-                else:  # half m-b
-                    hpos, hval = (pos[e[1]], pos[e[2]]), np.stack([1 - xi, xi], -1)
-                en.append(np.broadcast_to(e, (xi.size, 3)))
-                nn.append(n)
-                hp.append(np.broadcast_to(hpos, (xi.size, 2)))
-                hv.append(hval)
-                xx.append(x)
-                da.append(TWO_PI * x[:, 0] * np.linalg.norm(t, axis=1) * wq)
+            wq = w * 0.5 * (hi - lo)
+            n, dn = edge_quadratic(xi)
+            x = np.matmul(n, X)  # (E, q, 2)
+            t = np.matmul(dn, X)
+            if lo < 0:  # half a-m: hats of a (1 at xi=-1) and m (1 at xi=0)
+                ends, hval = edges[:, [0, 1]], np.stack([-xi, 1 + xi], -1)
+            else:  # half m-b
+                ends, hval = edges[:, [1, 2]], np.stack([1 - xi, xi], -1)
+            shape = (edges.shape[0], xi.size)
+            en.append(np.broadcast_to(edges[:, None, :], (*shape, 3)))
+            nn.append(np.broadcast_to(n, (*shape, 3)))
+            hp.append(np.broadcast_to(pos[ends][:, None, :], (*shape, 2)))
+            hv.append(np.broadcast_to(hval, (*shape, 2)))
+            xx.append(x)
+            da.append(TWO_PI * x[..., 0] * np.linalg.norm(t, axis=-1) * wq)
+        # points ordered by edge, then half, then Gauss point
         return cls(
-            nodes,
-            np.concatenate(en),
-            np.concatenate(nn),
-            np.concatenate(hp),
-            np.concatenate(hv),
-            np.concatenate(xx),
-            np.concatenate(da),
+            nodes, *(np.stack(a, axis=1).reshape(-1, *a[0].shape[2:]) for a in (en, nn, hp, hv, xx, da))
         )
 
     @property
