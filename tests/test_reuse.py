@@ -1,17 +1,41 @@
 """What a forward solve reuses from the solves before it, and what it makes faster itself: the
-stiffness of one region and the contact surfaces' quadrature.  Each must give what the plain
-computation gives."""
+rig's meshes by geometry; the stiffness of one region and the contact surfaces' quadrature.  Each
+must give what a fresh build gives, and a changed key must miss."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
+import pytest
 from conftest import ROOT
 
 from vlab.contact.surfaces import SurfaceQuadrature
 from vlab.fem.assembly import Basis, assemble, stiffness_local
+from vlab.rig import geometry as rg
 from vlab.rig.rig_model import model_for
 from vlab.scenes import indentation as rig
 from vlab.workflows.runner import resolve
+
+
+def test_the_rig_mesh_is_made_once_per_geometry_and_level_and_is_read_only():
+    geo = rg.RigGeometry(meniscus=rg.Meniscus())
+    mesh = rg.rig_mesh(geo, 0)
+    assert rg.rig_mesh(rg.RigGeometry(meniscus=rg.Meniscus()), 0) is mesh  # equal by value
+    fresh = rg._build_rig_mesh(geo, 0)
+    for name in ("points", "cells", "cell_body", "cell_region"):
+        assert np.array_equal(getattr(mesh, name), getattr(fresh, name)), name
+        assert not getattr(mesh, name).flags.writeable
+    assert mesh.boundaries.keys() == fresh.boundaries.keys()
+    assert all(np.array_equal(mesh.boundaries[k], fresh.boundaries[k]) for k in fresh.boundaries)
+    with pytest.raises(ValueError):
+        mesh.points[0, 0] = 1.0
+    taller = rg.rig_mesh(
+        replace(geo, disc_height_mm=9.0, indenter_center_z_mm=39.0), 0
+    )  # another geometry: another mesh
+    assert taller is not mesh and taller.points[:, 1].min() == 0.0
+    assert np.isclose(taller.points[taller.boundary_nodes("disc_top_inner"), 1].max(), 9.0)
+    assert rg.rig_mesh(geo, 1) is not mesh and rg.rig_mesh(geo, 1).n_cells == 4 * mesh.n_cells
 
 
 def _model_B(**over):

@@ -16,6 +16,7 @@ node (small-sliding contact needs a conforming interface).
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -153,9 +154,37 @@ class RigGeometry:
                 )
 
 
+_MESHES: OrderedDict[tuple[RigGeometry, int], Mesh] = OrderedDict()
+MESHES_KEPT = 8  # a refine-2 mesh of the rig is under 2 MB
+
+
 def rig_mesh(geo: RigGeometry, refine: int = 0) -> Mesh:
-    """Blocks of the disc (and the meniscus, when there is one), refined 2**refine times."""
+    """Blocks of the disc (and the meniscus, when there is one), refined 2**refine times.
+
+    Built once per (geometry, level): the mesh depends on nothing else (the geometry is a frozen
+    dataclass, compared by value), and a calibration, a sweep or a study solves the same
+    geometry again and again with other materials.  The last :data:`MESHES_KEPT` meshes are
+    kept and shared, so their arrays are read-only."""
     geo.validate()
+    key = (geo, int(refine))
+    mesh = _MESHES.get(key)
+    if mesh is None:
+        mesh = _MESHES[key] = _read_only(_build_rig_mesh(geo, int(refine)))
+        if len(_MESHES) > MESHES_KEPT:
+            _MESHES.popitem(last=False)
+    else:
+        _MESHES.move_to_end(key)
+    return mesh
+
+
+def _read_only(mesh: Mesh) -> Mesh:
+    arrays = [mesh.points, mesh.cells, mesh.cell_body, mesh.cell_region]
+    for a in [*arrays, *mesh.boundaries.values(), *mesh.boundary_cells.values()]:
+        a.setflags(write=False)
+    return mesh
+
+
+def _build_rig_mesh(geo: RigGeometry, refine: int) -> Mesh:
     h, rd = geo.disc_height_mm, geo.disc_radius_mm
     m = geo.meniscus
     r_in, r_out = (m.r_inner_mm, m.r_outer_mm) if m else (10.0, 20.0)
