@@ -8,6 +8,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 from conftest import ROOT
 
 from vlab.contact.surfaces import SurfaceQuadrature
@@ -15,6 +17,9 @@ from vlab.fem.assembly import Basis, assemble, stiffness_local
 from vlab.rig import geometry as rg
 from vlab.rig.rig_model import model_for
 from vlab.scenes import indentation as rig
+from vlab.solve import ordering
+from vlab.solve.linear import LinearSystem
+from vlab.solve.stats import SolverStats
 from vlab.workflows.runner import resolve
 
 
@@ -80,3 +85,21 @@ def test_the_surface_quadrature_integrates_the_disc_top_and_its_hats_partition_u
     assert np.allclose(q.weights().sum(), q.q_dA.sum(), rtol=1e-14)
     assert np.allclose(q.q_X[:, 1], mesh.points[:, 1].max(), rtol=0, atol=1e-12)
     assert np.all(np.diff(mesh.points[q.nodes, 0]) < 0)  # the chain runs inward (counter-clockwise)
+
+
+@pytest.mark.parametrize("which", ["step block", "drained block"])
+def test_the_minimum_degree_ordering_is_superlus_complete_factorisations(which):
+    """minimum_degree reads SuperLU's column order off an incomplete factorisation: it must be
+    the order its complete factorisation takes (on model B's step block and displacement block)."""
+    model = _model_B()
+    if which == "step block":
+        s = LinearSystem(model, SolverStats())._sum
+        pattern = sp.csc_array((np.ones(s.indices.size), s.indices, s.indptr), shape=s.shape)
+    else:
+        pattern = model.K[model.u_free][:, model.u_free].tocsc()
+    ones = sp.csc_array((np.ones(pattern.nnz), pattern.indices, pattern.indptr), shape=pattern.shape)
+    sym = ones + ones.T
+    sym.data[:] = 1.0
+    sym = (sym + sp.diags_array(np.diff(sym.indptr) + 1.0)).tocsc()
+    lu = spla.splu(sym, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0)
+    assert np.array_equal(ordering.minimum_degree(pattern), np.argsort(lu.perm_c))

@@ -36,14 +36,17 @@ def minimum_degree(pattern: sp.csc_array) -> np.ndarray:
     SciPy exposes the ordering only through a factorisation, so this factorises a throwaway,
     diagonally dominant matrix of the symmetrised pattern (SuperLU fixes its column order, the
     ordering and its elimination-tree postorder, before the numeric stage; the dominance only
-    keeps that stage from failing).  Once per pattern: :class:`SaddleOrdering` keeps the result."""
+    keeps that stage from failing).  The factorisation is an incomplete one that drops nearly
+    every fill-in: SuperLU's ILU orders the columns as its LU does (the same ``perm_c``) and its
+    numeric stage costs half (model B's step block: 15 ms instead of 32).  Once per pattern:
+    :class:`SaddleOrdering` keeps the result."""
     ones = sp.csc_array((np.ones(pattern.nnz), pattern.indices, pattern.indptr), shape=pattern.shape)
     sym = ones + ones.T
     sym.data[:] = 1.0
     degree = np.diff(sym.indptr).astype(float)
     sym = (sym + sp.diags_array(degree + 1.0)).tocsc()
-    lu = spla.splu(sym, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0)
-    return np.argsort(lu.perm_c)
+    ilu = spla.spilu(sym, drop_tol=0.99, fill_factor=1.0, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0)
+    return np.argsort(ilu.perm_c)
 
 
 class SaddleOrdering:
