@@ -12,6 +12,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from conftest import ROOT
 
+from vlab.contact.solver import ContactStepSolver
 from vlab.contact.surfaces import SurfaceQuadrature
 from vlab.fem.assembly import Basis, assemble, stiffness_local
 from vlab.rig import geometry as rg
@@ -103,3 +104,22 @@ def test_the_minimum_degree_ordering_is_superlus_complete_factorisations(which):
     sym = (sym + sp.diags_array(np.diff(sym.indptr) + 1.0)).tocsc()
     lu = spla.splu(sym, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0)
     assert np.array_equal(ordering.minimum_degree(pattern), np.argsort(lu.perm_c))
+
+
+def test_the_contact_solvers_constraint_rows_stack_as_scipys_vstack():
+    """Model G (disc and meniscus): contact rows, drained pressures and pressure ties, all active
+    and all released, stack to sp.vstack's arrays."""
+    cfg, source = resolve(ROOT / "rig_configs" / "model_G.toml", [])
+    rm = model_for(rig.scene_from_config(cfg, source), 0)
+    solver = ContactStepSolver(rm.model, SolverStats(), rm.interfaces, lambda t: 1.0)
+    for closed in (True, False):
+        state = solver.state.copy()
+        for name in state.active:
+            state.active[name][:] = closed
+        ids = solver._ids(state, fluid=True)
+        kinds = {cid[0] for cid in ids}
+        assert kinds >= ({"c", "t"} if closed else {"d"})
+        got = solver._stack(ids)
+        ref = sp.vstack([solver._row(cid) for cid in ids], format="csr")
+        _same(got, ref)
+        assert got.indptr.dtype == ref.indptr.dtype
