@@ -123,3 +123,18 @@ def test_the_contact_solvers_constraint_rows_stack_as_scipys_vstack():
         ref = sp.vstack([solver._row(cid) for cid in ids], format="csr")
         _same(got, ref)
         assert got.indptr.dtype == ref.indptr.dtype
+
+
+def test_the_viscous_history_force_skips_the_branches_stored_zeros_and_sums_the_same():
+    """Model B's six branches, each assembled on the whole mesh's pattern and zero outside its
+    region: the history force from their stored non-zeros is the full matrices' bit for bit."""
+    ve = _model_B().viscoelastic
+    rng = np.random.default_rng(9)
+    u, v = rng.standard_normal(ve.n_u), rng.standard_normal(ve.size)
+    for dt in (None, 0.01, 3.0):
+        e, g = ve.coefficients(dt)
+        ref = np.zeros(ve.n_u)
+        for K, ei, gi, vi in zip(ve.K, e, g, ve.split(v)):
+            ref -= K @ (ei * vi - gi * u)
+        assert np.array_equal(ve.force(dt, u, v), ref)
+    assert all(k.nnz < K.nnz for k, K in zip(ve._products(), ve.K))

@@ -18,6 +18,20 @@ class ViscoelasticHistory:
         self.K = [k for k, _ in branches]
         self.tau = np.array([t for _, t in branches], float)
         self.n_u = n_u
+        self._K_nonzero: list[sp.csr_array] | None = None
+
+    def _products(self) -> list[sp.csr_array]:
+        """The branch stiffnesses without their stored zeros, for the history force: a branch of
+        one region is assembled on the whole mesh's pattern, zero outside its region (model B:
+        a third of the entries each).  The products are the same (a stored zero adds +-0 to a
+        row's sum), at a third of the cost."""
+        if self._K_nonzero is None:
+            self._K_nonzero = []
+            for K in self.K:
+                k = K.copy()
+                k.eliminate_zeros()
+                self._K_nonzero.append(k)
+        return self._K_nonzero
 
     @property
     def n_branches(self) -> int:
@@ -43,7 +57,7 @@ class ViscoelasticHistory:
         """History force on the u-dofs: -sum K_i (e_i v_i - g_i u_n)."""
         e, g = self.coefficients(dt)
         f = np.zeros(self.n_u)
-        for K, ei, gi, vi in zip(self.K, e, g, self.split(v_n)):
+        for K, ei, gi, vi in zip(self._products(), e, g, self.split(v_n)):
             f -= K @ (ei * vi - gi * u_n)
         return f
 
