@@ -14,6 +14,7 @@ from vlab.cli import main
 from vlab.io.config import override, parse_override
 from vlab.rig.measurements import read_measurement, write_measurement
 from vlab.workflows.calibration import Calibration, Windows, parse_vary, report
+from vlab.workflows.calibration.problem import ForwardModel
 from vlab.workflows.runner import execute, resolve
 
 pytestmark = pytest.mark.slow  # every test here runs full rig solves or fits
@@ -205,6 +206,14 @@ def test_two_point_reproduces_its_targets(tmpdir_module):
     # the values go on as scene overrides (the study's predictions): they must read back exactly
     for path, v in res.values.items():
         assert parse_override(override(path, v))[1] == v
+    # the fitted traces come from the equations' last solve: they are the scene's own solve at
+    # the values on the frozen steps, as a forward model of the fit's times makes it
+    fresh = ForwardModel(cal.scene_path, cal.base_overrides, cal.forward.times, cal.varied)
+    fresh.step_override = cal.forward.step_override
+    again = fresh.traces(res.values)
+    assert fresh.n_solves == 1
+    for c in again.columns:
+        np.testing.assert_allclose(res.fitted[c], again[c], rtol=1e-12, atol=0.0, err_msg=c)
 
 
 def test_vary_specification():
@@ -239,8 +248,8 @@ def test_cli_calibrate_and_bad_inputs(tmpdir_module, tmp_path, capsys):
     assert main(argv) == 0
     rec = json.loads((out / "calibration.json").read_text())
     # the scene's own material is the truth: the equations hold at the start (one solve, with
-    # their Jacobian from the sensitivities), plus one solve of the fitted traces
-    assert rec["method"] == "two-point" and rec["forward_solves"] == 2
+    # their Jacobian from the sensitivities, which gives the fitted traces too)
+    assert rec["method"] == "two-point" and rec["forward_solves"] == 1
     assert rec["values"]["disc.E_MPa"] == pytest.approx(0.4, rel=1e-9)
     assert (out / "calibration_report.txt").read_text().startswith("[[Calibration]]")
     assert (

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -294,6 +295,15 @@ def chi2_map(
     return _map_record(cal, grid, center, [o[0] for o in outs]), sum(o[1] for o in outs)
 
 
+# the two-point equations' relative residual at which they hold: hybr, stopping on its step
+# (xtol 1e-10), went on for 1-3 solves within 1e-10 of a point that matched to this
+MATCHED = 1e-12
+
+
+class _Matched(Exception):
+    """The equations hold at ``args[0]`` (the fit-scale point)."""
+
+
 def two_point(cal: Calibration, e_path: str | None = None, k_path: str | None = None) -> CalibrationResult:
     """Match V(12 s) and P1(T2) exactly by adjusting one modulus and one permeability."""
     t0 = time.perf_counter()
@@ -310,31 +320,43 @@ def two_point(cal: Calibration, e_path: str | None = None, k_path: str | None = 
         "V_mm": float(np.interp(t_v, data["t_s"], data["V_mm"])),
         "P1_kPa": float(np.interp(t_2, data["t_s"], data["P1_kPa"])),
     }
-    fwd = ForwardModel(cal.scene_path, cal.base_overrides, np.array([t_2, t_v]), cal.varied)
+    # the fit's times too: the solve at the solution is the fitted traces' (one more, before)
+    times = np.union1d(cal.forward.times, [t_2, t_v])
+    i_2, i_v = (int(np.searchsorted(times, t)) for t in (t_2, t_v))
+    fwd = ForwardModel(cal.scene_path, cal.base_overrides, times, cal.varied)
     from scipy.optimize import root
 
     def equations(z):
         vals = scene_values(cal.varied, z)
         tr, jac = fwd.evaluate(vals, jacobian=True)
-        f = [tr["V_mm"].iloc[1] / targets["V_mm"] - 1.0, tr["P1_kPa"].iloc[0] / targets["P1_kPa"] - 1.0]
-        return f, np.vstack([jac["V_mm"][1] / targets["V_mm"], jac["P1_kPa"][0] / targets["P1_kPa"]])
+        f = [tr["V_mm"].iloc[i_v] / targets["V_mm"] - 1.0, tr["P1_kPa"].iloc[i_2] / targets["P1_kPa"] - 1.0]
+        if max(abs(f[0]), abs(f[1])) <= MATCHED:
+            raise _Matched(z)
+        return f, np.vstack([jac["V_mm"][i_v] / targets["V_mm"], jac["P1_kPa"][i_2] / targets["P1_kPa"]])
 
-    z0 = fit_scale(cal.varied, {})
-    sol = root(equations, z0, jac=True, method="hybr", options={"xtol": 1e-10})
+    def match(z0: np.ndarray):
+        try:
+            return root(equations, z0, jac=True, method="hybr", options={"xtol": 1e-10})
+        except _Matched as done:
+            z = np.array(done.args[0], float)
+            return SimpleNamespace(x=z, success=True, message=f"the targets matched to {MATCHED:g}")
+
+    sol = match(fit_scale(cal.varied, {}))
     values = scene_values(cal.varied, sol.x)
     if fwd.freeze_at(values):  # match again with the solution's own steps
-        sol = root(equations, sol.x, jac=True, method="hybr", options={"xtol": 1e-10})
+        sol = match(sol.x)
         values = scene_values(cal.varied, sol.x)
     if cal.forward.step_override != fwd.step_override:
         cal.forward.step_override = fwd.step_override
         cal.forward._cache.clear()
+    cal.forward.seed_from(fwd, values)
     fitted = cal.forward.traces(values)
     chi = cal.chisqr(values)
     n = int(sum(len(cal.data) for _ in cal.windows.channels))
     k = len(cal.varied)
     aic, bic = information_criteria(chi, n, k)
     tr = fwd.traces(values)
-    achieved = {"V_mm": float(tr["V_mm"].iloc[1]), "P1_kPa": float(tr["P1_kPa"].iloc[0])}
+    achieved = {"V_mm": float(tr["V_mm"].iloc[i_v]), "P1_kPa": float(tr["P1_kPa"].iloc[i_2])}
     return CalibrationResult(
         "two-point",
         display_path(cal.scene_path),

@@ -156,6 +156,23 @@ class ForwardModel:
         if entry is not None:
             self._cache[_key(values)] = entry
 
+    def seed_from(self, other: ForwardModel, values: dict[str, float]) -> None:
+        """Store ``other``'s solve at ``values`` if it is this model's (the same scene on the same
+        steps, at times that include this model's): its rows at this model's times."""
+        entry = other.cached(values)
+        if entry is None or (other.scene_path, other.base, other.step_override) != (
+            self.scene_path,
+            self.base,
+            self.step_override,
+        ):
+            return
+        rows = np.searchsorted(other.times, self.times)
+        if not np.array_equal(other.times[np.minimum(rows, other.times.size - 1)], self.times):
+            return
+        out, jac, record = entry
+        sub_jac = None if jac is None else {c: j[rows] for c, j in jac.items()}
+        self._cache[_key(values)] = (out.iloc[rows].reset_index(drop=True), sub_jac, record)
+
 
 @dataclass(frozen=True)
 class Windows:
