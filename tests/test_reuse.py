@@ -44,6 +44,14 @@ def test_the_rig_mesh_is_made_once_per_geometry_and_level_and_is_read_only():
     assert rg.rig_mesh(geo, 1) is not mesh and rg.rig_mesh(geo, 1).n_cells == 4 * mesh.n_cells
 
 
+def _same(a, b) -> None:
+    """Two sparse arrays are the same array: format, shape, dtypes and every index and value."""
+    assert a.format == b.format and a.shape == b.shape
+    assert a.indices.dtype == b.indices.dtype and a.data.dtype == b.data.dtype
+    for name in ("indptr", "indices", "data"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
 def _model_B(**over):
     cfg, source = resolve(ROOT / "rig_configs" / "model_B.toml", [f"{k}={v}" for k, v in over.items()])
     return model_for(rig.scene_from_config(cfg, source), 0).model
