@@ -63,6 +63,7 @@ def test_benchmark_scripts_import(script):
     assert callable(getattr(module, "main", None))
 
 
+@pytest.mark.slow  # fresh processes: ~1.5 s
 def test_speed_measures_a_whole_command_in_a_fresh_process():
     """The speed part's probe: the exit status of the command, a wall time that includes the
     interpreter's start (more than its own CPU time for a --help), a peak memory read."""
@@ -76,6 +77,7 @@ def test_speed_measures_a_whole_command_in_a_fresh_process():
     assert bad["exit"] == 2
 
 
+@pytest.mark.slow  # four fresh processes: ~2.7 s
 def test_interleaved_measurements_pair_their_runs_by_round():
     """Commands measured together alternate (a, b, a, b): each keeps its own runs, and the
     ratios the goals compare are medians of the ratios within a round, start-up subtracted."""
