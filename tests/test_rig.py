@@ -179,6 +179,26 @@ def test_a_stopped_solver_is_one_message_and_writes_nothing(tmp_path, capsys, mo
     assert not list(out.glob("*.csv")) and not (out / "run.json").exists()
 
 
+@pytest.mark.parametrize("E_MPa,hint", [(1e-4, True), (0.04, False)])
+def test_a_solve_failing_on_a_disc_too_soft_for_its_load_says_so(tmp_path, capsys, monkeypatch, E_MPa, hint):
+    """model F's disc at 1e-4 MPa cannot carry the rig's load in a small-strain model: the
+    preload's contact does not converge, and the message says the disc is too soft, with Hertz's
+    indentation (161 mm under 1.75 N) against the disc's 10 mm.  A failure on a disc that can
+    carry the load (forced here: no contact iteration converges) gets no such hint."""
+    import vlab.contact.solver as cs
+
+    if not hint:
+        monkeypatch.setattr(cs, "MAX_ITERATIONS", 1)
+    out = tmp_path / "out"
+    rc = main(["run", str(CONFIGS / "model_F.toml"), "--out", str(out), "--set", f"disc.E_MPa={E_MPa}"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "solver stopped" in err and "Traceback" not in err and err.count("\n") == 1
+    assert ("too soft for the load" in err) == hint
+    if hint:
+        assert "is 161 mm, more than its height of 10 mm" in err
+    assert not out.exists() or not any(out.iterdir())
+
+
 def _final_state(sc):
     """State at the end of the record (the rig's step solver keeps its last state)."""
     from vlab.scenes.indentation import simulate

@@ -27,6 +27,7 @@ from dataclasses import replace
 import numpy as np
 
 from vlab.contact.solver import ContactStepSolver
+from vlab.core.errors import SolverError
 from vlab.io.table import Table
 from vlab.physics.materials import from_parameters
 from vlab.rig import comparison_times, loading
@@ -80,8 +81,45 @@ def simulate(
 
     ``sensitivities`` (default: the scene's ``output.sensitivities``) are material parameter
     paths whose trace sensitivities are computed along the solve, the preload's included
-    (table ``sensitivities``)."""
+    (table ``sensitivities``).  A solve that fails on a disc too soft for its load says so."""
     history = history or scene.history
+    try:
+        return _simulate(scene, history, field_output, at_steps, contact_table, sensitivities)
+    except SolverError as exc:
+        hint = _soft_disc_hint(scene, history)
+        if not hint:
+            raise
+        raise SolverError(f"{exc}; {hint}") from None
+
+
+def _soft_disc_hint(scene: RigScene, history: loading.ForceHistory) -> str:
+    """Why a solve may have failed, when the disc is too soft for its load (ours): Hertz's
+    indentation a^2 / R of an elastic half-space under the preload and final load, at the disc's
+    drained modulus, beyond the disc's height.  The model is small-strain and its contact stops
+    converging there; the half-space overestimates the bonded disc's indentation about twofold
+    (model F at disc.E_MPa = 3e-3: 16.7 mm against 8.2 mm solved)."""
+    geometry = scene.geometry
+    force_N = scene.preload_N + max(float(history.final_N), 0.0)
+    modulus = from_parameters(scene.disc_params).solid.equilibrium_modulus_MPa
+    a = hertz_radius_mm(force_N, geometry.indenter_radius_mm, modulus, scene.disc_params.get("nu") or 0.3)
+    depth = a * a / geometry.indenter_radius_mm
+    if not depth > geometry.disc_height_mm:
+        return ""
+    return (
+        f"the disc is likely too soft for the load: Hertz's estimate of its drained indentation under "
+        f"{force_N:.3g} N is {depth:.3g} mm, more than its height of {geometry.disc_height_mm:g} mm, "
+        "where a small-strain model does not hold (a stiffer disc or a smaller load)"
+    )
+
+
+def _simulate(
+    scene: RigScene,
+    history: loading.ForceHistory,
+    field_output: bool,
+    at_steps: bool,
+    contact_table: bool,
+    sensitivities: list[str] | None,
+) -> RunResult:
     solver_cfg = scene.config["solver"]
     if solver_cfg["tolerance"] is None:
         return _march(scene, history, field_output, at_steps, contact_table, sensitivities)
