@@ -16,8 +16,8 @@ node (small-sliding contact needs a conforming interface).
 
 from __future__ import annotations
 
-from collections import OrderedDict
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -154,7 +154,6 @@ class RigGeometry:
                 )
 
 
-_MESHES: OrderedDict[tuple[RigGeometry, int], Mesh] = OrderedDict()
 MESHES_KEPT = 8  # a refine-2 mesh of the rig is under 2 MB
 
 
@@ -166,15 +165,12 @@ def rig_mesh(geo: RigGeometry, refine: int = 0) -> Mesh:
     geometry again and again with other materials.  The last :data:`MESHES_KEPT` meshes are
     kept and shared, so their arrays are read-only."""
     geo.validate()
-    key = (geo, int(refine))
-    mesh = _MESHES.get(key)
-    if mesh is None:
-        mesh = _MESHES[key] = _read_only(_build_rig_mesh(geo, int(refine)))
-        if len(_MESHES) > MESHES_KEPT:
-            _MESHES.popitem(last=False)
-    else:
-        _MESHES.move_to_end(key)
-    return mesh
+    return _shared_mesh(geo, int(refine))
+
+
+@lru_cache(maxsize=MESHES_KEPT)
+def _shared_mesh(geo: RigGeometry, refine: int) -> Mesh:
+    return _read_only(_build_rig_mesh(geo, refine))
 
 
 def _read_only(mesh: Mesh) -> Mesh:
