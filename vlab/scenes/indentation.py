@@ -84,7 +84,23 @@ def simulate(
     (table ``sensitivities``).  A solve that fails on a disc too soft for its load says so."""
     history = history or scene.history
     try:
-        return _simulate(scene, history, field_output, at_steps, contact_table, sensitivities)
+        solver_cfg = scene.config["solver"]
+        if solver_cfg["tolerance"] is None:
+            return _march(scene, history, field_output, at_steps, contact_table, sensitivities)
+        if at_steps:
+            raise ValueError("traces at the step times are not comparable between the runs of a tolerance")
+        forced = tuple(t for t in scene_times(scene).values() if 0.0 < t < scene.t_end_s)
+        return run_to_tolerance(
+            scene.config,
+            scene.source,
+            lambda level, sched, integrator: _march(
+                scene, history, field_output, False, contact_table, sensitivities, level, sched, integrator
+            ),
+            TimeFamily([_StepHistory(history)], scene.t_end_s, _tc(scene), FIRST_STEP_REL, forced),
+            levels=mesh_levels(lambda level: rig_mesh(scene.geometry, level)),
+            growth=4.0,
+            cost=COST,
+        )
     except SolverError as exc:
         hint = _soft_disc_hint(scene, history)
         if not hint:
@@ -100,8 +116,7 @@ def _soft_disc_hint(scene: RigScene, history: loading.ForceHistory) -> str:
     (model F at disc.E_MPa = 3e-3: 16.7 mm against 8.2 mm solved)."""
     geometry = scene.geometry
     force_N = scene.preload_N + max(float(history.final_N), 0.0)
-    modulus = from_parameters(scene.disc_params).solid.equilibrium_modulus_MPa
-    a = hertz_radius_mm(force_N, geometry.indenter_radius_mm, modulus, scene.disc_params.get("nu") or 0.3)
+    a = _hertz_radius_mm(scene, force_N)
     depth = a * a / geometry.indenter_radius_mm
     if not depth > geometry.disc_height_mm:
         return ""
@@ -109,33 +124,6 @@ def _soft_disc_hint(scene: RigScene, history: loading.ForceHistory) -> str:
         f"the disc is likely too soft for the load: Hertz's estimate of its drained indentation under "
         f"{force_N:.3g} N is {depth:.3g} mm, more than its height of {geometry.disc_height_mm:g} mm, "
         "where a small-strain model does not hold (a stiffer disc or a smaller load)"
-    )
-
-
-def _simulate(
-    scene: RigScene,
-    history: loading.ForceHistory,
-    field_output: bool,
-    at_steps: bool,
-    contact_table: bool,
-    sensitivities: list[str] | None,
-) -> RunResult:
-    solver_cfg = scene.config["solver"]
-    if solver_cfg["tolerance"] is None:
-        return _march(scene, history, field_output, at_steps, contact_table, sensitivities)
-    if at_steps:
-        raise ValueError("traces at the step times are not comparable between the runs of a tolerance")
-    forced = tuple(t for t in scene_times(scene).values() if 0.0 < t < scene.t_end_s)
-    return run_to_tolerance(
-        scene.config,
-        scene.source,
-        lambda level, sched, integrator: _march(
-            scene, history, field_output, False, contact_table, sensitivities, level, sched, integrator
-        ),
-        TimeFamily([_StepHistory(history)], scene.t_end_s, _tc(scene), FIRST_STEP_REL, forced),
-        levels=mesh_levels(lambda level: rig_mesh(scene.geometry, level)),
-        growth=4.0,
-        cost=COST,
     )
 
 
@@ -320,6 +308,17 @@ def _summary(traces: Table, times: dict[str, float]) -> dict:
     return out
 
 
+def _hertz_radius_mm(scene: RigScene, force_N: float) -> float:
+    """Hertz's contact radius of the indenter on the disc as an elastic half-space at its drained
+    modulus under ``force_N``."""
+    return hertz_radius_mm(
+        force_N,
+        scene.geometry.indenter_radius_mm,
+        from_parameters(scene.disc_params).solid.equilibrium_modulus_MPa,
+        scene.disc_params.get("nu") or 0.3,
+    )
+
+
 def _drained_contact(scene: RigScene, rig, stats: SolverStats, force_N: float) -> ContactStepSolver:
     """A drained contact solver under a constant force, its contact zone first guessed from
     Hertz's radius."""
@@ -332,12 +331,7 @@ def _drained_contact(scene: RigScene, rig, stats: SolverStats, force_N: float) -
         settings=SolverSettings.from_config(scene.config["solver"]),
     )
     disc_c = rig.interfaces.spheres[0]
-    a0 = hertz_radius_mm(
-        max(force_N, 1e-9),
-        scene.geometry.indenter_radius_mm,
-        from_parameters(scene.disc_params).solid.equilibrium_modulus_MPa,
-        scene.disc_params.get("nu") or 0.3,
-    )
+    a0 = _hertz_radius_mm(scene, max(force_N, 1e-9))
     solver.state.active[disc_c.name] |= disc_c.r < 0.8 * a0
     return solver
 
