@@ -77,6 +77,19 @@ def test_speed_measures_a_whole_command_in_a_fresh_process():
     assert bad["exit"] == 2
 
 
+@pytest.mark.slow  # fresh processes: ~1.5 s
+def test_the_floor_imports_numpy_and_scipy_but_not_vlab():
+    """The speed part's floor row is a fresh Python that imports numpy and scipy.sparse.linalg
+    and nothing of vlab: it exits 0 and holds more memory than ``vlab --help``, which imports
+    neither (the lean start-up)."""
+    from vlab.workflows.bench.goals import FLOOR_SCRIPT, _measure
+
+    assert "vlab" not in FLOOR_SCRIPT
+    floor, start = _measure([], 1, FLOOR_SCRIPT), _measure(["--help"], 1)
+    assert floor["exit"] == 0 and floor["error"] == ""
+    assert start["max_rss_MB"] + 5 < floor["max_rss_MB"] < 500
+
+
 @pytest.mark.slow  # four fresh processes: ~2.7 s
 def test_interleaved_measurements_pair_their_runs_by_round():
     """Commands measured together alternate (a, b, a, b): each keeps its own runs, and the

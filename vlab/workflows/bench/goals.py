@@ -9,6 +9,10 @@ both; expectation 1 + 0.3 n) and a calibration's cost in *forward-solve equivale
 time beyond start-up, process-pool workers included, over that of one plain run of the same
 scene; goal 8).
 
+A first row measures the machine's floor as the speed issue defines it, a fresh Python that
+imports numpy and scipy.sparse.linalg and does nothing else (about 0.5 s on the 2-core machine
+the goals were set on), so that a table from another machine can be read against the goals.
+
 The commands run as under a default Python: with their bytecode cached (the package is compiled
 once before the first measurement, and ``PYTHONDONTWRITEBYTECODE`` is dropped from the children's
 environment).  Where that variable is set, as on the machine these goals were measured on, every
@@ -54,6 +58,11 @@ cpu = sum(r.ru_utime + r.ru_stime for r in map(resource.getrusage, who))
 print(json.dumps({"rc": rc, "max_rss_MB": mb, "cpu_s": cpu}))
 """
 
+# the floor: the same record as SPEED_SCRIPT's, of a process that only imports what any solve needs
+FLOOR_SCRIPT = SPEED_SCRIPT.replace("from vlab.cli import main", "import numpy, scipy.sparse.linalg").replace(
+    "rc = main(sys.argv[1:])", "rc = 0"
+)
+FLOOR_JOB = "floor: python -c 'import numpy, scipy.sparse.linalg' (no goal; ~0.5 s where the goals were set)"
 HELP_COMMANDS = ("run", "calibrate", "study", "sweep", "report", "bench", "synthesize", "characterise")
 SENSITIVITY_PARAMETERS = "disc.E_MPa,disc.k_mm4_Ns"
 CALIBRATION_SET = ['disc.material="PU15"', 'load.model="balance_arm"']  # the README's calibration
@@ -76,13 +85,14 @@ def compile_package() -> None:
     )
 
 
-def _measure(argv: list[str], repeats: int) -> dict:
-    """Median wall time (s) of ``repeats`` fresh processes running ``vlab argv``; the largest
-    peak memory (MB) and the median CPU time (s); the last exit status and error text."""
-    return _measure_together([argv], repeats)[0]
+def _measure(argv: list[str], repeats: int, script: str = SPEED_SCRIPT) -> dict:
+    """Median wall time (s) of ``repeats`` fresh processes running ``vlab argv`` (or another
+    ``script`` with the same record); the largest peak memory (MB) and the median CPU time (s);
+    the last exit status and error text."""
+    return _measure_together([argv], repeats, script)[0]
 
 
-def _measure_together(argvs: list[list[str]], repeats: int) -> list[dict]:
+def _measure_together(argvs: list[list[str]], repeats: int, script: str = SPEED_SCRIPT) -> list[dict]:
     """:func:`_measure` of several commands with their runs interleaved (a, b, a, b, ...), so
     that a change of the machine's load while they run reaches all of them alike; the ratios
     of their CPU times are what the sensitivity and solve-equivalent goals compare.  Each dict
@@ -94,7 +104,7 @@ def _measure_together(argvs: list[list[str]], repeats: int) -> list[dict]:
                 continue
             t0 = time.perf_counter()
             r = subprocess.run(
-                [sys.executable, "-c", SPEED_SCRIPT, *argv],
+                [sys.executable, "-c", script, *argv],
                 capture_output=True,
                 text=True,
                 env=_environment(),
@@ -148,7 +158,8 @@ def speed(out_dir: Path, quick: bool = False, configs: Path = CONFIGS) -> pd.Dat
     n = 1 if quick else 3
     out_dir.mkdir(parents=True, exist_ok=True)
     compile_package()
-    rows = [_row("vlab --help", _measure(["--help"], n), 0.25)]
+    start = _measure(["--help"], n)  # the interpreter and vlab.cli
+    rows = [_row(FLOOR_JOB, _measure([], n, FLOOR_SCRIPT)), _row("vlab --help", start, 0.25)]
     helps = [_measure([c, "--help"], n) for c in HELP_COMMANDS]
     slowest = max(helps, key=lambda m: m["wall_s"])
     rows.append(_row("every vlab COMMAND --help (slowest)", slowest, 0.25))
@@ -184,7 +195,7 @@ def speed(out_dir: Path, quick: bool = False, configs: Path = CONFIGS) -> pd.Dat
             expected_ratio=1 + 0.3 * 2,
         )
     )
-    start_cpu = rows[0]["cpu_s"]  # interpreter and vlab.cli
+    start_cpu = start["cpu_s"]
     if calibrate:
         m = measured[2]
         extra = {}
