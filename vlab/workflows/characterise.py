@@ -30,9 +30,13 @@ from vlab.rig.library import library
 from vlab.scenes import KINDS, RunResult
 from vlab.scenes import falling_head as fh
 from vlab.scenes import unconfined_steps as us
+from vlab.workflows.pool import default_workers, pmap
 from vlab.workflows.runner import write_results
 
 TESTS = ("unconfined_steps", "falling_head")
+# the tests by their run time, longest first, so that a pool of several materials' tests ends
+# together (the 15 % PU: falling head 4.3 s, unconfined steps 0.9 s)
+SLOWEST_FIRST = ("falling_head", "unconfined_steps")
 SOURCE = "vlab characterise"
 RECORD = "characterisation.json"
 NOTICE = (
@@ -125,7 +129,20 @@ def characterise(disc: dict, overrides: list[str] | tuple = (), label: str | Non
     with its surface layers) and make the record."""
     t0 = time.perf_counter()
     cfgs = configs_for(disc, overrides)
-    results = {kind: KINDS[kind].run(cfgs[kind], f"{SOURCE} ({kind})") for kind in TESTS}
+    results = {kind: _run_test((cfgs, kind)) for kind in TESTS}
+    return _characterisation(cfgs, results, overrides, label, time.perf_counter() - t0)
+
+
+def _run_test(job: tuple[dict, str]) -> RunResult:
+    """One test (``kind``) of a characterisation's configurations (a pool task)."""
+    cfgs, kind = job
+    return KINDS[kind].run(cfgs[kind], f"{SOURCE} ({kind})")
+
+
+def _characterisation(
+    cfgs: dict, results: dict[str, RunResult], overrides, label: str | None, wall_s: float
+) -> Characterisation:
+    """The record of both tests' results."""
     steps, perm = results["unconfined_steps"], results["falling_head"]
     fit, k = steps.info["fit"], perm.info["permeability"]
     material = cfgs["unconfined_steps"]["disc"].get("material")
@@ -157,7 +174,7 @@ def characterise(disc: dict, overrides: list[str] | tuple = (), label: str | Non
         "runs": {kind: {"folder": kind, "config_hash": config_hash(cfgs[kind])} for kind in TESTS},
         "overrides": list(overrides),
     }
-    return Characterisation(cfgs, results, record, time.perf_counter() - t0)
+    return Characterisation(cfgs, results, record, wall_s)
 
 
 def write_characterisation(folder: Path | str, ch: Characterisation) -> Path:
@@ -213,25 +230,32 @@ def characterise_truths(
     sections = {"disc": _truth_section(calibration_files[0], "disc", source)}
     for name, files in predictions.items():
         sections[name] = _truth_section(files[0], "meniscus", source)
-    done: dict[str, dict] = {}
-    materials = {}
-    for role, sec in sections.items():
-        key = json.dumps(sec, sort_keys=True)
-        if key not in done:
-            rec = characterise(sec).record
-            done[key] = {
-                "label": rec["label"]
-                + (" (layered)" if sec.get("top_layer_mm") or sec.get("bottom_layer_mm") else ""),
-                "disc": sec,
-                "E_MPa": rec["E_MPa"],
-                "k_mm4_Ns": rec["k_mm4_Ns"],
-                "k_sd_mm4_Ns": rec["k_sd_mm4_Ns"],
-                "own_values": rec["own_values"],
-                "E_statement": rec["E"]["statement"],
-                "k_statement": rec["k"]["statement"],
-                "boundary_conditions": rec["boundary_conditions"],
-            }
-        materials[role] = done[key]
+    keys = {role: json.dumps(sec, sort_keys=True) for role, sec in sections.items()}
+    distinct = {key: sections[role] for role, key in keys.items()}  # a material shared is done once
+    cfgs = {key: configs_for(sec) for key, sec in distinct.items()}
+    # every material's tests on the cores, the longest first: 4 materials on 2 cores 24.8 -> 14.4 s,
+    # the same records as in sequence
+    jobs = [(key, kind) for kind in SLOWEST_FIRST for key in distinct]
+    outs = pmap(_run_test, [(cfgs[key], kind) for key, kind in jobs], default_workers())
+    results: dict[str, dict[str, RunResult]] = {key: {} for key in distinct}
+    for (key, kind), res in zip(jobs, outs):
+        results[key][kind] = res
+    done = {}
+    for key, sec in distinct.items():
+        rec = _characterisation(cfgs[key], results[key], (), None, 0.0).record
+        layered = " (layered)" if sec.get("top_layer_mm") or sec.get("bottom_layer_mm") else ""
+        done[key] = {
+            "label": rec["label"] + layered,
+            "disc": sec,
+            "E_MPa": rec["E_MPa"],
+            "k_mm4_Ns": rec["k_mm4_Ns"],
+            "k_sd_mm4_Ns": rec["k_sd_mm4_Ns"],
+            "own_values": rec["own_values"],
+            "E_statement": rec["E"]["statement"],
+            "k_statement": rec["k"]["statement"],
+            "boundary_conditions": rec["boundary_conditions"],
+        }
+    materials = {role: done[key] for role, key in keys.items()}
     return {
         "materials": materials,
         "documents_pair": documents_pair(),
