@@ -62,7 +62,7 @@ print(json.dumps({"rc": rc, "max_rss_MB": mb, "cpu_s": cpu}))
 FLOOR_SCRIPT = SPEED_SCRIPT.replace("from vlab.cli import main", "import numpy, scipy.sparse.linalg").replace(
     "rc = main(sys.argv[1:])", "rc = 0"
 )
-FLOOR_JOB = "floor: python -c 'import numpy, scipy.sparse.linalg' (no goal; ~0.5 s where the goals were set)"
+FLOOR_JOB = "floor: python, numpy, scipy.sparse.linalg (0.5 s where the goals were set)"
 HELP_COMMANDS = ("run", "calibrate", "study", "sweep", "report", "bench", "synthesize", "characterise")
 SENSITIVITY_PARAMETERS = "disc.E_MPa,disc.k_mm4_Ns"
 CALIBRATION_SET = ['disc.material="PU15"', 'load.model="balance_arm"']  # the README's calibration
