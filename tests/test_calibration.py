@@ -125,6 +125,23 @@ def test_truth_within_three_standard_errors_with_the_rig_noise(noisy_fit):
     assert abs(res.offsets["V_mm"]) < 0.01  # mm: the LVDT's zero, not a trend
 
 
+@pytest.mark.slow  # a fit and 8 map solves: ~15 s
+def test_the_chi2_maps_centre_is_the_fits_own_solve(tmpdir_module, monkeypatch):
+    """An odd map's centre is the optimum, which the fit has solved: the map reads its
+    chi-square there (the fit's, exactly) and solves only the other n^2 - 1 points."""
+    from vlab.workflows.calibration import methods
+
+    solved = []
+    task = methods._task_chi2
+    monkeypatch.setattr(methods, "_task_chi2", lambda args: solved.append(args[1]) or task(args))
+    cal = _calibration(synthetic_b(tmpdir_module, noise=True))
+    res = cal.fit(starts=1, chi2_map=3, workers=1)  # one process: the counter sees every task
+    assert len(solved) == 8 and res.values not in solved
+    n = cal.forward.n_solves
+    assert np.array(res.chi2_map["chisqr"])[1, 1] == cal.chisqr(res.values)
+    assert cal.forward.n_solves == n  # read from the fit's own solve, not solved again
+
+
 def test_reported_optimum_is_settled(noisy_fit):
     """lmfit's leastsq stops on chi-square's relative change (1e-4); the fit reports its result
     only where the Gauss--Newton step left is at most a tenth of every standard error (a result

@@ -14,8 +14,8 @@
   (:func:`vlab.workflows.pool.pmap`, one problem rebuilt per task from
   :attr:`Calibration.spec <.problem.Calibration.spec>`); a single start's first approach runs
   in a worker while this process loads lmfit (0.4 s of imports, most of them scipy.stats);
-* :func:`two_point` -- the documents' procedure (001 §3.2, 000 §4.2.2): one modulus and one
-  permeability adjusted until V(12 s) and P1(T2) equal the measured values exactly.
+* :func:`.two_point.two_point` -- the documents' procedure (001 §3.2, 000 §4.2.2): one modulus
+  and one permeability adjusted until V(12 s) and P1(T2) equal the measured values exactly.
 
 Either gives a :class:`CalibrationResult`: values, standard errors, correlations, chi-square,
 reduced chi-square, AIC and BIC, the number of forward solves and the wall time.
@@ -26,18 +26,15 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
 
 from vlab.core import progress
-from vlab.core.errors import CalibrationError
 from vlab.io.config import display_path
-from vlab.rig import COMPARISON_TIMES, V_TIME_S
 from vlab.rig.measurements import Measurement
 from vlab.workflows.calibration import levenberg
-from vlab.workflows.calibration.problem import Calibration, ForwardModel
+from vlab.workflows.calibration.problem import Calibration
 from vlab.workflows.calibration.profile import CI_PROBABILITY, profile_bound
 from vlab.workflows.calibration.statistics import information_criteria
 from vlab.workflows.calibration.varied import Varied, fit_bounds, fit_scale, ln_steps, scene_values
@@ -186,7 +183,10 @@ def fit(
     )
     grid = _map_grid(cal, values, chi2_map) if chi2_map and len(cal.varied) >= 2 else None
     points = grid[2] if grid else []
-    jobs = [(profile_bound, e) for e in ends] + [(_task_chi2, (cal.spec, pt)) for pt in points]
+    # a point solved here already (the map's centre, the optimum) is read, not solved again
+    known = {i: (cal.chisqr(pt), 0) for i, pt in enumerate(points) if cal.forward.cached(pt) is not None}
+    todo = [pt for i, pt in enumerate(points) if i not in known]
+    jobs = [(profile_bound, e) for e in ends] + [(_task_chi2, (cal.spec, pt)) for pt in todo]
     what = [f"profile-likelihood intervals of {len(cal.varied)} parameter(s)"] if ends else []
     what += [f"the chi-square map on {chi2_map} x {chi2_map} points"] if grid else []
     outs = []
@@ -226,7 +226,8 @@ def fit(
     }
     cmap = None
     if grid:
-        map_outs = outs[len(ends) :]
+        solved = iter(outs[len(ends) :])
+        map_outs = [known[i] if i in known else next(solved) for i in range(len(points))]
         cmap = _map_record(cal, grid, values, [o[0] for o in map_outs])
         solves += sum(o[1] for o in map_outs)
     robust = cal.robust_stderr(values)
@@ -293,95 +294,6 @@ def chi2_map(
     grid = _map_grid(cal, center, n, span)
     outs = pmap(_task_chi2, [(cal.spec, pt) for pt in grid[2]], workers)
     return _map_record(cal, grid, center, [o[0] for o in outs]), sum(o[1] for o in outs)
-
-
-# the two-point equations' relative residual at which they hold: hybr, stopping on its step
-# (xtol 1e-10), went on for 1-3 solves within 1e-10 of a point that matched to this
-MATCHED = 1e-12
-
-
-class _Matched(Exception):
-    """The equations hold at ``args[0]`` (the fit-scale point)."""
-
-
-def two_point(cal: Calibration, e_path: str | None = None, k_path: str | None = None) -> CalibrationResult:
-    """Match V(12 s) and P1(T2) exactly by adjusting one modulus and one permeability."""
-    t0 = time.perf_counter()
-    if len(cal.varied) != 2:
-        raise CalibrationError("two-point needs exactly two varied parameters (a modulus and a permeability)")
-    data = cal.measured.data
-    lacking = [c for c in ("V_mm", "P1_kPa") if c not in data]
-    if lacking:
-        raise CalibrationError(f"two-point needs V_mm and P1_kPa; the measurement lacks {', '.join(lacking)}")
-    t_end = float(data["t_s"].iloc[-1])
-    t_v = min(V_TIME_S, t_end)
-    t_2 = COMPARISON_TIMES["T2"]
-    targets = {
-        "V_mm": float(np.interp(t_v, data["t_s"], data["V_mm"])),
-        "P1_kPa": float(np.interp(t_2, data["t_s"], data["P1_kPa"])),
-    }
-    # the fit's times too: the solve at the solution is the fitted traces' (one more, before)
-    times = np.union1d(cal.forward.times, [t_2, t_v])
-    i_2, i_v = (int(np.searchsorted(times, t)) for t in (t_2, t_v))
-    fwd = ForwardModel(cal.scene_path, cal.base_overrides, times, cal.varied)
-    from scipy.optimize import root
-
-    def equations(z):
-        vals = scene_values(cal.varied, z)
-        tr, jac = fwd.evaluate(vals, jacobian=True)
-        f = [tr["V_mm"].iloc[i_v] / targets["V_mm"] - 1.0, tr["P1_kPa"].iloc[i_2] / targets["P1_kPa"] - 1.0]
-        if max(abs(f[0]), abs(f[1])) <= MATCHED:
-            raise _Matched(z)
-        return f, np.vstack([jac["V_mm"][i_v] / targets["V_mm"], jac["P1_kPa"][i_2] / targets["P1_kPa"]])
-
-    def match(z0: np.ndarray):
-        try:
-            return root(equations, z0, jac=True, method="hybr", options={"xtol": 1e-10})
-        except _Matched as done:
-            z = np.array(done.args[0], float)
-            return SimpleNamespace(x=z, success=True, message=f"the targets matched to {MATCHED:g}")
-
-    sol = match(fit_scale(cal.varied, {}))
-    values = scene_values(cal.varied, sol.x)
-    if fwd.freeze_at(values):  # match again with the solution's own steps
-        sol = match(sol.x)
-        values = scene_values(cal.varied, sol.x)
-    if cal.forward.step_override != fwd.step_override:
-        cal.forward.step_override = fwd.step_override
-        cal.forward._cache.clear()
-    cal.forward.seed_from(fwd, values)
-    fitted = cal.forward.traces(values)
-    chi = cal.chisqr(values)
-    n = int(sum(len(cal.data) for _ in cal.windows.channels))
-    k = len(cal.varied)
-    aic, bic = information_criteria(chi, n, k)
-    tr = fwd.traces(values)
-    achieved = {"V_mm": float(tr["V_mm"].iloc[i_v]), "P1_kPa": float(tr["P1_kPa"].iloc[i_2])}
-    return CalibrationResult(
-        "two-point",
-        display_path(cal.scene_path),
-        _label(cal.measured, cal.rate_note),
-        tuple(cal.varied),
-        values,
-        {p: None for p in values},
-        {},
-        chi,
-        chi / max(n - k, 1),
-        aic,
-        bic,
-        n,
-        fwd.n_solves + cal.forward.n_solves,
-        time.perf_counter() - t0,
-        bool(sol.success),
-        str(sol.message),
-        targets={
-            **{f"target_{c}": v for c, v in targets.items()},
-            **{f"model_{c}": v for c, v in achieved.items()},
-        },
-        fitted=fitted,
-        fitted_solve=cal.forward.solve_record(values),
-        measured_synthetic=_synthetic(cal.measured),
-    )
 
 
 def spread_starts(varied: list[Varied], n: int) -> list[dict[str, float]]:

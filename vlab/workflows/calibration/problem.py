@@ -381,7 +381,7 @@ class Calibration:
 
     def two_point(self, e_path: str | None = None, k_path: str | None = None) -> CalibrationResult:
         """Match V(12 s) and P1(T2) exactly by adjusting one modulus and one permeability
-        (:func:`.methods.two_point`)."""
-        from vlab.workflows.calibration.methods import two_point
+        (:func:`.two_point.two_point`)."""
+        from vlab.workflows.calibration.two_point import two_point
 
         return two_point(self, e_path, k_path)
