@@ -125,7 +125,7 @@ def test_truth_within_three_standard_errors_with_the_rig_noise(noisy_fit):
     assert abs(res.offsets["V_mm"]) < 0.01  # mm: the LVDT's zero, not a trend
 
 
-@pytest.mark.slow  # a fit and 8 map solves: ~15 s
+@pytest.mark.slow  # a fit and twice 8 map solves: ~16 s
 def test_the_chi2_maps_centre_is_the_fits_own_solve(tmpdir_module, monkeypatch):
     """An odd map's centre is the optimum, which the fit has solved: the map reads its
     chi-square there (the fit's, exactly) and solves only the other n^2 - 1 points."""
@@ -140,6 +140,8 @@ def test_the_chi2_maps_centre_is_the_fits_own_solve(tmpdir_module, monkeypatch):
     n = cal.forward.n_solves
     assert np.array(res.chi2_map["chisqr"])[1, 1] == cal.chisqr(res.values)
     assert cal.forward.n_solves == n  # read from the fit's own solve, not solved again
+    again, solves = cal.chi2_map(res.values, 3)  # the map alone, after the fit: the same reuse
+    assert solves == 8 and len(solved) == 16 and again["chisqr"] == res.chi2_map["chisqr"]
 
 
 def test_reported_optimum_is_settled(noisy_fit):

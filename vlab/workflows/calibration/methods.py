@@ -13,7 +13,7 @@
   and the map's points are independent and run on a process pool
   (:func:`vlab.workflows.pool.pmap`, one problem rebuilt per task from
   :attr:`Calibration.spec <.problem.Calibration.spec>`); a single start's first approach runs
-  in a worker while this process loads lmfit (0.4 s of imports, most of them scipy.stats);
+  in a worker while this process loads lmfit (0.4-1.8 s of imports, most of them scipy.stats);
 * :func:`.two_point.two_point` -- the documents' procedure (001 §3.2, 000 §4.2.2): one modulus
   and one permeability adjusted until V(12 s) and P1(T2) equal the measured values exactly.
 
@@ -152,7 +152,7 @@ def fit(
         if len(guesses) == 1 and workers > 1 and cal.forward.frozen:
             with process_pool(1) as pool:  # the first approach in a worker, lmfit loading here
                 future = pool.submit(_task_approach, (cal.spec, guesses[0]))
-                import lmfit  # noqa: F401  (0.4 s, most of it scipy.stats: overlaps the approach)
+                import lmfit  # noqa: F401  (0.4-1.8 s, most of it scipy.stats: overlaps the approach)
 
                 approached = future.result()
             outs = [_task_fit((cal.spec, guesses[0]), approached)]
@@ -183,8 +183,7 @@ def fit(
     )
     grid = _map_grid(cal, values, chi2_map) if chi2_map and len(cal.varied) >= 2 else None
     points = grid[2] if grid else []
-    # a point solved here already (the map's centre, the optimum) is read, not solved again
-    known = {i: (cal.chisqr(pt), 0) for i, pt in enumerate(points) if cal.forward.cached(pt) is not None}
+    known = _known(cal, points)
     todo = [pt for i, pt in enumerate(points) if i not in known]
     jobs = [(profile_bound, e) for e in ends] + [(_task_chi2, (cal.spec, pt)) for pt in todo]
     what = [f"profile-likelihood intervals of {len(cal.varied)} parameter(s)"] if ends else []
@@ -226,8 +225,7 @@ def fit(
     }
     cmap = None
     if grid:
-        solved = iter(outs[len(ends) :])
-        map_outs = [known[i] if i in known else next(solved) for i in range(len(points))]
+        map_outs = _merged(len(points), known, outs[len(ends) :])
         cmap = _map_record(cal, grid, values, [o[0] for o in map_outs])
         solves += sum(o[1] for o in map_outs)
     robust = cal.robust_stderr(values)
@@ -292,8 +290,23 @@ def chi2_map(
     """chi-square on an n x n grid over the first two parameters, factors 1/span..span of
     the optimum; returns the map and the forward solves it took."""
     grid = _map_grid(cal, center, n, span)
-    outs = pmap(_task_chi2, [(cal.spec, pt) for pt in grid[2]], workers)
+    known = _known(cal, grid[2])
+    outs = pmap(_task_chi2, [(cal.spec, pt) for i, pt in enumerate(grid[2]) if i not in known], workers)
+    outs = _merged(len(grid[2]), known, outs)
     return _map_record(cal, grid, center, [o[0] for o in outs]), sum(o[1] for o in outs)
+
+
+def _known(cal: Calibration, points: list[dict[str, float]]) -> dict[int, tuple[float, int]]:
+    """The map's points solved here already (an odd map's centre, the optimum, after a fit):
+    (chi-square, 0 solves) read from that solve."""
+    return {i: (cal.chisqr(pt), 0) for i, pt in enumerate(points) if cal.forward.cached(pt) is not None}
+
+
+def _merged(n: int, known: dict[int, tuple], outs: list) -> list:
+    """The map's n (chi-square, solves) in order: the ``known`` ones, and ``outs`` (the others',
+    in order) between them."""
+    solved = iter(outs)
+    return [known[i] if i in known else next(solved) for i in range(n)]
 
 
 def spread_starts(varied: list[Varied], n: int) -> list[dict[str, float]]:
