@@ -450,8 +450,10 @@ def main(argv: list[str] | None = None) -> int:
 
     argv = list(sys.argv[1:] if argv is None else argv)
     in_main = threading.current_thread() is threading.main_thread()
-    old_term = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
-    try:
+    old_term = None
+    try:  # the handler inside: once SIGTERM is caught, a Ctrl-C is too (the tests wait for it)
+        if in_main:
+            old_term = signal.signal(signal.SIGTERM, _on_sigterm)
         with ExitStack() as stack:
             from vlab.core import progress
             from vlab.io.output import command
@@ -480,7 +482,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"vlab: interrupted, {note or 'nothing written'}", file=sys.stderr)
         return 128 + int(signum)
     finally:
-        if in_main:
+        if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
 
 
