@@ -225,6 +225,26 @@ def test_an_interrupted_run_writes_nothing(here: Path, sig, status):
     assert sorted(p.name for p in here.iterdir()) == ["kept", "scene.toml"] and _hidden(here) == []
 
 
+def test_python_m_vlab_exits_130_after_an_interrupt_caught_in_an_exec(tmp_path: Path):
+    """Under ``-m``, CPython kills a process with SIGINT at exit when a KeyboardInterrupt ever
+    left an exec()'d string, even one caught later (a Ctrl-C while dataclasses or scipy exec
+    their generated code at import).  ``python -m vlab`` ends with main's 130 all the same:
+    here main catches such an interrupt and returns 130 (``sys.exit(main())`` gave -2)."""
+    (tmp_path / "interrupted_main.py").write_text(
+        "import runpy\n"
+        "import vlab.cli\n"
+        "def main():\n"
+        "    try:\n"
+        "        exec('raise KeyboardInterrupt')\n"
+        "    except KeyboardInterrupt:\n"
+        "        return 130\n"
+        "vlab.cli.main = main\n"
+        "runpy.run_module('vlab', run_name='__main__')\n"
+    )
+    r = subprocess.run([sys.executable, "-m", "interrupted_main"], cwd=tmp_path, capture_output=True)
+    assert r.returncode == 130, r.stderr
+
+
 @pytest.mark.slow
 def test_an_interrupted_sweep_keeps_its_finished_runs_and_resumes(here: Path):
     (here / "sweep.toml").write_text(

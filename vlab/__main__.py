@@ -1,5 +1,5 @@
-import sys
+"""``python -m vlab``: the ``vlab`` command, its exit status main's (:func:`vlab.cli.exit_as_module`)."""
 
-from vlab.cli import main
+from vlab.cli import exit_as_module, main
 
-sys.exit(main())
+exit_as_module(main())
