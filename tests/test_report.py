@@ -658,6 +658,7 @@ def test_bad_folders_exit_2(tmp_path: Path, capsys):
         assert not out.exists()
 
 
+@pytest.mark.slow  # draws a run's report: 4.5 s, the quick tier's longest test
 def test_out_replaces_an_earlier_pdf_but_no_other_file(run_f: Path, tmp_path: Path, capsys):
     pdf = tmp_path / "again.pdf"
     earlier = b"%PDF-1.4\n% an earlier report\n"  # what the check reads of a PDF: its magic bytes
